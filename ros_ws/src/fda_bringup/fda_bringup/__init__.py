@@ -1,0 +1,1 @@
+"""Bring-up of the FDA graph: recorder, run orchestration, summaries, benchmarks."""

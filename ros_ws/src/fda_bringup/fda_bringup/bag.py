@@ -1,0 +1,103 @@
+"""rosbag2 bags (MCAP storage) of FDA runs: writing raw CDR messages and reading them back.
+
+The project's message definitions are registered in a Jazzy typestore from the installed .msg
+files, so the bag embeds full schemas and opens in any MCAP tool (Foxglove, mcap_ros2).
+"""
+from __future__ import annotations
+
+import pathlib
+import struct
+from typing import Iterable, Mapping
+
+from fda_plant.topics import FINAL_STEP_OFFSET
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+MSG_PACKAGE = 'fda_msgs'
+
+
+def msg_dir() -> pathlib.Path:
+    """Folder of the installed fda_msgs .msg files."""
+    from ament_index_python.packages import get_package_share_directory
+    return pathlib.Path(get_package_share_directory(MSG_PACKAGE)) / 'msg'
+
+
+def fda_typestore(directory: pathlib.Path | None = None):
+    """A Jazzy typestore that also knows every fda_msgs type."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for path in sorted((directory or msg_dir()).glob('*.msg')):
+        types.update(get_types_from_msg(path.read_text(), f'{MSG_PACKAGE}/msg/{path.stem}'))
+    store.register(types)
+    return store
+
+
+def step_of(raw: bytes | memoryview) -> int:
+    """The ``step`` field of an fda message in CDR: it follows ``std_msgs/Header header``."""
+    little = raw[1] == 1  # encapsulation CDR_LE = 00 01
+    order = '<' if little else '>'
+    (length,) = struct.unpack_from(order + 'I', raw, 4 + 8)  # frame_id length after the stamp
+    offset = 8 + 4 + length          # relative to the CDR body (after the 4-byte encapsulation)
+    offset += -offset % 8            # uint64 alignment
+    (step,) = struct.unpack_from(order + 'Q', raw, 4 + offset)
+    return step
+
+
+class RunCompletion:
+    """Knows when every recorded topic has delivered its last step of an N-step run."""
+
+    def __init__(self, steps: int, topics: Iterable[str]) -> None:
+        self.expected = {t: steps + FINAL_STEP_OFFSET.get(t, 0) for t in topics}
+        self.last = {t: -1 for t in self.expected}
+        self.counts = {t: 0 for t in self.expected}
+
+    def observe(self, topic: str, step: int) -> None:
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        if step > self.last.get(topic, -1):
+            self.last[topic] = step
+
+    @property
+    def done(self) -> bool:
+        return all(self.last[t] >= n for t, n in self.expected.items())
+
+    def missing(self) -> dict:
+        return {t: (self.last[t], n) for t, n in self.expected.items() if self.last[t] < n}
+
+
+class BagRecorder:
+    """Write raw CDR messages of fixed topics into ``path`` (rosbag2 v9 layout, MCAP storage).
+
+    :meth:`close` finalizes the bag (metadata.yaml, MCAP summary); call it on every exit path.
+    """
+
+    def __init__(self, path: str | pathlib.Path, topics: Mapping[str, str], *,
+                 typestore=None) -> None:
+        self.path = pathlib.Path(path)
+        store = typestore or fda_typestore()
+        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store)
+                             for topic, msgtype in topics.items()}
+        self.closed = False
+        self.count = 0
+
+    def write(self, topic: str, timestamp_ns: int, raw: bytes | memoryview) -> None:
+        self._writer.write(self._connections[topic], timestamp_ns, raw)
+        self.count += 1
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self._writer.close()
+
+
+def read_bag(path: str | pathlib.Path, *, typestore=None) -> dict:
+    """All messages of a bag, decoded: {topic: [(timestamp_ns, msg), ...]} in log order."""
+    store = typestore or fda_typestore()
+    out: dict = {}
+    with Reader(pathlib.Path(path)) as reader:
+        for conn in reader.connections:
+            out.setdefault(conn.topic, [])
+        for conn, timestamp, raw in reader.messages():
+            out[conn.topic].append((timestamp, store.deserialize_cdr(raw, conn.msgtype)))
+    return out

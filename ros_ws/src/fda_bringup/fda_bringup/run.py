@@ -1,0 +1,234 @@
+"""Run a scenario through the node graph and write the run folder.
+
+runs/<scenario>-<timestamp>/ holds scenario.yaml (resolved), params.yaml (ROS params of every
+node), bag/ (rosbag2, MCAP), summary.json and plots/*.png.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+from fda_plant.errors import FdaError, ScenarioError
+from fda_plant.scenario import LAWS, MODES, dump_scenario, load_scenario
+
+from .graph import NODES, node_command, node_params, write_params
+from .summary import plot_run, run_arrays, summarize, table, write_summary
+
+
+def scenario_dirs() -> list[pathlib.Path]:
+    """Where scenario names are looked up: $FDA_ROOT/scenarios, then the installed share."""
+    dirs = []
+    if os.environ.get('FDA_ROOT'):
+        dirs.append(pathlib.Path(os.environ['FDA_ROOT']) / 'scenarios')
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        dirs.append(pathlib.Path(get_package_share_directory('fda_bringup')) / 'scenarios')
+    except (ImportError, LookupError, ValueError):
+        pass
+    return dirs
+
+
+def resolve_scenario(name_or_path: str) -> pathlib.Path:
+    """A scenario path, or a name looked up in :func:`scenario_dirs` (with or without .yaml)."""
+    path = pathlib.Path(name_or_path)
+    if path.suffix in ('.yaml', '.yml') and path.exists() or os.sep in name_or_path:
+        return path
+    for folder in scenario_dirs():
+        for candidate in (folder / name_or_path, folder / f'{name_or_path}.yaml'):
+            if candidate.is_file():
+                return candidate
+    known = sorted({p.stem for d in scenario_dirs() if d.is_dir() for p in d.glob('*.yaml')})
+    raise ScenarioError(f'no scenario named {name_or_path!r}; known: {", ".join(known)}',
+                        path=name_or_path)
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog='run.sh', description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--scenario', default='s4_1_1_1_abrupt',
+                    help='scenario name (scenarios/NAME.yaml) or path (default: %(default)s)')
+    ap.add_argument('--out', default=None, help='run folder (default: runs/<scenario>-<time>)')
+    ap.add_argument('--mode', choices=MODES, default=None, help='override the scenario mode')
+    how = ap.add_mutually_exclusive_group()
+    how.add_argument('--in-process', dest='processes', action='store_false',
+                     help='all nodes in this process, one executor (default)')
+    how.add_argument('--processes', dest='processes', action='store_true',
+                     help='each node its own process, started as a ROS user starts it')
+    ap.add_argument('--law', choices=LAWS, default=None, help='override regulator.law')
+    ap.add_argument('--seed', type=int, default=None, help='override the seed')
+    ap.add_argument('--steps', type=int, default=None, help='override the number of steps')
+    ap.add_argument('--no-plots', action='store_true', help='skip plots/*.png')
+    ap.add_argument('--timeout', type=float, default=None,
+                    help='give up after this many seconds (default: generous, from the steps)')
+    ap.set_defaults(processes=False)
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        return execute(args)
+    except FdaError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+
+
+def execute(args: argparse.Namespace) -> int:
+    overrides = {k: v for k, v in (('regulator.law', args.law), ('seed', args.seed),
+                                   ('steps', args.steps), ('mode', args.mode)) if v is not None}
+    source = resolve_scenario(args.scenario)
+    scenario = load_scenario(source, overrides=overrides)
+    stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
+    root = pathlib.Path(os.environ.get('FDA_ROOT', '.'))
+    run_dir = pathlib.Path(args.out) if args.out else root / 'runs' / f'{scenario.name}-{stamp}'
+    if (run_dir / 'bag').exists():
+        raise FdaError(f'{run_dir}/bag exists already: choose another --out')
+    run_dir.mkdir(parents=True, exist_ok=True)
+    scenario_file = run_dir / 'scenario.yaml'
+    scenario_file.write_text(f'# resolved from {source}\n' + dump_scenario(scenario))
+    bag = run_dir / 'bag'
+    params = node_params(scenario_file=str(scenario_file.resolve()), bag=str(bag.resolve()),
+                         steps=scenario.steps, mode=scenario.mode)
+    params_file = run_dir / 'params.yaml'
+    write_params(params_file, params)
+    timeout = args.timeout or 60.0 + scenario.steps * max(scenario.period, 0.005) * 4
+    how = 'processes' if args.processes else 'in-process'
+    print(f'[run] {scenario.name}: {scenario.steps} steps, {scenario.mode}, {how}, '
+          f'law {scenario.law}, seed {scenario.seed} -> {run_dir}', flush=True)
+    start = time.monotonic()
+    if args.processes:
+        code = run_processes(params_file, run_dir, timeout)
+    else:
+        code = run_in_process(params_file, timeout)
+    wall = time.monotonic() - start
+    if not (bag / 'metadata.yaml').exists():
+        print(f'error: the run left no finalized bag in {bag}', file=sys.stderr)
+        return code or 1
+    arrays = run_arrays(bag)
+    summary = summarize(scenario, arrays, mode=scenario.mode, wall_s=wall,
+                        bag=str(bag))
+    write_summary(run_dir / 'summary.json', summary)
+    if not args.no_plots and len(arrays['step']):
+        plot_run(arrays, summary, run_dir / 'plots')
+    print(table(summary))
+    print(f'[run] wrote {run_dir}')
+    if summary['steps'] < scenario.steps:
+        print(f'[run] stopped early: {summary["steps"]} of {scenario.steps} steps',
+              file=sys.stderr)
+        return code or 1
+    return code
+
+
+def run_in_process(params_file: pathlib.Path, timeout: float) -> int:
+    """All nodes in this process, one SingleThreadedExecutor."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from fda_diagnosis.detector_node import DetectorNode
+    from fda_plant.plant_node import PlantNode
+    from fda_regulator.regulator_node import RegulatorNode
+
+    from .recorder_node import RecorderNode
+
+    rclpy.init(args=['--ros-args', '--params-file', str(params_file)])
+    nodes = []
+    try:
+        for factory in (RecorderNode, DetectorNode, RegulatorNode, PlantNode):
+            nodes.append(factory())
+        recorder = nodes[0]
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        deadline = time.monotonic() + timeout
+        while rclpy.ok() and not recorder.finished:
+            executor.spin_once(timeout_sec=0.1)
+            if time.monotonic() > deadline:
+                print(f'error: run timed out after {timeout:.0f} s; missing: '
+                      f'{recorder.completion.missing()}', file=sys.stderr)
+                return 1
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        print('[run] interrupted: finalizing the bag', file=sys.stderr)
+        return 130
+    finally:
+        for node in reversed(nodes):
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: float) -> int:
+    """Each node in its own process; the recorder ends the run when it has every step."""
+    logs = run_dir / 'logs'
+    logs.mkdir(exist_ok=True)
+    procs = {}
+    interrupted = False
+    try:
+        for spec in NODES:
+            cmd = node_command(spec, str(params_file))
+            with open(logs / f'{spec.name}.log', 'wb') as log:
+                procs[spec.name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+        recorder = procs['recorder']
+        deadline = time.monotonic() + timeout
+        while recorder.poll() is None:
+            for name, proc in procs.items():
+                if name != 'recorder' and proc.poll() not in (None, 0):
+                    print(f'error: node {name} exited with {proc.returncode}; see '
+                          f'{logs}/{name}.log', file=sys.stderr)
+                    _tail(logs / f'{name}.log')
+                    recorder.send_signal(signal.SIGINT)
+                    recorder.wait(timeout=10)
+                    return 1
+            if time.monotonic() > deadline:
+                print(f'error: run timed out after {timeout:.0f} s', file=sys.stderr)
+                return 1
+            time.sleep(0.05)
+        if recorder.returncode != 0:
+            print(f'error: recorder exited with {recorder.returncode}', file=sys.stderr)
+            _tail(logs / 'recorder.log')
+            return 1
+        return 0
+    except KeyboardInterrupt:
+        interrupted = True
+        print('[run] interrupted: stopping every node, finalizing the bag', file=sys.stderr)
+        return 130
+    finally:
+        _stop(procs, first_interrupted=interrupted)
+
+
+def _stop(procs: dict, *, first_interrupted: bool) -> None:
+    # SIGINT (Ctrl-C) is the clean stop of an rclpy node; escalate only if it is ignored.
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for proc in procs.values():
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def _tail(path: pathlib.Path, lines: int = 15) -> None:
+    try:
+        text = path.read_text(errors='replace').splitlines()[-lines:]
+    except OSError:
+        return
+    for line in text:
+        print(f'    {line}', file=sys.stderr)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

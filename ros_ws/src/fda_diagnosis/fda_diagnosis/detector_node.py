@@ -1,0 +1,66 @@
+"""Fault detector node: turns each plant sample y(k) into a fault status for step k."""
+from __future__ import annotations
+
+import sys
+
+from fda_msgs.msg import FaultStatus, PlantOutput
+from fda_plant.build import make_reference
+from fda_plant.errors import FdaError
+from fda_plant.ros_common import RELIABLE, Param, declare, run_node, stamp
+from fda_plant.scenario import load_scenario
+from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
+from rclpy.node import Node
+
+from .detectors import make_detector
+
+PARAMS = (Param('scenario', '', 'path of the scenario YAML file of the run'),)
+
+
+class DetectorNode(Node):
+    """Thin wrapper of :mod:`fda_diagnosis.detectors`; one status per plant step."""
+
+    def __init__(self) -> None:
+        super().__init__('detector')
+        p = declare(self, PARAMS)
+        if not p['scenario']:
+            raise FdaError('parameter scenario: required (path of a scenario file)')
+        scenario = load_scenario(p['scenario'])
+        self.detector = make_detector(kind=scenario.detector_type,
+                                      window=scenario.detector_window,
+                                      threshold=scenario.detector_threshold,
+                                      evaluate_every=scenario.detector_every)
+        self.y_desired = make_reference(scenario)
+        self.next_step = 0
+        self._msg = FaultStatus()
+        self._msg.threshold = scenario.detector_threshold
+        self._msg.window = scenario.detector_window
+        self._msg.detector = self.detector.name
+        self.status_pub = self.create_publisher(FaultStatus, FAULT_STATUS, RELIABLE)
+        self.create_subscription(PlantOutput, PLANT_OUTPUT, self.on_output, RELIABLE)
+
+    def on_output(self, msg: PlantOutput) -> None:
+        if msg.step < self.next_step:
+            # A re-sent sample: repeat the decision already taken, never update twice.
+            if msg.step == self.next_step - 1:
+                self.status_pub.publish(self._msg)
+            return
+        k = msg.step
+        y_desired = [float(self.y_desired[k])] if k < len(self.y_desired) else [float('nan')]
+        detection = self.detector.update(k, msg.y, y_desired)
+        self.next_step = k + 1
+        out = self._msg
+        stamp(self, out.header)
+        out.step = k
+        out.alarm = detection.alarm
+        out.first_alarm_step = detection.first_alarm_step
+        out.metric = detection.metric
+        out.y_desired = y_desired
+        self.status_pub.publish(out)
+
+
+def main(args=None) -> None:
+    sys.exit(run_node(DetectorNode, args))
+
+
+if __name__ == '__main__':
+    main()

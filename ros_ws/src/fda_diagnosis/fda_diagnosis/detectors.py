@@ -1,0 +1,81 @@
+"""Fault detectors: decide from the tracking error whether the plant left its nominal range."""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Outcome of one detector evaluation at step k."""
+
+    step: int
+    alarm: bool             # metric > threshold at this evaluation
+    metric: float           # Psi of (3.57) (plant units^2); nan until the window is full
+    first_alarm_step: int   # -1 while no alarm has fired
+
+
+class TrackingMseDetector:
+    """Windowed mean-square tracking error (3.57).
+
+    Psi(k) = 1/omega sum_{i=0}^{omega-1} (y_d(k-i) - y(k-i))^2 summed over outputs; alarm when
+    Psi > lambda. Chapter IV reads (3.57) as a sliding window evaluated every step
+    (``evaluate_every=1``); chapter VI's (6.1) evaluates every omega steps
+    (``evaluate_every=window``). Between evaluations the last decision is held.
+
+    Parameters
+    ----------
+    window : int
+        omega (samples).
+    threshold : float
+        lambda (plant units^2).
+    evaluate_every : int
+        evaluation period (samples); the first evaluation is at the first full window.
+    """
+
+    name = 'tracking_mse'
+
+    def __init__(self, *, window: int, threshold: float, evaluate_every: int = 1) -> None:
+        if window < 1 or evaluate_every < 1 or not threshold > 0:
+            raise ValueError('window and evaluate_every must be >= 1 and threshold > 0')
+        self.window = window
+        self.threshold = threshold
+        self.evaluate_every = evaluate_every
+        self._sq = deque(maxlen=window)
+        self._sum = 0.0
+        self._count = 0
+        self._last = Detection(step=-1, alarm=False, metric=float('nan'), first_alarm_step=-1)
+
+    def update(self, step: int, y, y_desired) -> Detection:
+        """Take y(k) and y_d(k) (arrays of shape (n_outputs,)) and decide for step k."""
+        err = np.asarray(y_desired, dtype=float) - np.asarray(y, dtype=float)
+        sq = float(np.dot(err, err))
+        if not np.isfinite(sq):
+            sq = float('inf')
+        # Recomputing the window sum from the deque keeps it exact (no drift of a running sum).
+        self._sq.append(sq)
+        self._count += 1
+        last = self._last
+        full = len(self._sq) == self.window
+        due = full and (self._count - self.window) % self.evaluate_every == 0
+        if due:
+            metric = sum(self._sq) / self.window
+            alarm = metric > self.threshold
+            first = last.first_alarm_step
+            if alarm and first < 0:
+                first = step
+            self._last = Detection(step=step, alarm=alarm, metric=metric, first_alarm_step=first)
+        else:
+            self._last = Detection(step=step, alarm=last.alarm, metric=last.metric,
+                                   first_alarm_step=last.first_alarm_step)
+        return self._last
+
+
+def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: int):
+    """Detector named ``kind`` (see fda_plant.scenario.DETECTORS)."""
+    if kind == 'tracking_mse':
+        return TrackingMseDetector(window=window, threshold=threshold,
+                                   evaluate_every=evaluate_every)
+    raise ValueError(f'unknown detector {kind!r}')

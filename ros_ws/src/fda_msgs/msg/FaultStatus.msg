@@ -1,0 +1,11 @@
+# Health of the plant at step k, published by the fault detector of fda_diagnosis.
+
+std_msgs/Header header      # stamp: wall-clock time of the evaluation (ROS time, s)
+uint64 step                 # k, the plant sample this status is computed from
+bool alarm                  # true when metric > threshold at this step's evaluation
+int64 first_alarm_step      # step of the first alarm of the run; -1 while none has fired
+float64 metric              # detection index, e.g. Psi of (3.57): mean square error (plant units^2)
+float64 threshold           # alarm threshold lambda (same units as metric)
+uint32 window               # evaluation window omega (samples)
+string detector             # detector name, e.g. 'tracking_mse' for (3.57)
+float64[] y_desired         # desired output y_d(k) the metric compares against (plant units)

@@ -1,0 +1,13 @@
+# Measured plant output y(k) at step k, published by fda_plant.
+# The units of y and u are those of the plant model named in the scenario
+# (NARMA plants: dimensionless; three tanks: y in m, u in m^3/s; DC motor: y in rpm, u in V).
+
+std_msgs/Header header      # stamp: wall-clock time the sample was taken (ROS time, s)
+uint64 step                 # k, the sample index; step 0 is the initial condition
+float64 dt                  # sampling period Delta t of the plant (s)
+float64[] y                 # measured output y(k), noise included (plant units, one per output)
+float64[] u_applied         # input u(k-1) that produced y(k), after actuator limits (plant units)
+int64 command_step          # step index of the command applied over [k-1, k); -1 if none (initial
+                            # sample, or a held command after a deadline miss in real-time mode)
+uint64 deadline_misses      # real-time mode: commands late so far (count); always 0 in lock-step
+bool final                  # true on the last sample of the run (k == steps)

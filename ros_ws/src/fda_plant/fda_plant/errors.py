@@ -1,0 +1,19 @@
+"""Errors of the plant package; every error the project raises on bad input derives from FdaError."""
+
+
+class FdaError(Exception):
+    """Root of the project's errors."""
+
+
+class ExpressionError(FdaError):
+    """A math expression of a scenario is malformed or uses something not allowed."""
+
+
+class ScenarioError(FdaError):
+    """A scenario (or parameter) file is malformed; names the file and the field."""
+
+    def __init__(self, message: str, *, path: str = '<scenario>', field: str = '') -> None:
+        self.path = path
+        self.field = field
+        where = f'{path}: {field}: ' if field else f'{path}: '
+        super().__init__(where + message)

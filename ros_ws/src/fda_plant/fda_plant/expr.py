@@ -1,0 +1,164 @@
+"""Safe math expressions over the plant's past outputs, inputs and the step index.
+
+A scenario writes failure dynamics the way the text does, e.g. ``0.5*sin(y(k)*y(k-1))``.
+The expression is parsed with :mod:`ast` and only a whitelist of nodes is accepted: numbers,
+arithmetic, comparisons, a fixed set of math functions and constants, the step index ``k`` and
+signal samples ``y(k-i)``, ``u(k-i)`` (``y1(k)``, ``u2(k-1)`` ... for several channels) with a
+literal non-negative lag. Nothing is ever passed to eval/exec: the tree is turned into closures.
+"""
+from __future__ import annotations
+
+import ast
+import math
+import operator
+import re
+from dataclasses import dataclass
+from typing import Callable, Mapping, Sequence
+
+from .errors import ExpressionError
+
+MAX_LENGTH = 2000
+MAX_LAG = 1000
+
+FUNCTIONS: Mapping[str, Callable[..., float]] = {
+    'sin': math.sin, 'cos': math.cos, 'tan': math.tan, 'asin': math.asin, 'acos': math.acos,
+    'atan': math.atan, 'atan2': math.atan2, 'sinh': math.sinh, 'cosh': math.cosh,
+    'tanh': math.tanh, 'exp': math.exp, 'log': math.log, 'sqrt': math.sqrt, 'abs': abs,
+    'min': min, 'max': max, 'sign': lambda x: float((x > 0) - (x < 0)),
+    'step': lambda x: 1.0 if x >= 0 else 0.0,
+}
+CONSTANTS: Mapping[str, float] = {'pi': math.pi, 'e': math.e}
+_BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+           ast.Div: operator.truediv, ast.Pow: operator.pow, ast.Mod: operator.mod}
+_UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
+_COMPARE = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge}
+_SIGNAL = re.compile(r'^(y|u)([1-9][0-9]?)?$')
+
+Sample = Callable[[str, int, int], float]
+"""``sample(kind, channel, lag)``: value of signal ``kind`` ('y' or 'u'), channel index, at k-lag."""
+
+
+@dataclass(frozen=True)
+class Expression:
+    """A compiled expression; call it with the step index and a sample accessor."""
+
+    source: str
+    max_lag: dict  # {'y': int, 'u': int}: the longest history each signal needs (-1: unused)
+    channels: dict  # {'y': int, 'u': int}: highest channel index referenced, 0-based (-1: unused)
+    _fn: Callable[[int, Sample], float]
+
+    def __call__(self, k: int, sample: Sample) -> float:
+        try:
+            return float(self._fn(k, sample))
+        except (ArithmeticError, ValueError) as err:
+            # math domain error, 0-division, overflow: the plant leaves the model's domain.
+            raise ExpressionError(f'{self.source!r} at k={k}: {err}') from err
+
+
+def compile_expression(source: object, *, allow_signals: bool = True) -> Expression:
+    """Parse and check ``source``; raise :class:`ExpressionError` naming what is not allowed."""
+    if isinstance(source, bool) or not isinstance(source, (str, int, float)):
+        raise ExpressionError(f'expected a math expression string, got {type(source).__name__}')
+    text = str(source)
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(f'expression longer than {MAX_LENGTH} characters')
+    try:
+        tree = ast.parse(text.strip(), mode='eval')
+    except SyntaxError as err:
+        raise ExpressionError(f'{text!r} is not a valid expression: {err.msg}') from err
+    max_lag = {'y': -1, 'u': -1}
+    channels = {'y': -1, 'u': -1}
+
+    def fail(node: ast.AST, why: str) -> ExpressionError:
+        return ExpressionError(f'{text!r}: {why} (column {getattr(node, "col_offset", 0) + 1})')
+
+    def lag_of(node: ast.AST) -> int:
+        # The argument of a signal sample: k or k - <int literal>.
+        if isinstance(node, ast.Name) and node.id == 'k':
+            return 0
+        if (isinstance(node, ast.BinOp) and isinstance(node.op, ast.Sub)
+                and isinstance(node.left, ast.Name) and node.left.id == 'k'
+                and isinstance(node.right, ast.Constant) and type(node.right.value) is int):
+            lag = node.right.value
+            if not 0 <= lag <= MAX_LAG:
+                raise fail(node, f'lag must be between 0 and {MAX_LAG}')
+            return lag
+        raise fail(node, 'a signal sample takes k or k-<integer>, e.g. y(k-1)')
+
+    def build(node: ast.AST) -> Callable[[int, Sample], float]:
+        if isinstance(node, ast.Expression):
+            return build(node.body)
+        if isinstance(node, ast.Constant):
+            if type(node.value) not in (int, float):
+                raise fail(node, f'constant {node.value!r} is not a number')
+            value = float(node.value)
+            return lambda k, s: value
+        if isinstance(node, ast.Name):
+            if node.id == 'k':
+                return lambda k, s: float(k)
+            if node.id in CONSTANTS:
+                value = CONSTANTS[node.id]
+                return lambda k, s: value
+            raise fail(node, f'unknown name {node.id!r}')
+        if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+            op, left, right = _BINARY[type(node.op)], build(node.left), build(node.right)
+            if isinstance(node.op, ast.Pow):
+                return lambda k, s: _safe_pow(left(k, s), right(k, s))
+            return lambda k, s: op(left(k, s), right(k, s))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
+            op, operand = _UNARY[type(node.op)], build(node.operand)
+            return lambda k, s: op(operand(k, s))
+        if isinstance(node, ast.Compare) and len(node.ops) == 1 and type(node.ops[0]) in _COMPARE:
+            op, left = _COMPARE[type(node.ops[0])], build(node.left)
+            right = build(node.comparators[0])
+            return lambda k, s: 1.0 if op(left(k, s), right(k, s)) else 0.0
+        if isinstance(node, ast.IfExp):
+            test, body, orelse = build(node.test), build(node.body), build(node.orelse)
+            return lambda k, s: body(k, s) if test(k, s) else orelse(k, s)
+        if isinstance(node, ast.Call):
+            if node.keywords or not isinstance(node.func, ast.Name):
+                raise fail(node, 'only plain calls such as sin(x) or y(k-1) are allowed')
+            name = node.func.id
+            match = _SIGNAL.match(name)
+            if match:
+                if not allow_signals:
+                    raise fail(node, f'signal {name}(...) is not available here, only k')
+                if len(node.args) != 1:
+                    raise fail(node, f'{name}(...) takes one argument, e.g. {name}(k-1)')
+                kind = match.group(1)
+                channel = int(match.group(2) or 1) - 1
+                lag = lag_of(node.args[0])
+                max_lag[kind] = max(max_lag[kind], lag)
+                channels[kind] = max(channels[kind], channel)
+                return lambda k, s: s(kind, channel, lag)
+            if name not in FUNCTIONS:
+                raise fail(node, f'unknown function {name!r}; allowed: {", ".join(sorted(FUNCTIONS))}')
+            fn = FUNCTIONS[name]
+            args = [build(a) for a in node.args]
+            if not args:
+                raise fail(node, f'{name}() needs an argument')
+            if len(args) == 1:
+                arg = args[0]
+                return lambda k, s: fn(arg(k, s))
+            return lambda k, s: fn(*(a(k, s) for a in args))
+        raise fail(node, f'{type(node).__name__} is not allowed in an expression')
+
+    fn = build(tree)
+    return Expression(source=text, max_lag=max_lag, channels=channels, _fn=fn)
+
+
+def _safe_pow(base: float, exponent: float) -> float:
+    # Guard against 9**9**9-style expressions that would hang or exhaust memory.
+    if abs(exponent) > 1000:
+        raise OverflowError('exponent larger than 1000')
+    result = base ** exponent
+    if isinstance(result, complex):
+        raise ValueError('negative base with a fractional exponent')
+    return result
+
+
+def evaluate_series(expression: Expression, ks: Sequence[int]) -> list[float]:
+    """Evaluate an expression of ``k`` only (no signals) at each step of ``ks``."""
+    def no_signals(kind: str, channel: int, lag: int) -> float:
+        raise ExpressionError(f'{expression.source!r}: signals are not available here')
+    return [expression(k, no_signals) for k in ks]

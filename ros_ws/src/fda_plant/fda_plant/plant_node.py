@@ -1,0 +1,108 @@
+"""Plant node: publishes y(k) and applies the regulator's u(k), lock-step or in real time."""
+from __future__ import annotations
+
+import sys
+
+from fda_msgs.msg import ControlCommand, PlantOutput
+from rclpy.node import Node
+
+from .build import make_plant
+from .errors import FdaError
+from .loop import PlantLoop, Sample
+from .ros_common import RELIABLE, Param, declare, run_node, stamp
+from .scenario import MODES, load_scenario
+from .topics import COMMAND, PLANT_OUTPUT
+
+PARAMS = (
+    Param('scenario', '', 'path of the scenario YAML file of the run'),
+    Param('mode', '', 'lockstep or realtime; empty: the scenario\'s mode',
+          choices=('',) + MODES),
+    Param('period', 0.0, 'real-time sampling period (s); 0: the scenario\'s period',
+          low=0.0, high=3600.0),
+    Param('expected_subscribers', 2, 'subscribers of plant/output to wait for before step 0',
+          low=0, high=100),
+    Param('resend_timeout', 1.0, 'lock-step: publish y(k) again when no command came (s)',
+          low=0.01, high=3600.0),
+)
+
+
+class PlantNode(Node):
+    """Thin wrapper of :class:`fda_plant.loop.PlantLoop`."""
+
+    def __init__(self) -> None:
+        super().__init__('plant')
+        p = declare(self, PARAMS)
+        if not p['scenario']:
+            raise FdaError('parameter scenario: required (path of a scenario file)')
+        scenario = load_scenario(p['scenario'])
+        mode = p['mode'] or scenario.mode
+        self.period = p['period'] or scenario.period
+        self.loop = PlantLoop(make_plant(scenario), steps=scenario.steps,
+                              realtime=mode == 'realtime')
+        self.dt = scenario.dt
+        self.expected_subscribers = p['expected_subscribers']
+        self.resend_timeout = p['resend_timeout']
+        self.finished = False
+        self.resends = 0
+        self._msg = PlantOutput()
+        self._msg.dt = self.dt
+        self.output_pub = self.create_publisher(PlantOutput, PLANT_OUTPUT, RELIABLE)
+        self.command_sub = self.create_subscription(ControlCommand, COMMAND, self.on_command,
+                                                    RELIABLE)
+        self._started = False
+        self._last_progress = None
+        self._poll = self.create_timer(0.01, self.on_poll)
+        self._tick = None
+        self.get_logger().info(f'scenario {scenario.name}: {scenario.steps} steps, {mode}'
+                               + (f' at {1.0 / self.period:g} Hz' if mode == 'realtime' else ''))
+
+    def on_poll(self) -> None:
+        now = self.get_clock().now()
+        if not self._started:
+            # Step 0 goes out only once every consumer listens, so no sample is lost.
+            if (self.output_pub.get_subscription_count() >= self.expected_subscribers
+                    and self.command_sub.get_publisher_count() >= 1):
+                self._started = True
+                self._last_progress = now
+                self.publish(self.loop.last_sample)
+                if self.loop.realtime:
+                    self._tick = self.create_timer(self.period, self.on_tick)
+            return
+        if (not self.loop.realtime and not self.loop.done
+                and (now - self._last_progress).nanoseconds * 1e-9 > self.resend_timeout):
+            # A lost sample would stall the lock-step chain; consumers ignore duplicates.
+            self.resends += 1
+            self._last_progress = now
+            self.publish(self.loop.last_sample)
+
+    def on_command(self, msg: ControlCommand) -> None:
+        sample = self.loop.on_command(msg.step, msg.u)
+        if sample is not None:
+            self._last_progress = self.get_clock().now()
+            self.publish(sample)
+
+    def on_tick(self) -> None:
+        sample = self.loop.on_tick()
+        if sample is not None:
+            self.publish(sample)
+        if self.loop.done and self._tick is not None:
+            self._tick.cancel()
+
+    def publish(self, sample: Sample) -> None:
+        msg = self._msg
+        stamp(self, msg.header)
+        msg.step = sample.step
+        msg.y = sample.y.tolist()
+        msg.u_applied = sample.u_applied.tolist()
+        msg.command_step = sample.command_step
+        msg.deadline_misses = sample.deadline_misses
+        msg.final = sample.final
+        self.output_pub.publish(msg)
+
+
+def main(args=None) -> None:
+    sys.exit(run_node(PlantNode, args))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,112 @@
+"""Node-side helpers shared by the FDA nodes (this module imports rclpy; the core does not)."""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .errors import FdaError
+from .topics import QUEUE_DEPTH
+
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter: name, default, description, optional numeric range/choices."""
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: Sequence[str] = ()
+    read_only: bool = True
+
+
+def declare(node: Node, params: Sequence[Param]) -> dict:
+    """Declare every parameter in one block with a descriptor; return their values.
+
+    Updates after start-up are rejected with a reason when read-only (the core was built from
+    them), out of range, or not one of the choices.
+    """
+    by_name = {p.name: p for p in params}
+    for p in params:
+        descriptor = ParameterDescriptor(description=p.description, read_only=False)
+        if p.choices:
+            descriptor.additional_constraints = 'one of: ' + ', '.join(p.choices)
+        if p.low is not None and isinstance(p.default, float):
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(p.low), to_value=float(p.high), step=0.0)]
+        elif p.low is not None and isinstance(p.default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(p.low),
+                                                     to_value=int(p.high), step=0)]
+        node.declare_parameter(p.name, p.default, descriptor)
+    values = {p.name: node.get_parameter(p.name).value for p in params}
+    for name, value in values.items():
+        reason = _check(by_name[name], value)
+        if reason:
+            raise FdaError(f'parameter {name}: {reason}')
+
+    def on_set(updates) -> SetParametersResult:
+        for update in updates:
+            p = by_name.get(update.name)
+            if p is None:
+                continue
+            if p.read_only:
+                return SetParametersResult(successful=False,
+                                           reason=f'{p.name} is fixed once the node has started')
+            reason = _check(p, update.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=f'{p.name}: {reason}')
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    return values
+
+
+def _check(p: Param, value: Any) -> str:
+    if p.choices and value not in p.choices:
+        return f'{value!r} is not one of {", ".join(p.choices)}'
+    if p.low is not None and not (p.low <= value <= p.high):
+        return f'{value!r} is outside [{p.low}, {p.high}]'
+    return ''
+
+
+def stamp(node: Node, header) -> None:
+    header.stamp = node.get_clock().now().to_msg()
+
+
+def run_node(factory: Callable[[], Node], args=None) -> int:
+    """The standard main(): spin until done or interrupted, then clean up.
+
+    A bad scenario or parameter is reported in one line and exits with code 2 (no traceback).
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        while rclpy.ok() and not getattr(node, 'finished', False):
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except FdaError as err:
+        print(f'error: {err}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,303 @@
+"""Scenario files: one YAML file describes a run (plant, failures, noise, reference, law,
+detector, steps, seed). Loading validates every field and names the file and the field on error.
+
+The schema is documented field by field in docs/scenarios.md. YAML is read with the safe loader
+and expressions are compiled by :mod:`fda_plant.expr`: a scenario never executes code.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import pathlib
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from .errors import ExpressionError, ScenarioError
+from .expr import Expression, compile_expression
+from .models import MODELS, history_rows
+from .profiles import PROFILES, FailureProfile
+
+MODES = ('lockstep', 'realtime')
+LAWS = ('nominal',)
+DETECTORS = ('tracking_mse',)
+MAX_STEPS = 10_000_000
+
+
+@dataclass(frozen=True)
+class FailureSpec:
+    name: str
+    onset: int             # T (samples)
+    profile: str           # 'abrupt' | 'incipient'
+    alpha: float           # incipient rate (1/sample)
+    expression: Expression  # f_i(y(k), ..., u(k), ..., k)
+    channel: int           # output index the failure adds to
+
+    def time_profile(self) -> FailureProfile:
+        return FailureProfile(self.profile, self.onset, self.alpha)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; ``raw`` keeps the (defaults-filled) mapping it came from."""
+
+    name: str
+    path: str
+    steps: int
+    seed: int
+    mode: str
+    period: float           # real-time sampling period (s)
+    plant_model: str
+    plant_params: dict
+    y_initial: list
+    u_limits: tuple
+    output_limit: float     # |y| bound for 'bounded' (plant units)
+    state_limit: float      # a diverging simulation is held at |y| <= state_limit (plant units)
+    failures: tuple
+    noise_std: float        # measurement noise standard deviation (plant units)
+    reference_r: Expression
+    reference_a: tuple
+    reference_y_initial: list
+    law: str
+    detector_type: str
+    detector_window: int
+    detector_threshold: float
+    detector_every: int
+    raw: dict = field(repr=False, default_factory=dict)
+
+    @property
+    def dt(self) -> float:
+        return float(self.plant_params.get('dt', 0.01))
+
+
+DEFAULTS: dict[str, Any] = {
+    'name': None,
+    'section': '',
+    'description': '',
+    'steps': 2000,
+    'seed': 0,
+    'mode': 'lockstep',
+    'period': None,
+    'plant': {'model': 'narma', 'params': {}, 'y_initial': [], 'u_limits': [-1e6, 1e6],
+              'output_limit': 10.0, 'state_limit': 1e6},
+    'failures': [],
+    'noise': {'std': 0.0},
+    'reference': {'r': '0.2*sin(k*pi/100)', 'a': [0.6, 0.2], 'y_initial': []},
+    'regulator': {'law': 'nominal'},
+    'detector': {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5, 'evaluate_every': 1},
+}
+
+
+class _Fields:
+    """Typed access to a mapping that reports the file and the dotted field name on error."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def error(self, field_name: str, message: str) -> ScenarioError:
+        return ScenarioError(message, path=self.path, field=field_name)
+
+    def mapping(self, value: Any, name: str, allowed: Mapping[str, Any]) -> dict:
+        if value is None:
+            value = {}
+        if not isinstance(value, dict):
+            raise self.error(name, f'expected a mapping, got {type(value).__name__}')
+        unknown = sorted(set(map(str, value)) - set(allowed))
+        if unknown:
+            raise self.error(f'{name}.{unknown[0]}' if name else unknown[0],
+                             f'unknown key; allowed: {", ".join(sorted(allowed))}')
+        merged = copy.deepcopy(dict(allowed))
+        merged.update(value)
+        return merged
+
+    def integer(self, value: Any, name: str, *, low: int | None = None,
+                high: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, f'expected an integer, got {value!r}')
+        if low is not None and value < low:
+            raise self.error(name, f'must be >= {low}, got {value}')
+        if high is not None and value > high:
+            raise self.error(name, f'must be <= {high}, got {value}')
+        return value
+
+    def number(self, value: Any, name: str, *, positive: bool = False,
+               nonnegative: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(name, f'expected a number, got {value!r}')
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(name, f'must be finite, got {value}')
+        if positive and value <= 0:
+            raise self.error(name, f'must be > 0, got {value}')
+        if nonnegative and value < 0:
+            raise self.error(name, f'must be >= 0, got {value}')
+        return value
+
+    def choice(self, value: Any, name: str, choices: tuple) -> str:
+        if value not in choices:
+            raise self.error(name, f'expected one of {", ".join(choices)}, got {value!r}')
+        return value
+
+    def string(self, value: Any, name: str) -> str:
+        if not isinstance(value, str):
+            raise self.error(name, f'expected a string, got {value!r}')
+        return value
+
+    def numbers(self, value: Any, name: str, *, length: int | None = None) -> list:
+        if not isinstance(value, list):
+            raise self.error(name, f'expected a list of numbers, got {value!r}')
+        if length is not None and len(value) != length:
+            raise self.error(name, f'expected {length} numbers, got {len(value)}')
+        return [self.number(v, f'{name}[{i}]') for i, v in enumerate(value)]
+
+    def expression(self, value: Any, name: str, *, allow_signals: bool = True) -> Expression:
+        try:
+            return compile_expression(value, allow_signals=allow_signals)
+        except ExpressionError as err:
+            raise self.error(name, str(err)) from err
+
+
+def load_scenario(path: str | pathlib.Path, *, overrides: Mapping[str, Any] | None = None
+                  ) -> Scenario:
+    """Read and validate the scenario file ``path``; ``overrides`` maps dotted fields to values."""
+    path = pathlib.Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise ScenarioError(f'cannot read: {err.strerror}', path=str(path)) from err
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise ScenarioError('not a UTF-8 text file', path=str(path)) from err
+    return parse_scenario(text, path=str(path), overrides=overrides)
+
+
+def parse_scenario(text: str, *, path: str = '<scenario>',
+                   overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Validate scenario YAML ``text``; see :func:`load_scenario`."""
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, 'problem_mark', None)
+        where = f' (line {mark.line + 1})' if mark else ''
+        raise ScenarioError(f'not valid YAML{where}: {getattr(err, "problem", err)}',
+                            path=path) from err
+    if raw is None:
+        raise ScenarioError('empty file', path=path)
+    f = _Fields(path)
+    raw = f.mapping(raw, '', DEFAULTS)
+    for dotted, value in (overrides or {}).items():
+        _set_dotted(raw, dotted, value, f)
+    return _build(raw, f, path)
+
+
+def _set_dotted(raw: dict, dotted: str, value: Any, f: _Fields) -> None:
+    node = raw
+    parts = dotted.split('.')
+    for part in parts[:-1]:
+        if not isinstance(node.get(part), dict):
+            node[part] = f.mapping(node.get(part), part, DEFAULTS.get(part) or {})
+        node = node[part]
+    node[parts[-1]] = value
+
+
+def _build(raw: dict, f: _Fields, path: str) -> Scenario:
+    name = raw['name'] if raw['name'] is not None else pathlib.Path(path).stem
+    f.string(name, 'name')
+    f.string(raw['section'], 'section')
+    f.string(raw['description'], 'description')
+    steps = f.integer(raw['steps'], 'steps', low=1, high=MAX_STEPS)
+    seed = f.integer(raw['seed'], 'seed', low=0, high=2 ** 32 - 1)
+    mode = f.choice(raw['mode'], 'mode', MODES)
+
+    plant = f.mapping(raw['plant'], 'plant', DEFAULTS['plant'])
+    model = f.choice(plant['model'], 'plant.model', tuple(MODELS))
+    params = f.mapping(plant['params'], 'plant.params', _model_defaults(model))
+    params = {k: f.number(v, f'plant.params.{k}', positive=True) for k, v in params.items()}
+    nominal = MODELS[model](**params)
+    y_initial = plant['y_initial']
+    if not isinstance(y_initial, list):
+        raise f.error('plant.y_initial', f'expected a list of samples y(0), y(-1), ...')
+    try:
+        rows = history_rows(y_initial, nominal.n_outputs)
+    except (TypeError, ValueError) as err:
+        raise f.error('plant.y_initial', f'expected numbers y(0), y(-1), ...: {err}') from err
+    if not np.all(np.isfinite(rows)):
+        raise f.error('plant.y_initial', 'must be finite')
+    u_limits = tuple(f.numbers(plant['u_limits'], 'plant.u_limits', length=2))
+    if u_limits[0] >= u_limits[1]:
+        raise f.error('plant.u_limits', f'lower limit must be below upper, got {list(u_limits)}')
+    output_limit = f.number(plant['output_limit'], 'plant.output_limit', positive=True)
+    state_limit = f.number(plant['state_limit'], 'plant.state_limit', positive=True)
+
+    if not isinstance(raw['failures'], list):
+        raise f.error('failures', 'expected a list of failures')
+    failures = []
+    failure_defaults = {'name': None, 'T': None, 'profile': 'abrupt', 'alpha': 0.05,
+                        'expression': None, 'channel': 0}
+    for i, item in enumerate(raw['failures']):
+        where = f'failures[{i}]'
+        item = f.mapping(item, where, failure_defaults)
+        for required in ('T', 'expression'):
+            if item[required] is None:
+                raise f.error(f'{where}.{required}', 'required')
+        expression = f.expression(item['expression'], f'{where}.expression')
+        channel = f.integer(item['channel'], f'{where}.channel', low=0,
+                            high=nominal.n_outputs - 1)
+        for kind, width in (('y', nominal.n_outputs), ('u', nominal.n_inputs)):
+            if expression.channels[kind] >= width:
+                raise f.error(f'{where}.expression',
+                              f'uses {kind}{expression.channels[kind] + 1} but the plant has '
+                              f'{width} {"outputs" if kind == "y" else "inputs"}')
+        failures.append(FailureSpec(
+            name=f.string(item['name'] if item['name'] is not None else f'f{i + 1}',
+                          f'{where}.name'),
+            onset=f.integer(item['T'], f'{where}.T', low=0),
+            profile=f.choice(item['profile'], f'{where}.profile', PROFILES),
+            alpha=f.number(item['alpha'], f'{where}.alpha', nonnegative=True),
+            expression=expression, channel=channel))
+
+    noise = f.mapping(raw['noise'], 'noise', {'std': None, 'variance': None})
+    if noise['std'] is not None and noise['variance'] is not None:
+        raise f.error('noise', 'give std or variance, not both')
+    if noise['variance'] is not None:
+        noise_std = math.sqrt(f.number(noise['variance'], 'noise.variance', nonnegative=True))
+    else:
+        noise_std = f.number(noise['std'] or 0.0, 'noise.std', nonnegative=True)
+
+    ref = f.mapping(raw['reference'], 'reference', DEFAULTS['reference'])
+    reference_r = f.expression(ref['r'], 'reference.r', allow_signals=False)
+    reference_a = tuple(f.numbers(ref['a'], 'reference.a'))
+    reference_y_initial = f.numbers(ref['y_initial'], 'reference.y_initial')
+
+    regulator = f.mapping(raw['regulator'], 'regulator', DEFAULTS['regulator'])
+    law = f.choice(regulator['law'], 'regulator.law', LAWS)
+
+    det = f.mapping(raw['detector'], 'detector', DEFAULTS['detector'])
+    detector_type = f.choice(det['type'], 'detector.type', DETECTORS)
+    window = f.integer(det['window'], 'detector.window', low=1, high=100_000)
+    threshold = f.number(det['threshold'], 'detector.threshold', positive=True)
+    every = f.integer(det['evaluate_every'], 'detector.evaluate_every', low=1, high=100_000)
+
+    dt = float(params.get('dt', 0.01))
+    period = dt if raw['period'] is None else f.number(raw['period'], 'period', positive=True)
+    raw['name'] = name
+    return Scenario(
+        name=name, path=path, steps=steps, seed=seed, mode=mode, period=period,
+        plant_model=model, plant_params=params, y_initial=y_initial, u_limits=u_limits,
+        output_limit=output_limit, state_limit=state_limit, failures=tuple(failures), noise_std=noise_std,
+        reference_r=reference_r, reference_a=reference_a,
+        reference_y_initial=reference_y_initial, law=law, detector_type=detector_type,
+        detector_window=window, detector_threshold=threshold, detector_every=every, raw=raw)
+
+
+def _model_defaults(model: str) -> dict:
+    import dataclasses
+    return {fl.name: fl.default for fl in dataclasses.fields(MODELS[model]) if fl.init}
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """YAML text of the resolved scenario (defaults and overrides applied)."""
+    return yaml.safe_dump(scenario.raw, sort_keys=False)

@@ -1,0 +1,41 @@
+"""Nominal controller: one-step inversion of the nominal model, (4.3) for the NARMA plant."""
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from fda_plant.models import history_rows
+
+
+class NominalController:
+    """u(k) = G(Y_k)^-1 (y_d(k+1) - F(Y_k)), so the nominal plant reaches y_d(k+1) in one step.
+
+    For (4.1) this is (4.3): u1(k) = m/dt (-(y(k) - dt/m (c y(k)^3 + k1 y(k-1))) + y_d(k+1)).
+
+    Parameters
+    ----------
+    model : nominal model of :mod:`fda_plant.models` (F, G, n_outputs, output_lags)
+    y_initial : array_like, shape (history, n_outputs)
+        y(-1), y(-2), ... as the plant starts (the controller sees y(0) with the first sample).
+    """
+
+    def __init__(self, model, y_initial=()) -> None:
+        self.model = model
+        lags = model.output_lags
+        self._y = deque([np.zeros(model.n_outputs) for _ in range(lags)], maxlen=lags)
+        # y_initial[0] is y(0), which arrives as the first measurement; keep y(-1) ... here.
+        for i, row in enumerate(history_rows(y_initial, model.n_outputs)[1:lags + 1]):
+            self._y[i] = row.copy()
+
+    def observe(self, y) -> None:
+        """Take the measurement y(k), shape (n_outputs,)."""
+        self._y.appendleft(np.asarray(y, dtype=float).reshape(self.model.n_outputs))
+
+    def command(self, y_desired_next) -> np.ndarray:
+        """u(k) aiming at y_d(k+1); call after :meth:`observe` of y(k). Shape (n_inputs,)."""
+        y_hist = [row[0] for row in self._y] if self.model.n_outputs == 1 else list(self._y)
+        free = self.model.free_response(y_hist)
+        gain = self.model.input_gain(y_hist)
+        target = np.asarray(y_desired_next, dtype=float).reshape(self.model.n_outputs)
+        return np.linalg.solve(gain, target - free) if gain.shape[0] == gain.shape[1] \
+            else np.linalg.lstsq(gain, target - free, rcond=None)[0]

@@ -1,0 +1,99 @@
+"""Regulator node: for each step k with y(k) and the fault status of k in, publishes u(k)."""
+from __future__ import annotations
+
+import sys
+
+from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput, RegulatorState
+from fda_plant.errors import FdaError
+from fda_plant.ros_common import RELIABLE, Param, declare, run_node, stamp
+from fda_plant.scenario import load_scenario
+from fda_plant.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, REGULATOR_STATE
+from rclpy.node import Node
+
+from .regulator import Decision, Regulator
+
+PARAMS = (
+    Param('scenario', '', 'path of the scenario YAML file of the run'),
+    Param('wait_for_fault_status', True,
+          'act on step k only once the fault status of step k is in (lock-step contract)'),
+)
+
+
+class RegulatorNode(Node):
+    """Thin wrapper of :class:`fda_regulator.regulator.Regulator`."""
+
+    def __init__(self) -> None:
+        super().__init__('regulator')
+        p = declare(self, PARAMS)
+        if not p['scenario']:
+            raise FdaError('parameter scenario: required (path of a scenario file)')
+        scenario = load_scenario(p['scenario'])
+        self.regulator = Regulator(scenario)
+        self.wait_for_status = p['wait_for_fault_status']
+        self.next_step = 0
+        self._outputs: dict[int, PlantOutput] = {}
+        self._alarms: dict[int, bool] = {}
+        self._command = ControlCommand()
+        self._state = RegulatorState()
+        self.command_pub = self.create_publisher(ControlCommand, COMMAND, RELIABLE)
+        self.state_pub = self.create_publisher(RegulatorState, REGULATOR_STATE, RELIABLE)
+        self.create_subscription(PlantOutput, PLANT_OUTPUT, self.on_output, RELIABLE)
+        self.create_subscription(FaultStatus, FAULT_STATUS, self.on_status, RELIABLE)
+
+    def on_output(self, msg: PlantOutput) -> None:
+        if msg.final:
+            return
+        if msg.step < self.next_step:
+            if msg.step == self.next_step - 1:
+                self.command_pub.publish(self._command)  # re-sent sample: same answer again
+            return
+        self._outputs[msg.step] = msg
+        self.try_step()
+
+    def on_status(self, msg: FaultStatus) -> None:
+        if msg.step >= self.next_step:
+            self._alarms[msg.step] = msg.first_alarm_step >= 0
+            self.try_step()
+
+    def try_step(self) -> None:
+        k = self.next_step
+        output = self._outputs.get(k)
+        if output is None or (self.wait_for_status and k not in self._alarms):
+            return
+        del self._outputs[k]
+        alarm = self._alarms.pop(k, False)
+        decision = self.regulator.decide(k, output.y, alarm)
+        self.next_step = k + 1
+        self.publish(decision)
+
+    def publish(self, d: Decision) -> None:
+        cmd = self._command
+        stamp(self, cmd.header)
+        cmd.step = d.step
+        cmd.u = d.u.tolist()
+        cmd.y_desired = d.y_desired_next.tolist()
+        cmd.source = d.source
+        cmd.law = d.law
+        self.command_pub.publish(cmd)
+        st = self._state
+        st.header = cmd.header
+        st.step = d.step
+        st.source = d.source
+        st.law = d.law
+        st.sliding_surface = d.sliding_surface
+        st.boundary_layer = d.boundary_layer
+        st.estimator_output = d.estimator_output
+        st.estimator_error = d.estimator_error
+        st.converged = d.converged
+        st.convergence_step = d.convergence_step
+        st.search_iterations = d.search_iterations
+        st.compute_time = d.compute_time
+        self.state_pub.publish(st)
+
+
+def main(args=None) -> None:
+    sys.exit(run_node(RegulatorNode, args))
+
+
+if __name__ == '__main__':
+    main()

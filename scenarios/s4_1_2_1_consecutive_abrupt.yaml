@@ -1,0 +1,31 @@
+# Section 4.1.2.1: consecutive abrupt failures (4.5) at T1 = 20 and T2 = 100.
+# With nominal control only the output goes unbounded after about step 230 (Fig. 4.15).
+name: s4_1_2_1_consecutive_abrupt
+section: '4.1.2.1'
+description: Two consecutive abrupt failures of the NARMA plant; run length not given, 800 steps.
+steps: 800
+seed: 0
+mode: lockstep
+plant:
+  model: narma
+  params: {dt: 0.01, c: 5.0, k1: 100.0, m: 1.0}
+  y_initial: [0.0, 0.0]
+  output_limit: 10.0
+failures:
+  - name: f1
+    T: 20
+    profile: abrupt
+    expression: '0.5*sin(y(k)*y(k-1))'
+  - name: f2
+    T: 100
+    profile: abrupt
+    expression: '0.5*y(k)*y(k-1)'
+reference:
+  r: '0.2*sin(k*pi/100)'
+  a: [0.6, 0.2]
+regulator:
+  law: nominal
+detector:
+  type: tracking_mse
+  window: 5
+  threshold: 1.0e-5
