@@ -23,7 +23,8 @@ def main(argv: list[str]) -> int:
         text = path.read_text()
         if BUILDER_INCLUDE not in text and BUILDER_NUMPY not in text:
             continue
-        path.write_text(text.replace(BUILDER_NUMPY, here_numpy).replace(BUILDER_INCLUDE, here_include))
+        text = text.replace(BUILDER_NUMPY, here_numpy).replace(BUILDER_INCLUDE, here_include)
+        path.write_text(text)
         changed += 1
     print(f'[setup] {changed} CMake files rewritten')
     return 0

@@ -25,7 +25,10 @@ fda_dds_env() {
     export FASTRTPS_DEFAULT_PROFILES_FILE=$FDA_DDS_PROFILE
   else
     export FASTRTPS_DEFAULT_PROFILES_FILE=$FDA_ROOT/config/fastdds_loopback.xml
-    export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+    # Counter-intuitive but measured (tests/e2e/test_loopback.py): with
+    # ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST rmw_fastrtps opens extra sockets on the external
+    # interface; the profile alone keeps every socket on 127.0.0.1.
+    unset ROS_AUTOMATIC_DISCOVERY_RANGE ROS_LOCALHOST_ONLY
   fi
   export RMW_IMPLEMENTATION=${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
 }

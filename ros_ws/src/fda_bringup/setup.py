@@ -19,7 +19,9 @@ setup(
     zip_safe=True,
     maintainer='FDA maintainers',
     maintainer_email='fda-maintainers@example.com',
-    description='Runs of the FDA graph: recorder to MCAP bags, in-process and multi-process runs, summaries, benchmarks.',
+    description=(
+        'Runs of the FDA graph: recorder to MCAP bags, in-process and multi-process runs, '
+        'summaries, benchmarks.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -17,7 +17,9 @@ setup(
     zip_safe=True,
     maintainer='FDA maintainers',
     maintainer_email='fda-maintainers@example.com',
-    description='Fault detection and diagnosis against the post-failure model bank, and the detector node.',
+    description=(
+        'Fault detection and diagnosis against the post-failure model bank, and the '
+        'detector node.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -17,7 +17,9 @@ setup(
     zip_safe=True,
     maintainer='FDA maintainers',
     maintainer_email='fda-maintainers@example.com',
-    description='Simulated plants of the text with injectable failures and measurement noise, and the plant node.',
+    description=(
+        'Simulated plants of the text with injectable failures and measurement noise, '
+        'and the plant node.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

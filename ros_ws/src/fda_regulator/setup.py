@@ -17,7 +17,9 @@ setup(
     zip_safe=True,
     maintainer='FDA maintainers',
     maintainer_email='fda-maintainers@example.com',
-    description='Nominal controller and the on-line fault accommodation regulator, and the regulator node.',
+    description=(
+        'Nominal controller and the on-line fault accommodation regulator, and the '
+        'regulator node.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -9,11 +9,13 @@ import importlib
 import sys
 
 from fda_plant.errors import FdaError
-from fda_plant.ros_common import Param, RELIABLE, declare, run_node
+from fda_plant.ros_common import Param, declare, subscription, run_node
 from fda_plant.topics import TYPES
 from rclpy.node import Node
 
 from .bag import BagRecorder, RunCompletion, step_of
+
+BATCH_PERIOD = 0.002  # s
 
 PARAMS = (
     Param('bag', '', 'folder of the bag to write (must not exist)'),
@@ -27,7 +29,7 @@ class RecorderNode(Node):
     """Thin wrapper of :class:`fda_bringup.bag.BagRecorder`."""
 
     def __init__(self) -> None:
-        super().__init__('recorder')
+        super().__init__('recorder', start_parameter_services=False)
         p = declare(self, PARAMS)
         if not p['bag']:
             raise FdaError('parameter bag: required (folder of the bag to write)')
@@ -43,8 +45,7 @@ class RecorderNode(Node):
         self.finished = False
         self._clock = self.get_clock()
         for topic, msgtype in topics.items():
-            self.create_subscription(_message_class(msgtype), topic,
-                                     self._callback(topic), RELIABLE, raw=True)
+            subscription(self, _message_class(msgtype), topic, self._callback(topic), raw=True)
 
     def _callback(self, topic: str):
         def on_message(raw: bytes) -> None:
@@ -65,7 +66,8 @@ def _message_class(msgtype: str):
 
 
 def main(args=None) -> None:
-    sys.exit(run_node(RecorderNode, args))
+    # The recorder is off the lock-step chain: batch its wake-ups (see LeanExecutor).
+    sys.exit(run_node(RecorderNode, args, batch_period=BATCH_PERIOD))
 
 
 if __name__ == '__main__':

@@ -126,11 +126,12 @@ def execute(args: argparse.Namespace) -> int:
 
 
 def run_in_process(params_file: pathlib.Path, timeout: float) -> int:
-    """All nodes in this process, one SingleThreadedExecutor."""
+    """All nodes in this process, one executor (see fda_plant.executor)."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
     from fda_diagnosis.detector_node import DetectorNode
+    from fda_plant.executor import make_executor
     from fda_plant.plant_node import PlantNode
     from fda_regulator.regulator_node import RegulatorNode
 
@@ -142,7 +143,7 @@ def run_in_process(params_file: pathlib.Path, timeout: float) -> int:
         for factory in (RecorderNode, DetectorNode, RegulatorNode, PlantNode):
             nodes.append(factory())
         recorder = nodes[0]
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         for node in nodes:
             executor.add_node(node)
         deadline = time.monotonic() + timeout

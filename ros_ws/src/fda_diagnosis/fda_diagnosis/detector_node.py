@@ -6,7 +6,7 @@ import sys
 from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_plant.build import make_reference
 from fda_plant.errors import FdaError
-from fda_plant.ros_common import RELIABLE, Param, declare, run_node, stamp
+from fda_plant.ros_common import Param, declare, publisher, subscription, run_node, stamp
 from fda_plant.scenario import load_scenario
 from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
@@ -20,7 +20,7 @@ class DetectorNode(Node):
     """Thin wrapper of :mod:`fda_diagnosis.detectors`; one status per plant step."""
 
     def __init__(self) -> None:
-        super().__init__('detector')
+        super().__init__('detector', start_parameter_services=False)
         p = declare(self, PARAMS)
         if not p['scenario']:
             raise FdaError('parameter scenario: required (path of a scenario file)')
@@ -35,8 +35,8 @@ class DetectorNode(Node):
         self._msg.threshold = scenario.detector_threshold
         self._msg.window = scenario.detector_window
         self._msg.detector = self.detector.name
-        self.status_pub = self.create_publisher(FaultStatus, FAULT_STATUS, RELIABLE)
-        self.create_subscription(PlantOutput, PLANT_OUTPUT, self.on_output, RELIABLE)
+        self.status_pub = publisher(self, FaultStatus, FAULT_STATUS)
+        subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
 
     def on_output(self, msg: PlantOutput) -> None:
         if msg.step < self.next_step:

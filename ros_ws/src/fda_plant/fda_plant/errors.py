@@ -1,4 +1,5 @@
-"""Errors of the plant package; every error the project raises on bad input derives from FdaError."""
+"""Errors of the plant package; every error the project raises on bad input derives from
+FdaError."""
 
 
 class FdaError(Exception):

@@ -35,7 +35,7 @@ _COMPARE = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.
 _SIGNAL = re.compile(r'^(y|u)([1-9][0-9]?)?$')
 
 Sample = Callable[[str, int, int], float]
-"""``sample(kind, channel, lag)``: value of signal ``kind`` ('y' or 'u'), channel index, at k-lag."""
+"""``sample(kind, channel, lag)``: value of signal ``kind`` ('y' or 'u'), channel, at k - lag."""
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,8 @@ def compile_expression(source: object, *, allow_signals: bool = True) -> Express
                 channels[kind] = max(channels[kind], channel)
                 return lambda k, s: s(kind, channel, lag)
             if name not in FUNCTIONS:
-                raise fail(node, f'unknown function {name!r}; allowed: {", ".join(sorted(FUNCTIONS))}')
+                allowed = ', '.join(sorted(FUNCTIONS))
+                raise fail(node, f'unknown function {name!r}; allowed: {allowed}')
             fn = FUNCTIONS[name]
             args = [build(a) for a in node.args]
             if not args:

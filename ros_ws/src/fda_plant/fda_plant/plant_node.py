@@ -9,7 +9,7 @@ from rclpy.node import Node
 from .build import make_plant
 from .errors import FdaError
 from .loop import PlantLoop, Sample
-from .ros_common import RELIABLE, Param, declare, run_node, stamp
+from .ros_common import Param, declare, publisher, subscription, run_node, stamp
 from .scenario import MODES, load_scenario
 from .topics import COMMAND, PLANT_OUTPUT
 
@@ -30,7 +30,7 @@ class PlantNode(Node):
     """Thin wrapper of :class:`fda_plant.loop.PlantLoop`."""
 
     def __init__(self) -> None:
-        super().__init__('plant')
+        super().__init__('plant', start_parameter_services=False)
         p = declare(self, PARAMS)
         if not p['scenario']:
             raise FdaError('parameter scenario: required (path of a scenario file)')
@@ -46,9 +46,8 @@ class PlantNode(Node):
         self.resends = 0
         self._msg = PlantOutput()
         self._msg.dt = self.dt
-        self.output_pub = self.create_publisher(PlantOutput, PLANT_OUTPUT, RELIABLE)
-        self.command_sub = self.create_subscription(ControlCommand, COMMAND, self.on_command,
-                                                    RELIABLE)
+        self.output_pub = publisher(self, PlantOutput, PLANT_OUTPUT)
+        self.command_sub = subscription(self, ControlCommand, COMMAND, self.on_command)
         self._started = False
         self._last_progress = None
         self._poll = self.create_timer(0.01, self.on_poll)

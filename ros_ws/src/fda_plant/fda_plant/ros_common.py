@@ -8,11 +8,13 @@ from typing import Any, Callable, Sequence
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .errors import FdaError
+from .executor import make_executor
 from .topics import QUEUE_DEPTH
 
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
@@ -81,11 +83,30 @@ def _check(p: Param, value: Any) -> str:
     return ''
 
 
+def publisher(node: Node, msg_type, topic: str, qos: QoSProfile = RELIABLE):
+    """A publisher without rclpy's default QoS-event handlers.
+
+    Each default handler is a waitable the executor polls on every spin; the FDA graph sets
+    the QoS of both ends itself, and these handlers cost more than a lock-step step's work.
+    """
+    return node.create_publisher(
+        msg_type, topic, qos,
+        event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
+
+
+def subscription(node: Node, msg_type, topic: str, callback, qos: QoSProfile = RELIABLE, *,
+                 raw: bool = False):
+    """A subscription without rclpy's default QoS-event handlers (see :func:`publisher`)."""
+    return node.create_subscription(
+        msg_type, topic, callback, qos, raw=raw,
+        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+
+
 def stamp(node: Node, header) -> None:
     header.stamp = node.get_clock().now().to_msg()
 
 
-def run_node(factory: Callable[[], Node], args=None) -> int:
+def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.0) -> int:
     """The standard main(): spin until done or interrupted, then clean up.
 
     A bad scenario or parameter is reported in one line and exits with code 2 (no traceback).
@@ -95,8 +116,12 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
     code = 0
     try:
         node = factory()
+        # One executor for the node's life: rclpy.spin_once(node) adds and removes the node on
+        # every call, which costs more than the callbacks of a lock-step step.
+        executor = make_executor(batch_period=batch_period)
+        executor.add_node(node)
         while rclpy.ok() and not getattr(node, 'finished', False):
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except FdaError as err:

@@ -219,7 +219,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     nominal = MODELS[model](**params)
     y_initial = plant['y_initial']
     if not isinstance(y_initial, list):
-        raise f.error('plant.y_initial', f'expected a list of samples y(0), y(-1), ...')
+        raise f.error('plant.y_initial', 'expected a list of samples y(0), y(-1), ...')
     try:
         rows = history_rows(y_initial, nominal.n_outputs)
     except (TypeError, ValueError) as err:
@@ -287,7 +287,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     return Scenario(
         name=name, path=path, steps=steps, seed=seed, mode=mode, period=period,
         plant_model=model, plant_params=params, y_initial=y_initial, u_limits=u_limits,
-        output_limit=output_limit, state_limit=state_limit, failures=tuple(failures), noise_std=noise_std,
+        output_limit=output_limit, state_limit=state_limit, failures=tuple(failures),
+        noise_std=noise_std,
         reference_r=reference_r, reference_a=reference_a,
         reference_y_initial=reference_y_initial, law=law, detector_type=detector_type,
         detector_window=window, detector_threshold=threshold, detector_every=every, raw=raw)

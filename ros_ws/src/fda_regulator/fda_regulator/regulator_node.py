@@ -5,7 +5,7 @@ import sys
 
 from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput, RegulatorState
 from fda_plant.errors import FdaError
-from fda_plant.ros_common import RELIABLE, Param, declare, run_node, stamp
+from fda_plant.ros_common import Param, declare, publisher, subscription, run_node, stamp
 from fda_plant.scenario import load_scenario
 from fda_plant.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, REGULATOR_STATE
 from rclpy.node import Node
@@ -23,7 +23,7 @@ class RegulatorNode(Node):
     """Thin wrapper of :class:`fda_regulator.regulator.Regulator`."""
 
     def __init__(self) -> None:
-        super().__init__('regulator')
+        super().__init__('regulator', start_parameter_services=False)
         p = declare(self, PARAMS)
         if not p['scenario']:
             raise FdaError('parameter scenario: required (path of a scenario file)')
@@ -35,10 +35,10 @@ class RegulatorNode(Node):
         self._alarms: dict[int, bool] = {}
         self._command = ControlCommand()
         self._state = RegulatorState()
-        self.command_pub = self.create_publisher(ControlCommand, COMMAND, RELIABLE)
-        self.state_pub = self.create_publisher(RegulatorState, REGULATOR_STATE, RELIABLE)
-        self.create_subscription(PlantOutput, PLANT_OUTPUT, self.on_output, RELIABLE)
-        self.create_subscription(FaultStatus, FAULT_STATUS, self.on_status, RELIABLE)
+        self.command_pub = publisher(self, ControlCommand, COMMAND)
+        self.state_pub = publisher(self, RegulatorState, REGULATOR_STATE)
+        subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
+        subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
 
     def on_output(self, msg: PlantOutput) -> None:
         if msg.final:

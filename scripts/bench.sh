@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Benchmarks (print figures, never assert):
+#   scripts/bench.sh graph     [--steps N] [--repeats R]   lock-step graph vs bare round trip
+#   scripts/bench.sh realtime  [--steps N] [--rates 100 1000]  deadline misses vs bare timer
+#   scripts/bench.sh all       both
+set -euo pipefail
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+"$here/setup.sh" >&2
+. "$here/lib.sh"
+fda_activate
+if [ "${1:-}" = all ]; then
+  shift
+  python -m fda_bringup.bench graph "$@"
+  python -m fda_bringup.bench realtime
+else
+  exec python -m fda_bringup.bench "$@"
+fi

@@ -1,0 +1,104 @@
+"""End-to-end runs of scripts/run.sh, as a user types them."""
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+def run_sh(*args, timeout=300, check=True):
+    proc = subprocess.run(['bash', str(ROOT / 'scripts' / 'run.sh'), *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+    if check and proc.returncode != 0:
+        raise AssertionError(f'run.sh {args} exited {proc.returncode}:\n{proc.stderr[-3000:]}')
+    return proc
+
+
+def test_4_1_2_1_nominal_goes_unbounded_after_about_230_processes(tmp_path):
+    out = tmp_path / 'run'
+    proc = run_sh('--scenario', 's4_1_2_1_consecutive_abrupt', '--processes', '--out', str(out))
+    summary = json.loads((out / 'summary.json').read_text())
+    assert 'bounded' in proc.stdout  # the printed table
+    assert summary['bounded'] is False
+    assert 220 <= summary['first_out_of_bounds_step'] <= 240  # text: "after time step 230"
+    assert summary['first_alarm_step'] == 21  # first failure at T1 = 20
+    assert (out / 'bag' / 'metadata.yaml').is_file()
+    assert {p.name for p in (out / 'logs').iterdir()} == {
+        'plant.log', 'detector.log', 'regulator.log', 'recorder.log'}
+
+
+def test_no_failure_tracks_exactly(tmp_path):
+    out = tmp_path / 'run'
+    run_sh('--scenario', 's4_1_0_no_failure', '--out', str(out), '--no-plots')
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['rms_error'] < 1e-6 and summary['bounded'] is True
+    assert summary['first_alarm_step'] is None
+
+
+def test_lockstep_is_bit_for_bit_the_same_in_and_across_processes(tmp_path):
+    from fda_bringup.summary import run_arrays
+    scenario = tmp_path / 'det.yaml'
+    scenario.write_text('name: det\nsteps: 400\nseed: 11\nnoise: {std: 0.003}\n'
+                        'failures: [{T: 50, expression: "0.5*sin(y(k)*y(k-1))"}]\n')
+    runs = {}
+    for how in ('--in-process', '--processes'):
+        out = tmp_path / how.strip('-')
+        run_sh('--scenario', str(scenario), how, '--out', str(out), '--no-plots')
+        runs[how] = run_arrays(out / 'bag')
+    a, b = runs['--in-process'], runs['--processes']
+    assert a['y'].shape == (401, 1)
+    np.testing.assert_array_equal(a['y'], b['y'])
+    np.testing.assert_array_equal(a['u'], b['u'])
+    np.testing.assert_array_equal(a['metric'], b['metric'])
+    # and the seed matters
+    out = tmp_path / 'other-seed'
+    run_sh('--scenario', str(scenario), '--seed', '12', '--out', str(out), '--no-plots')
+    assert not np.array_equal(run_arrays(out / 'bag')['y'], a['y'])
+
+
+def test_ctrl_c_stops_every_node_and_leaves_a_finalized_bag(tmp_path):
+    out = tmp_path / 'run'
+    scenario = tmp_path / 'long.yaml'
+    scenario.write_text('name: long\nsteps: 100000\nmode: realtime\nfailures: []\n')
+    proc = subprocess.Popen(['bash', str(ROOT / 'scripts' / 'run.sh'), '--scenario',
+                             str(scenario), '--processes', '--out', str(out), '--no-plots'],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list((out / 'bag').glob('*.mcap')) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(3.0)  # let it record for a while
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, stderr
+    assert 'interrupted' in stderr
+    assert (out / 'bag' / 'metadata.yaml').is_file()
+    summary = json.loads((out / 'summary.json').read_text())
+    assert 50 < summary['steps'] < 100000
+    leftover = subprocess.run(['pgrep', '-f', str(out)], capture_output=True, text=True)
+    assert leftover.stdout.strip() == '', 'nodes still running after Ctrl-C'
+
+
+@pytest.mark.parametrize('content, field', [
+    ("failures: [{T: 5, expression: \"__import__('os').system('touch /tmp/pwned')\"}]\n",
+     'failures[0].expression'),
+    ('steps: 0\n', 'steps'),
+])
+def test_bad_scenario_exit_2_one_line_no_traceback(tmp_path, content, field):
+    scenario = tmp_path / 'bad.yaml'
+    scenario.write_text(content)
+    proc = run_sh('--scenario', str(scenario), '--out', str(tmp_path / 'r'), check=False)
+    assert proc.returncode == 2
+    errors = [line for line in proc.stderr.splitlines() if not line.startswith('[setup]')]
+    assert len(errors) == 1 and errors[0].startswith(f'error: {scenario}: {field}: ')
+    assert 'Traceback' not in proc.stderr

@@ -1,0 +1,85 @@
+"""The real nodes spun in-process in one executor: a whole run, and node-level contracts."""
+import json
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+from fda_bringup.run import main as run_main  # noqa: E402
+from fda_bringup.summary import run_arrays  # noqa: E402
+
+NOISY = '''
+name: integration
+steps: 300
+seed: 4
+failures:
+  - {T: 20, expression: '0.5*sin(y(k)*y(k-1))'}
+  - {T: 100, profile: incipient, alpha: 0.05, expression: '0.2*y(k)*y(k-1)'}
+noise: {std: 0.0002}
+'''
+
+
+def test_in_process_run_writes_the_run_folder(tmp_path):
+    scenario = tmp_path / 'integration.yaml'
+    scenario.write_text(NOISY)
+    out = tmp_path / 'run'
+    assert run_main(['--scenario', str(scenario), '--out', str(out), '--in-process']) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    for key in ('scenario', 'steps', 'dt', 'mode', 'seed', 'faults', 'first_alarm_step',
+                'alarm_steps', 'rms_error', 'rms_error_after_first_fault',
+                'max_abs_error_last_half', 'bounded', 'deadline_misses', 'wall_s',
+                'steps_per_s', 'bag'):
+        assert key in summary, key
+    assert summary['steps'] == 300 and summary['mode'] == 'lockstep'
+    assert summary['faults'] == [
+        {'T': 20, 'profile': 'abrupt', 'name': 'f1', 'expression': '0.5*sin(y(k)*y(k-1))'},
+        {'T': 100, 'profile': 'incipient', 'name': 'f2', 'expression': '0.2*y(k)*y(k-1)'}]
+    assert summary['deadline_misses'] == 0
+    assert 20 < summary['first_alarm_step'] < 40
+    plots = {p.name for p in (out / 'plots').iterdir()}
+    assert plots == {'response.png', 'control.png', 'alarm.png'}
+    arrays = run_arrays(out / 'bag')
+    # every step exactly once, in order, on every topic
+    assert arrays['step'].tolist() == list(range(301))
+    assert arrays['u'].shape == (300, 1) and arrays['y_desired'].shape == (301, 1)
+    # the plant applied exactly what the regulator commanded
+    np.testing.assert_array_equal(arrays['u_applied'], arrays['u'])
+
+
+def test_bad_scenario_is_one_clear_error(tmp_path, capsys):
+    scenario = tmp_path / 'bad.yaml'
+    scenario.write_text('detector: {threshold: -1}\n')
+    assert run_main(['--scenario', str(scenario), '--out', str(tmp_path / 'r')]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f'error: {scenario}: detector.threshold: must be > 0, got -1.0']
+
+
+def test_unknown_scenario_name_lists_the_known_ones(capsys):
+    assert run_main(['--scenario', 'no_such_scenario']) == 2
+    assert 's4_1_2_1_consecutive_abrupt' in capsys.readouterr().err
+
+
+def test_read_only_parameters_reject_updates(tmp_path):
+    from fda_diagnosis.detector_node import DetectorNode
+    from rclpy.parameter import Parameter
+    scenario = tmp_path / 's.yaml'
+    scenario.write_text('steps: 10\n')
+    rclpy.init(args=['--ros-args', '-p', f'scenario:={scenario}'])
+    try:
+        node = DetectorNode()
+        result = node.set_parameters([Parameter('scenario', value='/elsewhere.yaml')])[0]
+        assert not result.successful and 'fixed once the node has started' in result.reason
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_node_without_scenario_fails_clearly():
+    from fda_plant.errors import FdaError
+    from fda_plant.plant_node import PlantNode
+    rclpy.init(args=[])
+    try:
+        with pytest.raises(FdaError, match='parameter scenario: required'):
+            PlantNode()
+    finally:
+        rclpy.try_shutdown()

@@ -1,0 +1,44 @@
+import math
+
+import numpy as np
+import pytest
+from fda_diagnosis.detectors import TrackingMseDetector
+
+
+def test_psi_of_3_57_over_a_sliding_window():
+    det = TrackingMseDetector(window=3, threshold=0.5)
+    errors = [0.0, 1.0, 0.0, 0.0, 0.0, 2.0]
+    decisions = [det.update(k, [0.0], [e]) for k, e in enumerate(errors)]
+    assert math.isnan(decisions[0].metric) and math.isnan(decisions[1].metric)
+    np.testing.assert_allclose([d.metric for d in decisions[2:]],
+                               [1 / 3, 1 / 3, 0.0, 4 / 3], rtol=1e-15)
+    assert [d.alarm for d in decisions] == [False] * 5 + [True]
+    assert decisions[-1].first_alarm_step == 5
+
+
+def test_first_alarm_latches():
+    det = TrackingMseDetector(window=1, threshold=0.1)
+    det.update(0, [0.0], [1.0])
+    d = det.update(1, [0.0], [0.0])
+    assert not d.alarm and d.first_alarm_step == 0
+
+
+def test_every_omega_steps_as_in_6_1():
+    det = TrackingMseDetector(window=2, threshold=0.1, evaluate_every=2)
+    out = [det.update(k, [0.0], [e]) for k, e in enumerate([0, 0, 0, 1, 0, 0])]
+    # evaluated at k = 1, 3, 5; held in between
+    assert [d.alarm for d in out] == [False, False, False, True, True, False]
+    assert out[2].metric == 0.0 and out[4].metric == 0.5
+
+
+def test_non_finite_output_raises_the_alarm():
+    det = TrackingMseDetector(window=1, threshold=1.0)
+    assert det.update(0, [float('nan')], [0.0]).alarm
+
+
+@pytest.mark.parametrize('kwargs', [dict(window=0, threshold=1.0),
+                                    dict(window=1, threshold=0.0),
+                                    dict(window=1, threshold=1.0, evaluate_every=0)])
+def test_bad_parameters(kwargs):
+    with pytest.raises(ValueError):
+        TrackingMseDetector(**kwargs)

@@ -1,0 +1,121 @@
+import pathlib
+
+import pytest
+from fda_plant.errors import ScenarioError
+from fda_plant.scenario import dump_scenario, load_scenario, parse_scenario
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SCENARIOS = sorted((ROOT / 'scenarios').glob('*.yaml'))
+
+
+@pytest.mark.parametrize('path', SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_every_shipped_scenario_loads(path):
+    scenario = load_scenario(path)
+    assert scenario.name == path.stem  # file named after the text's section it reproduces
+    assert scenario.steps > 0
+
+
+def test_defaults_and_overrides():
+    s = parse_scenario('steps: 10\n', overrides={'seed': 3, 'regulator.law': 'nominal'})
+    assert (s.steps, s.seed, s.law, s.mode) == (10, 3, 'nominal', 'lockstep')
+    assert s.dt == 0.01 and s.period == 0.01
+    assert s.detector_window == 5 and s.detector_threshold == 1e-5
+
+
+def test_noise_variance_becomes_std():
+    s = parse_scenario('noise: {variance: 4.0e-4}\n')
+    assert s.noise_std == pytest.approx(0.02)
+
+
+def test_resolved_scenario_round_trips():
+    s = parse_scenario('steps: 12\nfailures: [{T: 3, expression: "0.5*y(k)"}]\n')
+    again = parse_scenario(dump_scenario(s))
+    assert again.raw == s.raw
+    assert again.failures[0].expression.source == '0.5*y(k)'
+
+
+BAD = [
+    ('steps: -1\n', 'steps', 'must be >= 1'),
+    ('steps: 1.5\n', 'steps', 'expected an integer'),
+    ('steps: "many"\n', 'steps', 'expected an integer'),
+    ('steps: 100000000000\n', 'steps', 'must be <='),
+    ('seed: -3\n', 'seed', 'must be >= 0'),
+    ('mode: fast\n', 'mode', 'expected one of'),
+    ('stepz: 10\n', 'stepz', 'unknown key'),
+    ('plant: {model: tank}\n', 'plant.model', 'expected one of'),
+    ('plant: {params: {dt: -0.01}}\n', 'plant.params.dt', 'must be > 0'),
+    ('plant: {params: {mass: 1}}\n', 'plant.params.mass', 'unknown key'),
+    ('plant: {params: {dt: .inf}}\n', 'plant.params.dt', 'must be finite'),
+    ('plant: {u_limits: [1, -1]}\n', 'plant.u_limits', 'below upper'),
+    ('plant: {y_initial: [a, b]}\n', 'plant.y_initial', 'expected numbers'),
+    ('plant: [1, 2]\n', 'plant', 'expected a mapping'),
+    ('failures: {T: 1}\n', 'failures', 'expected a list'),
+    ('failures: [{expression: "y(k)"}]\n', 'failures[0].T', 'required'),
+    ('failures: [{T: 5}]\n', 'failures[0].expression', 'required'),
+    ('failures: [{T: -5, expression: "1"}]\n', 'failures[0].T', 'must be >= 0'),
+    ('failures: [{T: 5, expression: "__import__(\'os\')"}]\n', 'failures[0].expression',
+     'unknown function'),
+    ('failures: [{T: 5, expression: "y.__class__"}]\n', 'failures[0].expression',
+     'Attribute'),
+    ('failures: [{T: 5, expression: "y2(k)"}]\n', 'failures[0].expression', 'uses y2'),
+    ('failures: [{T: 5, expression: "1", profile: sudden}]\n', 'failures[0].profile',
+     'expected one of'),
+    ('failures: [{T: 5, expression: "1", alpha: -1}]\n', 'failures[0].alpha', 'must be >= 0'),
+    ('failures: [{T: 5, expression: "1", colour: red}]\n', 'failures[0].colour',
+     'unknown key'),
+    ('noise: {std: 0.1, variance: 0.01}\n', 'noise', 'not both'),
+    ('noise: {std: -0.1}\n', 'noise.std', 'must be >= 0'),
+    ('reference: {r: "y(k)"}\n', 'reference.r', 'not available here'),
+    ('detector: {window: 0}\n', 'detector.window', 'must be >= 1'),
+    ('detector: {threshold: 0}\n', 'detector.threshold', 'must be > 0'),
+    ('detector: {threshold: -1.0e-5}\n', 'detector.threshold', 'must be > 0'),
+    ('detector: {type: magic}\n', 'detector.type', 'expected one of'),
+    ('regulator: {law: pid}\n', 'regulator.law', 'expected one of'),
+    ('period: 0\n', 'period', 'must be > 0'),
+    ('name: [1]\n', 'name', 'expected a string'),
+]
+
+
+@pytest.mark.parametrize('text, field, message', BAD, ids=[b[1] + ':' + b[2] for b in BAD])
+def test_bad_fields_name_file_and_field(text, field, message):
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(text, path='bad.yaml')
+    assert info.value.field == field
+    assert info.value.path == 'bad.yaml'
+    assert message in str(info.value)
+    assert str(info.value).startswith(f'bad.yaml: {field}: ')
+
+
+@pytest.mark.parametrize('content, message', [
+    (b'', 'empty file'),
+    (b'\x00\xff\xfe\x9c garbage', 'not a UTF-8'),
+    (b'steps: [1, 2\n', 'not valid YAML'),
+    (b'- 1\n- 2\n', 'expected a mapping'),
+    (b'!!python/object/apply:os.system ["true"]\n', 'not valid YAML'),
+])
+def test_bad_files(tmp_path, content, message):
+    path = tmp_path / 'bad.yaml'
+    path.write_bytes(content)
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario(path)
+    assert str(path) in str(info.value)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ScenarioError, match='cannot read'):
+        load_scenario(tmp_path / 'nope.yaml')
+
+
+def test_every_field_is_documented():
+    doc = (ROOT / 'docs' / 'scenarios.md').read_text()
+    s = parse_scenario('failures: [{T: 1, expression: "1"}]\n')
+    fields = []
+    for key, value in s.raw.items():
+        fields.append(key)
+        if isinstance(value, dict):
+            fields += [f'{key}.{sub}' for sub in value if key != 'plant' or sub != 'params']
+    fields += ['failures[].' + k
+               for k in ('name', 'T', 'profile', 'alpha', 'expression', 'channel')]
+    fields += ['noise.std', 'noise.variance', 'plant.params']
+    missing = [f for f in fields if f'`{f}`' not in doc]
+    assert not missing, f'docs/scenarios.md does not document {missing}'
