@@ -70,7 +70,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
+    # Ctrl-C and `kill` stop a run cleanly even where the shell started us with SIGINT ignored.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _interrupt)
     args = parse_args(argv)
     try:
         return execute(args)
@@ -207,6 +214,11 @@ def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: flo
 
 def _stop(procs: dict, *, first_interrupted: bool) -> None:
     # SIGINT (Ctrl-C) is the clean stop of an rclpy node; escalate only if it is ignored.
+    # After a terminal Ctrl-C every node got it already: give them time before repeating it.
+    if first_interrupted:
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and any(p.poll() is None for p in procs.values()):
+            time.sleep(0.05)
     for proc in procs.values():
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)

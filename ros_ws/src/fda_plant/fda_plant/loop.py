@@ -27,7 +27,9 @@ class PlantLoop:
     Lock-step: :meth:`on_command` for the current step k advances to k+1 at once; commands for
     other steps are counted as ``stale_commands`` and ignored. Real-time: :meth:`on_command`
     only stores the command; :meth:`on_tick` advances, using the command for step k if it
-    arrived and otherwise holding the last applied one and counting a deadline miss.
+    arrived and otherwise holding the last applied one and counting a deadline miss. The node
+    starts the ticks only once the command for step 0 is in (:attr:`has_pending`), so a graph
+    still connecting at start-up is not counted as missed deadlines.
     """
 
     def __init__(self, plant: SimulatedPlant, *, steps: int, realtime: bool) -> None:
@@ -49,6 +51,11 @@ class PlantLoop:
         return self.plant.k >= self.steps
 
     @property
+    def has_pending(self) -> bool:
+        """Real-time: a command for the current step is waiting for the next tick."""
+        return self._pending is not None and self._pending[0] == self.plant.k
+
+    @property
     def last_sample(self) -> Sample:
         """The latest sample (y(0) before the first step), e.g. to publish it again."""
         return self._last
@@ -58,6 +65,8 @@ class PlantLoop:
         if self.done or step != self.plant.k:
             self.stale_commands += 1
             return None
+        if self.realtime and self._pending is not None and self._pending[0] == step:
+            return None  # a re-sent duplicate
         if self.realtime:
             self._pending = (step, np.asarray(u, dtype=float))
             return None

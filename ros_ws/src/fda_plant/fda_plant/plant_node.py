@@ -64,11 +64,13 @@ class PlantNode(Node):
                 self._started = True
                 self._last_progress = now
                 self.publish(self.loop.last_sample)
-                if self.loop.realtime:
-                    self._tick = self.create_timer(self.period, self.on_tick)
             return
-        if (not self.loop.realtime and not self.loop.done
-                and (now - self._last_progress).nanoseconds * 1e-9 > self.resend_timeout):
+        # Lock-step, or real-time before its first tick: re-send y(k) when no command came.
+        # Step 0 is re-sent quickly: at start-up the detector-regulator link may still be
+        # matching, and a sample published before a match is lost.
+        timeout = min(self.resend_timeout, 0.1) if self.loop.step == 0 else self.resend_timeout
+        if (self._tick is None and not self.loop.done
+                and (now - self._last_progress).nanoseconds * 1e-9 > timeout):
             # A lost sample would stall the lock-step chain; consumers ignore duplicates.
             self.resends += 1
             self._last_progress = now
@@ -76,6 +78,9 @@ class PlantNode(Node):
 
     def on_command(self, msg: ControlCommand) -> None:
         sample = self.loop.on_command(msg.step, msg.u)
+        if self.loop.realtime and self._tick is None and self.loop.has_pending:
+            # The whole chain answered step 0: from here on the plant keeps its own time.
+            self._tick = self.create_timer(self.period, self.on_tick)
         if sample is not None:
             self._last_progress = self.get_clock().now()
             self.publish(sample)

@@ -1,6 +1,7 @@
 """Node-side helpers shared by the FDA nodes (this module imports rclpy; the core does not)."""
 from __future__ import annotations
 
+import signal
 import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
@@ -128,6 +129,9 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
         print(f'error: {err}', file=sys.stderr)
         code = 2
     finally:
+        # A second Ctrl-C (the terminal's, then the launcher's) must not cut the cleanup short:
+        # the recorder finalizes its bag here.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:

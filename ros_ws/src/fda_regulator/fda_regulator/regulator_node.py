@@ -56,12 +56,17 @@ class RegulatorNode(Node):
             self.try_step()
 
     def try_step(self) -> None:
-        k = self.next_step
-        output = self._outputs.get(k)
-        if output is None or (self.wait_for_status and k not in self._alarms):
+        # Act on the newest step whose inputs are all in. In lock-step that is always
+        # next_step; in real time a step whose status was lost or late is skipped, not waited
+        # for (the plant counts the miss).
+        ready = [k for k in self._outputs if not self.wait_for_status or k in self._alarms]
+        if not ready:
             return
-        del self._outputs[k]
-        alarm = self._alarms.pop(k, False)
+        k = max(ready)
+        output = self._outputs[k]
+        alarm = self._alarms.get(k, False)
+        self._outputs = {s: m for s, m in self._outputs.items() if s > k}
+        self._alarms = {s: a for s, a in self._alarms.items() if s > k}
         decision = self.regulator.decide(k, output.y, alarm)
         self.next_step = k + 1
         self.publish(decision)
