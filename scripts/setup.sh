@@ -34,8 +34,11 @@ else
 fi
 if [ ! -x "$FDA_VENV/bin/python" ]; then
   echo "[setup] creating virtual environment $FDA_VENV ($mode)"
-  "$python_bin" -c 'import sys; assert sys.version_info[:2] == (3, 12) or sys.version_info[:2] == (3, 11)' \
-    2>/dev/null || fda_die venv "need CPython 3.11 (the Jazzy wheels are cp311) or a sourced Jazzy's Python; set FDA_PYTHON"
+  if [ "$mode" = wheels ]; then
+    # The ROS 2 Jazzy wheels on PyPI are built for CPython 3.11 only.
+    "$python_bin" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null \
+      || fda_die venv "$python_bin is not CPython 3.11, which the ROS wheels need; set FDA_PYTHON=/path/to/python3.11"
+  fi
   venv_args=()
   [ "$mode" = system-ros ] && venv_args=(--system-site-packages)
   "$python_bin" -m venv "${venv_args[@]}" "$FDA_VENV" \

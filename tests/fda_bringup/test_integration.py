@@ -83,3 +83,28 @@ def test_node_without_scenario_fails_clearly():
             PlantNode()
     finally:
         rclpy.try_shutdown()
+
+
+def test_real_time_in_process_holds_late_commands_honestly(tmp_path):
+    scenario = tmp_path / 'rt.yaml'
+    scenario.write_text('name: rt\nsteps: 150\nmode: realtime\nperiod: 0.005\n'
+                        'failures: []\n')
+    out = tmp_path / 'run'
+    assert run_main(['--scenario', str(scenario), '--out', str(out), '--no-plots']) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['mode'] == 'realtime' and summary['steps'] == 150
+    from fda_bringup.bag import read_bag
+    outputs = {}
+    for _, m in read_bag(out / 'bag')['plant/output']:
+        outputs.setdefault(m.step, m)
+    commands = {m.step: m for _, m in read_bag(out / 'bag')['regulator/command']}
+    held = [k for k, m in outputs.items() if k > 0 and m.command_step < 0]
+    assert outputs[150].deadline_misses == len(held) == summary['deadline_misses']
+    for k, m in outputs.items():
+        if k > 0 and m.command_step >= 0:
+            # an applied command is the one for the previous step, exactly
+            assert m.command_step == k - 1
+            assert list(m.u_applied) == list(commands[k - 1].u)
+        elif k > 0:
+            # a held command repeats what was applied before
+            assert list(m.u_applied) == list(outputs[k - 1].u_applied)

@@ -5,15 +5,14 @@ import sys
 
 from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_plant.build import make_reference
-from fda_plant.errors import FdaError
-from fda_plant.ros_common import Param, declare, publisher, subscription, run_node, stamp
-from fda_plant.scenario import load_scenario
+from fda_plant.ros_common import (SCENARIO, declare, node_scenario, publisher, run_node, stamp,
+                                  subscription)
 from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
 from .detectors import make_detector
 
-PARAMS = (Param('scenario', '', 'path of the scenario YAML file of the run'),)
+PARAMS = (SCENARIO,)
 
 
 class DetectorNode(Node):
@@ -22,9 +21,7 @@ class DetectorNode(Node):
     def __init__(self) -> None:
         super().__init__('detector', start_parameter_services=False)
         p = declare(self, PARAMS)
-        if not p['scenario']:
-            raise FdaError('parameter scenario: required (path of a scenario file)')
-        scenario = load_scenario(p['scenario'])
+        scenario = node_scenario(p)
         self.detector = make_detector(kind=scenario.detector_type,
                                       window=scenario.detector_window,
                                       threshold=scenario.detector_threshold,

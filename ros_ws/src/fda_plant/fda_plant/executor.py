@@ -3,8 +3,9 @@
 rclpy's SingleThreadedExecutor rebuilds its wait set, wraps every callback in a Task and walks
 every node's entities on each ``spin_once``: about 200 us per callback here, more than a
 lock-step step's work, and the graph's speed is bounded by it. This executor keeps one wait set,
-rebuilds it only when a node's entities change, and calls plain (non-async) callbacks of
-subscriptions, timers and services directly.
+rebuilds it only when a node says its entities changed (rclpy nodes call ``executor.wake()`` on
+every create/destroy), and calls plain (non-async) callbacks of subscriptions, timers and
+services directly.
 
 It uses rclpy's own wait-set binding (``_rclpy.WaitSet``), as the stock executors do; it is
 tested against the pinned rclpy (Jazzy 7.1). ``make_executor()`` falls back to the stock
@@ -16,6 +17,7 @@ import os
 import time
 
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.waitable import NumberOfEntities
@@ -33,7 +35,8 @@ class LeanExecutor:
         self._context = context or get_default_context()
         self._nodes: list = []
         self._sigint_gc = SignalHandlerGuardCondition(self._context)
-        self._signature = None
+        self._wake_gc = GuardCondition(None, None, context=self._context)
+        self._dirty = True
         self._wait_set = None
         self._subs: dict = {}
         self._timers: dict = {}
@@ -45,13 +48,21 @@ class LeanExecutor:
         if node in self._nodes:
             return False
         self._nodes.append(node)
-        self._signature = None
+        node.executor = self  # so that the node calls wake() when its entities change
+        self._dirty = True
         return True
 
     def remove_node(self, node) -> None:
         if node in self._nodes:
             self._nodes.remove(node)
-            self._signature = None
+            node.executor = None
+            self._dirty = True
+
+    def wake(self) -> None:
+        """A node's entities changed: rebuild the wait set before the next wait."""
+        self._dirty = True
+        if self._wake_gc is not None:
+            self._wake_gc.trigger()
 
     def get_nodes(self) -> list:
         return list(self._nodes)
@@ -60,18 +71,15 @@ class LeanExecutor:
         if self._sigint_gc is not None:
             self._sigint_gc.destroy()
             self._sigint_gc = None
-        self._nodes.clear()
+        for node in list(self._nodes):
+            self.remove_node(node)
         self._wait_set = None
         return True
 
     def _rebuild_if_needed(self) -> None:
-        # Node exposes its entities as generators; counting them is a few microseconds.
-        signature = tuple((id(n), sum(1 for _ in n.subscriptions), sum(1 for _ in n.timers),
-                           sum(1 for _ in n.services), sum(1 for _ in n.guards),
-                           sum(1 for _ in n.waitables), sum(1 for _ in n.clients))
-                          for n in self._nodes)
-        if signature == self._signature:
+        if not self._dirty:
             return
+        self._dirty = False
         for node in self._nodes:
             if any(True for _ in node.clients):
                 raise RuntimeError(f'LeanExecutor: node {node.get_name()} has service clients, '
@@ -79,7 +87,7 @@ class LeanExecutor:
         subs = [s for n in self._nodes for s in n.subscriptions]
         timers = [t for n in self._nodes for t in n.timers]
         services = [s for n in self._nodes for s in n.services]
-        guards = [g for n in self._nodes for g in n.guards] + [self._sigint_gc]
+        guards = [g for n in self._nodes for g in n.guards] + [self._sigint_gc, self._wake_gc]
         # Waitables (e.g. the QoS-event handlers of /rosout) bring their own entities.
         waitables = [w for n in self._nodes for w in n.waitables]
         counts = NumberOfEntities(len(subs), len(guards), len(timers), 0, len(services))
@@ -93,7 +101,6 @@ class LeanExecutor:
         self._wait_set = _rclpy.WaitSet(
             counts.num_subscriptions, counts.num_guard_conditions, counts.num_timers,
             counts.num_clients, counts.num_services, counts.num_events, self._context.handle)
-        self._signature = signature
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
         """Wait up to ``timeout_sec`` and run every callback that became ready."""

@@ -7,14 +7,14 @@ from fda_msgs.msg import ControlCommand, PlantOutput
 from rclpy.node import Node
 
 from .build import make_plant
-from .errors import FdaError
 from .loop import PlantLoop, Sample
-from .ros_common import Param, declare, publisher, subscription, run_node, stamp
-from .scenario import MODES, load_scenario
+from .ros_common import (SCENARIO, Param, declare, node_scenario, publisher, run_node, stamp,
+                         subscription)
+from .scenario import MODES
 from .topics import COMMAND, PLANT_OUTPUT
 
 PARAMS = (
-    Param('scenario', '', 'path of the scenario YAML file of the run'),
+    SCENARIO,
     Param('mode', '', 'lockstep or realtime; empty: the scenario\'s mode',
           choices=('',) + MODES),
     Param('period', 0.0, 'real-time sampling period (s); 0: the scenario\'s period',
@@ -32,9 +32,7 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__('plant', start_parameter_services=False)
         p = declare(self, PARAMS)
-        if not p['scenario']:
-            raise FdaError('parameter scenario: required (path of a scenario file)')
-        scenario = load_scenario(p['scenario'])
+        scenario = node_scenario(p)
         mode = p['mode'] or scenario.mode
         self.period = p['period'] or scenario.period
         self.loop = PlantLoop(make_plant(scenario), steps=scenario.steps,
@@ -52,6 +50,7 @@ class PlantNode(Node):
         self._last_progress = None
         self._poll = self.create_timer(0.01, self.on_poll)
         self._tick = None
+        self._t0 = None
         self.get_logger().info(f'scenario {scenario.name}: {scenario.steps} steps, {mode}'
                                + (f' at {1.0 / self.period:g} Hz' if mode == 'realtime' else ''))
 
@@ -92,6 +91,13 @@ class PlantNode(Node):
         if self.loop.done and self._tick is not None:
             self._tick.cancel()
 
+    def report(self) -> None:
+        wall = (self.get_clock().now() - self._t0).nanoseconds * 1e-9
+        self.get_logger().info(
+            f'done: {self.loop.step} steps in {wall:.3f} s ({self.loop.step / wall:.1f} steps/s), '
+            f'deadline misses {self.loop.deadline_misses}, stale commands '
+            f'{self.loop.stale_commands}, re-sent samples {self.resends}')
+
     def publish(self, sample: Sample) -> None:
         msg = self._msg
         stamp(self, msg.header)
@@ -102,6 +108,10 @@ class PlantNode(Node):
         msg.deadline_misses = sample.deadline_misses
         msg.final = sample.final
         self.output_pub.publish(msg)
+        if sample.step == 0 and self._t0 is None:
+            self._t0 = self.get_clock().now()
+        if sample.final:
+            self.report()
 
 
 def main(args=None) -> None:

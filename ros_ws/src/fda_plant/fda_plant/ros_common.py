@@ -16,6 +16,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .errors import FdaError
 from .executor import make_executor
+from .scenario import load_scenario
 from .topics import QUEUE_DEPTH
 
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
@@ -74,6 +75,16 @@ def declare(node: Node, params: Sequence[Param]) -> dict:
 
     node.add_on_set_parameters_callback(on_set)
     return values
+
+
+SCENARIO = Param('scenario', '', 'path of the scenario YAML file of the run')
+
+
+def node_scenario(values: dict):
+    """The scenario named by a node's ``scenario`` parameter (see :data:`SCENARIO`)."""
+    if not values['scenario']:
+        raise FdaError('parameter scenario: required (path of a scenario file)')
+    return load_scenario(values['scenario'])
 
 
 def _check(p: Param, value: Any) -> str:

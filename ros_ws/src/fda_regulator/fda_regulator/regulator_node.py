@@ -4,16 +4,15 @@ from __future__ import annotations
 import sys
 
 from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput, RegulatorState
-from fda_plant.errors import FdaError
-from fda_plant.ros_common import Param, declare, publisher, subscription, run_node, stamp
-from fda_plant.scenario import load_scenario
+from fda_plant.ros_common import (SCENARIO, Param, declare, node_scenario, publisher, run_node,
+                                  stamp, subscription)
 from fda_plant.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, REGULATOR_STATE
 from rclpy.node import Node
 
 from .regulator import Decision, Regulator
 
 PARAMS = (
-    Param('scenario', '', 'path of the scenario YAML file of the run'),
+    SCENARIO,
     Param('wait_for_fault_status', True,
           'act on step k only once the fault status of step k is in (lock-step contract)'),
 )
@@ -25,9 +24,7 @@ class RegulatorNode(Node):
     def __init__(self) -> None:
         super().__init__('regulator', start_parameter_services=False)
         p = declare(self, PARAMS)
-        if not p['scenario']:
-            raise FdaError('parameter scenario: required (path of a scenario file)')
-        scenario = load_scenario(p['scenario'])
+        scenario = node_scenario(p)
         self.regulator = Regulator(scenario)
         self.wait_for_status = p['wait_for_fault_status']
         self.next_step = 0
