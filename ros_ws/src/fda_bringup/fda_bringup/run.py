@@ -37,8 +37,8 @@ def scenario_dirs() -> list[pathlib.Path]:
 def resolve_scenario(name_or_path: str) -> pathlib.Path:
     """A scenario path, or a name looked up in :func:`scenario_dirs` (with or without .yaml)."""
     path = pathlib.Path(name_or_path)
-    if path.suffix in ('.yaml', '.yml') and path.exists() or os.sep in name_or_path:
-        return path
+    if os.sep in name_or_path or (path.suffix in ('.yaml', '.yml') and path.exists()):
+        return path  # a path; load_scenario reports it if it cannot be read
     for folder in scenario_dirs():
         for candidate in (folder / name_or_path, folder / f'{name_or_path}.yaml'):
             if candidate.is_file():

@@ -37,5 +37,8 @@ class NominalController:
         free = self.model.free_response(y_hist)
         gain = self.model.input_gain(y_hist)
         target = np.asarray(y_desired_next, dtype=float).reshape(self.model.n_outputs)
-        return np.linalg.solve(gain, target - free) if gain.shape[0] == gain.shape[1] \
-            else np.linalg.lstsq(gain, target - free, rcond=None)[0]
+        if gain.shape == (1, 1):
+            return (target - free) / gain[0, 0]  # SISO: np.linalg.solve costs ~40 us here
+        if gain.shape[0] == gain.shape[1]:
+            return np.linalg.solve(gain, target - free)
+        return np.linalg.lstsq(gain, target - free, rcond=None)[0]
