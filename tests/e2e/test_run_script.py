@@ -45,6 +45,7 @@ def test_lockstep_is_bit_for_bit_the_same_in_and_across_processes(tmp_path):
     from fda_bringup.summary import run_arrays
     scenario = tmp_path / 'det.yaml'
     scenario.write_text('name: det\nsteps: 400\nseed: 11\nnoise: {std: 0.003}\n'
+                        'regulator: {law: corrective, estimator: {steps_per_sample: 3}}\n'
                         'failures: [{T: 50, expression: "0.5*sin(y(k)*y(k-1))"}]\n')
     runs = {}
     for how in ('--in-process', '--processes'):
@@ -56,6 +57,14 @@ def test_lockstep_is_bit_for_bit_the_same_in_and_across_processes(tmp_path):
     np.testing.assert_array_equal(a['y'], b['y'])
     np.testing.assert_array_equal(a['u'], b['u'])
     np.testing.assert_array_equal(a['metric'], b['metric'])
+    np.testing.assert_array_equal(a['estimator_output'], b['estimator_output'])
+    # and the offline core gives the very same numbers
+    from fda_bringup.simulate import simulate
+    from fda_plant.scenario import load_scenario
+    offline = simulate(load_scenario(scenario))
+    np.testing.assert_array_equal(offline['y'], a['y'])
+    np.testing.assert_array_equal(offline['u'], a['u'])
+    assert np.isfinite(offline['estimator_output'][-1, 0])
     # and the seed matters
     out = tmp_path / 'other-seed'
     run_sh('--scenario', str(scenario), '--seed', '12', '--out', str(out), '--no-plots')
@@ -102,3 +111,21 @@ def test_bad_scenario_exit_2_one_line_no_traceback(tmp_path, content, field):
     errors = [line for line in proc.stderr.splitlines() if not line.startswith('[setup]')]
     assert len(errors) == 1 and errors[0].startswith(f'error: {scenario}: {field}: ')
     assert 'Traceback' not in proc.stderr
+
+
+SECTION_4_1 = sorted(p.stem for p in (ROOT / 'scenarios').glob('s4_1_*.yaml'))
+
+
+@pytest.mark.parametrize('index, name', list(enumerate(SECTION_4_1)))
+def test_each_section_4_1_scenario_runs_briefly(tmp_path, index, name):
+    law = ('nominal', 'first', 'corrective')[index % 3]  # every law over the set of files
+    out = tmp_path / 'run'
+    run_sh('--scenario', name, '--law', law, '--steps', '150', '--seed', '1', '--out', str(out),
+           '--no-plots')
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['law'] == law and summary['seed'] == 1 and summary['steps'] == 150
+    for key in ('estimator_start_step', 'estimator_converged_step', 'estimator_rms_error',
+                'regulator_us_p50', 'regulator_us_p99'):
+        assert key in summary
+    if law != 'nominal' and summary['first_alarm_step'] is not None:
+        assert summary['estimator_start_step'] == summary['first_alarm_step']

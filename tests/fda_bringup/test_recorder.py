@@ -29,8 +29,8 @@ def test_recorder_finalizes_on_signal(tmp_path, sig):
             proc.kill()
     assert proc.returncode == 0, out
     assert (bag / 'metadata.yaml').is_file()
-    assert set(read_bag(bag)) == {'plant/output', 'regulator/command', 'regulator/state',
-                                  'diagnosis/fault_status'}
+    from fda_plant.topics import TYPES
+    assert set(read_bag(bag)) == set(TYPES)
 
 
 def test_recorder_refuses_an_existing_bag(tmp_path):

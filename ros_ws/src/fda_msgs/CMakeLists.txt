@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FaultStatus.msg"
   "msg/DiagnosisStatus.msg"
   "msg/RegulatorState.msg"
+  "msg/PlantTruth.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -8,17 +8,19 @@ import pathlib
 import numpy as np
 from fda_plant.errors import FdaError
 from fda_plant.scenario import Scenario
-from fda_plant.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, REGULATOR_STATE
+from fda_plant.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, PLANT_TRUTH, REGULATOR_STATE
 
 from .bag import read_bag
 
 
 def run_arrays(bag_path: str | pathlib.Path) -> dict:
-    """Per-step arrays of a run: step, y, y_desired, u, alarm, metric, stamps.
+    """Per-step arrays of a run, indexed by the step index k of each message.
 
-    Returns a dict of ndarrays: ``step`` (N+1,), ``y`` (N+1, ny), ``y_desired`` (N+1, ny),
-    ``u`` (N, nu), ``alarm`` (N+1,), ``metric`` (N+1,), ``threshold`` (float),
-    ``output_stamp`` (N+1,) s, ``compute_time`` (N,) s, ``deadline_misses`` (int).
+    A step missing from the bag stays NaN (or False/0) in its row, so nothing is ever shifted;
+    ``recording_gaps`` counts the missing steps per topic. Shapes: ``step``, ``alarm``,
+    ``metric`` (N+1,); ``y``, ``y_desired``, ``failure_output`` (N+1, ny); ``u``, ``u_applied``
+    (N, nu); ``compute_time``, ``regulator_source`` (N,); ``sliding_surface``,
+    ``boundary_layer``, ``estimator_output``, ``estimator_error`` (N, ny).
     """
     topics = read_bag(bag_path)
 
@@ -26,47 +28,86 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
         seen = {}
         for _, msg in topics.get(topic, []):
             seen.setdefault(int(msg.step), msg)  # a re-sent duplicate keeps the first copy
-        return [seen[k] for k in sorted(seen)]
+        return seen
 
     outputs = by_step(PLANT_OUTPUT)
     if not outputs:
         raise FdaError(f'{bag_path}: the bag holds no plant output; see the nodes\' logs')
+    last = max(outputs)
+    n_out, n_cmd = last + 1, last
+    ny = len(outputs[min(outputs)].y)
     commands = by_step(COMMAND)
     statuses = by_step(FAULT_STATUS)
     states = by_step(REGULATOR_STATE)
-    out = {
-        'step': np.array([m.step for m in outputs], dtype=int),
-        'y': np.array([m.y for m in outputs], dtype=float),
-        'output_stamp': np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-                                  for m in outputs]),
-        'u': np.array([m.u for m in commands], dtype=float),
-        'u_applied': np.array([m.u_applied for m in outputs[1:]], dtype=float),
-        'y_desired': np.array([m.y_desired for m in statuses], dtype=float),
-        'alarm': np.array([m.alarm for m in statuses], dtype=bool),
-        'metric': np.array([m.metric for m in statuses], dtype=float),
-        'threshold': float(statuses[0].threshold) if statuses else math.nan,
-        'window': int(statuses[0].window) if statuses else 0,
-        'first_alarm_step': int(statuses[-1].first_alarm_step) if statuses else -1,
-        'compute_time': np.array([m.compute_time for m in states], dtype=float),
-        'deadline_misses': int(outputs[-1].deadline_misses) if outputs else 0,
+    truths = by_step(PLANT_TRUTH)
+    nu = len(next(iter(commands.values())).u) if commands else 1
+
+    def column(msgs, length, field, width=None, dtype=float, fill=np.nan):
+        values = np.full((length,) if width is None else (length, width), fill, dtype=dtype)
+        for k, m in msgs.items():
+            if k < length:
+                v = getattr(m, field)
+                if width is None:
+                    values[k] = v
+                else:
+                    values[k, :len(v)] = list(v)
+        return values
+
+    expected = {PLANT_OUTPUT: (outputs, n_out), FAULT_STATUS: (statuses, n_out),
+                COMMAND: (commands, n_cmd), REGULATOR_STATE: (states, n_cmd),
+                PLANT_TRUTH: (truths, n_out)}
+    gaps = {topic: length - sum(1 for k in msgs if k < length)
+            for topic, (msgs, length) in expected.items() if topic in topics}
+    # The loop's time span runs from the last copy of y(0) (start-up may re-send it) to y(N).
+    first_copy = [m for _, m in topics[PLANT_OUTPUT] if m.step == 0]
+    span = (_seconds(outputs[last].header.stamp) - _seconds(first_copy[-1].header.stamp)
+            if first_copy else 0.0)
+    first_status = statuses[min(statuses)] if statuses else None
+    last_status = statuses[max(statuses)] if statuses else None
+    last_state = states[max(states)] if states else None
+    return {
+        'step': np.arange(n_out),
+        'y': column(outputs, n_out, 'y', ny),
+        'span_s': span,
+        'u': column(commands, n_cmd, 'u', nu),
+        'u_applied': column(outputs, n_out, 'u_applied', nu)[1:],
+        'y_desired': column(statuses, n_out, 'y_desired', ny),
+        'alarm': column(statuses, n_out, 'alarm', dtype=bool, fill=False),
+        'metric': column(statuses, n_out, 'metric'),
+        'threshold': float(first_status.threshold) if first_status else math.nan,
+        'window': int(first_status.window) if first_status else 0,
+        'first_alarm_step': int(last_status.first_alarm_step) if last_status else -1,
+        'compute_time': column(states, n_cmd, 'compute_time'),
+        'regulator_source': column(states, n_cmd, 'source', dtype=int, fill=0),
+        'sliding_surface': column(states, n_cmd, 'sliding_surface', ny),
+        'boundary_layer': column(states, n_cmd, 'boundary_layer', ny),
+        'estimator_output': column(states, n_cmd, 'estimator_output', ny),
+        'estimator_error': column(states, n_cmd, 'estimator_error', ny),
+        'convergence_step': int(last_state.convergence_step) if last_state else -1,
+        'failure_output': column(truths, n_out, 'failure_output', ny),
+        'deadline_misses': int(outputs[last].deadline_misses),
+        'recording_gaps': {t: g for t, g in gaps.items() if g},
     }
-    return out
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
 
 
 def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
               bag: str) -> dict:
     """summary.json of a run (key names are a contract: later capabilities add keys)."""
-    y, yd = arrays['y'], arrays['y_desired']
-    n = min(len(y), len(yd))
-    err = (yd[:n] - y[:n]) if n else np.zeros((0, 1))
-    sq = np.sum(err ** 2, axis=1) if n else np.zeros(0)
+    y, yd = arrays['y'], arrays['y_desired']  # both indexed by step; NaN where not recorded
+    err = yd - y
+    sq = np.sum(err ** 2, axis=1)  # NaN on a step missing from the bag: left out below
     first_fault = min((f.onset for f in scenario.failures), default=None)
     after = sq[first_fault + 1:] if first_fault is not None else np.zeros(0)
-    half = err[n // 2:]
-    stamps = arrays['output_stamp']
-    span = float(stamps[-1] - stamps[0]) if len(stamps) > 1 else 0.0
+    half = err[len(err) // 2:]
+    half = half[~np.isnan(half).any(axis=1)]
+    span = arrays['span_s']
     steps_done = int(arrays['step'][-1]) if len(arrays['step']) else 0
-    finite = np.all(np.isfinite(y))
+    recorded = y[~np.isnan(y).all(axis=1)]
+    out_of_bounds = ~(np.abs(y) < scenario.output_limit).all(axis=1) & ~np.isnan(y).all(axis=1)
     return {
         'scenario': scenario.name,
         'steps': steps_done,
@@ -82,18 +123,38 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
         'rms_error': _rms(sq),
         'rms_error_after_first_fault': _rms(after) if first_fault is not None else None,
         'max_abs_error_last_half': float(np.max(np.abs(half))) if half.size else None,
-        'bounded': bool(finite and np.all(np.abs(y) < scenario.output_limit)),
-        'first_out_of_bounds_step': _first(np.any(~(np.abs(y) < scenario.output_limit),
-                                                  axis=1)),
+        'bounded': bool(np.all(np.abs(recorded) < scenario.output_limit)),
+        'first_out_of_bounds_step': _first(out_of_bounds),
         'output_limit': scenario.output_limit,
         'deadline_misses': arrays['deadline_misses'],
+        'recording_gaps': arrays['recording_gaps'],
+        **_regulator_figures(arrays),
         'wall_s': round(wall_s, 3),
         'steps_per_s': round(steps_done / span, 1) if span > 0 else None,
         'bag': bag,
     }
 
 
+def _regulator_figures(arrays: dict) -> dict:
+    source = arrays['regulator_source']
+    started = np.flatnonzero(source != 0)  # first step not driven by the nominal controller
+    start = int(started[0]) if started.size else None
+    errors = arrays['estimator_error']
+    finite = errors[np.isfinite(errors)]
+    times = arrays['compute_time']
+    micros = times[np.isfinite(times)] * 1e6
+    converged = arrays['convergence_step']
+    return {
+        'estimator_start_step': start,
+        'estimator_converged_step': converged if converged >= 0 else None,
+        'estimator_rms_error': float(math.sqrt(np.mean(finite ** 2))) if finite.size else None,
+        'regulator_us_p50': round(float(np.percentile(micros, 50)), 1) if micros.size else None,
+        'regulator_us_p99': round(float(np.percentile(micros, 99)), 1) if micros.size else None,
+    }
+
+
 def _rms(sq: np.ndarray) -> float | None:
+    sq = sq[~np.isnan(sq)]
     return float(math.sqrt(np.mean(sq))) if sq.size else None
 
 
@@ -116,7 +177,9 @@ def table(summary: dict) -> str:
     """A short human-readable table of the headline figures."""
     keys = ('scenario', 'law', 'mode', 'steps', 'first_alarm_step', 'alarm_steps', 'rms_error',
             'rms_error_after_first_fault', 'max_abs_error_last_half', 'bounded',
-            'first_out_of_bounds_step', 'deadline_misses', 'steps_per_s', 'wall_s')
+            'first_out_of_bounds_step', 'estimator_start_step', 'estimator_converged_step',
+            'estimator_rms_error', 'regulator_us_p50', 'regulator_us_p99', 'deadline_misses',
+            'steps_per_s', 'wall_s')
     rows = []
     for key in keys:
         value = summary.get(key)
@@ -168,6 +231,33 @@ def plot_run(arrays: dict, summary: dict, folder: pathlib.Path) -> list[pathlib.
     ax.set(xlabel='step k', ylabel='metric', title=f'Alarm metric vs threshold: {title}')
     ax.legend(loc='lower right')
     written.append(_save(fig, folder / 'alarm.png'))
+
+    if np.any(np.isfinite(arrays['estimator_output'])):
+        ks = np.arange(len(arrays['sliding_surface']))
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        ax.plot(ks, arrays['sliding_surface'][:, 0], lw=0.8, label='S(k)')
+        layer = arrays['boundary_layer'][:, 0]
+        if np.any(np.isfinite(layer)):
+            ax.plot(ks, layer, 'r--', lw=0.8, label='+boundary layer')
+            ax.plot(ks, -layer, 'r--', lw=0.8, label='-boundary layer')
+        ax.set(xlabel='step k', ylabel='S (units/s)', title=f'S vs boundary layer: {title}')
+        ax.legend(loc='upper right')
+        written.append(_save(fig, folder / 'sliding_surface.png'))
+
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        ax.plot(ks, arrays['estimator_error'][:, 0], lw=0.8)
+        ax.set(xlabel='step k', ylabel='fy - nfy', title=f'Identification error: {title}')
+        written.append(_save(fig, folder / 'identification_error.png'))
+
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        truth = arrays['failure_output']
+        ax.plot(np.arange(len(truth)), truth[:, 0], lw=1, label='true failure output')
+        # the estimate made at k for the failure term that enters y(k+1)
+        ax.plot(ks + 1, arrays['estimator_output'][:, 0], '--', lw=1, label='NN estimate')
+        ax.set(xlabel='step k', ylabel='failure output',
+               title=f'Estimator vs true failure dynamics: {title}')
+        ax.legend(loc='upper right')
+        written.append(_save(fig, folder / 'estimator.png'))
     return written
 
 

@@ -44,6 +44,7 @@ class Expression:
 
     source: str
     max_lag: dict  # {'y': int, 'u': int}: the longest history each signal needs (-1: unused)
+    min_lag: dict  # {'y': int, 'u': int}: the most recent sample each signal uses (-1: unused)
     channels: dict  # {'y': int, 'u': int}: highest channel index referenced, 0-based (-1: unused)
     _fn: Callable[[int, Sample], float]
 
@@ -67,6 +68,7 @@ def compile_expression(source: object, *, allow_signals: bool = True) -> Express
     except SyntaxError as err:
         raise ExpressionError(f'{text!r} is not a valid expression: {err.msg}') from err
     max_lag = {'y': -1, 'u': -1}
+    min_lag = {'y': -1, 'u': -1}
     channels = {'y': -1, 'u': -1}
 
     def fail(node: ast.AST, why: str) -> ExpressionError:
@@ -129,6 +131,7 @@ def compile_expression(source: object, *, allow_signals: bool = True) -> Express
                 channel = int(match.group(2) or 1) - 1
                 lag = lag_of(node.args[0])
                 max_lag[kind] = max(max_lag[kind], lag)
+                min_lag[kind] = lag if min_lag[kind] < 0 else min(min_lag[kind], lag)
                 channels[kind] = max(channels[kind], channel)
                 return lambda k, s: s(kind, channel, lag)
             if name not in FUNCTIONS:
@@ -145,7 +148,7 @@ def compile_expression(source: object, *, allow_signals: bool = True) -> Express
         raise fail(node, f'{type(node).__name__} is not allowed in an expression')
 
     fn = build(tree)
-    return Expression(source=text, max_lag=max_lag, channels=channels, _fn=fn)
+    return Expression(source=text, max_lag=max_lag, min_lag=min_lag, channels=channels, _fn=fn)
 
 
 def _safe_pow(base: float, exponent: float) -> float:

@@ -19,6 +19,8 @@ class Sample:
     deadline_misses: int      # count so far (real-time mode)
     final: bool               # k == steps
     failure_output: np.ndarray  # true f(k) added to y(k), ground truth for scoring
+    y_true: np.ndarray          # noise-free y(k)
+    active_failures: tuple      # names of the failures acting on y(k)
 
 
 class PlantLoop:
@@ -94,4 +96,5 @@ class PlantLoop:
         return Sample(step=self.plant.k, y=self.plant.measure(), u_applied=np.asarray(applied),
                       command_step=command_step, deadline_misses=self.deadline_misses,
                       final=self.plant.k >= self.steps,
-                      failure_output=self.plant.last_failure_output.copy())
+                      failure_output=self.plant.last_failure_output.copy(), y_true=self.plant.y,
+                      active_failures=self.plant.last_active_failures)

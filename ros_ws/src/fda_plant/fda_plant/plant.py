@@ -65,6 +65,7 @@ class SimulatedPlant:
         self._rng = np.random.default_rng(seed)
         self.k = 0
         self.last_failure_output = np.zeros(ny)
+        self.last_active_failures: tuple = ()
 
     @property
     def y(self) -> np.ndarray:
@@ -90,12 +91,15 @@ class SimulatedPlant:
         y_hist = [row[0] for row in self._y] if self.model.n_outputs == 1 else list(self._y)
         y_next = self.model.free_response(y_hist) + self.model.input_gain(y_hist) @ u
         fy = np.zeros_like(y_next)
+        active = []
         if self.failures:
             sample = self._sample
             for failure in self.failures:
                 beta = failure.profile(self.k)
                 if beta != 0.0:
                     fy[failure.channel] += beta * self._failure_output(failure, sample)
+                    active.append(failure.name)
+        self.last_active_failures = tuple(active)
         y_next = y_next + fy
         if not np.all(np.abs(y_next) <= self.state_limit):  # also catches nan
             # The simulated plant has left any physical range: hold it at the limit.

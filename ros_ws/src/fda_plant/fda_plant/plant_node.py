@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from fda_msgs.msg import ControlCommand, PlantOutput
+from fda_msgs.msg import ControlCommand, PlantOutput, PlantTruth
 from rclpy.node import Node
 
 from .build import make_plant
@@ -11,7 +11,7 @@ from .loop import PlantLoop, Sample
 from .ros_common import (SCENARIO, Param, declare, node_scenario, publisher, run_node, stamp,
                          subscription)
 from .scenario import MODES
-from .topics import COMMAND, PLANT_OUTPUT
+from .topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
 
 PARAMS = (
     SCENARIO,
@@ -45,6 +45,8 @@ class PlantNode(Node):
         self._msg = PlantOutput()
         self._msg.dt = self.dt
         self.output_pub = publisher(self, PlantOutput, PLANT_OUTPUT)
+        self.truth_pub = publisher(self, PlantTruth, PLANT_TRUTH)
+        self._truth = PlantTruth()
         self.command_sub = subscription(self, ControlCommand, COMMAND, self.on_command)
         self._started = False
         self._last_progress = None
@@ -108,6 +110,14 @@ class PlantNode(Node):
         msg.deadline_misses = sample.deadline_misses
         msg.final = sample.final
         self.output_pub.publish(msg)
+        # Ground truth after the output: off the lock-step chain (only the recorder reads it).
+        truth = self._truth
+        truth.header = msg.header
+        truth.step = sample.step
+        truth.y_true = sample.y_true.tolist()
+        truth.failure_output = sample.failure_output.tolist()
+        truth.active_failures = list(sample.active_failures)
+        self.truth_pub.publish(truth)
         if sample.step == 0 and self._t0 is None:
             self._t0 = self.get_clock().now()
         if sample.final:

@@ -21,7 +21,9 @@ from .models import MODELS, history_rows
 from .profiles import PROFILES, FailureProfile
 
 MODES = ('lockstep', 'realtime')
-LAWS = ('nominal',)
+LAWS = ('nominal', 'first', 'corrective')
+ACTIVATIONS = ('tanh', 'sigmoid')
+D_ESTIMATES = ('finite_difference', 'analytic')
 DETECTORS = ('tracking_mse',)
 MAX_STEPS = 10_000_000
 
@@ -37,6 +39,25 @@ class FailureSpec:
 
     def time_profile(self) -> FailureProfile:
         return FailureProfile(self.profile, self.onset, self.alpha)
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    layers: tuple          # MLP neurons per layer, input first, e.g. (2, 30, 30, 1)
+    inputs: tuple          # Expressions of y(k-i), u(k-i) fed to the MLP
+    learning_rate: float
+    steps_per_sample: int
+    activation: str
+
+
+@dataclass(frozen=True)
+class CorrectiveSpec:
+    eta0: float            # initial upper bound of the remaining uncertainty (plant units/s)
+    epsilon: float         # boundary-layer margin (plant units/s)
+    delta: float           # threshold of Omega (3.56)
+    window: int            # l (samples)
+    d_estimate: str        # 'finite_difference' (3.55) or 'analytic'
+    d_range: tuple         # guard range of D(k)
 
 
 @dataclass(frozen=True)
@@ -61,6 +82,9 @@ class Scenario:
     reference_a: tuple
     reference_y_initial: list
     law: str
+    sliding_a: float        # a of the sliding surface (3.1) (1/s)
+    estimator: EstimatorSpec
+    corrective: CorrectiveSpec
     detector_type: str
     detector_window: int
     detector_threshold: float
@@ -85,7 +109,13 @@ DEFAULTS: dict[str, Any] = {
     'failures': [],
     'noise': {'std': 0.0},
     'reference': {'r': '0.2*sin(k*pi/100)', 'a': [0.6, 0.2], 'y_initial': []},
-    'regulator': {'law': 'nominal'},
+    'regulator': {
+        'law': 'nominal', 'a': 10.0,
+        'estimator': {'layers': [2, 30, 30, 1], 'inputs': ['y(k)', 'y(k-1)'],
+                      'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh'},
+        'corrective': {'eta0': 0.5, 'epsilon': 0.01, 'delta': 1e-3, 'window': 10,
+                       'd_estimate': 'finite_difference', 'd_range': [10.0, 220.0]},
+    },
     'detector': {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5, 'evaluate_every': 1},
 }
 
@@ -273,7 +303,51 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     reference_y_initial = f.numbers(ref['y_initial'], 'reference.y_initial')
 
     regulator = f.mapping(raw['regulator'], 'regulator', DEFAULTS['regulator'])
+    raw['regulator'] = regulator
     law = f.choice(regulator['law'], 'regulator.law', LAWS)
+    sliding_a = f.number(regulator['a'], 'regulator.a', positive=True)
+    est = f.mapping(regulator['estimator'], 'regulator.estimator',
+                    DEFAULTS['regulator']['estimator'])
+    regulator['estimator'] = est
+    if not isinstance(est['layers'], list) or len(est['layers']) < 2:
+        raise f.error('regulator.estimator.layers', 'expected a list of at least two sizes')
+    layers = tuple(f.integer(n, f'regulator.estimator.layers[{i}]', low=1, high=10_000)
+                   for i, n in enumerate(est['layers']))
+    if not isinstance(est['inputs'], list) or not est['inputs']:
+        raise f.error('regulator.estimator.inputs', 'expected a non-empty list of expressions')
+    inputs = tuple(f.expression(e, f'regulator.estimator.inputs[{i}]')
+                   for i, e in enumerate(est['inputs']))
+    if len(inputs) != layers[0]:
+        raise f.error('regulator.estimator.layers',
+                      f'the first layer has {layers[0]} neurons but {len(inputs)} inputs '
+                      'are named')
+    if layers[-1] != 1:
+        raise f.error('regulator.estimator.layers', 'the output layer must have 1 neuron '
+                      '(one estimator per output)')
+    for i, e in enumerate(inputs):
+        if e.min_lag['u'] == 0:
+            raise f.error(f'regulator.estimator.inputs[{i}]',
+                          'u(k) is not known when u(k) is computed; use u(k-1) or older')
+    estimator = EstimatorSpec(
+        layers=layers, inputs=inputs,
+        learning_rate=f.number(est['learning_rate'], 'regulator.estimator.learning_rate',
+                               positive=True),
+        steps_per_sample=f.integer(est['steps_per_sample'],
+                                   'regulator.estimator.steps_per_sample', low=1, high=1000),
+        activation=f.choice(est['activation'], 'regulator.estimator.activation', ACTIVATIONS))
+    cor = f.mapping(regulator['corrective'], 'regulator.corrective',
+                    DEFAULTS['regulator']['corrective'])
+    regulator['corrective'] = cor
+    d_range = tuple(f.numbers(cor['d_range'], 'regulator.corrective.d_range', length=2))
+    if not 0 < d_range[0] < d_range[1]:
+        raise f.error('regulator.corrective.d_range', f'need 0 < low < high, got {list(d_range)}')
+    corrective = CorrectiveSpec(
+        eta0=f.number(cor['eta0'], 'regulator.corrective.eta0', nonnegative=True),
+        epsilon=f.number(cor['epsilon'], 'regulator.corrective.epsilon', positive=True),
+        delta=f.number(cor['delta'], 'regulator.corrective.delta', positive=True),
+        window=f.integer(cor['window'], 'regulator.corrective.window', low=1, high=100_000),
+        d_estimate=f.choice(cor['d_estimate'], 'regulator.corrective.d_estimate', D_ESTIMATES),
+        d_range=d_range)
 
     det = f.mapping(raw['detector'], 'detector', DEFAULTS['detector'])
     detector_type = f.choice(det['type'], 'detector.type', DETECTORS)
@@ -290,7 +364,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         output_limit=output_limit, state_limit=state_limit, failures=tuple(failures),
         noise_std=noise_std,
         reference_r=reference_r, reference_a=reference_a,
-        reference_y_initial=reference_y_initial, law=law, detector_type=detector_type,
+        reference_y_initial=reference_y_initial, law=law, sliding_a=sliding_a,
+        estimator=estimator, corrective=corrective, detector_type=detector_type,
         detector_window=window, detector_threshold=threshold, detector_every=every, raw=raw)
 
 

@@ -31,11 +31,15 @@ class NominalController:
         """Take the measurement y(k), shape (n_outputs,)."""
         self._y.appendleft(np.asarray(y, dtype=float).reshape(self.model.n_outputs))
 
+    def free_and_gain(self) -> tuple[np.ndarray, np.ndarray]:
+        """F(Y_k), shape (n_outputs,), and G(Y_k), shape (n_outputs, n_inputs), at the last
+        observed y(k)."""
+        y_hist = [row[0] for row in self._y] if self.model.n_outputs == 1 else list(self._y)
+        return self.model.free_response(y_hist), self.model.input_gain(y_hist)
+
     def command(self, y_desired_next) -> np.ndarray:
         """u(k) aiming at y_d(k+1); call after :meth:`observe` of y(k). Shape (n_inputs,)."""
-        y_hist = [row[0] for row in self._y] if self.model.n_outputs == 1 else list(self._y)
-        free = self.model.free_response(y_hist)
-        gain = self.model.input_gain(y_hist)
+        free, gain = self.free_and_gain()
         target = np.asarray(y_desired_next, dtype=float).reshape(self.model.n_outputs)
         if gain.shape == (1, 1):
             return (target - free) / gain[0, 0]  # SISO: np.linalg.solve costs ~40 us here

@@ -1,0 +1,90 @@
+"""On-line NN estimator of the failure dynamics: an MLP trained by static back-propagation in
+non-batch mode (one gradient step per new sample, or a few), as in section 3.2.1."""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+ACTIVATIONS = ('tanh', 'sigmoid')
+
+
+class OnlineMlp:
+    """Multi-layer perceptron ``layers = (n_in, h1, ..., n_out)``: hidden layers ``activation``,
+    linear output.
+
+    Parameters
+    ----------
+    layers : sequence of int
+        Neurons per layer, input first, e.g. (2, 30, 30, 1) for section 4.1.1.
+    learning_rate : float
+        Step of gradient descent on E = 1/2 |target - output|^2 (so MATLAB's MSE convention,
+        which halves or doubles it, maps to a factor of 2 here).
+    steps_per_sample : int
+        Gradient steps taken on each new sample (the text's "epochs"; not stated there).
+    seed : int
+        Seed of the weight initialization: uniform in +-1/sqrt(fan_in), biases 0.
+    activation : {'tanh', 'sigmoid'}
+    """
+
+    def __init__(self, *, layers: Sequence[int], learning_rate: float,
+                 steps_per_sample: int = 1, seed: int = 0, activation: str = 'tanh') -> None:
+        if len(layers) < 2 or any(n < 1 for n in layers):
+            raise ValueError(f'layers must be at least two positive sizes, got {list(layers)}')
+        if activation not in ACTIVATIONS:
+            raise ValueError(f'unknown activation {activation!r}; one of {ACTIVATIONS}')
+        rng = np.random.default_rng(seed)
+        self.layers = tuple(int(n) for n in layers)
+        self.learning_rate = float(learning_rate)
+        self.steps_per_sample = int(steps_per_sample)
+        self.activation = activation
+        self.weights = [rng.uniform(-1.0, 1.0, (n_out, n_in)) / math.sqrt(n_in)
+                        for n_in, n_out in zip(self.layers, self.layers[1:])]
+        self.biases = [np.zeros(n_out) for n_out in self.layers[1:]]
+
+    def _act(self, z: np.ndarray) -> np.ndarray:
+        return np.tanh(z) if self.activation == 'tanh' else 1.0 / (1.0 + np.exp(-z))
+
+    def _act_slope(self, a: np.ndarray) -> np.ndarray:
+        # derivative expressed through the activation's output a
+        return 1.0 - a * a if self.activation == 'tanh' else a * (1.0 - a)
+
+    def _forward(self, x: np.ndarray) -> list:
+        outs = [x]
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            z = w @ outs[-1] + b
+            outs.append(z if i == last else self._act(z))
+        return outs
+
+    def predict(self, x) -> np.ndarray:
+        """Output for input ``x`` (shape (n_in,)); shape (n_out,)."""
+        return self._forward(np.asarray(x, dtype=float))[-1]
+
+    def train(self, x, target) -> np.ndarray:
+        """Back-propagate ``steps_per_sample`` times on one sample; return the error
+        ``target - output`` before the update, shape (n_out,)."""
+        x = np.asarray(x, dtype=float)
+        target = np.asarray(target, dtype=float)
+        first_error = None
+        for _ in range(self.steps_per_sample):
+            outs = self._forward(x)
+            error = target - outs[-1]
+            if first_error is None:
+                first_error = error
+            delta = -error  # dE/dz of the linear output layer
+            for i in range(len(self.weights) - 1, -1, -1):
+                grad_w = np.outer(delta, outs[i])
+                if i > 0:
+                    delta_prev = (self.weights[i].T @ delta) * self._act_slope(outs[i])
+                self.weights[i] -= self.learning_rate * grad_w
+                self.biases[i] -= self.learning_rate * delta
+                if i > 0:
+                    delta = delta_prev
+        return first_error
+
+    def finite(self) -> bool:
+        """False once any weight is NaN or infinite (a diverged estimator)."""
+        return all(np.all(np.isfinite(w)) for w in self.weights) and all(
+            np.all(np.isfinite(b)) for b in self.biases)

@@ -1,0 +1,64 @@
+"""The regulator core over whole runs (offline, the same objects the nodes call)."""
+import math
+import pathlib
+
+import numpy as np
+import pytest
+from fda_bringup.simulate import simulate
+from fda_plant.scenario import load_scenario, parse_scenario
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SECTION_4_1 = sorted(p.stem for p in (ROOT / 'scenarios').glob('s4_1_[12]_*.yaml'))
+
+
+def rms_after_fault(out, scenario):
+    first = min(f.onset for f in scenario.failures)
+    err = (out['y_desired'] - out['y'])[first + 1:]
+    return math.sqrt(float(np.mean(np.sum(err ** 2, axis=1))))
+
+
+def test_nominal_passes_through_until_the_alarm():
+    s = parse_scenario('steps: 200\nregulator: {law: corrective}\n'
+                       'failures: [{T: 100, expression: "0.5*sin(y(k)*y(k-1))"}]\n')
+    out = simulate(s)
+    alarm = out['first_alarm_step']
+    assert alarm == 101
+    assert out['estimator_start_step'] == alarm
+    assert np.all(np.isnan(out['estimator_output'][:alarm]))
+    assert np.all(np.isfinite(out['estimator_output'][alarm:]))
+    # before the alarm the plant tracks like the nominal law alone
+    nominal = simulate(parse_scenario('steps: 200\nfailures: [{T: 100, expression: '
+                                      '"0.5*sin(y(k)*y(k-1))"}]\n'))
+    np.testing.assert_array_equal(out['u'][:alarm], nominal['u'][:alarm])
+
+
+@pytest.mark.parametrize('name', ['s4_1_1_1_abrupt', 's4_1_1_2_incipient'])
+def test_4_1_1_both_laws_beat_nominal_over_five_seeds(name):
+    path = ROOT / 'scenarios' / f'{name}.yaml'
+    nominal = load_scenario(path, overrides={'regulator.law': 'nominal'})
+    base = rms_after_fault(simulate(nominal), nominal)
+    for seed in range(5):
+        for law, factor in (('first', 0.5), ('corrective', 0.25)):
+            s = load_scenario(path, overrides={'regulator.law': law, 'seed': seed})
+            got = rms_after_fault(simulate(s), s)
+            assert got <= factor * base, (law, seed, got, base)
+
+
+@pytest.mark.parametrize('name', [n for n in SECTION_4_1 if n.startswith('s4_1_2')])
+def test_4_1_2_regulated_runs_stay_bounded_over_five_seeds(name):
+    path = ROOT / 'scenarios' / f'{name}.yaml'
+    for seed in range(5):
+        for law in ('first', 'corrective'):
+            s = load_scenario(path, overrides={'regulator.law': law, 'seed': seed})
+            out = simulate(s)
+            assert np.all(np.abs(out['y']) < s.output_limit), (law, seed)
+
+
+@pytest.mark.parametrize('name, leaves', [('s4_1_2_1_consecutive_abrupt', (220, 240)),
+                                          ('s4_1_2_2_consecutive_incipient', (1400, 1500)),
+                                          ('s4_1_2_3_incipient_then_abrupt', (225, 255))])
+def test_4_1_2_nominal_only_goes_unbounded(name, leaves):
+    s = load_scenario(ROOT / 'scenarios' / f'{name}.yaml', overrides={'regulator.law': 'nominal'})
+    y = simulate(s)['y'][:, 0]
+    first = int(np.flatnonzero(np.abs(y) >= s.output_limit)[0])
+    assert leaves[0] <= first <= leaves[1]
