@@ -50,6 +50,12 @@ def test_reports_history_needed():
     ('', 'not a valid expression'),
     ('1 < k < 3', 'Compare'),
     ('1' * 3000, 'longer than'),
+    ('-' * 1000 + '1', 'syntax nodes'),
+    ('+'.join(['1'] * 999), 'syntax nodes'),
+    ('1' * 400, 'too large'),
+    ('min(3)', 'takes 2 to 64 argument'),
+    ('atan2(1)', 'takes 2 argument'),
+    ('sin()', 'takes 1 argument'),
 ])
 def test_rejects_what_is_not_math(source, why):
     with pytest.raises(ExpressionError, match=why.replace('(', r'\(').replace('[', r'\[')):

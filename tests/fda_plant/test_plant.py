@@ -73,7 +73,10 @@ def test_noise_is_seeded_and_measurement_only():
     assert ma == [b.measure()[0] for _ in range(200)]
     assert ma != [c.measure()[0] for _ in range(200)]
     assert np.std(ma) == pytest.approx(0.02, rel=0.2)
-    assert a.y[0] == 0.0  # the state is untouched by measurement noise
+    # the state is untouched by measurement noise: same commands, same true outputs
+    clean = SimulatedPlant(model=NarmaPlant(), seed=7)
+    for u in (1.0, -2.0, 0.5):
+        np.testing.assert_array_equal(a.step([u]), clean.step([u]))
 
 
 def test_actuator_limits_and_non_finite_commands():

@@ -22,6 +22,18 @@ def test_defaults_and_overrides():
     assert s.detector_window == 5 and s.detector_threshold == 1e-5
 
 
+def test_exponent_without_a_dot_is_a_number():
+    assert parse_scenario('detector: {threshold: 1e-5}\n').detector_threshold == 1e-5
+
+
+def test_resolved_scenario_has_every_default_filled_in():
+    s = parse_scenario('plant: {model: narma}\nfailures: [{T: 3, expression: "1"}]\n')
+    assert s.raw['plant']['params'] == {'dt': 0.01, 'c': 5.0, 'k1': 100.0, 'm': 1.0}
+    assert s.raw['failures'][0] == {'name': 'f1', 'T': 3, 'profile': 'abrupt', 'alpha': 0.05,
+                                    'expression': '1', 'channel': 0}
+    assert s.raw['period'] == 0.01 and s.raw['noise'] == {'std': 0.0, 'variance': None}
+
+
 def test_noise_variance_becomes_std():
     s = parse_scenario('noise: {variance: 4.0e-4}\n')
     assert s.noise_std == pytest.approx(0.02)
@@ -47,7 +59,28 @@ BAD = [
     ('plant: {params: {mass: 1}}\n', 'plant.params.mass', 'unknown key'),
     ('plant: {params: {dt: .inf}}\n', 'plant.params.dt', 'must be finite'),
     ('plant: {u_limits: [1, -1]}\n', 'plant.u_limits', 'below upper'),
-    ('plant: {y_initial: [a, b]}\n', 'plant.y_initial', 'expected numbers'),
+    ('plant: {y_initial: [a, b]}\n', 'plant.y_initial[0]', 'expected a number'),
+    ("plant: {y_initial: ['1.5']}\n", 'plant.y_initial[0]', 'expected a number'),
+    ('plant: {y_initial: [true]}\n', 'plant.y_initial[0]', 'expected a number'),
+    ('name: ../../elsewhere\n', 'name', 'names the run folder'),
+    ('name: a/b\n', 'name', 'names the run folder'),
+    ('name: ""\n', 'name', 'names the run folder'),
+    ('noise: {std: false}\n', 'noise.std', 'expected a number'),
+    ('failures: [{T: 5, expression: "1", profile: incipient, alpha: 0}]\n',
+     'failures[0].alpha', 'alpha > 0'),
+    ('failures: [{T: 5, expression: "min(3)"}]\n', 'failures[0].expression', 'argument'),
+    ('failures: [{T: 5, expression: "sin(1, 2)"}]\n', 'failures[0].expression', 'argument'),
+    ('regulator: {law: first, estimator: {inputs: ["y(k)", "u(k)"]}}\n',
+     'regulator.estimator.inputs[1]', 'u(k) is not known'),
+    ('regulator: {estimator: {layers: [3, 5, 1]}}\n', 'regulator.estimator.layers',
+     '2 inputs are named'),
+    ('regulator: {estimator: {layers: [2, 5, 2]}}\n', 'regulator.estimator.layers',
+     'output layer'),
+    ('regulator: {corrective: {d_range: [5, 1]}}\n', 'regulator.corrective.d_range',
+     'low < high'),
+    ('regulator: {corrective: {window: 0}}\n', 'regulator.corrective.window', 'must be >= 1'),
+    ('regulator: {estimator: {activation: relu}}\n', 'regulator.estimator.activation',
+     'expected one of'),
     ('plant: [1, 2]\n', 'plant', 'expected a mapping'),
     ('failures: {T: 1}\n', 'failures', 'expected a list'),
     ('failures: [{expression: "y(k)"}]\n', 'failures[0].T', 'required'),
@@ -92,6 +125,8 @@ def test_bad_fields_name_file_and_field(text, field, message):
     (b'steps: [1, 2\n', 'not valid YAML'),
     (b'- 1\n- 2\n', 'expected a mapping'),
     (b'!!python/object/apply:os.system ["true"]\n', 'not valid YAML'),
+    (b'steps: 10\nsteps: 20\n', 'duplicate key'),
+    (b'steps: ' + b'9' * 5000 + b'\n', 'not a usable YAML'),
 ])
 def test_bad_files(tmp_path, content, message):
     path = tmp_path / 'bad.yaml'

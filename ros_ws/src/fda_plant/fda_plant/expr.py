@@ -27,6 +27,10 @@ FUNCTIONS: Mapping[str, Callable[..., float]] = {
     'min': min, 'max': max, 'sign': lambda x: float((x > 0) - (x < 0)),
     'step': lambda x: 1.0 if x >= 0 else 0.0,
 }
+# Number of arguments each function takes: (least, most); checked when the file is loaded.
+ARITY: Mapping[str, tuple] = {name: (1, 1) for name in FUNCTIONS}
+ARITY = {**ARITY, 'atan2': (2, 2), 'min': (2, 64), 'max': (2, 64)}
+MAX_NODES = 500     # syntax-tree size limit (the parser and our builder recurse)
 CONSTANTS: Mapping[str, float] = {'pi': math.pi, 'e': math.e}
 _BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv, ast.Pow: operator.pow, ast.Mod: operator.mod}
@@ -51,7 +55,7 @@ class Expression:
     def __call__(self, k: int, sample: Sample) -> float:
         try:
             return float(self._fn(k, sample))
-        except (ArithmeticError, ValueError) as err:
+        except (ArithmeticError, ValueError, TypeError) as err:
             # math domain error, 0-division, overflow: the plant leaves the model's domain.
             raise ExpressionError(f'{self.source!r} at k={k}: {err}') from err
 
@@ -67,6 +71,11 @@ def compile_expression(source: object, *, allow_signals: bool = True) -> Express
         tree = ast.parse(text.strip(), mode='eval')
     except SyntaxError as err:
         raise ExpressionError(f'{text!r} is not a valid expression: {err.msg}') from err
+    except (RecursionError, MemoryError, ValueError) as err:
+        raise ExpressionError(f'{text[:40]!r}...: too deeply nested') from err
+    size = sum(1 for _ in ast.walk(tree))
+    if size > MAX_NODES:
+        raise ExpressionError(f'{text[:40]!r}...: {size} syntax nodes, more than {MAX_NODES}')
     max_lag = {'y': -1, 'u': -1}
     min_lag = {'y': -1, 'u': -1}
     channels = {'y': -1, 'u': -1}
@@ -93,7 +102,12 @@ def compile_expression(source: object, *, allow_signals: bool = True) -> Express
         if isinstance(node, ast.Constant):
             if type(node.value) not in (int, float):
                 raise fail(node, f'constant {node.value!r} is not a number')
-            value = float(node.value)
+            try:
+                value = float(node.value)
+            except OverflowError as err:
+                raise fail(node, 'number too large') from err
+            if not math.isfinite(value):
+                raise fail(node, 'number too large')
             return lambda k, s: value
         if isinstance(node, ast.Name):
             if node.id == 'k':
@@ -139,8 +153,10 @@ def compile_expression(source: object, *, allow_signals: bool = True) -> Express
                 raise fail(node, f'unknown function {name!r}; allowed: {allowed}')
             fn = FUNCTIONS[name]
             args = [build(a) for a in node.args]
-            if not args:
-                raise fail(node, f'{name}() needs an argument')
+            least, most = ARITY[name]
+            if not least <= len(args) <= most:
+                count = least if least == most else f'{least} to {most}'
+                raise fail(node, f'{name}() takes {count} argument(s), got {len(args)}')
             if len(args) == 1:
                 arg = args[0]
                 return lambda k, s: fn(arg(k, s))

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import math
 import pathlib
+import re
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -120,6 +121,31 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """The safe loader, refusing duplicate keys, and reading 1e-5 as a number (YAML 1.1 reads
+    exponents without a dot, such as 1e-5, as strings)."""
+
+
+def _no_duplicates(loader, node, deep=False):
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f'duplicate key {key!r}', key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _no_duplicates)
+_StrictLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$'),
+    list('-+0123456789'))
+
+NAME_PATTERN = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$')
+
+
 class _Fields:
     """Typed access to a mapping that reports the file and the dotted field name on error."""
 
@@ -208,12 +234,14 @@ def parse_scenario(text: str, *, path: str = '<scenario>',
                    overrides: Mapping[str, Any] | None = None) -> Scenario:
     """Validate scenario YAML ``text``; see :func:`load_scenario`."""
     try:
-        raw = yaml.safe_load(text)
+        raw = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.YAMLError as err:
         mark = getattr(err, 'problem_mark', None)
         where = f' (line {mark.line + 1})' if mark else ''
         raise ScenarioError(f'not valid YAML{where}: {getattr(err, "problem", err)}',
                             path=path) from err
+    except (ValueError, RecursionError) as err:  # e.g. an integer of 5,000 digits
+        raise ScenarioError(f'not a usable YAML file: {err}', path=path) from err
     if raw is None:
         raise ScenarioError('empty file', path=path)
     f = _Fields(path)
@@ -234,22 +262,33 @@ def _set_dotted(raw: dict, dotted: str, value: Any, f: _Fields) -> None:
 
 
 def _build(raw: dict, f: _Fields, path: str) -> Scenario:
-    name = raw['name'] if raw['name'] is not None else pathlib.Path(path).stem
+    if raw['name'] is None:  # from the file name, made safe for a folder name
+        name = re.sub(r'[^A-Za-z0-9_.-]', '_', pathlib.Path(path).stem).strip('._') or 'run'
+    else:
+        name = raw['name']
     f.string(name, 'name')
+    if not NAME_PATTERN.match(name):
+        # The name becomes a folder name under runs/: no separators, no '..'.
+        raise f.error('name', f'use letters, digits, _ . - only (it names the run folder), '
+                      f'got {name!r}')
     f.string(raw['section'], 'section')
     f.string(raw['description'], 'description')
     steps = f.integer(raw['steps'], 'steps', low=1, high=MAX_STEPS)
     seed = f.integer(raw['seed'], 'seed', low=0, high=2 ** 32 - 1)
     mode = f.choice(raw['mode'], 'mode', MODES)
 
-    plant = f.mapping(raw['plant'], 'plant', DEFAULTS['plant'])
+    # Every merged mapping goes back into raw, so the dumped scenario.yaml is fully resolved.
+    plant = raw['plant'] = f.mapping(raw['plant'], 'plant', DEFAULTS['plant'])
     model = f.choice(plant['model'], 'plant.model', tuple(MODELS))
     params = f.mapping(plant['params'], 'plant.params', _model_defaults(model))
     params = {k: f.number(v, f'plant.params.{k}', positive=True) for k, v in params.items()}
+    plant['params'] = params
     nominal = MODELS[model](**params)
     y_initial = plant['y_initial']
     if not isinstance(y_initial, list):
         raise f.error('plant.y_initial', 'expected a list of samples y(0), y(-1), ...')
+    if nominal.n_outputs == 1:
+        f.numbers(y_initial, 'plant.y_initial')  # rejects '1.5' and true, which numpy takes
     try:
         rows = history_rows(y_initial, nominal.n_outputs)
     except (TypeError, ValueError) as err:
@@ -269,7 +308,9 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
                         'expression': None, 'channel': 0}
     for i, item in enumerate(raw['failures']):
         where = f'failures[{i}]'
-        item = f.mapping(item, where, failure_defaults)
+        item = raw['failures'][i] = f.mapping(item, where, failure_defaults)
+        if item['name'] is None:
+            item['name'] = f'f{i + 1}'
         for required in ('T', 'expression'):
             if item[required] is None:
                 raise f.error(f'{where}.{required}', 'required')
@@ -281,23 +322,26 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
                 raise f.error(f'{where}.expression',
                               f'uses {kind}{expression.channels[kind] + 1} but the plant has '
                               f'{width} {"outputs" if kind == "y" else "inputs"}')
+        profile = f.choice(item['profile'], f'{where}.profile', PROFILES)
+        alpha = f.number(item['alpha'], f'{where}.alpha', nonnegative=True)
+        if profile == 'incipient' and alpha == 0:
+            raise f.error(f'{where}.alpha', 'an incipient failure needs alpha > 0 (it never acts '
+                          'with 0)')
         failures.append(FailureSpec(
-            name=f.string(item['name'] if item['name'] is not None else f'f{i + 1}',
-                          f'{where}.name'),
+            name=f.string(item['name'], f'{where}.name'),
             onset=f.integer(item['T'], f'{where}.T', low=0),
-            profile=f.choice(item['profile'], f'{where}.profile', PROFILES),
-            alpha=f.number(item['alpha'], f'{where}.alpha', nonnegative=True),
-            expression=expression, channel=channel))
+            profile=profile, alpha=alpha, expression=expression, channel=channel))
 
-    noise = f.mapping(raw['noise'], 'noise', {'std': None, 'variance': None})
+    noise = raw['noise'] = f.mapping(raw['noise'], 'noise', {'std': None, 'variance': None})
     if noise['std'] is not None and noise['variance'] is not None:
         raise f.error('noise', 'give std or variance, not both')
     if noise['variance'] is not None:
         noise_std = math.sqrt(f.number(noise['variance'], 'noise.variance', nonnegative=True))
     else:
-        noise_std = f.number(noise['std'] or 0.0, 'noise.std', nonnegative=True)
+        noise_std = f.number(0.0 if noise['std'] is None else noise['std'], 'noise.std',
+                             nonnegative=True)
 
-    ref = f.mapping(raw['reference'], 'reference', DEFAULTS['reference'])
+    ref = raw['reference'] = f.mapping(raw['reference'], 'reference', DEFAULTS['reference'])
     reference_r = f.expression(ref['r'], 'reference.r', allow_signals=False)
     reference_a = tuple(f.numbers(ref['a'], 'reference.a'))
     reference_y_initial = f.numbers(ref['y_initial'], 'reference.y_initial')
@@ -349,7 +393,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         d_estimate=f.choice(cor['d_estimate'], 'regulator.corrective.d_estimate', D_ESTIMATES),
         d_range=d_range)
 
-    det = f.mapping(raw['detector'], 'detector', DEFAULTS['detector'])
+    det = raw['detector'] = f.mapping(raw['detector'], 'detector', DEFAULTS['detector'])
     detector_type = f.choice(det['type'], 'detector.type', DETECTORS)
     window = f.integer(det['window'], 'detector.window', low=1, high=100_000)
     threshold = f.number(det['threshold'], 'detector.threshold', positive=True)
@@ -358,6 +402,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     dt = float(params.get('dt', 0.01))
     period = dt if raw['period'] is None else f.number(raw['period'], 'period', positive=True)
     raw['name'] = name
+    raw['period'] = period
     return Scenario(
         name=name, path=path, steps=steps, seed=seed, mode=mode, period=period,
         plant_model=model, plant_params=params, y_initial=y_initial, u_limits=u_limits,
