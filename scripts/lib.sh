@@ -8,8 +8,10 @@ FDA_VENV=${FDA_VENV:-$FDA_ROOT/.venv}
 export FDA_ROOT FDA_VENV
 
 fda_die() {
-  # fda_die STEP MESSAGE: stop with the failing step and what to do about it.
+  # fda_die STEP MESSAGE: stop with the failing step and what to do about it. In an interactive
+  # shell that sourced this file it only returns 1 (callers pass it on), never closing the shell.
   echo "error: [$1] $2" >&2
+  case $- in *i*) return 1 ;; esac
   exit 1
 }
 
@@ -21,7 +23,7 @@ fda_dds_env() {
   # Loopback-only DDS by default. A user spreading the graph over several machines sets
   # FDA_DDS_PROFILE to their own Fast DDS XML profile.
   if [ -n "${FDA_DDS_PROFILE:-}" ]; then
-    [ -f "$FDA_DDS_PROFILE" ] || fda_die dds "FDA_DDS_PROFILE=$FDA_DDS_PROFILE is not a file"
+    [ -f "$FDA_DDS_PROFILE" ] || { fda_die dds "FDA_DDS_PROFILE=$FDA_DDS_PROFILE is not a file"; return 1; }
     export FASTRTPS_DEFAULT_PROFILES_FILE=$FDA_DDS_PROFILE
   else
     export FASTRTPS_DEFAULT_PROFILES_FILE=$FDA_ROOT/config/fastdds_loopback.xml
@@ -50,12 +52,13 @@ fda_claim_domain() {
     fi
   done
   fda_die dds "no free ROS_DOMAIN_ID in 1..100 (locks in $dir)"
+  return 1
 }
 
 fda_activate() {
   # Enter the built environment: venv (or the sourced ROS 2), then the workspace overlay.
-  [ -d "$FDA_VENV" ] || fda_die env "no virtual environment at $FDA_VENV: run scripts/setup.sh"
-  [ -f "$FDA_ROOT/ros_ws/install/setup.bash" ] || fda_die env "workspace not built: run scripts/setup.sh"
+  [ -d "$FDA_VENV" ] || { fda_die env "no virtual environment at $FDA_VENV: run scripts/setup.sh"; return 1; }
+  [ -f "$FDA_ROOT/ros_ws/install/setup.bash" ] || { fda_die env "workspace not built: run scripts/setup.sh"; return 1; }
   # shellcheck disable=SC1091
   . "$FDA_VENV/bin/activate"
   if ! fda_ros_is_sourced; then
@@ -69,6 +72,6 @@ fda_activate() {
   # shellcheck disable=SC1091
   . "$FDA_ROOT/ros_ws/install/setup.bash"
   [ "$had_u" = 1 ] && set -u
-  fda_dds_env
-  fda_claim_domain
+  fda_dds_env || return 1
+  fda_claim_domain || return 1
 }

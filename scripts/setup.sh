@@ -32,6 +32,17 @@ else
   mode=wheels
   req_files=(requirements/requirements.txt requirements/python.txt)
 fi
+# A venv half-made by an interrupted run, or made for the other mode, is made again.
+if [ -x "$FDA_VENV/bin/python" ]; then
+  if ! "$FDA_VENV/bin/python" -m pip --version >/dev/null 2>&1 \
+      || [ "$(cat "$stamp_dir/mode" 2>/dev/null || echo "$mode")" != "$mode" ]; then
+    echo "[setup] removing unusable or other-mode virtual environment $FDA_VENV"
+    rm -rf "$FDA_VENV"
+  fi
+fi
+if [ "$mode" = system-ros ] && ! command -v colcon >/dev/null 2>&1; then
+  fda_die colcon "ROS 2 Jazzy is sourced but colcon is not on PATH: apt-get install python3-colcon-common-extensions"
+fi
 if [ ! -x "$FDA_VENV/bin/python" ]; then
   echo "[setup] creating virtual environment $FDA_VENV ($mode)"
   if [ "$mode" = wheels ]; then
@@ -45,6 +56,7 @@ if [ ! -x "$FDA_VENV/bin/python" ]; then
     || fda_die venv "python3 -m venv failed: install the venv module (apt-get install python3-venv)"
 fi
 mkdir -p "$stamp_dir"
+echo "$mode" > "$stamp_dir/mode"
 
 # -- step 2: pinned packages -------------------------------------------------------------------
 req_hash=$(cat "${req_files[@]}" requirements/constraints.txt | sha256sum | cut -c1-16)

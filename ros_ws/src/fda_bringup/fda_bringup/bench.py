@@ -113,7 +113,7 @@ def graph_run(*, steps: int, mode: str, processes: bool, rate: float | None = No
         out = pathlib.Path(tmp) / 'run'
         args = ['--scenario', str(scenario), '--out', str(out), '--no-plots']
         args.append('--processes' if processes else '--in-process')
-        # Runs in a child so that each one has a fresh rclpy context and its own domain.
+        # Runs in a child so that each one has a fresh rclpy context (same ROS_DOMAIN_ID).
         code = subprocess.call([sys.executable, '-m', 'fda_bringup.run'] + args,
                                stdout=subprocess.DEVNULL)
         if code != 0:
@@ -147,9 +147,11 @@ def bench_realtime(args) -> None:
             summary = graph_run(steps=args.steps, mode='realtime', processes=processes,
                                 rate=rate)
             miss = summary['deadline_misses'] / summary['steps']
+            own_late = summary['late_ticks'] / summary['steps']
             ratio = miss / late if late > 0 else float('inf') if miss > 0 else 0.0
             row.append(f'{"multi-process" if processes else "in-process"} misses '
-                       f'{100 * miss:6.2f} % ({ratio:.2f}x)')
+                       f'{100 * miss:6.2f} % ({ratio:.2f}x), plant late ticks '
+                       f'{100 * own_late:5.2f} %')
         print(' | '.join(row), flush=True)
     print('target: deadline-miss rate <= 1.5x the bare timer late-tick rate')
 

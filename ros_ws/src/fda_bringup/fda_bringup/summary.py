@@ -86,6 +86,7 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
         'convergence_step': int(last_state.convergence_step) if last_state else -1,
         'failure_output': column(truths, n_out, 'failure_output', ny),
         'deadline_misses': int(outputs[last].deadline_misses),
+        'late_ticks': int(outputs[last].late_ticks),
         'recording_gaps': {t: g for t, g in gaps.items() if g},
     }
 
@@ -127,6 +128,7 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
         'first_out_of_bounds_step': _first(out_of_bounds),
         'output_limit': scenario.output_limit,
         'deadline_misses': arrays['deadline_misses'],
+        'late_ticks': arrays['late_ticks'],
         'recording_gaps': arrays['recording_gaps'],
         **_regulator_figures(arrays),
         'wall_s': round(wall_s, 3),

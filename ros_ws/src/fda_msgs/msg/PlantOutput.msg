@@ -10,4 +10,6 @@ float64[] u_applied         # input u(k-1) that produced y(k), after actuator li
 int64 command_step          # step index of the command applied over [k-1, k); -1 if none (initial
                             # sample, or a held command after a deadline miss in real-time mode)
 uint64 deadline_misses      # real-time mode: commands late so far (count); always 0 in lock-step
+uint64 late_ticks           # real-time mode: ticks of the plant itself more than half a period
+                            # late so far (count); the timer skips the slots it missed
 bool final                  # true on the last sample of the run (k == steps)

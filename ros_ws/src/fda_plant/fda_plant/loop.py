@@ -17,6 +17,7 @@ class Sample:
     u_applied: np.ndarray     # u(k-1) after limits, shape (n_inputs,)
     command_step: int         # step of the command applied over [k-1, k); -1 if none / held
     deadline_misses: int      # count so far (real-time mode)
+    late_ticks: int           # real-time ticks that came more than half a period late, so far
     final: bool               # k == steps
     failure_output: np.ndarray  # true f(k) added to y(k), ground truth for scoring
     y_true: np.ndarray          # noise-free y(k)
@@ -34,11 +35,15 @@ class PlantLoop:
     still connecting at start-up is not counted as missed deadlines.
     """
 
-    def __init__(self, plant: SimulatedPlant, *, steps: int, realtime: bool) -> None:
+    def __init__(self, plant: SimulatedPlant, *, steps: int, realtime: bool,
+                 period: float = 0.0) -> None:
         self.plant = plant
         self.steps = steps
         self.realtime = realtime
+        self.period = period
         self.deadline_misses = 0
+        self.late_ticks = 0
+        self._last_tick: float | None = None
         self.stale_commands = 0
         self._pending: tuple[int, np.ndarray] | None = None
         self._held = plant.clip(np.zeros(plant.model.n_inputs))
@@ -74,10 +79,16 @@ class PlantLoop:
             return None
         return self._advance(u, step)
 
-    def on_tick(self) -> Sample | None:
-        """Real-time tick: advance one sample, holding the last command if none came in time."""
+    def on_tick(self, now: float | None = None) -> Sample | None:
+        """Real-time tick at time ``now`` (s): advance one sample, holding the last command if
+        none came in time. A tick more than half a period after the previous one's slot is
+        counted in ``late_ticks`` (the plant's own sampling was late; the timer skips slots)."""
         if self.done:
             return None
+        if now is not None:
+            if self._last_tick is not None and now - self._last_tick > 1.5 * self.period:
+                self.late_ticks += 1
+            self._last_tick = now
         if self._pending is not None and self._pending[0] == self.plant.k:
             step, u = self._pending
             self._pending = None
@@ -95,6 +106,7 @@ class PlantLoop:
     def _sample(self, applied, command_step: int) -> Sample:
         return Sample(step=self.plant.k, y=self.plant.measure(), u_applied=np.asarray(applied),
                       command_step=command_step, deadline_misses=self.deadline_misses,
+                      late_ticks=self.late_ticks,
                       final=self.plant.k >= self.steps,
                       failure_output=self.plant.last_failure_output.copy(), y_true=self.plant.y,
                       active_failures=self.plant.last_active_failures)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+import time
 
 from fda_msgs.msg import ControlCommand, PlantOutput, PlantTruth
 from rclpy.node import Node
@@ -23,6 +24,8 @@ PARAMS = (
           low=0, high=100),
     Param('resend_timeout', 1.0, 'lock-step: publish y(k) again when no command came (s)',
           low=0.01, high=3600.0),
+    Param('linger', 2.0, 'after the last sample, keep serving this long, then exit (s)',
+          low=0.0, high=3600.0),
 )
 
 
@@ -36,10 +39,11 @@ class PlantNode(Node):
         mode = p['mode'] or scenario.mode
         self.period = p['period'] or scenario.period
         self.loop = PlantLoop(make_plant(scenario), steps=scenario.steps,
-                              realtime=mode == 'realtime')
+                              realtime=mode == 'realtime', period=self.period)
         self.dt = scenario.dt
         self.expected_subscribers = p['expected_subscribers']
         self.resend_timeout = p['resend_timeout']
+        self.linger = p['linger']
         self.finished = False
         self.resends = 0
         self._msg = PlantOutput()
@@ -87,7 +91,7 @@ class PlantNode(Node):
             self.publish(sample)
 
     def on_tick(self) -> None:
-        sample = self.loop.on_tick()
+        sample = self.loop.on_tick(time.monotonic())
         if sample is not None:
             self.publish(sample)
         if self.loop.done and self._tick is not None:
@@ -97,7 +101,8 @@ class PlantNode(Node):
         wall = (self.get_clock().now() - self._t0).nanoseconds * 1e-9
         self.get_logger().info(
             f'done: {self.loop.step} steps in {wall:.3f} s ({self.loop.step / wall:.1f} steps/s), '
-            f'deadline misses {self.loop.deadline_misses}, stale commands '
+            f'deadline misses {self.loop.deadline_misses}, late ticks {self.loop.late_ticks}, '
+            f'stale commands '
             f'{self.loop.stale_commands}, re-sent samples {self.resends}')
 
     def publish(self, sample: Sample) -> None:
@@ -108,6 +113,7 @@ class PlantNode(Node):
         msg.u_applied = sample.u_applied.tolist()
         msg.command_step = sample.command_step
         msg.deadline_misses = sample.deadline_misses
+        msg.late_ticks = sample.late_ticks
         msg.final = sample.final
         self.output_pub.publish(msg)
         # Ground truth after the output: off the lock-step chain (only the recorder reads it).
@@ -122,6 +128,11 @@ class PlantNode(Node):
             self._t0 = self.get_clock().now()
         if sample.final:
             self.report()
+            # Stay until the last samples are acknowledged by their readers, then exit.
+            self.create_timer(self.linger, self._finish)
+
+    def _finish(self) -> None:
+        self.finished = True
 
 
 def main(args=None) -> None:

@@ -10,6 +10,7 @@ import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -56,7 +57,10 @@ def declare(node: Node, params: Sequence[Param]) -> dict:
         elif p.low is not None and isinstance(p.default, int):
             descriptor.integer_range = [IntegerRange(from_value=int(p.low),
                                                      to_value=int(p.high), step=0)]
-        node.declare_parameter(p.name, p.default, descriptor)
+        try:
+            node.declare_parameter(p.name, p.default, descriptor)
+        except ParameterException as err:  # wrong type, out of range: one line, exit code 2
+            raise FdaError(f'parameter {p.name}: {err}') from err
     values = {p.name: node.get_parameter(p.name).value for p in params}
     for name, value in values.items():
         reason = _check(by_name[name], value)

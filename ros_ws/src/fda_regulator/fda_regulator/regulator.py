@@ -106,6 +106,18 @@ class Regulator:
         sample = self.history.sampler(offset)
         return np.array([e(0, sample) for e in self.estimator_spec.inputs])
 
+    def skip(self, step: int, y) -> None:
+        """Take y(step) without deciding (real time: its fault status came too late). The
+        plant holds the last command over this step, and the histories say so."""
+        y = np.asarray(y, dtype=float)
+        self.nominal.observe(y)
+        self.history.y.appendleft(y.copy())
+        held = self.history.u[0].copy()
+        self.history.u.appendleft(held)
+        self._y_prev = y
+        free, gain = self.nominal.free_and_gain()
+        self._predicted = free + gain @ held
+
     def decide(self, step: int, y, alarm: bool) -> Decision:
         start = time.perf_counter()
         y = np.asarray(y, dtype=float)

@@ -60,6 +60,8 @@ class RegulatorNode(Node):
         if not ready:
             return
         k = max(ready)
+        for skipped in sorted(s for s in self._outputs if s < k):
+            self.regulator.skip(skipped, self._outputs[skipped].y)  # keep the history right
         output = self._outputs[k]
         alarm = self._alarms.get(k, False)
         self._outputs = {s: m for s, m in self._outputs.items() if s > k}
