@@ -2,7 +2,8 @@
 # Benchmarks (print figures, never assert):
 #   scripts/bench.sh graph     [--steps N] [--repeats R]   lock-step graph vs bare round trip
 #   scripts/bench.sh realtime  [--steps N] [--rates 100 1000]  deadline misses vs bare timer
-#   scripts/bench.sh all       both
+#   scripts/bench.sh regulator [--scenario S]              per-law compute per step, numpy vs torch
+#   scripts/bench.sh all       graph and realtime
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 "$here/setup.sh" >&2

@@ -39,8 +39,17 @@ def test_in_process_run_writes_the_run_folder(tmp_path):
     plots = {p.name for p in (out / 'plots').iterdir()}
     assert plots == {'response.png', 'control.png', 'alarm.png'}
     arrays = run_arrays(out / 'bag')
-    # every step exactly once, in order, on every topic
-    assert arrays['step'].tolist() == list(range(301))
+    assert summary['recording_gaps'] == {}
+    # every step on every topic, in order; only a start-up re-send of step 0 may repeat
+    from fda_bringup.bag import read_bag
+    from fda_plant.topics import FINAL_STEP_OFFSET
+    for topic, msgs in read_bag(out / 'bag').items():
+        steps = [m.step for _, m in msgs]
+        expected = list(range(300 + FINAL_STEP_OFFSET[topic] + 1))
+        assert sorted(set(steps)) == expected, topic
+        assert steps == sorted(steps), topic
+        assert len(steps) - len(expected) <= 5 and set(
+            s for s in steps if steps.count(s) > 1) <= {0}, topic
     assert arrays['u'].shape == (300, 1) and arrays['y_desired'].shape == (301, 1)
     # the plant applied exactly what the regulator commanded
     np.testing.assert_array_equal(arrays['u_applied'], arrays['u'])

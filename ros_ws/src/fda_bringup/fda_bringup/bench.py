@@ -4,6 +4,8 @@
                   recorder) against the bare rclpy round-trip rate between two processes
   bench realtime  deadline-miss rate of the graph in real-time mode at 100 Hz and 1 kHz against
                   the late-tick rate of a bare rclpy timer at the same rate
+  bench regulator per-law p50/p99 compute time of one regulator step (in-process, no DDS), and
+                  the numpy estimator's training step against a plain torch implementation
 """
 from __future__ import annotations
 
@@ -156,6 +158,68 @@ def bench_realtime(args) -> None:
     print('target: deadline-miss rate <= 1.5x the bare timer late-tick rate')
 
 
+def bench_regulator(args) -> None:
+    import numpy as np
+    from fda_plant.scenario import load_scenario
+
+    from .run import resolve_scenario
+    from .simulate import simulate
+    path = resolve_scenario(args.scenario)
+    print(f'regulator compute per step, {path.stem}, {args.steps} steps (offline core, no DDS)')
+    for law in ('nominal', 'first', 'corrective'):
+        s = load_scenario(path, overrides={'regulator.law': law, 'steps': args.steps})
+        out = simulate(s)
+        start = max(out['estimator_start_step'], 0)
+        us = out['compute_time'][start:] * 1e6
+        print(f'  {law:10s} p50 {np.percentile(us, 50):7.1f} us  p99 {np.percentile(us, 99):7.1f} '
+              f'us  (steps {start}..{args.steps - 1})')
+    est = load_scenario(path).estimator
+    numpy_us, torch_us = _estimator_step_times(est, args.samples)
+    print(f'estimator {"-".join(map(str, est.layers))}, {est.steps_per_sample} back-propagation '
+          f'steps per sample: numpy p50 {np.percentile(numpy_us, 50):.1f} us, plain torch p50 '
+          f'{np.percentile(torch_us, 50):.1f} us (torch / numpy = '
+          f'{np.percentile(torch_us, 50) / np.percentile(numpy_us, 50):.1f}x)')
+    print('target: corrective law p99 <= 200 us')
+
+
+def _estimator_step_times(spec, samples: int):
+    import numpy as np
+    import torch
+    from fda_regulator.estimator import OnlineMlp
+    rng = np.random.default_rng(0)
+    xs = rng.uniform(-1, 1, (samples, spec.layers[0]))
+    ts = 0.5 * np.sin(xs[:, :1] * xs[:, 1:2]) if spec.layers[0] > 1 else 0.5 * xs[:, :1]
+    net = OnlineMlp(layers=spec.layers, learning_rate=spec.learning_rate,
+                    steps_per_sample=spec.steps_per_sample, activation=spec.activation)
+    numpy_us = []
+    for x, t in zip(xs, ts):
+        start = time.perf_counter()
+        net.train(x, t)
+        net.predict(x)
+        numpy_us.append((time.perf_counter() - start) * 1e6)
+    torch.set_num_threads(1)
+    act = torch.nn.Tanh if spec.activation == 'tanh' else torch.nn.Sigmoid
+    layers = []
+    for i, (a, b) in enumerate(zip(spec.layers, spec.layers[1:])):
+        layers.append(torch.nn.Linear(a, b, dtype=torch.float64))
+        if i < len(spec.layers) - 2:
+            layers.append(act())
+    model = torch.nn.Sequential(*layers)
+    opt = torch.optim.SGD(model.parameters(), lr=spec.learning_rate)
+    torch_us = []
+    for x, t in zip(torch.from_numpy(xs), torch.from_numpy(ts)):
+        start = time.perf_counter()
+        for _ in range(spec.steps_per_sample):
+            opt.zero_grad()
+            loss = 0.5 * ((model(x) - t) ** 2).sum()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            model(x)
+        torch_us.append((time.perf_counter() - start) * 1e6)
+    return np.array(numpy_us), np.array(torch_us)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ['_pong']:
@@ -170,8 +234,13 @@ def main(argv=None) -> int:
     r = sub.add_parser('realtime', help='deadline misses vs bare timer late ticks')
     r.add_argument('--steps', type=int, default=10000)
     r.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0])
+    g = sub.add_parser('regulator', help='per-law compute per step; numpy vs torch estimator')
+    g.add_argument('--scenario', default='s4_1_1_1_abrupt')
+    g.add_argument('--steps', type=int, default=2000)
+    g.add_argument('--samples', type=int, default=2000)
     args = ap.parse_args(argv)
-    {'graph': bench_graph, 'realtime': bench_realtime}[args.what](args)
+    {'graph': bench_graph, 'realtime': bench_realtime,
+     'regulator': bench_regulator}[args.what](args)
     return 0
 
 

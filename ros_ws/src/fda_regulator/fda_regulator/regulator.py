@@ -7,6 +7,7 @@ fy(k) = y(k) - (nominal-model prediction of y(k)), and u(k) comes from (3.30) or
 """
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -160,7 +161,7 @@ class Regulator:
                 errors.append(float(net.train(x_prev, [fy[i]])[0]))  # fy - nfy before update
         x_now = self._inputs(0)
         estimates = [float(net.predict(x_now)[0]) for net in self.estimators]
-        if not (np.all(np.isfinite(estimates)) and np.all(np.isfinite(errors))):
+        if not all(map(math.isfinite, estimates + errors)):
             # A diverged estimator must not reach the actuator: the nominal law takes over.
             self.estimator_diverged_step = k if self.estimator_diverged_step < 0 else \
                 self.estimator_diverged_step
