@@ -42,3 +42,10 @@ def test_non_finite_output_raises_the_alarm():
 def test_bad_parameters(kwargs):
     with pytest.raises(ValueError):
         TrackingMseDetector(**kwargs)
+
+
+def test_forced_false_alarm_of_4_1_4():
+    det = TrackingMseDetector(window=2, threshold=1.0, forced_alarm_step=3)
+    out = [det.update(k, [0.0], [0.0]) for k in range(6)]
+    assert [d.alarm for d in out] == [False, False, False, True, False, False]
+    assert out[-1].first_alarm_step == 3

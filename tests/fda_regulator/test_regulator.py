@@ -62,3 +62,13 @@ def test_4_1_2_nominal_only_goes_unbounded(name, leaves):
     y = simulate(s)['y'][:, 0]
     first = int(np.flatnonzero(np.abs(y) >= s.output_limit)[0])
     assert leaves[0] <= first <= leaves[1]
+
+
+def test_4_1_4_false_alarm_both_laws_keep_tracking():
+    path = ROOT / 'scenarios' / 's4_1_4_false_alarm.yaml'
+    for law in ('first', 'corrective'):
+        s = load_scenario(path, overrides={'regulator.law': law})
+        out = simulate(s)
+        assert out['first_alarm_step'] == 100 and out['estimator_start_step'] == 100
+        err = (out['y_desired'] - out['y'])[101:]
+        assert math.sqrt(float(np.mean(err ** 2))) < 0.05, law

@@ -20,7 +20,8 @@ def simulate(scenario: Scenario) -> dict:
     loop = PlantLoop(make_plant(scenario), steps=scenario.steps, realtime=False)
     detector = make_detector(kind=scenario.detector_type, window=scenario.detector_window,
                              threshold=scenario.detector_threshold,
-                             evaluate_every=scenario.detector_every)
+                             evaluate_every=scenario.detector_every,
+                             forced_alarm_step=scenario.forced_alarm_step)
     y_desired = make_reference(scenario)
     regulator = Regulator(scenario)
     n = scenario.steps

@@ -25,7 +25,8 @@ class DetectorNode(Node):
         self.detector = make_detector(kind=scenario.detector_type,
                                       window=scenario.detector_window,
                                       threshold=scenario.detector_threshold,
-                                      evaluate_every=scenario.detector_every)
+                                      evaluate_every=scenario.detector_every,
+                                      forced_alarm_step=scenario.forced_alarm_step)
         self.y_desired = make_reference(scenario)
         self.next_step = 0
         self._msg = FaultStatus()

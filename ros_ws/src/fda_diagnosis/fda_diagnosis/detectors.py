@@ -33,16 +33,20 @@ class TrackingMseDetector:
         lambda (plant units^2).
     evaluate_every : int
         evaluation period (samples); the first evaluation is at the first full window.
+    forced_alarm_step : int
+        A false alarm injected at this step whatever the metric (section 4.1.4); -1: none.
     """
 
     name = 'tracking_mse'
 
-    def __init__(self, *, window: int, threshold: float, evaluate_every: int = 1) -> None:
+    def __init__(self, *, window: int, threshold: float, evaluate_every: int = 1,
+                 forced_alarm_step: int = -1) -> None:
         if window < 1 or evaluate_every < 1 or not threshold > 0:
             raise ValueError('window and evaluate_every must be >= 1 and threshold > 0')
         self.window = window
         self.threshold = threshold
         self.evaluate_every = evaluate_every
+        self.forced_alarm_step = forced_alarm_step
         self._sq = deque(maxlen=window)
         self._sum = 0.0
         self._count = 0
@@ -70,12 +74,18 @@ class TrackingMseDetector:
         else:
             self._last = Detection(step=step, alarm=last.alarm, metric=last.metric,
                                    first_alarm_step=last.first_alarm_step)
+        if step == self.forced_alarm_step:
+            first = self._last.first_alarm_step
+            self._last = Detection(step=step, alarm=True, metric=self._last.metric,
+                                   first_alarm_step=step if first < 0 else first)
         return self._last
 
 
-def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: int):
+def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: int,
+                  forced_alarm_step: int = -1):
     """Detector named ``kind`` (see fda_plant.scenario.DETECTORS)."""
     if kind == 'tracking_mse':
         return TrackingMseDetector(window=window, threshold=threshold,
-                                   evaluate_every=evaluate_every)
+                                   evaluate_every=evaluate_every,
+                                   forced_alarm_step=forced_alarm_step)
     raise ValueError(f'unknown detector {kind!r}')

@@ -90,6 +90,7 @@ class Scenario:
     detector_window: int
     detector_threshold: float
     detector_every: int
+    forced_alarm_step: int   # injected false alarm (section 4.1.4); -1: none
     raw: dict = field(repr=False, default_factory=dict)
 
     @property
@@ -117,7 +118,8 @@ DEFAULTS: dict[str, Any] = {
         'corrective': {'eta0': 0.5, 'epsilon': 0.01, 'delta': 1e-3, 'window': 10,
                        'd_estimate': 'finite_difference', 'd_range': [10.0, 220.0]},
     },
-    'detector': {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5, 'evaluate_every': 1},
+    'detector': {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5, 'evaluate_every': 1,
+                 'forced_alarm_step': None},
 }
 
 
@@ -398,6 +400,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     window = f.integer(det['window'], 'detector.window', low=1, high=100_000)
     threshold = f.number(det['threshold'], 'detector.threshold', positive=True)
     every = f.integer(det['evaluate_every'], 'detector.evaluate_every', low=1, high=100_000)
+    forced = -1 if det['forced_alarm_step'] is None else f.integer(
+        det['forced_alarm_step'], 'detector.forced_alarm_step', low=0)
 
     dt = float(params.get('dt', 0.01))
     period = dt if raw['period'] is None else f.number(raw['period'], 'period', positive=True)
@@ -411,7 +415,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         reference_r=reference_r, reference_a=reference_a,
         reference_y_initial=reference_y_initial, law=law, sliding_a=sliding_a,
         estimator=estimator, corrective=corrective, detector_type=detector_type,
-        detector_window=window, detector_threshold=threshold, detector_every=every, raw=raw)
+        detector_window=window, detector_threshold=threshold, detector_every=every,
+        forced_alarm_step=forced, raw=raw)
 
 
 def _model_defaults(model: str) -> dict:
