@@ -117,3 +117,47 @@ def test_real_time_in_process_holds_late_commands_honestly(tmp_path):
         elif k > 0:
             # a held command repeats what was applied before
             assert list(m.u_applied) == list(outputs[k - 1].u_applied)
+
+
+def test_nodes_in_one_executor_raise_the_emergency_on_diagnostics(tmp_path):
+    """plant, detector and regulator spun in-process with a test subscriber: nominal control of
+    4.1.2.1 leaves the controllable region and the regulator says so, as ERROR."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from fda_diagnosis.detector_node import DetectorNode
+    from fda_plant.executor import make_executor
+    from fda_plant.plant_node import PlantNode
+    from fda_plant.ros_common import RELIABLE
+    from fda_regulator.regulator_node import RegulatorNode
+    from rclpy.node import Node
+
+    scenario = tmp_path / 's.yaml'
+    scenario.write_text('steps: 400\nfailures:\n'
+                        '  - {T: 20, expression: "0.5*sin(y(k)*y(k-1))"}\n'
+                        '  - {T: 100, expression: "0.5*y(k)*y(k-1)"}\n'
+                        'regulator: {emergency: {surface_bound: 100.0}}\n')
+    rclpy.init(args=['--ros-args', '-p', f'scenario:={scenario}', '-p', 'linger:=0.0'])
+    nodes = []
+    try:
+        nodes = [DetectorNode(), RegulatorNode(), PlantNode(), Node('probe')]
+        probe = nodes[-1]
+        emergencies, diagnostics = [], []
+        probe.create_subscription(DiagnosticStatus, 'regulator/emergency', emergencies.append,
+                                  RELIABLE)
+        probe.create_subscription(DiagnosticArray, 'diagnostics', diagnostics.append, RELIABLE)
+        executor = make_executor()
+        for node in nodes:
+            executor.add_node(node)
+        import time
+        deadline = time.monotonic() + 60
+        while not (emergencies and any(s.level == DiagnosticStatus.ERROR
+                                       for a in diagnostics for s in a.status)):
+            executor.spin_once(timeout_sec=0.1)
+            assert time.monotonic() < deadline, 'no emergency reported'
+        assert emergencies[-1].level == DiagnosticStatus.ERROR
+        assert '|S| exceeded 100' in emergencies[-1].message
+        step = int(dict((kv.key, kv.value) for kv in emergencies[-1].values)['emergency_step'])
+        assert 100 < step < 260  # before |y| passes 10 at about 231
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()

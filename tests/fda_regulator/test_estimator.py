@@ -53,3 +53,36 @@ def test_seed_reproducible_and_divergence_detected():
 def test_bad_structures(kwargs):
     with pytest.raises(ValueError):
         OnlineMlp(learning_rate=0.1, **kwargs)
+
+
+def test_numpy_estimator_matches_a_plain_torch_one():
+    """The same MLP in torch (as in scripts/bench.sh regulator), trained on the same samples
+    from the same weights, gives the same predictions to rounding."""
+    torch = pytest.importorskip('torch')
+    net = OnlineMlp(layers=(2, 30, 30, 1), learning_rate=0.1, steps_per_sample=5, seed=2)
+    layers = []
+    for i, (w, b) in enumerate(zip(net.weights, net.biases)):
+        lin = torch.nn.Linear(w.shape[1], w.shape[0], dtype=torch.float64)
+        with torch.no_grad():
+            lin.weight.copy_(torch.from_numpy(w))
+            lin.bias.copy_(torch.from_numpy(b))
+        layers.append(lin)
+        if i < len(net.weights) - 1:
+            layers.append(torch.nn.Tanh())
+    model = torch.nn.Sequential(*layers)
+    opt = torch.optim.SGD(model.parameters(), lr=0.1)
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        x = rng.uniform(-1, 1, 2)
+        t = np.array([0.5 * np.sin(x[0] * x[1])])
+        net.train(x, t)
+        xt, tt = torch.from_numpy(x), torch.from_numpy(t)
+        for _ in range(5):
+            opt.zero_grad()
+            (0.5 * ((model(xt) - tt) ** 2).sum()).backward()
+            opt.step()
+    probe = rng.uniform(-1, 1, (20, 2))
+    with torch.no_grad():
+        expected = model(torch.from_numpy(probe)).numpy()[:, 0]
+    got = np.array([net.predict(p)[0] for p in probe])
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-10)

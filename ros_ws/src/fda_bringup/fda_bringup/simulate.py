@@ -54,6 +54,8 @@ def simulate(scenario: Scenario) -> dict:
         sample = loop.on_command(k, decision.u)
     out['first_alarm_step'] = detection.first_alarm_step
     out['estimator_start_step'] = regulator.estimator_start_step
+    out['emergency_step'] = regulator.emergency_step
+    out['emergency'] = regulator.emergency_reason or None
     out['convergence_step'] = (regulator.corrective[0].convergence_step
                                if regulator.corrective else -1)
     return out

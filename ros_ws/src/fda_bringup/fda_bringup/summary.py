@@ -84,6 +84,7 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
         'estimator_output': column(states, n_cmd, 'estimator_output', ny),
         'estimator_error': column(states, n_cmd, 'estimator_error', ny),
         'convergence_step': int(last_state.convergence_step) if last_state else -1,
+        'emergency': last_state.emergency_reason if last_state and last_state.emergency else None,
         'failure_output': column(truths, n_out, 'failure_output', ny),
         'deadline_misses': int(outputs[last].deadline_misses),
         'late_ticks': int(outputs[last].late_ticks),
@@ -147,6 +148,7 @@ def _regulator_figures(arrays: dict) -> dict:
     micros = times[np.isfinite(times)] * 1e6
     converged = arrays['convergence_step']
     return {
+        'emergency': arrays['emergency'],
         'estimator_start_step': start,
         'estimator_converged_step': converged if converged >= 0 else None,
         'estimator_rms_error': float(math.sqrt(np.mean(finite ** 2))) if finite.size else None,

@@ -12,3 +12,5 @@ bool converged              # true once the on-line estimator met its convergenc
 int64 convergence_step      # T_c, the step the criterion first held; -1 while not yet
 uint32 search_iterations    # gradient-search iterations used for u(k) (count; 0 if no search)
 float64 compute_time        # wall time spent computing u(k) (s)
+bool emergency              # the plant has left the controllable region (latched)
+string emergency_reason     # why: surface bound exceeded, actuator saturated, estimator diverged

@@ -83,6 +83,8 @@ class Scenario:
     reference_a: tuple
     reference_y_initial: list
     law: str
+    emergency_surface_bound: float   # |S| beyond this: the plant left the controllable region
+    emergency_saturation_steps: int  # the actuator at a limit this many steps in a row: same
     sliding_a: float        # a of the sliding surface (3.1) (1/s)
     estimator: EstimatorSpec
     corrective: CorrectiveSpec
@@ -117,6 +119,7 @@ DEFAULTS: dict[str, Any] = {
                       'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh'},
         'corrective': {'eta0': 0.5, 'epsilon': 0.01, 'delta': 1e-3, 'window': 10,
                        'd_estimate': 'finite_difference', 'd_range': [10.0, 220.0]},
+        'emergency': {'surface_bound': 1.0e4, 'saturation_steps': 20},
     },
     'detector': {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5, 'evaluate_every': 1,
                  'forced_alarm_step': None},
@@ -381,6 +384,12 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         steps_per_sample=f.integer(est['steps_per_sample'],
                                    'regulator.estimator.steps_per_sample', low=1, high=1000),
         activation=f.choice(est['activation'], 'regulator.estimator.activation', ACTIVATIONS))
+    emg = regulator['emergency'] = f.mapping(regulator['emergency'], 'regulator.emergency',
+                                             DEFAULTS['regulator']['emergency'])
+    surface_bound = f.number(emg['surface_bound'], 'regulator.emergency.surface_bound',
+                             positive=True)
+    saturation_steps = f.integer(emg['saturation_steps'], 'regulator.emergency.saturation_steps',
+                                 low=1, high=10_000_000)
     cor = f.mapping(regulator['corrective'], 'regulator.corrective',
                     DEFAULTS['regulator']['corrective'])
     regulator['corrective'] = cor
@@ -414,6 +423,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         noise_std=noise_std,
         reference_r=reference_r, reference_a=reference_a,
         reference_y_initial=reference_y_initial, law=law, sliding_a=sliding_a,
+        emergency_surface_bound=surface_bound, emergency_saturation_steps=saturation_steps,
         estimator=estimator, corrective=corrective, detector_type=detector_type,
         detector_window=window, detector_threshold=threshold, detector_every=every,
         forced_alarm_step=forced, raw=raw)

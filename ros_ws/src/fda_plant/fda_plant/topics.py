@@ -5,6 +5,8 @@ COMMAND = 'regulator/command'              # fda_msgs/ControlCommand
 REGULATOR_STATE = 'regulator/state'        # fda_msgs/RegulatorState
 FAULT_STATUS = 'diagnosis/fault_status'    # fda_msgs/FaultStatus
 PLANT_TRUTH = 'plant/truth'                # fda_msgs/PlantTruth (simulated plants only)
+EMERGENCY = 'regulator/emergency'          # diagnostic_msgs/DiagnosticStatus, on change
+DIAGNOSTICS = 'diagnostics'                # diagnostic_msgs/DiagnosticArray: /diagnostics at root
 
 # Message type of each topic, as rosbag2 and the recorder name it.
 TYPES = {

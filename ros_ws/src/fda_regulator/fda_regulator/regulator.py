@@ -41,6 +41,8 @@ class Decision:
     converged: bool = False
     convergence_step: int = -1
     search_iterations: int = 0
+    emergency: bool = False
+    emergency_reason: str = ''
 
 
 class _History:
@@ -82,6 +84,12 @@ class Regulator:
         self.corrective = None
         self.estimator_start_step = -1
         self.estimator_diverged_step = -1
+        self.u_limits = scenario.u_limits
+        self.surface_bound = scenario.emergency_surface_bound
+        self.saturation_steps = scenario.emergency_saturation_steps
+        self._saturated_run = 0
+        self.emergency_reason = ''      # latched once set
+        self.emergency_step = -1
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
         self._estimate = None       # NF made at k-1 for y(k)
         self._y_prev = history_rows(scenario.y_initial, ny)[1] if len(
@@ -144,10 +152,31 @@ class Regulator:
         else:
             u = self._accommodate(k, y, yd, yd_next, surface, free, gain, decision)
         decision.u = np.asarray(u, dtype=float)
+        self._watch_controllability(k, surface, decision)
         self.history.u.appendleft(decision.u.copy())
         self._predicted = free + gain @ decision.u
         decision.compute_time = time.perf_counter() - start
         return decision
+
+    def _watch_controllability(self, k: int, surface, decision: Decision) -> None:
+        """Latch an emergency when the plant leaves the controllable region (Fig. 3.2): |S|
+        past its bound, or the actuator at a limit for ``saturation_steps`` steps in a row."""
+        low, high = self.u_limits
+        u = decision.u
+        at_limit = bool(np.any((u <= low) | (u >= high)) or not np.all(np.isfinite(u)))
+        self._saturated_run = self._saturated_run + 1 if at_limit else 0
+        if not self.emergency_reason:
+            reason = ''
+            if any(not abs(s) <= self.surface_bound for s in surface):
+                reason = f'|S| exceeded {self.surface_bound:g} at step {k}'
+            elif self._saturated_run >= self.saturation_steps:
+                reason = f'actuator at its limit for {self._saturated_run} steps at step {k}'
+            elif self.estimator_diverged_step >= 0:
+                reason = f'estimator diverged at step {self.estimator_diverged_step}'
+            if reason:
+                self.emergency_reason, self.emergency_step = reason, k
+        decision.emergency = bool(self.emergency_reason)
+        decision.emergency_reason = self.emergency_reason
 
     def _accommodate(self, k, y, yd, yd_next, surface, free, gain, decision) -> np.ndarray:
         n_out = self.model.n_outputs

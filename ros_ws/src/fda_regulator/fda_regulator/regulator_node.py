@@ -3,10 +3,12 @@ from __future__ import annotations
 
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput, RegulatorState
 from fda_plant.ros_common import (SCENARIO, Param, declare, node_scenario, publisher, run_node,
                                   stamp, subscription)
-from fda_plant.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, REGULATOR_STATE
+from fda_plant.topics import (COMMAND, DIAGNOSTICS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
+                              REGULATOR_STATE)
 from rclpy.node import Node
 
 from .regulator import Decision, Regulator
@@ -34,6 +36,10 @@ class RegulatorNode(Node):
         self._state = RegulatorState()
         self.command_pub = publisher(self, ControlCommand, COMMAND)
         self.state_pub = publisher(self, RegulatorState, REGULATOR_STATE)
+        self.emergency_pub = publisher(self, DiagnosticStatus, EMERGENCY)
+        self.diagnostics_pub = publisher(self, DiagnosticArray, DIAGNOSTICS)
+        self._emergency_sent = ''
+        self.create_timer(1.0, self.publish_diagnostics)
         subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
         subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
 
@@ -92,7 +98,35 @@ class RegulatorNode(Node):
         st.convergence_step = d.convergence_step
         st.search_iterations = d.search_iterations
         st.compute_time = d.compute_time
+        st.emergency = d.emergency
+        st.emergency_reason = d.emergency_reason
         self.state_pub.publish(st)
+        if d.emergency_reason != self._emergency_sent:
+            self._emergency_sent = d.emergency_reason
+            self.get_logger().error(f'emergency: {d.emergency_reason}')
+            self.emergency_pub.publish(self._status())
+            self.publish_diagnostics()
+
+    def _status(self) -> DiagnosticStatus:
+        reg = self.regulator
+        reason = reg.emergency_reason
+        status = DiagnosticStatus(
+            name=f'{self.get_fully_qualified_name()}: regulator',
+            hardware_id=reg.scenario.name,
+            level=DiagnosticStatus.ERROR if reason else DiagnosticStatus.OK,
+            message=f'plant out of the controllable region: {reason}' if reason else
+            f'law {reg.law}, step {self.next_step}')
+        status.values = [KeyValue(key='law', value=reg.law),
+                         KeyValue(key='step', value=str(self.next_step)),
+                         KeyValue(key='estimator_start_step', value=str(reg.estimator_start_step)),
+                         KeyValue(key='emergency_step', value=str(reg.emergency_step))]
+        return status
+
+    def publish_diagnostics(self) -> None:
+        """/diagnostics, the standard way ROS tools (rqt_robot_monitor, Foxglove) show health."""
+        array = DiagnosticArray(status=[self._status()])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_pub.publish(array)
 
 
 def main(args=None) -> None:
