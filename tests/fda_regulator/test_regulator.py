@@ -72,3 +72,28 @@ def test_4_1_4_false_alarm_both_laws_keep_tracking():
         assert out['first_alarm_step'] == 100 and out['estimator_start_step'] == 100
         err = (out['y_desired'] - out['y'])[101:]
         assert math.sqrt(float(np.mean(err ** 2))) < 0.05, law
+
+
+def test_4_1_3_three_tanks_first_law_holds_the_levels():
+    path = ROOT / 'scenarios' / 's4_1_3_three_tank.yaml'
+    nominal = simulate(load_scenario(path, overrides={'regulator.law': 'nominal'}))
+    assert np.all(nominal['y'][-50:, :2].mean(axis=0) < 0.15)
+    for seed in range(5):
+        for law in ('first', 'corrective'):
+            out = simulate(load_scenario(path, overrides={'regulator.law': law, 'seed': seed}))
+            np.testing.assert_allclose(out['y'][-50:, :2].mean(axis=0), [0.2, 0.2], atol=0.01)
+            assert 0.0 <= out['u'].min() and out['u'].max() <= 0.01  # pumps within limits
+            assert out['emergency'] is None
+
+
+def test_three_tank_model_by_hand():
+    from fda_plant.models import ThreeTank
+    m = ThreeTank()
+    x = np.array([0.3, 0.1, 0.2])
+    q13 = 1.0 * 5e-5 * math.sqrt(2 * 9.81 * 0.1)
+    q32 = 1.0 * 5e-5 * math.sqrt(2 * 9.81 * 0.1)
+    q20 = 0.8 * 5e-5 * math.sqrt(2 * 9.81 * 0.1)
+    k = 0.1 / 0.0154
+    np.testing.assert_allclose(m.free_response([x]), [0.3 - k * q13, 0.1 + k * (q32 - q20),
+                                                      0.2 + k * (q13 - q32)], rtol=1e-12)
+    np.testing.assert_allclose(m.input_gain([x]), [[k, 0], [0, k], [0, 0]])

@@ -24,6 +24,7 @@ def simulate(scenario: Scenario) -> dict:
                              forced_alarm_step=scenario.forced_alarm_step)
     y_desired = make_reference(scenario)
     regulator = Regulator(scenario)
+    channels = regulator.controlled
     n = scenario.steps
     sample = loop.last_sample
     ny = sample.y.shape[0]
@@ -39,7 +40,7 @@ def simulate(scenario: Scenario) -> dict:
         out['y'][k] = sample.y
         out['failure_output'][k] = sample.failure_output
         out['y_desired'][k] = y_desired[k]
-        detection = detector.update(k, sample.y, [y_desired[k]])
+        detection = detector.update(k, sample.y[channels], y_desired[k][channels])
         out['alarm'][k] = detection.alarm
         out['metric'][k] = detection.metric
         if k == n:

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
 from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_plant.build import make_reference
+from fda_plant.models import make_model
 from fda_plant.ros_common import (SCENARIO, declare, node_scenario, publisher, run_node, stamp,
                                   subscription)
 from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
@@ -28,6 +30,9 @@ class DetectorNode(Node):
                                       evaluate_every=scenario.detector_every,
                                       forced_alarm_step=scenario.forced_alarm_step)
         self.y_desired = make_reference(scenario)
+        # (3.57) over the controlled outputs (tanks 1 and 2 of the three-tank benchmark)
+        self.channels = list(make_model(scenario.plant_model,
+                                        scenario.plant_params).controlled_outputs)
         self.next_step = 0
         self._msg = FaultStatus()
         self._msg.threshold = scenario.detector_threshold
@@ -43,8 +48,10 @@ class DetectorNode(Node):
                 self.status_pub.publish(self._msg)
             return
         k = msg.step
-        y_desired = [float(self.y_desired[k])] if k < len(self.y_desired) else [float('nan')]
-        detection = self.detector.update(k, msg.y, y_desired)
+        n_y = len(msg.y)
+        y_desired = self.y_desired[k] if k < len(self.y_desired) else np.full(n_y, np.nan)
+        y = np.asarray(msg.y)
+        detection = self.detector.update(k, y[self.channels], y_desired[self.channels])
         self.next_step = k + 1
         out = self._msg
         stamp(self, out.header)
@@ -52,7 +59,7 @@ class DetectorNode(Node):
         out.alarm = detection.alarm
         out.first_alarm_step = detection.first_alarm_step
         out.metric = detection.metric
-        out.y_desired = y_desired
+        out.y_desired = y_desired.tolist()
         self.status_pub.publish(out)
 
 

@@ -6,6 +6,7 @@ the regulator inverts the same F, G for its nominal controller, so both share th
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -31,6 +32,8 @@ class NarmaPlant:
     n_outputs: int = field(default=1, init=False)
     n_inputs: int = field(default=1, init=False)
     output_lags: int = field(default=2, init=False)  # uses y(k), y(k-1)
+    controlled_outputs: tuple = field(default=(0,), init=False)  # outputs u steers, one per input
+    state_bounds: tuple = field(default=(-np.inf, np.inf), init=False)
 
     def free_response(self, y_hist: Sequence[float]) -> np.ndarray:
         """F(Y_k) of (4.1): the next output with u(k) = 0. Shape (1,)."""
@@ -42,7 +45,58 @@ class NarmaPlant:
         return np.array([[self.dt / self.m]])
 
 
-MODELS = {'narma': NarmaPlant}
+@dataclass(frozen=True)
+class ThreeTank:
+    """Three-tank benchmark (4.6), forward Euler (4.7): levels x1, x2, x3 (m), pump flows u1, u2
+    (m^3/s) into tanks 1 and 2, outflow from tank 2.
+
+    Tank 2's outflow is taken once, as c2 Sp sqrt(2 g x2) inside the 1/A bracket; (4.6) also
+    writes a "- q20" with c1 and no 1/A, read here as the same outflow written twice.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling period (s), 0.1 in section 4.1.3.
+    A, Sp : float
+        Tank and connecting-pipe cross sections (m^2).
+    c1, c2, c3 : float
+        Outflow coefficients (tank 1-3 pipe, tank 2 outlet, tank 3-2 pipe).
+    g : float
+        Gravity (m/s^2).
+    """
+
+    dt: float = 0.1
+    A: float = 0.0154
+    Sp: float = 5e-5
+    c1: float = 1.0
+    c2: float = 0.8
+    c3: float = 1.0
+    g: float = 9.81
+    n_outputs: int = field(default=3, init=False)
+    n_inputs: int = field(default=2, init=False)
+    output_lags: int = field(default=1, init=False)
+    controlled_outputs: tuple = field(default=(0, 1), init=False)
+    state_bounds: tuple = field(default=(0.0, 0.69), init=False)  # levels (m)
+
+    def _flow(self, c: float, dh: float) -> float:
+        return c * self.Sp * math.copysign(math.sqrt(2.0 * self.g * abs(dh)), dh)
+
+    def free_response(self, y_hist) -> np.ndarray:
+        """F(x(k)): the levels at k+1 with the pumps off. Shape (3,)."""
+        x1, x2, x3 = (float(v) for v in y_hist[0])
+        q13 = self._flow(self.c1, x1 - x3)
+        q32 = self._flow(self.c3, x3 - x2)
+        q20 = self.c2 * self.Sp * math.sqrt(2.0 * self.g * max(x2, 0.0))
+        k = self.dt / self.A
+        return np.array([x1 - k * q13, x2 + k * (q32 - q20), x3 + k * (q13 - q32)])
+
+    def input_gain(self, y_hist) -> np.ndarray:
+        """G: d x(k+1) / d u(k). Shape (3, 2)."""
+        k = self.dt / self.A
+        return np.array([[k, 0.0], [0.0, k], [0.0, 0.0]])
+
+
+MODELS = {'narma': NarmaPlant, 'three_tank': ThreeTank}
 
 
 def history_rows(values, n_outputs: int) -> np.ndarray:

@@ -44,16 +44,20 @@ class SimulatedPlant:
     state_limit : float
         A diverging simulation is held at |y| <= state_limit (plant units) so it stays finite;
         :attr:`state_clipped` counts the steps where that happened.
+    uncertainty : array_like, shape (n_outputs,) or empty
+        Bounds eta_bar_i of a uniform modeling uncertainty added to each state derivative, so
+        dt * eta_i on y(k+1) (plant units/s), as in (4.8); drawn from the seeded generator.
     """
 
     def __init__(self, *, model, failures: Sequence[Failure] = (), y_initial=(),
                  noise_std: float = 0.0, u_limits=(-np.inf, np.inf), seed: int = 0,
-                 state_limit: float = 1e6) -> None:
+                 state_limit: float = 1e6, uncertainty=()) -> None:
         self.model = model
         self.failures = tuple(failures)
         self.noise_std = float(noise_std)
         self.u_limits = (float(u_limits[0]), float(u_limits[1]))
         self.state_limit = float(state_limit)
+        self.uncertainty = np.asarray(uncertainty, dtype=float)
         self.state_clipped = 0
         ny, nu = model.n_outputs, model.n_inputs
         y_lags = max([model.output_lags - 1] + [f.dynamics.max_lag['y'] for f in failures])
@@ -101,6 +105,12 @@ class SimulatedPlant:
                     active.append(failure.name)
         self.last_active_failures = tuple(active)
         y_next = y_next + fy
+        if self.uncertainty.size:
+            dt = getattr(self.model, 'dt', 1.0)
+            y_next = y_next + dt * self._rng.uniform(-self.uncertainty, self.uncertainty)
+        low, high = self.model.state_bounds
+        if low > -np.inf or high < np.inf:
+            y_next = np.clip(y_next, low, high)  # physical range, e.g. tank levels [0, 0.69] m
         if not np.all(np.abs(y_next) <= self.state_limit):  # also catches nan
             # The simulated plant has left any physical range: hold it at the limit.
             y_next = np.clip(np.nan_to_num(y_next, nan=self.state_limit), -self.state_limit,

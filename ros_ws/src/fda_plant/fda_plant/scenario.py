@@ -25,6 +25,7 @@ MODES = ('lockstep', 'realtime')
 LAWS = ('nominal', 'first', 'corrective')
 ACTIVATIONS = ('tanh', 'sigmoid')
 D_ESTIMATES = ('finite_difference', 'analytic')
+NOMINAL_LAWS = ('deadbeat', 'sliding')
 DETECTORS = ('tracking_mse',)
 MAX_STEPS = 10_000_000
 
@@ -45,7 +46,7 @@ class FailureSpec:
 @dataclass(frozen=True)
 class EstimatorSpec:
     layers: tuple          # MLP neurons per layer, input first, e.g. (2, 30, 30, 1)
-    inputs: tuple          # Expressions of y(k-i), u(k-i) fed to the MLP
+    inputs: tuple          # per controlled output, the Expressions of y(k-i), u(k-i) fed to it
     learning_rate: float
     steps_per_sample: int
     activation: str
@@ -59,6 +60,7 @@ class CorrectiveSpec:
     window: int            # l (samples)
     d_estimate: str        # 'finite_difference' (3.55) or 'analytic'
     d_range: tuple         # guard range of D(k)
+    eta0_from_output: bool  # eta0 = D |y_i| at the alarm (the level bound of section 4.1.3)
 
 
 @dataclass(frozen=True)
@@ -77,12 +79,14 @@ class Scenario:
     u_limits: tuple
     output_limit: float     # |y| bound for 'bounded' (plant units)
     state_limit: float      # a diverging simulation is held at |y| <= state_limit (plant units)
+    uncertainty: tuple      # uniform modeling-uncertainty bounds on each state derivative (4.8)
     failures: tuple
     noise_std: float        # measurement noise standard deviation (plant units)
     reference_r: Expression
     reference_a: tuple
     reference_y_initial: list
     law: str
+    nominal_law: str        # 'deadbeat' (4.3) or 'sliding' ((3.30) without estimator, (4.9))
     emergency_surface_bound: float   # |S| beyond this: the plant left the controllable region
     emergency_saturation_steps: int  # the actuator at a limit this many steps in a row: same
     sliding_a: float        # a of the sliding surface (3.1) (1/s)
@@ -109,16 +113,17 @@ DEFAULTS: dict[str, Any] = {
     'mode': 'lockstep',
     'period': None,
     'plant': {'model': 'narma', 'params': {}, 'y_initial': [], 'u_limits': [-1e6, 1e6],
-              'output_limit': 10.0, 'state_limit': 1e6},
+              'output_limit': 10.0, 'state_limit': 1e6, 'uncertainty': []},
     'failures': [],
     'noise': {'std': 0.0},
     'reference': {'r': '0.2*sin(k*pi/100)', 'a': [0.6, 0.2], 'y_initial': []},
     'regulator': {
-        'law': 'nominal', 'a': 10.0,
+        'law': 'nominal', 'nominal': 'deadbeat', 'a': 10.0,
         'estimator': {'layers': [2, 30, 30, 1], 'inputs': ['y(k)', 'y(k-1)'],
                       'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh'},
         'corrective': {'eta0': 0.5, 'epsilon': 0.01, 'delta': 1e-3, 'window': 10,
-                       'd_estimate': 'finite_difference', 'd_range': [10.0, 220.0]},
+                       'd_estimate': 'finite_difference', 'd_range': [10.0, 220.0],
+                       'eta0_from_output': False},
         'emergency': {'surface_bound': 1.0e4, 'saturation_steps': 20},
     },
     'detector': {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5, 'evaluate_every': 1,
@@ -194,6 +199,11 @@ class _Fields:
             raise self.error(name, f'must be > 0, got {value}')
         if nonnegative and value < 0:
             raise self.error(name, f'must be >= 0, got {value}')
+        return value
+
+    def boolean(self, value: Any, name: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.error(name, f'expected true or false, got {value!r}')
         return value
 
     def choice(self, value: Any, name: str, choices: tuple) -> str:
@@ -305,6 +315,12 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         raise f.error('plant.u_limits', f'lower limit must be below upper, got {list(u_limits)}')
     output_limit = f.number(plant['output_limit'], 'plant.output_limit', positive=True)
     state_limit = f.number(plant['state_limit'], 'plant.state_limit', positive=True)
+    uncertainty = tuple(f.numbers(plant['uncertainty'], 'plant.uncertainty'))
+    if uncertainty and len(uncertainty) != nominal.n_outputs:
+        raise f.error('plant.uncertainty', f'expected {nominal.n_outputs} bounds, one per output, '
+                      f'got {len(uncertainty)}')
+    if any(b < 0 for b in uncertainty):
+        raise f.error('plant.uncertainty', 'bounds must be >= 0')
 
     if not isinstance(raw['failures'], list):
         raise f.error('failures', 'expected a list of failures')
@@ -354,6 +370,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     regulator = f.mapping(raw['regulator'], 'regulator', DEFAULTS['regulator'])
     raw['regulator'] = regulator
     law = f.choice(regulator['law'], 'regulator.law', LAWS)
+    nominal_law = f.choice(regulator['nominal'], 'regulator.nominal', NOMINAL_LAWS)
     sliding_a = f.number(regulator['a'], 'regulator.a', positive=True)
     est = f.mapping(regulator['estimator'], 'regulator.estimator',
                     DEFAULTS['regulator']['estimator'])
@@ -364,19 +381,31 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
                    for i, n in enumerate(est['layers']))
     if not isinstance(est['inputs'], list) or not est['inputs']:
         raise f.error('regulator.estimator.inputs', 'expected a non-empty list of expressions')
-    inputs = tuple(f.expression(e, f'regulator.estimator.inputs[{i}]')
-                   for i, e in enumerate(est['inputs']))
-    if len(inputs) != layers[0]:
-        raise f.error('regulator.estimator.layers',
-                      f'the first layer has {layers[0]} neurons but {len(inputs)} inputs '
-                      'are named')
+    n_controlled = len(nominal.controlled_outputs)
+    # One list shared by every output's estimator, or one list per controlled output.
+    per_output = all(isinstance(item, list) for item in est['inputs'])
+    groups = est['inputs'] if per_output else [est['inputs']] * n_controlled
+    if len(groups) != n_controlled:
+        raise f.error('regulator.estimator.inputs', f'expected {n_controlled} lists, one per '
+                      f'controlled output, got {len(groups)}')
+    inputs = tuple(
+        tuple(f.expression(e, 'regulator.estimator.inputs'
+                           + (f'[{g}][{i}]' if per_output else f'[{i}]'))
+              for i, e in enumerate(group)) for g, group in enumerate(groups))
+    for g, group in enumerate(inputs):
+        if len(group) != layers[0]:
+            raise f.error('regulator.estimator.layers',
+                          f'the first layer has {layers[0]} neurons but {len(group)} inputs '
+                          'are named')
     if layers[-1] != 1:
         raise f.error('regulator.estimator.layers', 'the output layer must have 1 neuron '
                       '(one estimator per output)')
-    for i, e in enumerate(inputs):
-        if e.min_lag['u'] == 0:
-            raise f.error(f'regulator.estimator.inputs[{i}]',
-                          'u(k) is not known when u(k) is computed; use u(k-1) or older')
+    for g, group in enumerate(inputs):
+        for i, e in enumerate(group):
+            if e.min_lag['u'] == 0:
+                where = f'[{g}][{i}]' if per_output else f'[{i}]'
+                raise f.error(f'regulator.estimator.inputs{where}',
+                              'u(k) is not known when u(k) is computed; use u(k-1) or older')
     estimator = EstimatorSpec(
         layers=layers, inputs=inputs,
         learning_rate=f.number(est['learning_rate'], 'regulator.estimator.learning_rate',
@@ -402,7 +431,9 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         delta=f.number(cor['delta'], 'regulator.corrective.delta', positive=True),
         window=f.integer(cor['window'], 'regulator.corrective.window', low=1, high=100_000),
         d_estimate=f.choice(cor['d_estimate'], 'regulator.corrective.d_estimate', D_ESTIMATES),
-        d_range=d_range)
+        d_range=d_range,
+        eta0_from_output=f.boolean(cor['eta0_from_output'],
+                                   'regulator.corrective.eta0_from_output'))
 
     det = raw['detector'] = f.mapping(raw['detector'], 'detector', DEFAULTS['detector'])
     detector_type = f.choice(det['type'], 'detector.type', DETECTORS)
@@ -419,10 +450,12 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     return Scenario(
         name=name, path=path, steps=steps, seed=seed, mode=mode, period=period,
         plant_model=model, plant_params=params, y_initial=y_initial, u_limits=u_limits,
-        output_limit=output_limit, state_limit=state_limit, failures=tuple(failures),
+        output_limit=output_limit, state_limit=state_limit, uncertainty=uncertainty,
+        failures=tuple(failures),
         noise_std=noise_std,
         reference_r=reference_r, reference_a=reference_a,
-        reference_y_initial=reference_y_initial, law=law, sliding_a=sliding_a,
+        reference_y_initial=reference_y_initial, law=law, nominal_law=nominal_law,
+        sliding_a=sliding_a,
         emergency_surface_bound=surface_bound, emergency_saturation_steps=saturation_steps,
         estimator=estimator, corrective=corrective, detector_type=detector_type,
         detector_window=window, detector_threshold=threshold, detector_every=every,

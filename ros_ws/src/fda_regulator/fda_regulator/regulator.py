@@ -70,13 +70,16 @@ class Regulator:
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
         self.model = make_model(scenario.plant_model, scenario.plant_params)
-        self.nominal = NominalController(self.model, scenario.y_initial)
-        self.y_desired = make_reference(scenario)
-        self.law = scenario.law
         self.a = scenario.sliding_a
         self.dt = scenario.dt
+        self.nominal = NominalController(self.model, scenario.y_initial, law=scenario.nominal_law,
+                                         a=self.a, dt=self.dt)
+        self.controlled = list(self.model.controlled_outputs)
+        self.y_desired = make_reference(scenario)
+        self.law = scenario.law
         self.estimator_spec = scenario.estimator
-        lags = [max(e.max_lag['y'], e.max_lag['u']) for e in scenario.estimator.inputs]
+        lags = [max(e.max_lag['y'], e.max_lag['u'])
+                for group in scenario.estimator.inputs for e in group]
         depth = 2 + max([0] + lags)
         ny, nu = self.model.n_outputs, self.model.n_inputs
         self.history = _History(depth, ny, nu, scenario.y_initial)
@@ -95,25 +98,30 @@ class Regulator:
         self._y_prev = history_rows(scenario.y_initial, ny)[1] if len(
             scenario.y_initial) > 1 else np.zeros(ny)
 
-    def _start_estimator(self, step: int) -> None:
+    def _start_estimator(self, step: int, y: np.ndarray) -> None:
         spec = self.estimator_spec
-        n_out = self.model.n_outputs
+        # One estimator per controlled output, seeded by the run's seed.
         self.estimators = [OnlineMlp(layers=spec.layers, learning_rate=spec.learning_rate,
                                      steps_per_sample=spec.steps_per_sample,
-                                     seed=self.scenario.seed + channel,
-                                     activation=spec.activation) for channel in range(n_out)]
+                                     seed=self.scenario.seed + i,
+                                     activation=spec.activation)
+                           for i in range(len(self.controlled))]
         if self.law == 'corrective':
             c = self.scenario.corrective
-            params = CorrectiveParams(eta0=c.eta0, epsilon=c.epsilon, delta=c.delta,
-                                      window=c.window, d_estimate=c.d_estimate,
-                                      d_low=c.d_range[0], d_high=c.d_range[1])
-            self.corrective = [CorrectiveLaw(params, a=self.a, dt=self.dt)
-                               for _ in range(n_out)]
+            self.corrective = []
+            for channel in self.controlled:
+                # Section 4.1.3: the failure can at most drain the tank, so the level bounds it.
+                eta0 = (self.a + 1.0 / self.dt) * abs(y[channel]) if c.eta0_from_output \
+                    else c.eta0
+                params = CorrectiveParams(eta0=eta0, epsilon=c.epsilon, delta=c.delta,
+                                          window=c.window, d_estimate=c.d_estimate,
+                                          d_low=c.d_range[0], d_high=c.d_range[1])
+                self.corrective.append(CorrectiveLaw(params, a=self.a, dt=self.dt))
         self.estimator_start_step = step
 
-    def _inputs(self, offset: int) -> np.ndarray:
+    def _inputs(self, group: int, offset: int) -> np.ndarray:
         sample = self.history.sampler(offset)
-        return np.array([e(0, sample) for e in self.estimator_spec.inputs])
+        return np.array([e(0, sample) for e in self.estimator_spec.inputs[group]])
 
     def skip(self, step: int, y) -> None:
         """Take y(step) without deciding (real time: its fault status came too late). The
@@ -133,37 +141,41 @@ class Regulator:
         self.nominal.observe(y)
         self.history.y.appendleft(y.copy())
         k = step
-        yd, yd_prev = self.y_desired[k], self.y_desired[k - 1] if k > 0 else self.y_desired[0]
+        yd = self.y_desired[k]
+        yd_prev = self.y_desired[k - 1] if k > 0 else self.y_desired[0]
         yd_next = self.y_desired[k + 1]
-        n_out = self.model.n_outputs
-        surface = [sliding_surface(y_desired=yd, y_desired_prev=yd_prev, y=y[i],
-                                   y_prev=self._y_prev[i], a=self.a, dt=self.dt)
-                   for i in range(n_out)]
+        surface = [sliding_surface(y_desired=yd[c], y_desired_prev=yd_prev[c], y=y[c],
+                                   y_prev=self._y_prev[c], a=self.a, dt=self.dt)
+                   for c in self.controlled]
         self._y_prev = y
         if alarm and self.law != 'nominal' and self.estimators is None:
-            self._start_estimator(k)
+            self._start_estimator(k, y)
 
         free, gain = self.nominal.free_and_gain()
-        decision = Decision(step=k, u=np.zeros(self.model.n_inputs),
-                            y_desired_next=np.array([yd_next]), source=NOMINAL, law='nominal',
-                            compute_time=0.0, sliding_surface=surface)
+        decision = Decision(step=k, u=np.zeros(self.model.n_inputs), y_desired_next=yd_next,
+                            source=NOMINAL, law='nominal', compute_time=0.0,
+                            sliding_surface=surface)
         if self.estimators is None:
-            u = self.nominal.command([yd_next])
+            u = self.nominal.command(yd_next, yd)
         else:
             u = self._accommodate(k, y, yd, yd_next, surface, free, gain, decision)
-        decision.u = np.asarray(u, dtype=float)
-        self._watch_controllability(k, surface, decision)
+        # The actuator limits bind the command here already: the plant would clip it anyway, and
+        # the nominal prediction behind fy(k+1) must use the u the plant really applies, or the
+        # estimator learns the clipping as a failure.
+        decision.u = np.clip(np.asarray(u, dtype=float), *self.u_limits)
+        self._watch_controllability(k, surface, decision, raw=u)
         self.history.u.appendleft(decision.u.copy())
         self._predicted = free + gain @ decision.u
         decision.compute_time = time.perf_counter() - start
         return decision
 
-    def _watch_controllability(self, k: int, surface, decision: Decision) -> None:
+    def _watch_controllability(self, k: int, surface, decision: Decision, *, raw) -> None:
         """Latch an emergency when the plant leaves the controllable region (Fig. 3.2): |S|
-        past its bound, or the actuator at a limit for ``saturation_steps`` steps in a row."""
+        past its bound, or the law asking beyond an actuator limit ``saturation_steps`` steps in
+        a row."""
         low, high = self.u_limits
-        u = decision.u
-        at_limit = bool(np.any((u <= low) | (u >= high)) or not np.all(np.isfinite(u)))
+        raw = np.asarray(raw, dtype=float)
+        at_limit = bool(np.any((raw < low) | (raw > high)) or not np.all(np.isfinite(raw)))
         self._saturated_run = self._saturated_run + 1 if at_limit else 0
         if not self.emergency_reason:
             reason = ''
@@ -179,41 +191,39 @@ class Regulator:
         decision.emergency_reason = self.emergency_reason
 
     def _accommodate(self, k, y, yd, yd_next, surface, free, gain, decision) -> np.ndarray:
-        n_out = self.model.n_outputs
         # fy(k) = y(k) - nominal prediction, the failure output that entered y(k); its inputs are
         # those of step k-1, hence offset 1.
-        errors, estimates = [], []
+        errors = []
         if self._predicted is not None:
             fy = y - self._predicted
-            x_prev = self._inputs(1)
-            for i, net in enumerate(self.estimators):
-                errors.append(float(net.train(x_prev, [fy[i]])[0]))  # fy - nfy before update
-        x_now = self._inputs(0)
-        estimates = [float(net.predict(x_now)[0]) for net in self.estimators]
+            for i, (net, c) in enumerate(zip(self.estimators, self.controlled)):
+                errors.append(float(net.train(self._inputs(i, 1), [fy[c]])[0]))  # fy - nfy
+        estimates = [float(net.predict(self._inputs(i, 0))[0])
+                     for i, net in enumerate(self.estimators)]
         if not all(map(math.isfinite, estimates + errors)):
             # A diverged estimator must not reach the actuator: the nominal law takes over.
             self.estimator_diverged_step = k if self.estimator_diverged_step < 0 else \
                 self.estimator_diverged_step
-            return self.nominal.command([yd_next])
+            return self.nominal.command(yd_next, yd)
         decision.estimator_output = estimates
         decision.estimator_error = errors
         decision.source = REGULATOR
         decision.law = self.law
-        g = np.diag(gain) if gain.shape[0] == gain.shape[1] else gain[:, 0]
-        u = np.zeros(self.model.n_inputs)
-        if self.law == 'first':  # (3.30)
-            for i in range(n_out):
-                target = first_law_target(y_desired_next=yd_next, y_desired=yd, y=y[i],
-                                          a=self.a, dt=self.dt)
-                u[i] = (target - free[i] - estimates[i]) / g[i]
-            return u
-        u1 = self.nominal.command([yd_next])  # (4.3)
-        for i, law in enumerate(self.corrective):
+        controlled = self.controlled
+        if self.law == 'first':  # (3.30), with the first-law target whatever the nominal law
+            targets = np.array([first_law_target(y_desired_next=yd_next[c], y_desired=yd[c],
+                                                 y=y[c], a=self.a, dt=self.dt)
+                                for c in controlled])
+            return self.nominal.solve(targets - free[controlled] - np.array(estimates), gain)
+        u = self.nominal.command(yd_next, yd)  # u1
+        g = gain[controlled]
+        for i, (law, c) in enumerate(zip(self.corrective, controlled)):
             if errors:
-                law.observe(k, surface=surface[i], tracking_error=yd - y[i],
+                law.observe(k, surface=surface[i], tracking_error=yd[c] - y[c],
                             identification_error=errors[i])
-            u[i] = u1[i] + law.corrective_input(surface=surface[i], estimate=estimates[i],
-                                                gain_g=g[i])
+            # u2 of (3.51); input i drives controlled output i (the models' diagonal G)
+            u[i] += law.corrective_input(surface=surface[i], estimate=estimates[i],
+                                         gain_g=g[i, i])
         decision.boundary_layer = [law.boundary_layer for law in self.corrective]
         decision.convergence_step = self.corrective[0].convergence_step
         decision.converged = decision.convergence_step >= 0
