@@ -65,7 +65,8 @@ class _History:
 
 
 class Regulator:
-    """Per-step control decision from y(k) and the alarm of step k (case 1, SISO channels)."""
+    """Per-step control decision from y(k) and the alarm of step k (case 1): one estimator and
+    one law per controlled output, input i steering controlled output i."""
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
@@ -94,7 +95,6 @@ class Regulator:
         self.emergency_reason = ''      # latched once set
         self.emergency_step = -1
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
-        self._estimate = None       # NF made at k-1 for y(k)
         self._y_prev = history_rows(scenario.y_initial, ny)[1] if len(
             scenario.y_initial) > 1 else np.zeros(ny)
 
