@@ -37,7 +37,7 @@ regulator:
     steps_per_sample: 5        # back-propagation steps per new sample (not stated in the text)
   corrective:
     eta0: 0.5                  # section 4.1.1
-    delta: 1.0e-3
+    delta: 0.1                 # scaled to the noise: pure noise moves Omega by ~0.02-0.05 (docs)
     window: 10                 # l
     epsilon: 0.01              # our choice
     d_estimate: analytic       # a + 1/dt; finite_difference (3.55) diverged on 4.1.2.1 (docs)

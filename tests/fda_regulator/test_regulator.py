@@ -97,3 +97,14 @@ def test_three_tank_model_by_hand():
     np.testing.assert_allclose(m.free_response([x]), [0.3 - k * q13, 0.1 + k * (q32 - q20),
                                                       0.2 + k * (q13 - q32)], rtol=1e-12)
     np.testing.assert_allclose(m.input_gain([x]), [[k, 0], [0, k], [0, 0]])
+
+
+@pytest.mark.parametrize('name', sorted(p.stem for p in (ROOT / 'scenarios').glob('s4_1_5_*')))
+def test_4_1_5_noisy_runs_stay_bounded_over_five_seeds(name):
+    path = ROOT / 'scenarios' / f'{name}.yaml'
+    for seed in range(5):
+        for law in ('first', 'corrective'):
+            s = load_scenario(path, overrides={'regulator.law': law, 'seed': seed})
+            assert s.noise_std == pytest.approx(0.02)
+            out = simulate(s)
+            assert np.all(np.abs(out['y']) < s.output_limit), (law, seed)
