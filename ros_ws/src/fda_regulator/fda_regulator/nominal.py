@@ -78,8 +78,9 @@ class NominalController:
             return np.linalg.solve(g, rhs)
         return np.linalg.lstsq(g, rhs, rcond=None)[0]
 
-    def command(self, y_desired_next, y_desired=None) -> np.ndarray:
-        """u(k); call after :meth:`observe` of y(k). Shape (n_inputs,)."""
-        free, gain = self.free_and_gain()
+    def command(self, y_desired_next, y_desired=None, *, free_gain=None) -> np.ndarray:
+        """u(k); call after :meth:`observe` of y(k). ``free_gain``: F and G of this step if the
+        caller has them already. Shape (n_inputs,)."""
+        free, gain = free_gain if free_gain is not None else self.free_and_gain()
         target = self.targets(y_desired_next, y_desired)
         return self.solve(target - free[self.controlled], gain)

@@ -156,13 +156,14 @@ class Regulator:
                             source=NOMINAL, law='nominal', compute_time=0.0,
                             sliding_surface=surface)
         if self.estimators is None:
-            u = self.nominal.command(yd_next, yd)
+            u = self.nominal.command(yd_next, yd, free_gain=(free, gain))
         else:
             u = self._accommodate(k, y, yd, yd_next, surface, free, gain, decision)
         # The actuator limits bind the command here already: the plant would clip it anyway, and
         # the nominal prediction behind fy(k+1) must use the u the plant really applies, or the
         # estimator learns the clipping as a failure.
-        decision.u = np.clip(np.asarray(u, dtype=float), *self.u_limits)
+        u = np.asarray(u, dtype=float)
+        decision.u = np.clip(u, *self.u_limits)
         self._watch_controllability(k, surface, decision, raw=u)
         self.history.u.appendleft(decision.u.copy())
         self._predicted = free + gain @ decision.u
@@ -174,8 +175,8 @@ class Regulator:
         past its bound, or the law asking beyond an actuator limit ``saturation_steps`` steps in
         a row."""
         low, high = self.u_limits
-        raw = np.asarray(raw, dtype=float)
-        at_limit = bool(np.any((raw < low) | (raw > high)) or not np.all(np.isfinite(raw)))
+        # plain floats: a few numpy calls here would cost more than the nominal law itself
+        at_limit = any(not low <= v <= high for v in raw.tolist())  # NaN counts as beyond
         self._saturated_run = self._saturated_run + 1 if at_limit else 0
         if not self.emergency_reason:
             reason = ''
@@ -204,7 +205,7 @@ class Regulator:
             # A diverged estimator must not reach the actuator: the nominal law takes over.
             self.estimator_diverged_step = k if self.estimator_diverged_step < 0 else \
                 self.estimator_diverged_step
-            return self.nominal.command(yd_next, yd)
+            return self.nominal.command(yd_next, yd, free_gain=(free, gain))
         decision.estimator_output = estimates
         decision.estimator_error = errors
         decision.source = REGULATOR
@@ -215,7 +216,7 @@ class Regulator:
                                                  y=y[c], a=self.a, dt=self.dt)
                                 for c in controlled])
             return self.nominal.solve(targets - free[controlled] - np.array(estimates), gain)
-        u = self.nominal.command(yd_next, yd)  # u1
+        u = self.nominal.command(yd_next, yd, free_gain=(free, gain))  # u1
         g = gain[controlled]
         for i, (law, c) in enumerate(zip(self.corrective, controlled)):
             if errors:
