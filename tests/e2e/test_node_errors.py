@@ -28,3 +28,12 @@ def test_bad_parameter_one_line_exit_2(args, expected, tmp_path):
     errors = [line for line in proc.stderr.splitlines() if line.startswith('error:')]
     assert len(errors) == 1 and expected in errors[0], proc.stderr
     assert 'Traceback' not in proc.stderr
+
+
+def test_a_missing_dds_profile_is_refused(tmp_path):
+    import os
+    env = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(tmp_path / 'missing.xml'))
+    proc = subprocess.run([plant_exe(), '--ros-args', '-p', 'scenario:=/x.yaml'], env=env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert 'refusing to start DDS' in proc.stderr

@@ -87,6 +87,8 @@ def main(argv=None) -> int:
 
 
 def execute(args: argparse.Namespace) -> int:
+    from fda_plant.ros_common import check_dds_profile
+    check_dds_profile()
     overrides = {k: v for k, v in (('regulator.law', args.law), ('seed', args.seed),
                                    ('steps', args.steps), ('mode', args.mode)) if v is not None}
     source = resolve_scenario(args.scenario)

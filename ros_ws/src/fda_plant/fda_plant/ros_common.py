@@ -1,6 +1,7 @@
 """Node-side helpers shared by the FDA nodes (this module imports rclpy; the core does not)."""
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from dataclasses import dataclass
@@ -125,11 +126,25 @@ def stamp(node: Node, header) -> None:
     header.stamp = node.get_clock().now().to_msg()
 
 
+def check_dds_profile() -> None:
+    """Refuse to start DDS with a profile path that does not exist: Fast DDS would silently
+    fall back to its default transports, which use every network interface."""
+    path = os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')
+    if path and not os.path.isfile(path):
+        raise FdaError(f'FASTRTPS_DEFAULT_PROFILES_FILE={path} does not exist; refusing to start '
+                       'DDS on its default (all-interface) transports')
+
+
 def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.0) -> int:
     """The standard main(): spin until done or interrupted, then clean up.
 
     A bad scenario or parameter is reported in one line and exits with code 2 (no traceback).
     """
+    try:
+        check_dds_profile()
+    except FdaError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
     rclpy.init(args=args)
     node = None
     code = 0
