@@ -89,3 +89,16 @@ def test_independent_mcap_reader_decodes_it(tmp_path):
     assert [r[2] for r in rows if r[0] == PLANT_OUTPUT] == [0, 1, 2, 3]
     assert {r[1] for r in rows} == {'fda_msgs/msg/PlantOutput', 'fda_msgs/msg/FaultStatus'}
     assert rows[4][3] == pytest.approx([0.2])
+
+
+def test_empty_float_sequences_round_trip(tmp_path):
+    """rosbags' own deserializer misreads these (an empty float64[] before a narrower field);
+    read_bag decodes with rclpy's, which wrote them."""
+    rec = BagRecorder(tmp_path / 'bag', {COMMAND: TYPES[COMMAND]})
+    for law in ('', 'ab', 'first', 'corrective'):
+        rec.write(COMMAND, 1, serialize_message(ControlCommand(step=3, u=[1.0], y_desired=[],
+                                                               law=law)))
+    rec.close()
+    decoded = [m for _, m in read_bag(tmp_path / 'bag')[COMMAND]]
+    assert [m.law for m in decoded] == ['', 'ab', 'first', 'corrective']
+    assert all(list(m.u) == [1.0] and list(m.y_desired) == [] for m in decoded)

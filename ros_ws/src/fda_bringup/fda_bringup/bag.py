@@ -91,13 +91,28 @@ class BagRecorder:
             self._writer.close()
 
 
-def read_bag(path: str | pathlib.Path, *, typestore=None) -> dict:
-    """All messages of a bag, decoded: {topic: [(timestamp_ns, msg), ...]} in log order."""
-    store = typestore or fda_typestore()
+def read_bag(path: str | pathlib.Path) -> dict:
+    """All messages of a bag, decoded: {topic: [(timestamp_ns, msg), ...]} in log order.
+
+    Decoding uses rclpy's own deserializer with the generated message classes, the same CDR
+    implementation that wrote the data: rosbags 0.11.9 misreads a message whose empty float64[]
+    is followed by a narrower field ("CDR message size mismatch"; Fast CDR aligns the empty
+    sequence to 8, rosbags does not), while mcap_ros2 and rclpy agree.
+    """
+    from rclpy.serialization import deserialize_message
     out: dict = {}
     with Reader(pathlib.Path(path)) as reader:
+        classes = {}
         for conn in reader.connections:
             out.setdefault(conn.topic, [])
+            classes[conn.msgtype] = message_class(conn.msgtype)
         for conn, timestamp, raw in reader.messages():
-            out[conn.topic].append((timestamp, store.deserialize_cdr(raw, conn.msgtype)))
+            out[conn.topic].append((timestamp, deserialize_message(raw, classes[conn.msgtype])))
     return out
+
+
+def message_class(msgtype: str):
+    """The generated Python class of ``pkg/msg/Name``."""
+    import importlib
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)

@@ -5,7 +5,6 @@ SIGINT/SIGTERM (rclpy turns both into a shutdown); the bag is finalized on every
 """
 from __future__ import annotations
 
-import importlib
 import sys
 
 from fda_plant.errors import FdaError
@@ -13,7 +12,7 @@ from fda_plant.ros_common import Param, declare, subscription, run_node
 from fda_plant.topics import TYPES
 from rclpy.node import Node
 
-from .bag import BagRecorder, RunCompletion, step_of
+from .bag import BagRecorder, RunCompletion, message_class, step_of
 
 BATCH_PERIOD = 0.002  # s
 
@@ -45,7 +44,7 @@ class RecorderNode(Node):
         self.finished = False
         self._clock = self.get_clock()
         for topic, msgtype in topics.items():
-            subscription(self, _message_class(msgtype), topic, self._callback(topic), raw=True)
+            subscription(self, message_class(msgtype), topic, self._callback(topic), raw=True)
 
     def _callback(self, topic: str):
         def on_message(raw: bytes) -> None:
@@ -58,11 +57,6 @@ class RecorderNode(Node):
 
     def close(self) -> None:
         self.recorder.close()
-
-
-def _message_class(msgtype: str):
-    package, _, name = msgtype.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
 def main(args=None) -> None:
