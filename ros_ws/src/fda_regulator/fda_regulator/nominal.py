@@ -59,11 +59,12 @@ class NominalController:
         y_hist = [row[0] for row in self._y] if self.model.n_outputs == 1 else list(self._y)
         return self.model.free_response(y_hist), self.model.input_gain(y_hist)
 
-    def targets(self, y_desired_next, y_desired) -> np.ndarray:
-        """The y(k+1) the law aims at, for the controlled outputs. Shape (n_controlled,)."""
+    def targets(self, y_desired_next, y_desired, *, law: str | None = None) -> np.ndarray:
+        """The y(k+1) the law (this controller's, or ``law``) aims at, for the controlled
+        outputs. Shape (n_controlled,)."""
         c = self.controlled
         yd_next = np.asarray(y_desired_next, dtype=float).reshape(-1)
-        if self.law == 'deadbeat':
+        if (law or self.law) == 'deadbeat':
             return yd_next[c]
         yd = np.asarray(y_desired, dtype=float).reshape(-1)
         return np.array([first_law_target(y_desired_next=yd_next[i], y_desired=yd[i],

@@ -18,7 +18,7 @@ from fda_plant.models import history_rows, make_model
 from fda_plant.scenario import Scenario
 
 from .estimator import OnlineMlp
-from .laws import CorrectiveLaw, CorrectiveParams, first_law_target, sliding_surface
+from .laws import CorrectiveLaw, CorrectiveParams, sliding_surface
 from .nominal import NominalController
 
 NOMINAL, POST_FAILURE, REGULATOR = 0, 1, 2  # ControlCommand source constants
@@ -95,8 +95,6 @@ class Regulator:
         self.emergency_reason = ''      # latched once set
         self.emergency_step = -1
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
-        self._y_prev = history_rows(scenario.y_initial, ny)[1] if len(
-            scenario.y_initial) > 1 else np.zeros(ny)
 
     def _start_estimator(self, step: int, y: np.ndarray) -> None:
         spec = self.estimator_spec
@@ -131,7 +129,6 @@ class Regulator:
         self.history.y.appendleft(y.copy())
         held = self.history.u[0].copy()
         self.history.u.appendleft(held)
-        self._y_prev = y
         free, gain = self.nominal.free_and_gain()
         self._predicted = free + gain @ held
 
@@ -144,10 +141,10 @@ class Regulator:
         yd = self.y_desired[k]
         yd_prev = self.y_desired[k - 1] if k > 0 else self.y_desired[0]
         yd_next = self.y_desired[k + 1]
+        y_prev = self.history.y[1]  # y(k-1): the history's y(0), y(-1), ... rows
         surface = [sliding_surface(y_desired=yd[c], y_desired_prev=yd_prev[c], y=y[c],
-                                   y_prev=self._y_prev[c], a=self.a, dt=self.dt)
+                                   y_prev=y_prev[c], a=self.a, dt=self.dt)
                    for c in self.controlled]
-        self._y_prev = y
         if alarm and self.law != 'nominal' and self.estimators is None:
             self._start_estimator(k, y)
 
@@ -212,9 +209,7 @@ class Regulator:
         decision.law = self.law
         controlled = self.controlled
         if self.law == 'first':  # (3.30), with the first-law target whatever the nominal law
-            targets = np.array([first_law_target(y_desired_next=yd_next[c], y_desired=yd[c],
-                                                 y=y[c], a=self.a, dt=self.dt)
-                                for c in controlled])
+            targets = self.nominal.targets(yd_next, yd, law='sliding')
             return self.nominal.solve(targets - free[controlled] - np.array(estimates), gain)
         u = self.nominal.command(yd_next, yd, free_gain=(free, gain))  # u1
         g = gain[controlled]
