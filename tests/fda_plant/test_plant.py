@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from fda_plant.expr import compile_expression
 from fda_plant.loop import PlantLoop
-from fda_plant.models import NarmaPlant
+from fda_plant.models import ExpressionModel, NarmaPlant
 from fda_plant.plant import Failure, SimulatedPlant
 from fda_plant.profiles import FailureProfile
 from fda_plant.reference import filtered_reference
@@ -135,3 +135,46 @@ class TestPlantLoop:
         assert s.deadline_misses == 1
         loop.on_command(1, [5.0])  # late: step 1 is gone
         assert loop.stale_commands == 1
+
+
+def test_case3_plant_4_12_with_failures_matches_hand_computation():
+    model = ExpressionModel(equations=(compile_expression(
+        '0.3*y(k) + 0.6*y(k-1) + u(k)**2 - 20*u(k)'),), n_inputs=1)
+    f1 = Failure('f1', FailureProfile('abrupt', 1), compile_expression('0.05*k/20*cos(y(k))'))
+    f2 = Failure('f2', FailureProfile('incipient', 2, 0.05, origin=0),
+                 compile_expression('0.6*sqrt(abs(y(k)*y(k-1)))'))
+    plant = SimulatedPlant(model=model, failures=[f1, f2], y_initial=[0.2, -0.1])
+    y, y1 = 0.2, -0.1
+    for k, u in enumerate([0.1, -0.2, 0.3, 0.05]):
+        expected = 0.3 * y + 0.6 * y1 + u ** 2 - 20 * u
+        if k >= 1:
+            expected += 0.05 * k / 20 * math.cos(y)
+        if k >= 2:  # (1 - exp(-0.05 (k - origin))) U(k - T)
+            expected += (1 - math.exp(-0.05 * k)) * 0.6 * math.sqrt(abs(y * y1))
+        got = plant.step([u])
+        np.testing.assert_allclose(got, [expected], rtol=0, atol=1e-14)
+        y, y1 = expected, y
+
+
+def test_mimo_plant_4_14_matches_hand_computation():
+    model = ExpressionModel(equations=(
+        compile_expression('y1(k)/(1 + y2(k)**2) + u1(k)**2 + u2(k)**2 - 16*u1(k) - 20*u2(k)'),
+        compile_expression('y1(k)*y2(k)/(1 + y2(k)**2) + u1(k)*u2(k) + 20*u1(k) - 5*u2(k)')),
+        n_inputs=2)
+    assert (model.n_outputs, model.n_inputs, model.controlled_outputs) == (2, 2, (0, 1))
+    f20 = Failure('f20', FailureProfile('abrupt', 0), compile_expression('0.1*y1(k)*y2(k)'),
+                  channel=1)
+    plant = SimulatedPlant(model=model, failures=[f20], y_initial=[[0.3, -0.2]])
+    y1, y2, u1, u2 = 0.3, -0.2, 0.1, -0.05
+    got = plant.step([u1, u2])
+    expected = [y1 / (1 + y2 ** 2) + u1 ** 2 + u2 ** 2 - 16 * u1 - 20 * u2,
+                y1 * y2 / (1 + y2 ** 2) + u1 * u2 + 20 * u1 - 5 * u2 + 0.1 * y1 * y2]
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(plant.last_failure_output, [0.0, 0.1 * y1 * y2], atol=1e-15)
+
+
+def test_expression_plant_outside_its_domain_is_held_finite():
+    model = ExpressionModel(equations=(compile_expression('log(y(k)) + u(k)'),), n_inputs=1)
+    plant = SimulatedPlant(model=model, y_initial=[-1.0], state_limit=100.0)
+    assert np.all(np.isfinite(plant.step([0.0])))
+    assert plant.state_clipped == 1

@@ -30,7 +30,7 @@ def test_resolved_scenario_has_every_default_filled_in():
     s = parse_scenario('plant: {model: narma}\nfailures: [{T: 3, expression: "1"}]\n')
     assert s.raw['plant']['params'] == {'dt': 0.01, 'c': 5.0, 'k1': 100.0, 'm': 1.0}
     assert s.raw['failures'][0] == {'name': 'f1', 'T': 3, 'profile': 'abrupt', 'alpha': 0.05,
-                                    'expression': '1', 'channel': 0}
+                                    'origin': None, 'expression': '1', 'channel': 0}
     assert s.raw['period'] == 0.01 and s.raw['noise'] == {'std': 0.0, 'variance': None}
 
 
@@ -106,7 +106,53 @@ BAD = [
     ('regulator: {law: pid}\n', 'regulator.law', 'expected one of'),
     ('period: 0\n', 'period', 'must be > 0'),
     ('name: [1]\n', 'name', 'expected a string'),
+    # cases 2-4
+    ('plant: {model: expression}\n', 'plant.equations', 'expected a list'),
+    ('plant: {model: expression, equations: ["y(k) + u(k)**2"]}\n', 'regulator.nominal',
+     'not linear in control'),
+    ('plant: {model: expression, equations: ["y(k) + u(k)"]}\n'
+     'regulator: {nominal: nn, nominal_controller: c}\n', 'regulator.nominal_model',
+     'needs an NN nominal model'),
+    ('plant: {model: expression, equations: ["y(k) + open(u(k))"]}\n', 'plant.equations[0]',
+     'unknown function'),
+    ('plant: {model: expression, equations: ["y2(k)"]}\n', 'plant.equations[0]', 'uses y2'),
+    ('plant: {model: expression, equations: ["u2(k)"], inputs: 1}\n', 'plant.inputs',
+     'must be >= 2'),
+    ('plant: {equations: ["y(k)"]}\n', 'plant.equations', 'only an'),
+    ('regulator: {nominal: nn}\n', 'regulator.nominal_controller', 'needs an NN controller'),
+    ('regulator: {nominal_controller: c}\n', 'regulator.nominal_controller', 'only with'),
+    ('regulator: {law: corrective, nominal_model: case4_nominal_model}\n', 'regulator.law',
+     'inverts the analytic'),
+    ('regulator: {estimator: {type: adam}}\n', 'regulator.estimator.type', 'expected one of'),
+    ('regulator: {estimator: {type: lmbr, layers: [2, 3, 3, 1]}}\n',
+     'regulator.estimator.layers', 'one hidden layer'),
+    ('regulator: {estimator: {window: 0}}\n', 'regulator.estimator.window', 'must be >= 1'),
+    ('regulator: {estimator: {warmup: -1}}\n', 'regulator.estimator.warmup', 'must be >= 0'),
+    ('regulator: {search: {increase: 2.5}}\n', 'regulator.search.increase', '1 < g < 2'),
+    ('regulator: {search: {decrease: 1.0}}\n', 'regulator.search.decrease', '0 < q < 1'),
+    ('regulator: {search: {rate_min: 2, rate_max: 1}}\n', 'regulator.search.rate_min',
+     'must be <='),
+    ('regulator: {search: {learning_rate: 0}}\n', 'regulator.search.learning_rate',
+     'must be > 0'),
+    ('regulator: {search: {start: random}}\n', 'regulator.search.start', 'expected one of'),
+    ('regulator: {search: {tolerance: 1}}\n', 'regulator.search.tolerance', 'unknown key'),
+    ('reference: {r: ["k", "k"]}\n', 'reference.r', 'expected 1 expressions'),
+    ('failures: [{T: 5, expression: "1", origin: -2}]\n', 'failures[0].origin',
+     'must be >= 0'),
 ]
+
+
+def test_search_law_takes_u_k_and_a_general_plant():
+    s = parse_scenario('plant: {model: expression, equations: ["0.3*y(k) + u1(k)**2 - u2(k)", '
+                       '"y1(k)*y2(k) + u1(k)"]}\n'
+                       'reference: {r: ["0.2*sin(k)", "0.1"]}\n'
+                       'regulator: {law: search, nominal: nn, nominal_model: m, '
+                       'nominal_controller: c, estimator: {type: lmbr, layers: [3, 4, 2], '
+                       'inputs: ["y1(k)", "y2(k)", "0.5*u1(k)"]}}\n')
+    model = s.model()
+    assert (model.n_outputs, model.n_inputs, model.controlled_outputs) == (2, 2, (0, 1))
+    assert s.estimator.shared and s.estimator.warmup == s.estimator.window == 20
+    assert len(s.reference_r_per_output) == 2
 
 
 @pytest.mark.parametrize('text, field, message', BAD, ids=[b[1] + ':' + b[2] for b in BAD])
@@ -145,12 +191,15 @@ def test_every_field_is_documented():
     doc = (ROOT / 'docs' / 'scenarios.md').read_text()
     s = parse_scenario('failures: [{T: 1, expression: "1"}]\n')
     fields = []
-    for key, value in s.raw.items():
-        fields.append(key)
-        if isinstance(value, dict):
-            fields += [f'{key}.{sub}' for sub in value if key != 'plant' or sub != 'params']
+
+    def walk(prefix, mapping):
+        for key, value in mapping.items():
+            fields.append(prefix + key)
+            if isinstance(value, dict) and prefix + key != 'plant.params':
+                walk(f'{prefix}{key}.', value)
+    walk('', s.raw)
     fields += ['failures[].' + k
-               for k in ('name', 'T', 'profile', 'alpha', 'expression', 'channel')]
+               for k in ('name', 'T', 'profile', 'alpha', 'origin', 'expression', 'channel')]
     fields += ['noise.std', 'noise.variance', 'plant.params']
     missing = [f for f in fields if f'`{f}`' not in doc]
     assert not missing, f'docs/scenarios.md does not document {missing}'

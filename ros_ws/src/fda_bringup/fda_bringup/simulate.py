@@ -16,7 +16,8 @@ def simulate(scenario: Scenario) -> dict:
     ``alarm``, ``metric`` (N+1,), ``first_alarm_step``, ``failure_output`` (N+1, ny),
     ``estimator_output``, ``estimator_error`` (N, ny; NaN where none),
     ``sliding_surface``, ``boundary_layer`` (N, ny; NaN where none), ``convergence_step``,
-    ``estimator_start_step``, ``compute_time`` (N,) s."""
+    ``estimator_start_step``, ``compute_time`` (N,) s, ``search_iterations``,
+    ``inequality_held``, ``searched``, ``source`` (N,)."""
     loop = PlantLoop(make_plant(scenario), steps=scenario.steps, realtime=False)
     detector = make_detector(kind=scenario.detector_type, window=scenario.detector_window,
                              threshold=scenario.detector_threshold,
@@ -35,6 +36,11 @@ def simulate(scenario: Scenario) -> dict:
     out['alarm'] = np.zeros(n + 1, dtype=bool)
     out['metric'] = np.full(n + 1, np.nan)
     out['compute_time'] = np.zeros(n)
+    out['search_iterations'] = np.zeros(n)
+    out['inequality_held'] = np.zeros(n, dtype=bool)
+    out['searched'] = np.zeros(n, dtype=bool)
+    out['source'] = np.zeros(n, dtype=int)
+    # the detector sees the controlled outputs only (its node does the same)
     detection = None
     for k in range(n + 1):
         out['y'][k] = sample.y
@@ -48,6 +54,10 @@ def simulate(scenario: Scenario) -> dict:
         decision = regulator.decide(k, sample.y, detection.first_alarm_step >= 0)
         out['u'][k] = decision.u
         out['compute_time'][k] = decision.compute_time
+        out['search_iterations'][k] = decision.search_iterations
+        out['inequality_held'][k] = decision.inequality_held
+        out['searched'][k] = decision.law == 'search'
+        out['source'][k] = decision.source
         for key in ('estimator_output', 'estimator_error', 'sliding_surface', 'boundary_layer'):
             values = getattr(decision, key)
             if values:

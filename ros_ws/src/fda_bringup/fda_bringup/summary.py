@@ -83,6 +83,10 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
         'boundary_layer': column(states, n_cmd, 'boundary_layer', ny),
         'estimator_output': column(states, n_cmd, 'estimator_output', ny),
         'estimator_error': column(states, n_cmd, 'estimator_error', ny),
+        'search_iterations': column(states, n_cmd, 'search_iterations', fill=0.0),
+        'inequality_held': column(states, n_cmd, 'inequality_held', dtype=bool, fill=False),
+        'searched': np.array([k in states and states[k].law == 'search' for k in range(n_cmd)],
+                             dtype=bool),
         'convergence_step': int(last_state.convergence_step) if last_state else -1,
         'emergency': last_state.emergency_reason if last_state and last_state.emergency else None,
         'failure_output': column(truths, n_out, 'failure_output', ny),
@@ -131,6 +135,7 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
         'deadline_misses': arrays['deadline_misses'],
         'late_ticks': arrays['late_ticks'],
         'recording_gaps': arrays['recording_gaps'],
+        'window': scenario.estimator.window if scenario.estimator.type == 'lmbr' else None,
         **_regulator_figures(arrays),
         'wall_s': round(wall_s, 3),
         'steps_per_s': round(steps_done / span, 1) if span > 0 else None,
@@ -147,6 +152,8 @@ def _regulator_figures(arrays: dict) -> dict:
     times = arrays['compute_time']
     micros = times[np.isfinite(times)] * 1e6
     converged = arrays['convergence_step']
+    searched = arrays['searched']
+    iterations = arrays['search_iterations'][searched]
     return {
         'emergency': arrays['emergency'],
         'estimator_start_step': start,
@@ -154,6 +161,13 @@ def _regulator_figures(arrays: dict) -> dict:
         'estimator_rms_error': float(math.sqrt(np.mean(finite ** 2))) if finite.size else None,
         'regulator_us_p50': round(float(np.percentile(micros, 50)), 1) if micros.size else None,
         'regulator_us_p99': round(float(np.percentile(micros, 99)), 1) if micros.size else None,
+        # gradient search (3.10)-(3.15), over the steps it ran
+        'search_steps': int(np.count_nonzero(searched)),
+        'search_iterations_p50': float(np.percentile(iterations, 50)) if iterations.size
+        else None,
+        'search_iterations_max': int(np.max(iterations)) if iterations.size else None,
+        'inequality_held_fraction': round(float(np.mean(arrays['inequality_held'][searched])), 4)
+        if iterations.size else None,
     }
 
 
@@ -182,7 +196,9 @@ def table(summary: dict) -> str:
     keys = ('scenario', 'law', 'mode', 'steps', 'first_alarm_step', 'alarm_steps', 'rms_error',
             'rms_error_after_first_fault', 'max_abs_error_last_half', 'bounded',
             'first_out_of_bounds_step', 'estimator_start_step', 'estimator_converged_step',
-            'estimator_rms_error', 'regulator_us_p50', 'regulator_us_p99', 'deadline_misses',
+            'estimator_rms_error', 'regulator_us_p50', 'regulator_us_p99',
+            'search_iterations_p50', 'search_iterations_max', 'inequality_held_fraction',
+            'deadline_misses',
             'steps_per_s', 'wall_s')
     rows = []
     for key in keys:
@@ -238,29 +254,41 @@ def plot_run(arrays: dict, summary: dict, folder: pathlib.Path) -> list[pathlib.
 
     if np.any(np.isfinite(arrays['estimator_output'])):
         ks = np.arange(len(arrays['sliding_surface']))
+        # one column per controlled output that has data (both outputs of the MIMO plant)
+        channels = [i for i in range(arrays['estimator_output'].shape[1])
+                    if np.any(np.isfinite(arrays['estimator_output'][:, i]))]
+        suffix = len(channels) > 1
         fig, ax = plt.subplots(figsize=(9, 3.5))
-        ax.plot(ks, arrays['sliding_surface'][:, 0], lw=0.8, label='S(k)')
-        layer = arrays['boundary_layer'][:, 0]
-        if np.any(np.isfinite(layer)):
-            ax.plot(ks, layer, 'r--', lw=0.8, label='+boundary layer')
-            ax.plot(ks, -layer, 'r--', lw=0.8, label='-boundary layer')
-        ax.set(xlabel='step k', ylabel='S (units/s)', title=f'S vs boundary layer: {title}')
+        for i in channels:
+            ax.plot(ks, arrays['sliding_surface'][:, i], lw=0.8,
+                    label=f'S{i + 1}(k)' if suffix else 'S(k)')
+            layer = arrays['boundary_layer'][:, i]
+            if np.any(np.isfinite(layer)):
+                ax.plot(ks, layer, 'r--', lw=0.8, label='+boundary layer')
+                ax.plot(ks, -layer, 'r--', lw=0.8, label='-boundary layer')
+        ax.set(xlabel='step k', ylabel='S (units/s)', title=f'Sliding surface: {title}')
         ax.legend(loc='upper right')
         written.append(_save(fig, folder / 'sliding_surface.png'))
 
         fig, ax = plt.subplots(figsize=(9, 3.5))
-        ax.plot(ks, arrays['estimator_error'][:, 0], lw=0.8)
+        for i in channels:
+            ax.plot(ks, arrays['estimator_error'][:, i], lw=0.8, label=f'output {i + 1}')
         ax.set(xlabel='step k', ylabel='fy - nfy', title=f'Identification error: {title}')
+        ax.legend(loc='upper right')
         written.append(_save(fig, folder / 'identification_error.png'))
 
-        fig, ax = plt.subplots(figsize=(9, 3.5))
+        fig, axes = plt.subplots(len(channels), 1, figsize=(9, 3.5 * len(channels)),
+                                 squeeze=False)
         truth = arrays['failure_output']
-        ax.plot(np.arange(len(truth)), truth[:, 0], lw=1, label='true failure output')
-        # the estimate made at k for the failure term that enters y(k+1)
-        ax.plot(ks + 1, arrays['estimator_output'][:, 0], '--', lw=1, label='NN estimate')
-        ax.set(xlabel='step k', ylabel='failure output',
-               title=f'Estimator vs true failure dynamics: {title}')
-        ax.legend(loc='upper right')
+        for ax, i in zip(axes[:, 0], channels):
+            ax.plot(np.arange(len(truth)), truth[:, i], lw=1,
+                    label=f'true failure output fy{i + 1}' if suffix else 'true failure output')
+            # the estimate made at k for the failure term that enters y(k+1)
+            ax.plot(ks + 1, arrays['estimator_output'][:, i], '--', lw=1,
+                    label=f'NN estimate nfy{i + 1}' if suffix else 'NN estimate')
+            ax.set(xlabel='step k', ylabel='failure output',
+                   title=f'Estimator vs true failure dynamics: {title}')
+            ax.legend(loc='upper right')
         written.append(_save(fig, folder / 'estimator.png'))
     return written
 

@@ -6,7 +6,6 @@ import sys
 import numpy as np
 from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_plant.build import make_reference
-from fda_plant.models import make_model
 from fda_plant.ros_common import (SCENARIO, declare, node_scenario, publisher, run_node, stamp,
                                   subscription)
 from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
@@ -31,8 +30,7 @@ class DetectorNode(Node):
                                       forced_alarm_step=scenario.forced_alarm_step)
         self.y_desired = make_reference(scenario)
         # (3.57) over the controlled outputs (tanks 1 and 2 of the three-tank benchmark)
-        self.channels = list(make_model(scenario.plant_model,
-                                        scenario.plant_params).controlled_outputs)
+        self.channels = list(scenario.model().controlled_outputs)
         self.next_step = 0
         self._msg = FaultStatus()
         self._msg.threshold = scenario.detector_threshold

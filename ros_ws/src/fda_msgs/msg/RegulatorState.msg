@@ -3,7 +3,7 @@
 std_msgs/Header header      # stamp: wall-clock time the state was computed (ROS time, s)
 uint64 step                 # k, the plant sample this state belongs to
 uint8 source                # ControlCommand source constant applied at this step
-string law                  # control law applied, e.g. 'nominal', 'first', 'corrective'
+string law                  # control law applied: 'nominal', 'first', 'corrective', 'search'
 float64[] sliding_surface   # S(k) of (4.4), one per output (plant units/s)
 float64[] boundary_layer    # boundary layer thickness phi(k) = eta + epsilon (plant units/s)
 float64[] estimator_output  # NN estimate of the failure output f_hat(k) (plant units)
@@ -11,6 +11,7 @@ float64[] estimator_error   # identification error f(k) - f_hat(k) (plant units)
 bool converged              # true once the on-line estimator met its convergence criterion
 int64 convergence_step      # T_c, the step the criterion first held; -1 while not yet
 uint32 search_iterations    # gradient-search iterations used for u(k) (count; 0 if no search)
+bool inequality_held        # (3.8)/(3.9) held at the searched u(k) (false if no search)
 float64 compute_time        # wall time spent computing u(k) (s)
 bool emergency              # the plant has left the controllable region (latched)
 string emergency_reason     # why: surface bound exceeded, actuator saturated, estimator diverged

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .models import make_model
 from .plant import Failure, SimulatedPlant
 from .reference import filtered_reference
 from .scenario import Scenario
@@ -11,7 +10,7 @@ from .scenario import Scenario
 
 def make_plant(scenario: Scenario) -> SimulatedPlant:
     """The simulated plant of ``scenario``: nominal model, failures (4.5), noise, limits."""
-    model = make_model(scenario.plant_model, scenario.plant_params)
+    model = scenario.model()
     failures = [Failure(name=f.name, profile=f.time_profile(), dynamics=f.expression,
                         channel=f.channel) for f in scenario.failures]
     return SimulatedPlant(model=model, failures=failures, y_initial=scenario.y_initial,
@@ -21,9 +20,12 @@ def make_plant(scenario: Scenario) -> SimulatedPlant:
 
 
 def make_reference(scenario: Scenario) -> np.ndarray:
-    """y_d(0) ... y_d(steps + 1) of the scenario's reference model, the same for every output,
-    shape (steps + 2, n_outputs)."""
-    yd = filtered_reference(scenario.reference_r, scenario.reference_a, scenario.steps,
-                            scenario.reference_y_initial)
-    n_outputs = make_model(scenario.plant_model, scenario.plant_params).n_outputs
-    return np.repeat(yd[:, None], n_outputs, axis=1)
+    """y_d(0) ... y_d(steps + 1) of the scenario's reference model, shape
+    (steps + 2, n_outputs): one r(k) per output when the scenario lists them, else the same
+    trajectory for every output."""
+    n_outputs = scenario.model().n_outputs
+    rs = scenario.reference_r_per_output or (scenario.reference_r,)
+    columns = [filtered_reference(r, scenario.reference_a, scenario.steps,
+                                  scenario.reference_y_initial) for r in rs]
+    yd = np.stack(columns, axis=1)
+    return yd if yd.shape[1] == n_outputs else np.repeat(yd, n_outputs, axis=1)

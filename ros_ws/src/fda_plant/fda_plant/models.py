@@ -1,8 +1,11 @@
-"""Nominal plant models of the text, in the "linear in control" form the controllers use.
+"""Nominal plant models of the text.
 
-Every model advances one sample as y(k+1) = F(Y_k) + G(Y_k) u(k), where Y_k is the output
-history (Y_k[0] = y(k), Y_k[1] = y(k-1), ...). The plant adds the failure terms of (4.5) on top;
-the regulator inverts the same F, G for its nominal controller, so both share this module.
+The "linear in control" models (case 1 and 2) advance one sample as
+y(k+1) = F(Y_k) + G(Y_k) u(k), where Y_k is the output history (Y_k[0] = y(k), Y_k[1] = y(k-1),
+...); the regulator inverts the same F, G for its nominal controller, so both share this module.
+:class:`ExpressionModel` is the general nominal plant of cases 3 and 4, y(k+1) = f(y, u) written
+as safe expressions ((4.12)-(4.14)); its regulator knows it only through an off-line NN model.
+The plant adds the failure terms of (4.5) on top of either.
 """
 from __future__ import annotations
 
@@ -96,7 +99,50 @@ class ThreeTank:
         return np.array([[k, 0.0], [0.0, k], [0.0, 0.0]])
 
 
-MODELS = {'narma': NarmaPlant, 'three_tank': ThreeTank}
+@dataclass(frozen=True)
+class ExpressionModel:
+    """A nominal plant y_i(k+1) = equations[i](y(k), y(k-1), ..., u(k), ..., k), not linear in
+    control: the case-3 and case-4 plants (4.12), (4.13) and the MIMO plant (4.14).
+
+    Parameters
+    ----------
+    equations : tuple of :class:`fda_plant.expr.Expression`
+        One per output, e.g. ``0.3*y(k) + 0.6*y(k-1) + u(k)**2 - 20*u(k)``.
+    n_inputs : int
+        Number of inputs u1 ... (at least the highest one the equations use).
+    dt : float
+        Sampling period (s); the text's cases 3 and 4 give none, the sliding surface uses it.
+    """
+
+    equations: tuple = ()
+    n_inputs: int = 1
+    dt: float = 0.01
+    state_bounds: tuple = field(default=(-np.inf, np.inf), init=False)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.equations)
+
+    @property
+    def output_lags(self) -> int:
+        return 1 + max([0] + [e.max_lag['y'] for e in self.equations])
+
+    @property
+    def input_lags(self) -> int:
+        return max([0] + [e.max_lag['u'] for e in self.equations])
+
+    @property
+    def controlled_outputs(self) -> tuple:
+        return tuple(range(min(self.n_outputs, self.n_inputs)))
+
+    def next_output(self, k: int, sample) -> np.ndarray:
+        """y(k+1) from the sample accessor of :mod:`fda_plant.expr` (y(k), u(k) at lag 0).
+        Shape (n_outputs,)."""
+        return np.array([e(k, sample) for e in self.equations])
+
+
+MODELS = {'narma': NarmaPlant, 'three_tank': ThreeTank, 'expression': ExpressionModel}
+LINEAR_IN_CONTROL = ('narma', 'three_tank')  # models with F, G: the case-1 laws invert them
 
 
 def history_rows(values, n_outputs: int) -> np.ndarray:
@@ -114,6 +160,10 @@ def history_rows(values, n_outputs: int) -> np.ndarray:
     return rows
 
 
-def make_model(name: str, params: Mapping[str, float]):
-    """Build the nominal model ``name`` with ``params``; raise KeyError/TypeError on bad input."""
+def make_model(name: str, params: Mapping[str, float], *, equations: Sequence = (),
+               n_inputs: int = 1):
+    """Build the nominal model ``name`` with ``params`` (and, for 'expression', its compiled
+    ``equations`` and ``n_inputs``); raise KeyError/TypeError on bad input."""
+    if name == 'expression':
+        return ExpressionModel(equations=tuple(equations), n_inputs=n_inputs, **params)
     return MODELS[name](**params)

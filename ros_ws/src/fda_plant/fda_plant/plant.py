@@ -61,7 +61,8 @@ class SimulatedPlant:
         self.state_clipped = 0
         ny, nu = model.n_outputs, model.n_inputs
         y_lags = max([model.output_lags - 1] + [f.dynamics.max_lag['y'] for f in failures])
-        u_lags = max([0] + [f.dynamics.max_lag['u'] for f in failures])
+        u_lags = max([getattr(model, 'input_lags', 0)]
+                     + [f.dynamics.max_lag['u'] for f in failures])
         self._y = deque([np.zeros(ny) for _ in range(y_lags + 1)], maxlen=y_lags + 1)
         self._u = deque([np.zeros(nu) for _ in range(u_lags + 1)], maxlen=u_lags + 1)
         for i, row in enumerate(history_rows(y_initial, ny)[:len(self._y)]):
@@ -92,8 +93,15 @@ class SimulatedPlant:
         """Apply u(k), advance to k+1 by (4.5) and return the true y(k+1)."""
         u = self.clip(u)
         self._u.appendleft(u)
-        y_hist = [row[0] for row in self._y] if self.model.n_outputs == 1 else list(self._y)
-        y_next = self.model.free_response(y_hist) + self.model.input_gain(y_hist) @ u
+        if hasattr(self.model, 'next_output'):  # not linear in control: (4.12)-(4.14)
+            try:
+                y_next = self.model.next_output(self.k, self._sample)
+            except ExpressionError:  # left the equations' domain: diverged, held below
+                y_next = np.full(self.model.n_outputs, np.nan)
+        else:
+            y_hist = [row[0] for row in self._y] if self.model.n_outputs == 1 \
+                else list(self._y)
+            y_next = self.model.free_response(y_hist) + self.model.input_gain(y_hist) @ u
         fy = np.zeros_like(y_next)
         active = []
         if self.failures:

@@ -19,11 +19,15 @@ class FailureProfile:
         T, the first step (in samples) at which the failure acts on y(k + 1).
     alpha : float
         Evolution rate of an incipient failure (1/sample); unused for abrupt.
+    origin : int or None
+        Step the incipient exponential counts from, (1 - exp(-alpha (k - origin))) U(k - T);
+        None: T. Section 4.3.1 writes T2 = 103 with exp(-0.05 (k - 100)).
     """
 
     kind: str
     onset: int
     alpha: float = 0.0
+    origin: int | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in PROFILES:
@@ -34,4 +38,5 @@ class FailureProfile:
             return 0.0
         if self.kind == 'abrupt':
             return 1.0
-        return 1.0 - math.exp(-self.alpha * (k - self.onset))
+        origin = self.onset if self.origin is None else self.origin
+        return 1.0 - math.exp(-self.alpha * (k - origin))

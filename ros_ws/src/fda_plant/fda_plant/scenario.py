@@ -18,14 +18,16 @@ import yaml
 
 from .errors import ExpressionError, ScenarioError
 from .expr import Expression, compile_expression
-from .models import MODELS, history_rows
+from .models import LINEAR_IN_CONTROL, MODELS, history_rows, make_model
 from .profiles import PROFILES, FailureProfile
 
 MODES = ('lockstep', 'realtime')
-LAWS = ('nominal', 'first', 'corrective')
+LAWS = ('nominal', 'first', 'corrective', 'search')
+ESTIMATOR_TYPES = ('backprop', 'lmbr')
 ACTIVATIONS = ('tanh', 'sigmoid')
 D_ESTIMATES = ('finite_difference', 'analytic')
-NOMINAL_LAWS = ('deadbeat', 'sliding')
+NOMINAL_LAWS = ('deadbeat', 'sliding', 'nn')
+SEARCH_STARTS = ('compensated', 'nominal', 'previous')
 DETECTORS = ('tracking_mse',)
 MAX_STEPS = 10_000_000
 
@@ -38,18 +40,43 @@ class FailureSpec:
     alpha: float           # incipient rate (1/sample)
     expression: Expression  # f_i(y(k), ..., u(k), ..., k)
     channel: int           # output index the failure adds to
+    origin: int | None = None  # incipient exponential counted from here (None: T)
 
     def time_profile(self) -> FailureProfile:
-        return FailureProfile(self.profile, self.onset, self.alpha)
+        return FailureProfile(self.profile, self.onset, self.alpha, self.origin)
 
 
 @dataclass(frozen=True)
 class EstimatorSpec:
     layers: tuple          # MLP neurons per layer, input first, e.g. (2, 30, 30, 1)
-    inputs: tuple          # per controlled output, the Expressions of y(k-i), u(k-i) fed to it
+    inputs: tuple          # per network, the Expressions of y(k-i), u(k-i) fed to it
     learning_rate: float
     steps_per_sample: int
     activation: str
+    type: str = 'backprop'  # 'backprop' (section 3.2.1) or 'lmbr' (LM + Bayesian reg., 4.2)
+    window: int = 20       # j of (3.25): samples of the time-shifting window (lmbr)
+    max_iterations: int = 5  # LM iterations per step (lmbr)
+    regularization: bool = True  # Bayesian regularization on (lmbr); off: plain LM
+    warmup: int = 0        # samples collected after the alarm before the estimator is used
+
+    @property
+    def shared(self) -> bool:
+        """One network for every controlled output (its output layer has one neuron each)."""
+        return self.layers[-1] > 1
+
+
+@dataclass(frozen=True)
+class SearchSpec:
+    """Gradient search of u(k) (3.10)-(3.15) with the variable learning rate of section 3.1.1."""
+
+    learning_rate: float   # initial alpha of (3.13)
+    rate_min: float
+    rate_max: float
+    increase: float        # g, 1 < g < 2: after a better step
+    decrease: float        # q, 0 < q < 1: after a worse step (the last position is restored)
+    max_iterations: int
+    u_tolerance: float     # |u_new - u_old| below this: the input has converged
+    start: str             # 'compensated', 'nominal' (the nominal controller's u), 'previous'
 
 
 @dataclass(frozen=True)
@@ -86,22 +113,33 @@ class Scenario:
     reference_a: tuple
     reference_y_initial: list
     law: str
-    nominal_law: str        # 'deadbeat' (4.3) or 'sliding' ((3.30) without estimator, (4.9))
+    nominal_law: str        # 'deadbeat' (4.3), 'sliding' ((3.30) without estimator, (4.9)), 'nn'
+    nominal_model: str      # 'analytic' (the plant's F, G) or an NN model file/name (cases 3, 4)
+    nominal_controller: str  # NN controller file/name for nominal 'nn'; '' otherwise
     emergency_surface_bound: float   # |S| beyond this: the plant left the controllable region
     emergency_saturation_steps: int  # the actuator at a limit this many steps in a row: same
     sliding_a: float        # a of the sliding surface (3.1) (1/s)
     estimator: EstimatorSpec
+    search: SearchSpec
     corrective: CorrectiveSpec
     detector_type: str
     detector_window: int
     detector_threshold: float
     detector_every: int
     forced_alarm_step: int   # injected false alarm (section 4.1.4); -1: none
+    plant_equations: tuple = ()   # compiled nominal equations of an 'expression' plant
+    plant_inputs: int = 1         # inputs of an 'expression' plant
+    reference_r_per_output: tuple = ()  # one r(k) per output, when the file gives a list
     raw: dict = field(repr=False, default_factory=dict)
 
     @property
     def dt(self) -> float:
         return float(self.plant_params.get('dt', 0.01))
+
+    def model(self):
+        """The nominal plant model (see :mod:`fda_plant.models`)."""
+        return make_model(self.plant_model, self.plant_params, equations=self.plant_equations,
+                          n_inputs=self.plant_inputs)
 
 
 DEFAULTS: dict[str, Any] = {
@@ -112,15 +150,22 @@ DEFAULTS: dict[str, Any] = {
     'seed': 0,
     'mode': 'lockstep',
     'period': None,
-    'plant': {'model': 'narma', 'params': {}, 'y_initial': [], 'u_limits': [-1e6, 1e6],
-              'output_limit': 10.0, 'state_limit': 1e6, 'uncertainty': []},
+    'plant': {'model': 'narma', 'params': {}, 'equations': None, 'inputs': None, 'y_initial': [],
+              'u_limits': [-1e6, 1e6], 'output_limit': 10.0, 'state_limit': 1e6,
+              'uncertainty': []},
     'failures': [],
     'noise': {'std': 0.0},
     'reference': {'r': '0.2*sin(k*pi/100)', 'a': [0.6, 0.2], 'y_initial': []},
     'regulator': {
         'law': 'nominal', 'nominal': 'deadbeat', 'a': 10.0,
-        'estimator': {'layers': [2, 30, 30, 1], 'inputs': ['y(k)', 'y(k-1)'],
-                      'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh'},
+        'nominal_model': 'analytic', 'nominal_controller': None,
+        'estimator': {'type': 'backprop', 'layers': [2, 30, 30, 1], 'inputs': ['y(k)', 'y(k-1)'],
+                      'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh',
+                      'window': 20, 'max_iterations': 5, 'regularization': True,
+                      'warmup': None},
+        'search': {'learning_rate': 1.0, 'rate_min': 1e-6, 'rate_max': 1e6, 'increase': 1.5,
+                   'decrease': 0.5, 'max_iterations': 20, 'u_tolerance': 1e-6,
+                   'start': 'compensated'},
         'corrective': {'eta0': 0.5, 'epsilon': 0.01, 'delta': 1e-3, 'window': 10,
                        'd_estimate': 'finite_difference', 'd_range': [10.0, 220.0],
                        'eta0_from_output': False},
@@ -298,7 +343,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     params = f.mapping(plant['params'], 'plant.params', _model_defaults(model))
     params = {k: f.number(v, f'plant.params.{k}', positive=True) for k, v in params.items()}
     plant['params'] = params
-    nominal = MODELS[model](**params)
+    equations, n_inputs = _plant_equations(plant, model, f)
+    nominal = make_model(model, params, equations=equations, n_inputs=n_inputs)
     y_initial = plant['y_initial']
     if not isinstance(y_initial, list):
         raise f.error('plant.y_initial', 'expected a list of samples y(0), y(-1), ...')
@@ -326,7 +372,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         raise f.error('failures', 'expected a list of failures')
     failures = []
     failure_defaults = {'name': None, 'T': None, 'profile': 'abrupt', 'alpha': 0.05,
-                        'expression': None, 'channel': 0}
+                        'origin': None, 'expression': None, 'channel': 0}
     for i, item in enumerate(raw['failures']):
         where = f'failures[{i}]'
         item = raw['failures'][i] = f.mapping(item, where, failure_defaults)
@@ -348,10 +394,14 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         if profile == 'incipient' and alpha == 0:
             raise f.error(f'{where}.alpha', 'an incipient failure needs alpha > 0 (it never acts '
                           'with 0)')
+        origin = item['origin']
+        if origin is not None:
+            origin = f.integer(origin, f'{where}.origin', low=0)
         failures.append(FailureSpec(
             name=f.string(item['name'], f'{where}.name'),
             onset=f.integer(item['T'], f'{where}.T', low=0),
-            profile=profile, alpha=alpha, expression=expression, channel=channel))
+            profile=profile, alpha=alpha, expression=expression, channel=channel,
+            origin=origin))
 
     noise = raw['noise'] = f.mapping(raw['noise'], 'noise', {'std': None, 'variance': None})
     if noise['std'] is not None and noise['variance'] is not None:
@@ -363,7 +413,16 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
                              nonnegative=True)
 
     ref = raw['reference'] = f.mapping(raw['reference'], 'reference', DEFAULTS['reference'])
-    reference_r = f.expression(ref['r'], 'reference.r', allow_signals=False)
+    if isinstance(ref['r'], list):  # one r(k) per output (the MIMO plant of 4.4.3)
+        if len(ref['r']) != nominal.n_outputs:
+            raise f.error('reference.r', f'expected {nominal.n_outputs} expressions, one per '
+                          f'output, got {len(ref["r"])}')
+        r_per_output = tuple(f.expression(e, f'reference.r[{i}]', allow_signals=False)
+                             for i, e in enumerate(ref['r']))
+        reference_r = r_per_output[0]
+    else:
+        r_per_output = ()
+        reference_r = f.expression(ref['r'], 'reference.r', allow_signals=False)
     reference_a = tuple(f.numbers(ref['a'], 'reference.a'))
     reference_y_initial = f.numbers(ref['y_initial'], 'reference.y_initial')
 
@@ -372,6 +431,26 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     law = f.choice(regulator['law'], 'regulator.law', LAWS)
     nominal_law = f.choice(regulator['nominal'], 'regulator.nominal', NOMINAL_LAWS)
     sliding_a = f.number(regulator['a'], 'regulator.a', positive=True)
+    linear = model in LINEAR_IN_CONTROL
+    nominal_model = f.string(regulator['nominal_model'], 'regulator.nominal_model')
+    controller = regulator['nominal_controller']
+    if nominal_law == 'nn':
+        if controller is None:
+            raise f.error('regulator.nominal_controller', "nominal 'nn' needs an NN controller "
+                          'file or packaged name')
+        f.string(controller, 'regulator.nominal_controller')
+    elif controller is not None:
+        raise f.error('regulator.nominal_controller', "used only with nominal: nn")
+    if not linear and nominal_law != 'nn':
+        raise f.error('regulator.nominal', f"a {model!r} plant is not linear in control: its "
+                      "nominal controller must be 'nn' (an off-line NN controller)")
+    if not linear and nominal_model == 'analytic':
+        raise f.error('regulator.nominal_model', f"a {model!r} plant needs an NN nominal model "
+                      '(a file or packaged name); analytic F, G exist for linear-in-control '
+                      'models only')
+    if law in ('first', 'corrective') and (not linear or nominal_model != 'analytic'):
+        raise f.error('regulator.law', f'{law!r} inverts the analytic F, G of a linear-in-control '
+                      "model (case 1); use law 'search' with an NN nominal model")
     est = f.mapping(regulator['estimator'], 'regulator.estimator',
                     DEFAULTS['regulator']['estimator'])
     regulator['estimator'] = est
@@ -397,22 +476,67 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
             raise f.error('regulator.estimator.layers',
                           f'the first layer has {layers[0]} neurons but {len(group)} inputs '
                           'are named')
-    if layers[-1] != 1:
-        raise f.error('regulator.estimator.layers', 'the output layer must have 1 neuron '
-                      '(one estimator per output)')
+    if layers[-1] not in (1, n_controlled):
+        raise f.error('regulator.estimator.layers', 'the output layer must have 1 neuron (one '
+                      f'network per controlled output) or {n_controlled} (one shared network)')
+    if layers[-1] > 1 and per_output:
+        raise f.error('regulator.estimator.inputs', 'a shared network (several output neurons) '
+                      'takes one list of inputs')
+    if layers[-1] > 1:
+        inputs = inputs[:1]
     for g, group in enumerate(inputs):
         for i, e in enumerate(group):
-            if e.min_lag['u'] == 0:
+            if e.min_lag['u'] == 0 and law in ('first', 'corrective'):
                 where = f'[{g}][{i}]' if per_output else f'[{i}]'
                 raise f.error(f'regulator.estimator.inputs{where}',
-                              'u(k) is not known when u(k) is computed; use u(k-1) or older')
+                              'u(k) is not known when u(k) is computed; only the gradient search '
+                              "(law 'search') takes u(k) as an input; use u(k-1) or older")
+    estimator_type = f.choice(est['type'], 'regulator.estimator.type', ESTIMATOR_TYPES)
+    window = f.integer(est['window'], 'regulator.estimator.window', low=1, high=100_000)
+    warmup = (window if estimator_type == 'lmbr' else 0) if est['warmup'] is None else \
+        f.integer(est['warmup'], 'regulator.estimator.warmup', low=0, high=1_000_000)
+    if estimator_type == 'lmbr' and len(layers) != 3:
+        raise f.error('regulator.estimator.layers', 'the LM estimator has one hidden layer, '
+                      f'e.g. [3, 3, 1]; got {list(layers)}')
+    if estimator_type == 'lmbr' and est['activation'] != 'tanh':
+        raise f.error('regulator.estimator.activation', "the LM estimator uses 'tanh'")
     estimator = EstimatorSpec(
         layers=layers, inputs=inputs,
         learning_rate=f.number(est['learning_rate'], 'regulator.estimator.learning_rate',
                                positive=True),
         steps_per_sample=f.integer(est['steps_per_sample'],
                                    'regulator.estimator.steps_per_sample', low=1, high=1000),
-        activation=f.choice(est['activation'], 'regulator.estimator.activation', ACTIVATIONS))
+        activation=f.choice(est['activation'], 'regulator.estimator.activation', ACTIVATIONS),
+        type=estimator_type, window=window,
+        max_iterations=f.integer(est['max_iterations'], 'regulator.estimator.max_iterations',
+                                 low=1, high=1000),
+        regularization=f.boolean(est['regularization'], 'regulator.estimator.regularization'),
+        warmup=warmup)
+    if est['warmup'] is None:
+        est['warmup'] = warmup
+    sea = regulator['search'] = f.mapping(regulator['search'], 'regulator.search',
+                                          DEFAULTS['regulator']['search'])
+    rate_min = f.number(sea['rate_min'], 'regulator.search.rate_min', positive=True)
+    rate_max = f.number(sea['rate_max'], 'regulator.search.rate_max', positive=True)
+    if rate_min > rate_max:
+        raise f.error('regulator.search.rate_min', f'must be <= rate_max ({rate_max:g})')
+    increase = f.number(sea['increase'], 'regulator.search.increase', positive=True)
+    if not 1.0 < increase < 2.0:
+        raise f.error('regulator.search.increase', f'g must satisfy 1 < g < 2 (section 3.1.1), '
+                      f'got {increase:g}')
+    decrease = f.number(sea['decrease'], 'regulator.search.decrease', positive=True)
+    if not decrease < 1.0:
+        raise f.error('regulator.search.decrease', f'q must satisfy 0 < q < 1 (section 3.1.1), '
+                      f'got {decrease:g}')
+    search = SearchSpec(
+        learning_rate=f.number(sea['learning_rate'], 'regulator.search.learning_rate',
+                               positive=True),
+        rate_min=rate_min, rate_max=rate_max, increase=increase, decrease=decrease,
+        max_iterations=f.integer(sea['max_iterations'], 'regulator.search.max_iterations',
+                                 low=0, high=100_000),
+        u_tolerance=f.number(sea['u_tolerance'], 'regulator.search.u_tolerance',
+                             nonnegative=True),
+        start=f.choice(sea['start'], 'regulator.search.start', SEARCH_STARTS))
     emg = regulator['emergency'] = f.mapping(regulator['emergency'], 'regulator.emergency',
                                              DEFAULTS['regulator']['emergency'])
     surface_bound = f.number(emg['surface_bound'], 'regulator.emergency.surface_bound',
@@ -455,6 +579,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         noise_std=noise_std,
         reference_r=reference_r, reference_a=reference_a,
         reference_y_initial=reference_y_initial, law=law, nominal_law=nominal_law,
+        nominal_model=nominal_model, nominal_controller=controller or '', search=search,
+        plant_equations=equations, plant_inputs=n_inputs, reference_r_per_output=r_per_output,
         sliding_a=sliding_a,
         emergency_surface_bound=surface_bound, emergency_saturation_steps=saturation_steps,
         estimator=estimator, corrective=corrective, detector_type=detector_type,
@@ -464,7 +590,30 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
 
 def _model_defaults(model: str) -> dict:
     import dataclasses
-    return {fl.name: fl.default for fl in dataclasses.fields(MODELS[model]) if fl.init}
+    return {fl.name: fl.default for fl in dataclasses.fields(MODELS[model])
+            if fl.init and fl.name not in ('equations', 'n_inputs')}
+
+
+def _plant_equations(plant: dict, model: str, f: _Fields) -> tuple:
+    """The compiled nominal equations and input count of an 'expression' plant."""
+    if model != 'expression':
+        for key in ('equations', 'inputs'):
+            if plant[key] is not None:
+                raise f.error(f'plant.{key}', "only an 'expression' plant takes equations")
+        return (), 1
+    items = plant['equations']
+    if not isinstance(items, list) or not items:
+        raise f.error('plant.equations', 'expected a list of expressions, one per output, e.g. '
+                      "['0.3*y(k) + 0.6*y(k-1) + u(k)**2 - 20*u(k)']")
+    equations = tuple(f.expression(e, f'plant.equations[{i}]') for i, e in enumerate(items))
+    used = 1 + max(e.channels['u'] for e in equations)
+    n_inputs = used if plant['inputs'] is None else f.integer(plant['inputs'], 'plant.inputs',
+                                                              low=max(used, 1), high=64)
+    for i, e in enumerate(equations):
+        if e.channels['y'] >= len(equations):
+            raise f.error(f'plant.equations[{i}]', f'uses y{e.channels["y"] + 1} but the plant '
+                          f'has {len(equations)} outputs')
+    return equations, max(n_inputs, 1)
 
 
 def dump_scenario(scenario: Scenario) -> str:

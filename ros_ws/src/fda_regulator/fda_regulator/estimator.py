@@ -60,6 +60,20 @@ class OnlineMlp:
             a = self._activate(self.weights[i] @ a + self.biases[i])
         return self.weights[last] @ a + self.biases[last]
 
+    def input_jacobian(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Output for ``x`` (shape (n_out,)) and its derivative with respect to the input,
+        shape (n_out, n_in): what a gradient search of u(k) through the estimator needs."""
+        a = np.asarray(x, dtype=float)
+        last = len(self.weights) - 1
+        slopes = []
+        for i in range(last):
+            a = self._activate(self.weights[i] @ a + self.biases[i])
+            slopes.append(1.0 - a * a if self.activation == 'tanh' else a * (1.0 - a))
+        jac = self.weights[last]
+        for i in range(last - 1, -1, -1):
+            jac = (jac * slopes[i]) @ self.weights[i]
+        return self.weights[last] @ a + self.biases[last], jac
+
     def train(self, x, target) -> np.ndarray:
         """Back-propagate ``steps_per_sample`` times on one sample; return the error
         ``target - output`` before the update, shape (n_out,)."""

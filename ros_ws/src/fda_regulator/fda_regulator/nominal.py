@@ -1,6 +1,7 @@
 """Nominal controllers: one-step inversion of the nominal model for the controlled outputs."""
 from __future__ import annotations
 
+import re
 from collections import deque
 
 import numpy as np
@@ -9,6 +10,7 @@ from fda_plant.models import history_rows
 from .laws import first_law_target
 
 NOMINAL_LAWS = ('deadbeat', 'sliding')
+_TARGET = re.compile(r'^target([1-9][0-9]?)?$')  # NN controller inputs that take Desire(k)
 
 
 class NominalController:
@@ -82,6 +84,159 @@ class NominalController:
     def command(self, y_desired_next, y_desired=None, *, free_gain=None) -> np.ndarray:
         """u(k); call after :meth:`observe` of y(k). ``free_gain``: F and G of this step if the
         caller has them already. Shape (n_inputs,)."""
+        return self.command_for(self.targets(y_desired_next, y_desired), free_gain=free_gain)
+
+    def command_for(self, targets, *, free_gain=None) -> np.ndarray:
+        """The u(k) that puts the nominal model's y(k+1) on ``targets`` (controlled outputs)."""
         free, gain = free_gain if free_gain is not None else self.free_and_gain()
-        target = self.targets(y_desired_next, y_desired)
-        return self.solve(target - free[self.controlled], gain)
+        return self.solve(np.asarray(targets) - free[self.controlled], gain)
+
+
+class AnalyticNominalModel:
+    """N^y(k+1) = F(Y_k) + G(Y_k) u(k) of a linear-in-control model (cases 1 and 2), read from
+    the nominal controller's output history.
+
+    Call :meth:`begin` once per step after the controller has observed y(k).
+    """
+
+    input_expressions: tuple = ()
+
+    def __init__(self, controller: NominalController) -> None:
+        self.controller = controller
+        self.free_gain = controller.free_and_gain()
+
+    def begin(self, k: int, sampler) -> None:
+        self.free_gain = self.controller.free_and_gain()
+
+    def predict(self, u) -> tuple[np.ndarray, np.ndarray]:
+        """(N^y(k+1), shape (n_outputs,); dN^y/du(k) = G, shape (n_outputs, n_inputs))."""
+        free, gain = self.free_gain
+        return free + gain @ u, gain
+
+
+class NnNominalModel:
+    """N^y(k+1) of an off-line NN nominal model (cases 3 and 4, section 4.3.1), its inputs
+    named as expressions (``y(k)``, ``y(k-1)``, ``u(k)``) over the regulator's history.
+
+    Parameters
+    ----------
+    net : :class:`fda_regulator.nn_models.NnModel`
+        Kind 'nominal_model', one output per plant output.
+    n_inputs : int
+        Plant inputs.
+    """
+
+    def __init__(self, net, n_inputs: int) -> None:
+        from fda_plant.expr import compile_expression
+
+        from .search import InputMap
+        self.net = net
+        self.input_expressions = tuple(compile_expression(name) for name in net.inputs)
+        self.inputs = InputMap(self.input_expressions, n_inputs)
+
+    @classmethod
+    def load(cls, name: str, *, n_outputs: int, n_inputs: int) -> 'NnNominalModel':
+        """Load the model file or packaged model ``name``; refuse one whose outputs do not
+        match the plant."""
+        from .nn_models import load_model
+        net = load_model(name, kind='nominal_model')
+        if net.layers[-1] != n_outputs:
+            raise ValueError(f'{name}: the model has {net.layers[-1]} outputs, the plant '
+                             f'{n_outputs}')
+        return cls(net, n_inputs)
+
+    def begin(self, k: int, sampler) -> None:
+        self.inputs.begin(k, sampler)
+
+    def predict(self, u) -> tuple[np.ndarray, np.ndarray]:
+        """(N^y(k+1), shape (n_outputs,); dN^y/du(k), shape (n_outputs, n_inputs))."""
+        u = np.asarray(u, dtype=float)
+        y, dx = self.net.input_jacobian(self.inputs.values(u))
+        return y, dx @ self.inputs.u_jacobian(u)
+
+
+class NnNominalController:
+    """An off-line NN nominal controller (section 4.3.1): u(k) = C(y(k), y(k-1), ...,
+    Desire(k)), where Desire(k) = Ybar(k) (a + 1/dt)^-1 of (3.10) is the y(k+1) that puts
+    S(k+1) = 0; its inputs named ``target`` (``target1``, ``target2``, ... with several outputs)
+    take Desire, the others are expressions of the past outputs.
+
+    Parameters
+    ----------
+    net : :class:`fda_regulator.nn_models.NnModel`
+        Kind 'nominal_controller', one output per plant input.
+    n_outputs : int
+        Plant outputs (all controlled).
+    y_initial : array_like
+        y(0), y(-1), ... as the plant starts.
+    a, dt : float
+        Sliding-surface slope (1/s) and sampling period (s) of Desire(k).
+    """
+
+    def __init__(self, net, *, n_outputs: int, y_initial=(), a: float = 10.0,
+                 dt: float = 0.01) -> None:
+        from fda_plant.expr import compile_expression
+        self.net = net
+        self.a, self.dt = a, dt
+        self.controlled = list(range(n_outputs))
+        self._targets = []     # (position, output)
+        expressions = []
+        for i, name in enumerate(net.inputs):
+            match = _TARGET.match(name)
+            if match:
+                self._targets.append((i, int(match.group(1) or 1) - 1))
+            else:
+                expressions.append((i, compile_expression(name)))
+        self._expressions = expressions
+        self.input_expressions = tuple(e for _, e in expressions)
+        lags = 1 + max([1] + [e.max_lag['y'] for e in self.input_expressions])
+        self._y = deque([np.zeros(n_outputs) for _ in range(lags)], maxlen=lags)
+        for i, row in enumerate(history_rows(y_initial, n_outputs)[1:lags]):
+            self._y[i] = row.copy()
+        self._x = np.zeros(len(net.inputs))
+
+    @classmethod
+    def load(cls, name: str, *, n_outputs: int, n_inputs: int, y_initial=(), a: float = 10.0,
+             dt: float = 0.01) -> 'NnNominalController':
+        """Load the controller file or packaged controller ``name``; refuse one that does not
+        match the plant."""
+        from .nn_models import load_model
+        net = load_model(name, kind='nominal_controller')
+        if net.layers[-1] != n_inputs:
+            raise ValueError(f'{name}: the controller has {net.layers[-1]} outputs, the plant '
+                             f'{n_inputs} inputs')
+        found = sorted(out for name_ in net.inputs if (m := _TARGET.match(name_))
+                       for out in [int(m.group(1) or 1) - 1])
+        if found != list(range(n_outputs)):
+            raise ValueError(f'{name}: controller inputs {list(net.inputs)} must name one target '
+                             f'per plant output ({n_outputs})')
+        return cls(net, n_outputs=n_outputs, y_initial=y_initial, a=a, dt=dt)
+
+    def observe(self, y) -> None:
+        """Take the measurement y(k), shape (n_outputs,)."""
+        self._y.appendleft(np.asarray(y, dtype=float).reshape(-1))
+
+    def targets(self, y_desired_next, y_desired, *, law: str | None = None) -> np.ndarray:
+        """Desire(k) of (3.10) per output, shape (n_outputs,)."""
+        yd_next = np.asarray(y_desired_next, dtype=float).reshape(-1)
+        yd = np.asarray(y_desired, dtype=float).reshape(-1)
+        return np.array([first_law_target(y_desired_next=yd_next[i], y_desired=yd[i],
+                                          y=self._y[0][i], a=self.a, dt=self.dt)
+                         for i in self.controlled])
+
+    def command(self, y_desired_next, y_desired=None, *, free_gain=None) -> np.ndarray:
+        """u(k) = C(..., Desire(k)); call after :meth:`observe` of y(k). Shape (n_inputs,)."""
+        return self.command_for(self.targets(y_desired_next, y_desired))
+
+    def command_for(self, targets, *, free_gain=None) -> np.ndarray:
+        """u(k) = C(..., targets): the controller asked for y(k+1) = targets."""
+        history = self._y
+
+        def sample(kind: str, channel: int, lag: int) -> float:
+            return float(history[lag][channel])
+        x = self._x
+        for i, e in self._expressions:
+            x[i] = e(0, sample)
+        for i, out in self._targets:
+            x[i] = targets[out]
+        return self.net.predict(x)

@@ -1,9 +1,11 @@
 """The regulator's decision for each step (Fig. 3.2): which source drives the plant, with what
 u(k), and the state of the on-line estimator and control law behind it.
 
-Healthy plant: the nominal controller (4.3). From the first alarm on, with ``law`` 'first' or
-'corrective', an on-line estimator NF is initialized and trained every step on
-fy(k) = y(k) - (nominal-model prediction of y(k)), and u(k) comes from (3.30) or (3.51)-(3.56).
+Healthy plant: the nominal controller ((4.3), (4.9) or an off-line NN controller). From the
+first alarm on, with ``law`` 'first', 'corrective' or 'search', an on-line estimator NF is
+initialized and trained every step on fy(k) = y(k) - (nominal-model prediction of y(k)), and u(k)
+comes from (3.30), (3.51)-(3.56) (case 1), or the gradient search (3.10)-(3.15) through the
+nominal model and the estimator (cases 2-4, steps 6-10 at the end of chapter III).
 """
 from __future__ import annotations
 
@@ -14,12 +16,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from fda_plant.build import make_reference
-from fda_plant.models import history_rows, make_model
+from fda_plant.errors import FdaError, ScenarioError
+from fda_plant.models import history_rows
 from fda_plant.scenario import Scenario
 
 from .estimator import OnlineMlp
-from .laws import CorrectiveLaw, CorrectiveParams, sliding_surface
-from .nominal import NominalController
+from .laws import CorrectiveLaw, CorrectiveParams, first_law_target, sliding_surface
+from .lmbr import LmbrOptions, WindowEstimator
+from .nominal import (AnalyticNominalModel, NnNominalController, NnNominalModel,
+                      NominalController)
+from .search import InputMap, search_control
 
 NOMINAL, POST_FAILURE, REGULATOR = 0, 1, 2  # ControlCommand source constants
 
@@ -41,6 +47,7 @@ class Decision:
     converged: bool = False
     convergence_step: int = -1
     search_iterations: int = 0
+    inequality_held: bool = False   # (3.8)/(3.9) held at the searched u(k)
     emergency: bool = False
     emergency_reason: str = ''
 
@@ -55,39 +62,52 @@ class _History:
             self.y[i] = row.copy()
 
     def sampler(self, offset: int):
-        """Sample accessor of :mod:`fda_plant.expr` as seen ``offset`` steps ago."""
+        """Sample accessor ``(kind, channel, lag, u_now)`` as seen ``offset`` steps ago; during
+        step k, y[0] is y(k) and u[0] is u(k-1), so u(k) (lag 0, offset 0) is the candidate
+        ``u_now`` of the decision being made."""
         y, u = self.y, self.u
 
-        def sample(kind: str, channel: int, lag: int) -> float:
-            history = y if kind == 'y' else u
-            return float(history[lag + offset][channel])
+        def sample(kind: str, channel: int, lag: int, u_now=None) -> float:
+            if kind == 'y':
+                return float(y[lag + offset][channel])
+            at = lag + offset - 1
+            return float(u_now[channel] if at < 0 else u[at][channel])
         return sample
 
 
 class Regulator:
-    """Per-step control decision from y(k) and the alarm of step k (case 1): one estimator and
-    one law per controlled output, input i steering controlled output i."""
+    """Per-step control decision from y(k) and the alarm of step k.
+
+    Case 1 ('first', 'corrective'): one estimator and one law per controlled output, input i
+    steering controlled output i. Cases 2-4 ('search'): estimators (one per controlled output,
+    or one shared network) trained by back-propagation or by LM with Bayesian regularization on
+    a time-shifting window, and u(k) searched through the nominal model plus the estimator.
+    """
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
-        self.model = make_model(scenario.plant_model, scenario.plant_params)
+        self.model = scenario.model()
         self.a = scenario.sliding_a
         self.dt = scenario.dt
-        self.nominal = NominalController(self.model, scenario.y_initial, law=scenario.nominal_law,
-                                         a=self.a, dt=self.dt)
         self.controlled = list(self.model.controlled_outputs)
+        ny, nu = self.model.n_outputs, self.model.n_inputs
+        self.nominal, self.nominal_model = self._nominal_parts(scenario)
         self.y_desired = make_reference(scenario)
         self.law = scenario.law
-        self.estimator_spec = scenario.estimator
+        self.estimator_spec = spec = scenario.estimator
         lags = [max(e.max_lag['y'], e.max_lag['u'])
-                for group in scenario.estimator.inputs for e in group]
+                for group in spec.inputs for e in group]
+        lags += [max(e.max_lag['y'], e.max_lag['u']) for e in self._model_inputs()]
         depth = 2 + max([0] + lags)
-        ny, nu = self.model.n_outputs, self.model.n_inputs
         self.history = _History(depth, ny, nu, scenario.y_initial)
-        self.estimators: list[OnlineMlp] | None = None
+        # estimator inputs: at offset 0 for nfy(k+1) (u(k) the candidate), offset 1 to train
+        self.estimator_inputs = [InputMap(group, nu) for group in spec.inputs]
+        self.estimators: list | None = None
         self.corrective = None
         self.estimator_start_step = -1
         self.estimator_diverged_step = -1
+        self.samples_seen = 0
+        self._zero_jacobian = np.zeros((len(self.controlled), nu))
         self.u_limits = scenario.u_limits
         self.surface_bound = scenario.emergency_surface_bound
         self.saturation_steps = scenario.emergency_saturation_steps
@@ -96,14 +116,54 @@ class Regulator:
         self.emergency_step = -1
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
 
+    def _nominal_parts(self, scenario: Scenario):
+        """The nominal controller and the nominal model N^y the regulator predicts with."""
+        nu, ny = self.model.n_inputs, self.model.n_outputs
+        try:
+            if scenario.nominal_law == 'nn':
+                controller = NnNominalController.load(
+                    scenario.nominal_controller, n_outputs=ny, n_inputs=nu,
+                    y_initial=scenario.y_initial, a=scenario.sliding_a, dt=scenario.dt)
+            else:
+                controller = NominalController(self.model, scenario.y_initial,
+                                               law=scenario.nominal_law, a=scenario.sliding_a,
+                                               dt=scenario.dt)
+        except (OSError, ValueError, FdaError) as err:
+            raise ScenarioError(str(err), path=scenario.path,
+                                field='regulator.nominal_controller') from err
+        try:
+            if scenario.nominal_model == 'analytic':
+                model = AnalyticNominalModel(controller)
+            else:
+                model = NnNominalModel.load(scenario.nominal_model, n_outputs=ny, n_inputs=nu)
+        except (OSError, ValueError, FdaError) as err:
+            raise ScenarioError(str(err), path=scenario.path,
+                                field='regulator.nominal_model') from err
+        return controller, model
+
+    def _model_inputs(self):
+        return getattr(self.nominal_model, 'input_expressions', ()) + getattr(
+            self.nominal, 'input_expressions', ())
+
     def _start_estimator(self, step: int, y: np.ndarray) -> None:
         spec = self.estimator_spec
-        # One estimator per controlled output, seeded by the run's seed.
-        self.estimators = [OnlineMlp(layers=spec.layers, learning_rate=spec.learning_rate,
-                                     steps_per_sample=spec.steps_per_sample,
-                                     seed=self.scenario.seed + i,
-                                     activation=spec.activation)
-                           for i in range(len(self.controlled))]
+        n_nets = 1 if spec.shared else len(self.controlled)
+        if spec.type == 'lmbr':
+            options = LmbrOptions(max_iterations=spec.max_iterations,
+                                  regularization=spec.regularization)
+            # fitted from its first sample on (the window fills while it learns); it drives
+            # u(k) once ``warmup`` samples are in
+            self.estimators = [WindowEstimator(layers=spec.layers, window=spec.window,
+                                               seed=self.scenario.seed + i, options=options,
+                                               min_samples=1)
+                               for i in range(n_nets)]
+        else:
+            # One estimator per controlled output (or one shared), seeded by the run's seed.
+            self.estimators = [OnlineMlp(layers=spec.layers, learning_rate=spec.learning_rate,
+                                         steps_per_sample=spec.steps_per_sample,
+                                         seed=self.scenario.seed + i,
+                                         activation=spec.activation)
+                               for i in range(n_nets)]
         if self.law == 'corrective':
             c = self.scenario.corrective
             self.corrective = []
@@ -116,10 +176,7 @@ class Regulator:
                                           d_low=c.d_range[0], d_high=c.d_range[1])
                 self.corrective.append(CorrectiveLaw(params, a=self.a, dt=self.dt))
         self.estimator_start_step = step
-
-    def _inputs(self, group: int, offset: int) -> np.ndarray:
-        sample = self.history.sampler(offset)
-        return np.array([e(0, sample) for e in self.estimator_spec.inputs[group]])
+        self.samples_seen = 0
 
     def skip(self, step: int, y) -> None:
         """Take y(step) without deciding (real time: its fault status came too late). The
@@ -128,9 +185,13 @@ class Regulator:
         self.nominal.observe(y)
         self.history.y.appendleft(y.copy())
         held = self.history.u[0].copy()
+        self._predicted = self._predict_nominal(step, held)
         self.history.u.appendleft(held)
-        free, gain = self.nominal.free_and_gain()
-        self._predicted = free + gain @ held
+
+    def _predict_nominal(self, k: int, u: np.ndarray) -> np.ndarray:
+        """N^y(k+1) at u(k) (all outputs); call with y(k) in the history, u(k) not yet."""
+        self.nominal_model.begin(k, self.history.sampler(0))
+        return self.nominal_model.predict(u)[0]
 
     def decide(self, step: int, y, alarm: bool) -> Decision:
         start = time.perf_counter()
@@ -148,24 +209,27 @@ class Regulator:
         if alarm and self.law != 'nominal' and self.estimators is None:
             self._start_estimator(k, y)
 
-        free, gain = self.nominal.free_and_gain()
+        self.nominal_model.begin(k, self.history.sampler(0))
         decision = Decision(step=k, u=np.zeros(self.model.n_inputs), y_desired_next=yd_next,
                             source=NOMINAL, law='nominal', compute_time=0.0,
                             sliding_surface=surface)
         if self.estimators is None:
-            u = self.nominal.command(yd_next, yd, free_gain=(free, gain))
+            u = self.nominal.command(yd_next, yd, free_gain=self._free_gain())
         else:
-            u = self._accommodate(k, y, yd, yd_next, surface, free, gain, decision)
+            u = self._accommodate(k, y, yd, yd_next, surface, decision)
         # The actuator limits bind the command here already: the plant would clip it anyway, and
         # the nominal prediction behind fy(k+1) must use the u the plant really applies, or the
         # estimator learns the clipping as a failure.
         u = np.asarray(u, dtype=float)
         decision.u = np.clip(u, *self.u_limits)
         self._watch_controllability(k, surface, decision, raw=u)
+        self._predicted = self.nominal_model.predict(decision.u)[0]
         self.history.u.appendleft(decision.u.copy())
-        self._predicted = free + gain @ decision.u
         decision.compute_time = time.perf_counter() - start
         return decision
+
+    def _free_gain(self):
+        return getattr(self.nominal_model, 'free_gain', None)
 
     def _watch_controllability(self, k: int, surface, decision: Decision, *, raw) -> None:
         """Latch an emergency when the plant leaves the controllable region (Fig. 3.2): |S|
@@ -188,30 +252,83 @@ class Regulator:
         decision.emergency = bool(self.emergency_reason)
         decision.emergency_reason = self.emergency_reason
 
-    def _accommodate(self, k, y, yd, yd_next, surface, free, gain, decision) -> np.ndarray:
-        # fy(k) = y(k) - nominal prediction, the failure output that entered y(k); its inputs are
-        # those of step k-1, hence offset 1.
+    def _train(self, y: np.ndarray) -> list:
+        """One training step on fy(k) = y(k) - N^y(k): the failure output that entered y(k),
+        with the inputs of step k-1 (offset 1). Returns fy - nfy per controlled output, from
+        the estimator before this update."""
+        if self._predicted is None:
+            return []
+        fy = (y - self._predicted)[self.controlled]
+        sampler = self.history.sampler(1)
         errors = []
-        if self._predicted is not None:
-            fy = y - self._predicted
-            for i, (net, c) in enumerate(zip(self.estimators, self.controlled)):
-                errors.append(float(net.train(self._inputs(i, 1), [fy[c]])[0]))  # fy - nfy
-        estimates = [float(net.predict(self._inputs(i, 0))[0])
-                     for i, net in enumerate(self.estimators)]
+        for i, net in enumerate(self.estimators):
+            inputs = self.estimator_inputs[i]
+            inputs.begin(0, sampler)
+            x = inputs.values(self.history.u[0])  # u(k-1): the u(k) of that pattern
+            target = fy if self.estimator_spec.shared else fy[i:i + 1]
+            if isinstance(net, WindowEstimator):
+                errors.extend((target - net.predict(x)).tolist())
+                net.add(x, target)
+                if net.ready:
+                    net.fit()
+            else:
+                errors.extend(net.train(x, target).tolist())
+        self.samples_seen += 1
+        return errors
+
+    def _estimate(self, k: int, u: np.ndarray, *, jacobian: bool = False):
+        """nfy(k+1) at the candidate u(k) for the controlled outputs, shape (n_c,), and its
+        derivative d nfy / d u(k), shape (n_c, n_u), if asked (else None)."""
+        if len(self.estimators) == 1:  # the common case, without the stacking below
+            net, inputs = self.estimators[0], self.estimator_inputs[0]
+            x = inputs.values(u)
+            if not jacobian:
+                return net.predict(x), None
+            if not inputs.depends_on_u:
+                return net.predict(x), self._zero_jacobian
+            out, dx = net.input_jacobian(x)
+            return out, dx @ inputs.u_jacobian(u)
+        values, jacs = [], []
+        for net, inputs in zip(self.estimators, self.estimator_inputs):
+            x = inputs.values(u)
+            if jacobian and inputs.depends_on_u:
+                out, dx = net.input_jacobian(x)
+                jacs.append(dx @ inputs.u_jacobian(u))
+            else:
+                out = net.predict(x)
+                jacs.append(np.zeros((out.shape[0], self.model.n_inputs)))
+            values.append(out)
+        return np.concatenate(values), np.vstack(jacs) if jacobian else None
+
+    def _accommodate(self, k, y, yd, yd_next, surface, decision) -> np.ndarray:
+        errors = self._train(y)
+        sampler = self.history.sampler(0)
+        for inputs in self.estimator_inputs:
+            inputs.begin(k, sampler)
+        u_nominal = self.nominal.command(yd_next, yd, free_gain=self._free_gain())
+        if self.samples_seen < self.estimator_spec.warmup:
+            # Section 4.2.1: the search starts once the window holds its j samples.
+            decision.estimator_error = errors
+            return u_nominal
+        estimates, _ = self._estimate(k, self._held_u())
+        estimates = estimates.tolist()
         if not all(map(math.isfinite, estimates + errors)):
             # A diverged estimator must not reach the actuator: the nominal law takes over.
             self.estimator_diverged_step = k if self.estimator_diverged_step < 0 else \
                 self.estimator_diverged_step
-            return self.nominal.command(yd_next, yd, free_gain=(free, gain))
-        decision.estimator_output = estimates
+            return u_nominal
         decision.estimator_error = errors
         decision.source = REGULATOR
         decision.law = self.law
         controlled = self.controlled
+        if self.law == 'search':
+            return self._search(k, y, yd, yd_next, surface, u_nominal, decision)
+        decision.estimator_output = estimates
+        free, gain = self.nominal_model.free_gain
         if self.law == 'first':  # (3.30), with the first-law target whatever the nominal law
             targets = self.nominal.targets(yd_next, yd, law='sliding')
             return self.nominal.solve(targets - free[controlled] - np.array(estimates), gain)
-        u = self.nominal.command(yd_next, yd, free_gain=(free, gain))  # u1
+        u = u_nominal  # u1
         g = gain[controlled]
         for i, (law, c) in enumerate(zip(self.corrective, controlled)):
             if errors:
@@ -224,3 +341,42 @@ class Regulator:
         decision.convergence_step = self.corrective[0].convergence_step
         decision.converged = decision.convergence_step >= 0
         return u
+
+    def _held_u(self) -> np.ndarray:
+        return self.history.u[0]
+
+    def _search(self, k, y, yd, yd_next, surface, u_nominal, decision) -> np.ndarray:
+        """Steps 8-9: search u(k) until (3.8)/(3.9) holds, u converges or the limit is hit."""
+        controlled = self.controlled
+        gain = self.a + 1.0 / self.dt
+        desire = np.array([first_law_target(y_desired_next=yd_next[c], y_desired=yd[c],
+                                            y=y[c], a=self.a, dt=self.dt)
+                           for c in controlled])                        # (3.10)
+        band = np.abs(np.asarray(surface)) / gain
+        model = self.nominal_model
+        everything = controlled == list(range(self.model.n_outputs))
+
+        def predict(u):
+            n_hat, dn = model.predict(u)
+            nfy, dnf = self._estimate(k, u, jacobian=True)
+            if everything:
+                return n_hat + nfy, dn + dnf                            # (3.14), (3.15)
+            return n_hat[controlled] + nfy, dn[controlled] + dnf
+
+        spec = self.scenario.search
+        if spec.start == 'compensated':
+            # the nominal controller aimed at Desire(k) - nfy(k+1), nfy taken at u(k-1): the
+            # case-1 law (3.30) as a starting point; the search corrects for nfy's u-dependence
+            held_estimate, _ = self._estimate(k, self._held_u())
+            u0 = self.nominal.command_for(desire - held_estimate, free_gain=self._free_gain())
+        elif spec.start == 'nominal':
+            u0 = u_nominal
+        else:
+            u0 = self._held_u()
+        result = search_control(predict, u0, desire=desire, band=band, spec=spec,
+                                u_limits=self.u_limits)
+        estimates, _ = self._estimate(k, result.u)
+        decision.estimator_output = estimates.tolist()
+        decision.search_iterations = result.iterations
+        decision.inequality_held = result.held
+        return result.u

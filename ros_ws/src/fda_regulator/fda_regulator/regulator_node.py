@@ -97,6 +97,7 @@ class RegulatorNode(Node):
         st.converged = d.converged
         st.convergence_step = d.convergence_step
         st.search_iterations = d.search_iterations
+        st.inequality_held = d.inequality_held
         st.compute_time = d.compute_time
         st.emergency = d.emergency
         st.emergency_reason = d.emergency_reason

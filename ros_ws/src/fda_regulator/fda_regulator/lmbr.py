@@ -1,0 +1,876 @@
+"""On-line estimator of the failure dynamics trained by Levenberg-Marquardt with Bayesian
+regularization (MATLAB's ``trainbr``: Foresee & Hagan 1997, MacKay 1992) on a time-shifting
+window of the last j samples, the set B of (3.25) (sections 3.1.1 and 4.2).
+
+The network has one hidden layer of tanh units and a linear output layer. It minimizes
+
+    F(w) = beta * E_D + alpha * E_W,   E_D = sum_n,o e_no^2,   E_W = sum_i w_i^2,
+
+with e = output - target over all N_e = N * n_out residuals, and re-estimates alpha, beta and
+the effective number of parameters gamma after every LM iteration (the evidence updates).
+
+Parameter vector layout (``LmbrNetwork.parameters``, length ``n_h*(n_in+1) + n_out*(n_h+1)``):
+the hidden layer as an (n_h, n_in + 1) row-major block, each row the weights of one hidden
+unit followed by its bias, then the output layer as an (n_out, n_h + 1) block laid out the same
+way. The fit runs every control step, so its hot path is a fixed sequence of numpy calls on
+preallocated work arrays: an analytic Jacobian, no Python loop over samples.
+
+Two guards go beyond trainbr, both needed by the on-line, warm-started use on tiny windows
+(see ``LmbrOptions``): a cap on alpha / beta, and the restart of a network whose hidden layer
+the evidence updates have switched off for good.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+STOP_REASONS = ('iterations', 'gradient', 'objective', 'mu_max', 'nonfinite')
+
+_MU_MIN = 1e-20        # trainbr: mu never falls below this
+_SS_FLOOR = 1e-100     # floor of E_D and E_W in alpha, beta (keeps both finite)
+_NU_FLOOR = 1e-3       # floor of N_e - gamma, the residual degrees of freedom, in beta
+_GAMMA_FLOOR = 1e-12   # floor of gamma, so that alpha stays > 0
+_ROUNDING = 1e-14      # relative decrease of F below which a trial cannot be resolved
+
+
+@dataclass(frozen=True)
+class LmbrOptions:
+    """Settings of the LM / Bayesian-regularization fit (defaults: MATLAB's trainbr).
+
+    Attributes
+    ----------
+    max_iterations : int
+        LM iterations (accepted steps) per ``fit`` call; bounded for on-line use.
+    mu_initial, mu_decrease, mu_increase, mu_max : float
+        Marquardt damping: start value, factor on a successful step, factor on a failed trial,
+        and the value above which the fit gives up (stop 'mu_max').
+    min_gradient : float
+        Stop when the norm of the gradient of F, 2 (beta J^T e + alpha w), is below this.
+    objective_tolerance : float
+        Stop when an iteration decreases F by less than this fraction of F (0: off).
+    regularization : bool
+        False: plain LM on the SSE (alpha = 0, beta = 1, no evidence updates).
+    reset_mu : bool
+        True: every ``fit`` call starts from ``mu_initial`` as MATLAB's train() does. False
+        (default): mu is warm-started from the previous call like the weights, alpha and beta
+        (it is still reset once it has exceeded ``mu_max``).
+    max_alpha_ratio : float
+        Cap on alpha / (beta N), N the samples in the window (not in MATLAB; inf disables it).
+        On a window without significant structure the evidence updates drive alpha to
+        infinity and every weight to 0, the output bias included; uncapped, alpha reaches
+        ~1e88, every later LM trial is below rounding and the fit is stuck at 'mu_max'. beta N
+        is the data-term curvature along each output bias (its Jacobian column is all ones),
+        so the cap limits the shrinkage of the output towards 0 to 1/(1 + ratio): the numbers
+        stay bounded and the bias keeps following the data. Ordinary fits never reach it.
+    restart_dead : bool
+        Re-initialize a network whose hidden layer has died (not in MATLAB). The evidence
+        iteration has a second fixed point besides the fitted one: all weights off but the
+        output biases (gamma ~ n_out), i.e. a moving average of the targets. Which one a fit
+        falls into depends on the start and on the target scale (small targets against the
+        +-1/sqrt(fan_in) initialization, e.g. an fy of a few hundredths, fall into it from
+        most seeds). Warm-started on-line, the hidden weights then decay to exactly 0, where
+        the Jacobian of every hidden-path weight vanishes: Gauss-Newton cannot leave that
+        saddle whatever the later data. True (default): when a fit ends with gamma < n_out +
+        0.5 and the hidden path's largest possible effect on the output, n_in n_h
+        max|W1| max|W2| max|x|, below 1e-9 max|t| of the window, the next fit starts from a
+        fresh initialization (the seeded stream continued) with the hyperparameters reset
+        as at the first fit; FitResult.restarted reports it.
+    """
+
+    max_iterations: int = 5
+    mu_initial: float = 0.005
+    mu_decrease: float = 0.1
+    mu_increase: float = 10.0
+    mu_max: float = 1e10
+    min_gradient: float = 1e-7
+    objective_tolerance: float = 0.0
+    regularization: bool = True
+    reset_mu: bool = False
+    max_alpha_ratio: float = 1e4
+    restart_dead: bool = True
+
+    def __post_init__(self) -> None:
+        if self.max_iterations < 1:
+            raise ValueError(f'max_iterations must be >= 1, got {self.max_iterations}')
+        if not 0.0 < self.mu_decrease < 1.0 < self.mu_increase:
+            raise ValueError('need 0 < mu_decrease < 1 < mu_increase')
+        if not 0.0 < self.mu_initial <= self.mu_max:
+            raise ValueError('need 0 < mu_initial <= mu_max')
+        if self.min_gradient < 0.0 or self.objective_tolerance < 0.0:
+            raise ValueError('min_gradient and objective_tolerance must be >= 0')
+        if not self.max_alpha_ratio > 0.0:
+            raise ValueError('max_alpha_ratio must be > 0')
+
+
+@dataclass
+class FitResult:
+    """Outcome of one ``LmbrNetwork.fit`` call.
+
+    Attributes
+    ----------
+    iterations : int
+        Accepted LM steps taken.
+    objective : float
+        F = beta * E_D + alpha * E_W at the final weights, with the final alpha and beta.
+    sse, ssw : float
+        E_D (sum of squared errors, target units squared) and E_W (sum of squared parameters).
+    alpha, beta : float
+        Hyperparameters after the fit (the fixed ones if they were held fixed).
+    gamma : float
+        Effective number of parameters, in (0, n_params]; n_params without regularization,
+        NaN when alpha and beta were held fixed.
+    mu : float
+        Marquardt damping after the fit.
+    stop : str
+        'iterations' (max_iterations steps taken), 'gradient' (|grad F| < min_gradient),
+        'objective' (relative decrease < objective_tolerance), 'mu_max' (no trial lowered F
+        before mu exceeded mu_max, or earlier, once the largest decrease still possible was
+        below the rounding of F; the next call restarts from mu_initial), or 'nonfinite'
+        (the data gave a non-finite error: nothing was changed).
+    initial_objective : float
+        F at the start of the call, with the hyperparameters the call started with.
+    evaluations : int
+        Forward passes over the window (the initial one and every LM trial).
+    restarted : bool
+        The call started from a fresh initialization (see LmbrOptions.restart_dead).
+    """
+
+    iterations: int
+    objective: float
+    sse: float
+    ssw: float
+    alpha: float
+    beta: float
+    gamma: float
+    mu: float
+    stop: str
+    initial_objective: float = math.nan
+    evaluations: int = 0
+    restarted: bool = False
+
+
+def _solve_public(a, b, out, signature=None):
+    """``np.linalg.solve`` into ``out``; NaN (like the raw gufunc) if ``a`` is singular."""
+    try:
+        out[...] = np.linalg.solve(a, b)
+    except np.linalg.LinAlgError:
+        out.fill(math.nan)
+    return out
+
+
+def _inv_public(a, out, signature=None):
+    """``np.linalg.inv`` into ``out``; NaN if ``a`` is singular."""
+    try:
+        out[...] = np.linalg.inv(a)
+    except np.linalg.LinAlgError:
+        out.fill(math.nan)
+    return out
+
+
+try:
+    # The LAPACK gufuncs behind np.linalg.solve / inv, without their ~3 us of argument
+    # checking per call (a third of an LM iteration here). A singular matrix gives NaN and an
+    # 'invalid' floating-point flag instead of LinAlgError; fit() runs under
+    # np.errstate(invalid='ignore') and rejects a NaN trial like any other failed one.
+    from numpy.linalg import _umath_linalg as _lapack
+    _SOLVE = _lapack.solve1
+    _INV = _lapack.inv
+except (ImportError, AttributeError):   # pragma: no cover - other numpy layouts
+    _SOLVE, _INV = _solve_public, _inv_public
+
+
+def _strided(base: np.ndarray, offset: int, shape, strides) -> np.ndarray:
+    """A writable view of ``base`` starting ``offset`` elements in (never a copy)."""
+    return np.lib.stride_tricks.as_strided(base.reshape(-1)[offset:], shape=shape,
+                                           strides=strides, writeable=True)
+
+
+class _Workspace:
+    """Preallocated arrays of a fit on N samples, laid out features x samples so that every
+    hot-path array is contiguous along the samples.
+
+    Only one forward state is kept: once J^T J and J^T e are formed, J, h and e of the current
+    point are not needed any more, so each LM trial overwrites them. J is stored transposed,
+    ``jac_t`` (n_params, N_e) with residuals ordered (output, sample), and the hidden
+    activations [tanh(W1 x + b1); 1] of output 0 ARE its output-layer block (d e_0n / d W2a[0]).
+    """
+
+    def __init__(self, n: int, n_in: int, n_h: int, n_out: int) -> None:
+        p = n_h * (n_in + 1) + n_out * (n_h + 1)
+        n1 = n_h * (n_in + 1)
+        n_e = n * n_out
+        self.n = n
+        self.xa = np.ones((n_in + 1, n))            # [x; 1]
+        self.x = self.xa[:n_in]
+        self.t = np.empty((n_out, n))
+        self.e = np.empty((n_out, n))               # output - target
+        self.e_flat = self.e.reshape(-1)
+        self.jac_t = np.zeros((p, n_e))             # J^T: d e_(o,n) / d w
+        jt = self.jac_t
+        s = jt.strides[1]
+        # output block, "diagonal" in (o, o'): J^T[W2a[o, j], (o, n)] = ha[j, n], rest 0
+        self.jac_out = _strided(jt, n1 * n_e, (n_out, n_h + 1, n),
+                                ((n_h + 1) * n_e * s + n * s, n_e * s, s))
+        self.ha = self.jac_out[0]                   # (n_h + 1, n): [h; 1] of the forward pass
+        self.ha[n_h] = 1.0
+        self.h = self.ha[:n_h]
+        self.ha_copy = self.ha[None]                # source for the blocks o >= 1
+        # hidden block: J^T[W1a[h, i], (o, n)] = W2[o, h] (1 - h[h, n]^2) xa[i, n]
+        self.jac_hidden = jt[:n1].reshape(n_h, n_in + 1, n_out, n)
+        self.d = np.empty((n_h, n))                 # 1 - h^2
+        self.d3 = self.d[:, None, :]
+        self.g = np.empty((n_h, n_out, n))          # W2[o, h] (1 - h^2)
+        self.g4 = self.g[:, None, :, :]
+        self.xa4 = self.xa[None, :, None, :]
+        self.jac_tt = jt.T
+        # J^T J; its diagonal is shifted in place for each solve, diag0 keeps the original.
+        self.jtj = np.empty((p, p))
+        self.diag = self.jtj.reshape(-1)[::p + 1]
+        self.diag0 = np.empty(p)
+        self.jte = np.empty(p)
+
+
+class LmbrNetwork:
+    """One-hidden-layer tanh MLP ``layers = (n_in, n_hidden, n_out)`` with a linear output,
+    trained by Levenberg-Marquardt with Bayesian regularization (MATLAB trainbr semantics).
+
+    Parameters
+    ----------
+    layers : sequence of 3 int
+        (n_in, n_hidden, n_out), e.g. (3, 3, 1) or (3, 4, 2).
+    seed : int
+        Seed of ``numpy.random.default_rng`` for the initialization: weights uniform in
+        +-1/sqrt(fan_in), biases 0 (the same draw order as ``estimator.OnlineMlp``).
+    options : LmbrOptions
+
+    Attributes
+    ----------
+    alpha, beta : float or None
+        Hyperparameters of F; None until the first fit initializes them as trainbr does
+        (0 and 1 from the start without regularization).
+    gamma : float
+        Effective number of parameters of the last fit (n_params before the first).
+    mu : float
+        Marquardt damping carried to the next fit.
+    """
+
+    def __init__(self, *, layers: Sequence[int], seed: int = 0,
+                 options: LmbrOptions = LmbrOptions()) -> None:
+        layers = tuple(int(n) for n in layers)
+        if len(layers) != 3 or any(n < 1 for n in layers):
+            raise ValueError(f'layers must be (n_in, n_hidden, n_out) > 0, got {list(layers)}')
+        self.layers = layers
+        self.options = options
+        n_in, n_h, n_out = layers
+        self.n_in, self.n_hidden, self.n_out = n_in, n_h, n_out
+        self._n1 = n_h * (n_in + 1)
+        self.n_params = self._n1 + n_out * (n_h + 1)
+        p = self.n_params
+        # Two parameter buffers (current point and LM trial), each with its layer views.
+        self._w = [np.zeros(p), np.zeros(p)]
+        self._w1a = [w[:self._n1].reshape(n_h, n_in + 1) for w in self._w]
+        self._w2a = [w[self._n1:].reshape(n_out, n_h + 1) for w in self._w]
+        self._w2 = [a[:, :n_h] for a in self._w2a]
+        self._w2_t = [a.T[:, :, None] for a in self._w2]   # (n_h, n_out, 1): for J
+        self._cur = 0
+        self._rng = np.random.default_rng(seed)
+        self._initialize()
+        self._work: dict[int, _Workspace] = {}
+        self._grad = np.empty(p)
+        self._step = np.empty(p)
+        self._ainv = np.empty((p, p))
+        self._ainv_diag = self._ainv.reshape(-1)[::p + 1]
+        self._ones = np.ones(p)
+        self.reset_hyperparameters()
+
+    # ----------------------------------------------------------------- parameters and state
+    def _initialize(self) -> None:
+        """Weights uniform in +-1/sqrt(fan_in), biases 0, from the network's seeded stream."""
+        n_in, n_h, n_out = self.layers
+        w = self._w[self._cur]
+        w[:] = 0.0
+        self._w1a[self._cur][:, :n_in] = self._rng.uniform(-1.0, 1.0, (n_h, n_in)) / \
+            math.sqrt(n_in)
+        self._w2a[self._cur][:, :n_h] = self._rng.uniform(-1.0, 1.0, (n_out, n_h)) / \
+            math.sqrt(n_h)
+        self._dead = False
+        self._set_views()
+
+    def _set_views(self) -> None:
+        c = self._cur
+        self._W1 = self._w1a[c][:, :self.n_in]
+        self._b1 = self._w1a[c][:, self.n_in]
+        self._W2 = self._w2[c]
+        self._b2 = self._w2a[c][:, self.n_hidden]
+
+    def reset_hyperparameters(self) -> None:
+        """Forget alpha, beta, gamma and mu: the next fit initializes them as trainbr does."""
+        if self.options.regularization:
+            self.alpha: Optional[float] = None
+            self.beta: Optional[float] = None
+        else:
+            self.alpha, self.beta = 0.0, 1.0
+        self.gamma = float(self.n_params)
+        self.mu = self.options.mu_initial
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """Copy of the flat parameter vector, shape (n_params,) (layout: module docstring)."""
+        return self._w[self._cur].copy()
+
+    def set_parameters(self, vec) -> None:
+        """Set the flat parameter vector, shape (n_params,)."""
+        vec = np.asarray(vec, dtype=float)
+        if vec.shape != (self.n_params,):
+            raise ValueError(f'expected shape ({self.n_params},), got {vec.shape}')
+        self._w[self._cur][:] = vec
+        self._dead = False
+
+    def copy(self) -> 'LmbrNetwork':
+        """An independent network with the same parameters, hyperparameters and mu."""
+        other = LmbrNetwork(layers=self.layers, options=self.options)
+        other.set_parameters(self._w[self._cur])
+        other.alpha, other.beta = self.alpha, self.beta
+        other.gamma, other.mu = self.gamma, self.mu
+        other._rng = copy.deepcopy(self._rng)
+        other._dead = self._dead
+        return other
+
+    def finite(self) -> bool:
+        """False once any parameter is NaN or infinite."""
+        return bool(np.isfinite(self._w[self._cur]).all())
+
+    # --------------------------------------------------------------------------- forward
+    def predict(self, x) -> np.ndarray:
+        """Output for one input ``x``, shape (n_in,) -> (n_out,)."""
+        h = np.tanh(self._W1 @ x + self._b1)
+        return self._W2 @ h + self._b2
+
+    def predict_batch(self, X) -> np.ndarray:
+        """Outputs for inputs ``X``, shape (N, n_in) -> (N, n_out)."""
+        X = np.asarray(X, dtype=float)
+        return np.tanh(X @ self._W1.T + self._b1) @ self._W2.T + self._b2
+
+    def input_jacobian(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Output for ``x`` (shape (n_in,)) and its derivative with respect to the input,
+        ``dy/dx`` of shape (n_out, n_in): what a gradient search of u through the net needs."""
+        h = np.tanh(self._W1 @ x + self._b1)
+        slope = self._W2 * (1.0 - h * h)
+        return self._W2 @ h + self._b2, slope @ self._W1
+
+    def objective(self, X, T, *, alpha: Optional[float] = None,
+                  beta: Optional[float] = None) -> float:
+        """F = beta * E_D + alpha * E_W at the current parameters on (X, T) of shapes
+        (N, n_in), (N, n_out); alpha and beta default to the network's own."""
+        alpha = self.alpha if alpha is None else alpha
+        beta = self.beta if beta is None else beta
+        if alpha is None or beta is None:
+            raise ValueError('no hyperparameters yet: fit first or pass alpha and beta')
+        e = self.predict_batch(X) - np.asarray(T, dtype=float).reshape(-1, self.n_out)
+        w = self._w[self._cur]
+        return float(beta * np.sum(e * e) + alpha * (w @ w))
+
+    # ------------------------------------------------------------------- hot-path pieces
+    def _load(self, X, T) -> _Workspace:
+        X = np.asarray(X, dtype=float)
+        n = X.shape[0]
+        work = self._work.get(n)
+        if work is None:   # one per window length seen: bounded, no growth in steady state
+            work = self._work[n] = _Workspace(n, self.n_in, self.n_hidden, self.n_out)
+        np.copyto(work.x, X.T)
+        np.copyto(work.t, np.asarray(T, dtype=float).reshape(n, self.n_out).T)
+        return work
+
+    def _forward(self, work: _Workspace, s: int) -> float:
+        """Forward pass of parameter buffer ``s`` into the work arrays; returns E_D.
+        (Inlined in ``_fit``'s loop: keep the two in step.)"""
+        h = work.h
+        np.matmul(self._w1a[s], work.xa, out=h)
+        np.tanh(h, out=h)
+        np.matmul(self._w2a[s], work.ha, out=work.e)
+        np.subtract(work.e, work.t, out=work.e)
+        ef = work.e_flat
+        return float(np.dot(ef, ef))
+
+    def _jacobian(self, work: _Workspace, s: int) -> None:
+        """J^T, J^T J and J^T e after the forward pass of buffer ``s``.
+        (Inlined in ``_fit``'s loop: keep the two in step.)"""
+        d = work.d
+        np.multiply(work.h, work.h, out=d)
+        np.subtract(1.0, d, out=d)
+        np.multiply(work.d3, self._w2_t[s], out=work.g)
+        np.multiply(work.g4, work.xa4, out=work.jac_hidden)
+        if self.n_out > 1:
+            np.copyto(work.jac_out[1:], work.ha_copy)
+        np.dot(work.jac_t, work.jac_tt, out=work.jtj)
+        np.dot(work.jac_t, work.e_flat, out=work.jte)
+        np.copyto(work.diag0, work.diag)
+
+    def residual_jacobian(self, X, T) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals e = output - target, shape (N * n_out,) in the order of
+        ``(output - T).ravel()``, and their analytic Jacobian d e / d w, shape
+        (N * n_out, n_params), at the current parameters (the code ``fit`` uses)."""
+        work = self._load(X, T)
+        self._forward(work, self._cur)
+        self._jacobian(work, self._cur)
+        n, p = work.n, self.n_params
+        jac = work.jac_t.reshape(p, self.n_out, n).transpose(2, 1, 0).reshape(-1, p)
+        return work.e.T.reshape(-1).copy(), jac.copy()
+
+    # ------------------------------------------------------------------------------- fit
+    def fit(self, X, T, *, alpha: Optional[float] = None,
+            beta: Optional[float] = None) -> FitResult:
+        """Up to ``options.max_iterations`` LM steps on the window (X, T), warm-started.
+
+        Parameters
+        ----------
+        X : array, shape (N, n_in)
+            Input patterns (their order does not change the fit).
+        T : array, shape (N, n_out)
+            Targets (e.g. fy, in output units).
+        alpha, beta : float, optional
+            Given both: minimize F at these fixed hyperparameters (beta > 0, alpha >= 0), with
+            no evidence update; the network's own alpha, beta and gamma are left untouched.
+
+        Returns
+        -------
+        FitResult
+
+        Notes
+        -----
+        The weights, alpha, beta and mu carry over between calls (warm start). The first call
+        initializes like trainbr: gamma = n_params, beta = (N_e - gamma) / (2 E_D), or 1 if
+        that is <= 0 or E_D = 0, and alpha = gamma / (2 E_W). Non-finite data change
+        nothing and return stop 'nonfinite' (no exception on the control path).
+        """
+        if (alpha is None) != (beta is None):
+            raise ValueError('pass both alpha and beta, or neither')
+        if beta is not None and not (beta > 0.0 and alpha >= 0.0):
+            raise ValueError(f'need beta > 0 and alpha >= 0, got {alpha}, {beta}')
+        work = self._load(X, T)
+        with np.errstate(invalid='ignore'):   # a singular LM matrix: NaN trial, rejected
+            return self._fit(work, alpha, beta)
+
+    def _fit(self, work: _Workspace, alpha, beta) -> FitResult:
+        opt = self.options
+        p = self.n_params
+        n_errors = work.n * self.n_out
+        fixed = alpha is not None
+        cur = self._cur
+        w = self._w
+        sse = self._forward(work, cur)
+        ssw = float(np.dot(w[cur], w[cur]))
+        if not (math.isfinite(sse) and math.isfinite(ssw)):
+            a, b = (alpha, beta) if fixed else (self.alpha, self.beta)
+            return FitResult(0, math.nan, sse, ssw, math.nan if a is None else a,
+                             math.nan if b is None else b, self.gamma, self.mu, 'nonfinite',
+                             math.nan, 1)
+        restarted = self._dead and not fixed
+        if restarted:   # see LmbrOptions.restart_dead
+            self._initialize()
+            self.reset_hyperparameters()
+            cur = self._cur
+            sse = self._forward(work, cur)
+            ssw = float(np.dot(w[cur], w[cur]))
+        regularize = opt.regularization and not fixed
+        if fixed:
+            alpha, beta = float(alpha), float(beta)
+        elif not opt.regularization:
+            alpha, beta = 0.0, 1.0
+        elif self.alpha is None:    # trainbr's initialization
+            self.gamma = float(p)
+            beta = (n_errors - p) / (2.0 * sse) if sse > 0.0 else 1.0
+            if not beta > 0.0:
+                beta = 1.0
+            alpha = min(p / (2.0 * max(ssw, _SS_FLOOR)), opt.max_alpha_ratio * beta * work.n)
+        else:
+            alpha, beta = self.alpha, self.beta
+        mu = self.mu
+        if opt.reset_mu or not mu <= opt.mu_max:
+            mu = opt.mu_initial
+        objective = initial_objective = beta * sse + alpha * ssw
+        gamma = self.gamma
+        self._jacobian(work, cur)
+
+        # The hot loop, everything bound to locals. Every solve uses the system divided by
+        # beta, (J^T J + c I) dw = J^T e + (alpha / beta) w with c = (mu + alpha) / beta: the
+        # same step, same mu, as trainbr's (beta J^T J + (mu + alpha) I) dw = beta J^T e +
+        # alpha w, and immune to the scale of beta.
+        xa, tgt, h, ha, e, ef = work.xa, work.t, work.h, work.ha, work.e, work.e_flat
+        d, d3, gn, g4, xa4 = work.d, work.d3, work.g, work.g4, work.xa4
+        jac_t, jac_tt, jac_hidden = work.jac_t, work.jac_tt, work.jac_hidden
+        jac_rest, ha_copy = (work.jac_out[1:], work.ha_copy) if self.n_out > 1 else (None, None)
+        jtj, jte, diag, diag0 = work.jtj, work.jte, work.diag, work.diag0
+        w1a, w2a, w2t = self._w1a, self._w2a, self._w2_t
+        g, dw, ainv, ainv_diag, ones = self._grad, self._step, self._ainv, self._ainv_diag, \
+            self._ones
+        matmul, tanh, multiply, subtract, add, dot, copyto = np.matmul, np.tanh, \
+            np.multiply, np.subtract, np.add, np.dot, np.copyto
+        solve, inv, isfinite = _SOLVE, _INV, math.isfinite
+        mu_dec, mu_inc, mu_max = opt.mu_decrease, opt.mu_increase, opt.mu_max
+        min_grad2 = opt.min_gradient ** 2
+        ratio_cap = opt.max_alpha_ratio * work.n
+        evaluations = 1
+        iterations = 0
+        stop = 'iterations'
+        while iterations < opt.max_iterations:
+            rho = alpha / beta
+            multiply(w[cur], rho, out=g)
+            add(g, jte, out=g)        # g = (beta J^T e + alpha w) / beta = grad F / (2 beta)
+            if 4.0 * beta * beta * float(dot(g, g)) < min_grad2:
+                stop = 'gradient'
+                break
+            trial = 1 - cur
+            wc, wt, w1t, w2a_t = w[cur], w[trial], w1a[trial], w2a[trial]
+            while True:   # raise mu until F decreases (Foresee & Hagan 1997; trainbr)
+                add(diag0, (mu + alpha) / beta, out=diag)
+                solve(jtj, g, out=dw, signature='dd->d')
+                subtract(wc, dw, out=wt)
+                matmul(w1t, xa, out=h)       # forward pass of the trial (= _forward)
+                tanh(h, out=h)
+                matmul(w2a_t, ha, out=e)
+                subtract(e, tgt, out=e)
+                sse_t = float(dot(ef, ef))
+                ssw_t = float(dot(wt, wt))
+                objective_t = beta * sse_t + alpha * ssw_t
+                evaluations += 1
+                if objective_t < objective:   # False for NaN too
+                    mu *= mu_dec
+                    if mu < _MU_MIN:
+                        mu = _MU_MIN
+                    break
+                mu *= mu_inc
+                # A larger mu only shortens the step. Once even this one could not lower F
+                # by more than its rounding (the model decrease is at most 2 beta g.dw), the
+                # remaining trials up to mu_max are wasted: stop as trainbr would, early.
+                # (A NaN step, from a singular matrix without regularization, just retries.)
+                if mu > mu_max or 2.0 * beta * float(dot(g, dw)) <= _ROUNDING * objective:
+                    mu = max(mu, mu_max * mu_inc)
+                    break
+            if mu > mu_max:
+                stop = 'mu_max'
+                break
+            iterations += 1
+            decrease = (objective - objective_t) / objective
+            cur = trial
+            sse, ssw, objective = sse_t, ssw_t, objective_t
+            # J^T, J^T J, J^T e at the new point (= _jacobian)
+            multiply(h, h, out=d)
+            subtract(1.0, d, out=d)
+            multiply(d3, w2t[cur], out=gn)
+            multiply(g4, xa4, out=jac_hidden)
+            if jac_rest is not None:
+                copyto(jac_rest, ha_copy)
+            dot(jac_t, jac_tt, out=jtj)
+            dot(jac_t, ef, out=jte)
+            copyto(diag0, diag)
+            if regularize:
+                # gamma = n_params - alpha tr((beta J^T J + alpha I)^-1)   (Foresee & Hagan)
+                #       = n_params - rho tr((J^T J + rho I)^-1),   rho = alpha / beta,
+                # with the J of the NEW point (exact: that J is needed for the next step
+                # anyway, so only the last iteration of a call pays for it) and the alpha,
+                # beta of this step.
+                add(diag0, rho, out=diag)
+                inv(jtj, out=ainv, signature='d->d')
+                gamma_new = p - rho * float(dot(ainv_diag, ones))
+                if isfinite(gamma_new):   # else (rho underflowed) keep the last gamma
+                    gamma = min(max(gamma_new, _GAMMA_FLOOR), float(p))   # in (0, n_params]
+                # MacKay's re-estimation alpha = gamma / (2 E_W), beta = (N_e - gamma) /
+                # (2 E_D) (Foresee & Hagan eq. 17-18), guarded to stay positive and finite:
+                # E_D, E_W floored at 1e-100 (an exactly fitted window or all-zero weights
+                # would give 1/0; the floor keeps beta J^T J far from overflow), N_e - gamma
+                # at 1e-3 (> 0 in exact arithmetic, gamma < rank J <= N_e, but rounding can
+                # break that when N_e < n_params), alpha <= max_alpha_ratio * beta * N.
+                beta = max(n_errors - gamma, _NU_FLOOR) / (2.0 * max(sse, _SS_FLOOR))
+                alpha = gamma / (2.0 * max(ssw, _SS_FLOOR))
+                if alpha > ratio_cap * beta:
+                    alpha = ratio_cap * beta
+                objective = beta * sse + alpha * ssw
+            if decrease < opt.objective_tolerance:
+                stop = 'objective'
+                break
+        self._cur = cur
+        self._set_views()
+        self.mu = mu
+        if not fixed:
+            self.alpha, self.beta = alpha, beta
+            self.gamma = gamma if opt.regularization else float(p)
+            if regularize and opt.restart_dead and gamma < self.n_out + 0.5:
+                self._dead = self._hidden_path_dead(work)
+        return FitResult(iterations, objective, sse, ssw, alpha, beta,
+                         math.nan if fixed else self.gamma, mu, stop, initial_objective,
+                         evaluations, restarted)
+
+    def _hidden_path_dead(self, work: _Workspace) -> bool:
+        """True if the hidden path's largest possible effect on the output over the window,
+        n_in n_h max|W1| max|W2| max|x|, is below 1e-9 max|t| (see LmbrOptions.restart_dead)."""
+        path = self.n_in * self.n_hidden * float(np.abs(self._W1).max()) * \
+            float(np.abs(self._W2).max()) * float(np.abs(work.x).max())
+        return path <= 1e-9 * float(np.abs(work.t).max())
+
+
+class WindowEstimator:
+    """The time-shifting window B of (3.25): the last ``window`` patterns (x, t) and an
+    ``LmbrNetwork`` re-fitted on them, warm-started, at every step.
+
+    Parameters
+    ----------
+    layers : sequence of 3 int
+        (n_in, n_hidden, n_out) of the network.
+    window : int
+        j, the number of most recent samples fitted (10, 20 or 25 in section 4.2).
+    seed : int
+        Seed of the network initialization.
+    options : LmbrOptions
+    min_samples : int, optional
+        Samples needed before ``ready`` is True (default: ``window``).
+
+    Notes
+    -----
+    Each pattern is stored twice, at slots i and i + window of (2 window, n) arrays, so the
+    chronological window is always one contiguous slice: no per-step allocation, no copy.
+    """
+
+    def __init__(self, *, layers: Sequence[int], window: int, seed: int = 0,
+                 options: LmbrOptions = LmbrOptions(),
+                 min_samples: Optional[int] = None) -> None:
+        window = int(window)
+        if window < 1:
+            raise ValueError(f'window must be >= 1, got {window}')
+        min_samples = window if min_samples is None else int(min_samples)
+        if not 1 <= min_samples <= window:
+            raise ValueError(f'min_samples must be in [1, window], got {min_samples}')
+        self.network = LmbrNetwork(layers=layers, seed=seed, options=options)
+        self.window = window
+        self.min_samples = min_samples
+        self._x = np.zeros((2 * window, self.network.n_in))
+        self._t = np.zeros((2 * window, self.network.n_out))
+        self.count = 0   # patterns added so far
+
+    @property
+    def ready(self) -> bool:
+        """True once the window holds at least ``min_samples`` patterns."""
+        return self.count >= self.min_samples
+
+    def add(self, x, t) -> None:
+        """Append a pattern: input ``x`` shape (n_in,), target ``t`` shape (n_out,)."""
+        i = self.count % self.window
+        self._x[i] = x
+        self._x[i + self.window] = x
+        self._t[i] = t
+        self._t[i + self.window] = t
+        self.count += 1
+
+    def samples(self) -> tuple[np.ndarray, np.ndarray]:
+        """The window's patterns, oldest first: views of shapes (n, n_in), (n, n_out) with
+        n = min(count, window); valid until the next ``add``."""
+        if self.count < self.window:
+            return self._x[:self.count], self._t[:self.count]
+        start = self.count % self.window
+        stop = start + self.window
+        return self._x[start:stop], self._t[start:stop]
+
+    def fit(self) -> FitResult:
+        """Fit the network on the current window (warm-started); needs ``ready``."""
+        if not self.ready:
+            raise RuntimeError(f'window holds {self.count} < {self.min_samples} samples')
+        X, T = self.samples()
+        return self.network.fit(X, T)
+
+    def predict(self, x) -> np.ndarray:
+        """Network output for ``x``, shape (n_in,) -> (n_out,)."""
+        return self.network.predict(x)
+
+    def input_jacobian(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Network output and d output / d x, shapes (n_out,), (n_out, n_in)."""
+        return self.network.input_jacobian(x)
+
+    def finite(self) -> bool:
+        """False once the network's parameters are not all finite."""
+        return self.network.finite()
+
+
+# ------------------------------------------------------------------------- benchmark helpers
+def _augmented_problem(network: LmbrNetwork, X, T, alpha: float, beta: float):
+    """Residual and Jacobian callables of r(w) = [sqrt(beta) e(w); sqrt(alpha) w] (so that
+    |r|^2 = F) on a private copy of ``network``, and the start point."""
+    net = network.copy()
+    work = net._load(X, T)
+    s = net._cur
+    sa, sb = math.sqrt(alpha), math.sqrt(beta)
+    n_e = work.n * net.n_out
+    p = net.n_params
+    jac_full = np.zeros((n_e + p, p))
+    jac_full[n_e:] = sa * np.eye(p)
+
+    def residuals(vec):
+        net._w[s][:] = vec
+        net._forward(work, s)
+        return np.concatenate([sb * work.e_flat, sa * vec])
+
+    def jacobian(vec):
+        net._w[s][:] = vec
+        net._forward(work, s)
+        net._jacobian(work, s)
+        jac_full[:n_e] = sb * work.jac_tt
+        return jac_full.copy()   # MINPACK may work in place on what it is given
+
+    return residuals, jacobian, net.parameters
+
+
+def scipy_window_fit(network: LmbrNetwork, X, T, *, alpha: float, beta: float,
+                     max_nfev: Optional[int] = None):
+    """Baseline: minimize the same F = beta E_D + alpha E_W at FIXED alpha, beta with
+    ``scipy.optimize.least_squares(method='lm')`` (MINPACK lmder with the analytic Jacobian,
+    scipy's default tolerances) on the augmented residuals r = [sqrt(beta) e; sqrt(alpha) w],
+    starting from the network's parameters. The network is not modified.
+
+    Parameters
+    ----------
+    network : LmbrNetwork
+    X, T : arrays, shapes (N, n_in), (N, n_out)
+    alpha, beta : float
+        The fixed hyperparameters (alpha >= 0, beta > 0).
+    max_nfev : int, optional
+        Residual-evaluation budget (scipy's default, 100 n_params, if None).
+
+    Returns
+    -------
+    parameters : array, shape (n_params,)
+    objective : float
+        F at those parameters (= |r|^2; least_squares' ``cost`` is half of it).
+    nfev : int
+        Residual evaluations scipy used (its Jacobian evaluations are not included).
+    """
+    from scipy.optimize import least_squares   # benchmark-only dependency
+
+    residuals, jacobian, x0 = _augmented_problem(network, X, T, alpha, beta)
+    kwargs = {} if max_nfev is None else {'max_nfev': int(max_nfev)}
+    res = least_squares(residuals, x0, jac=jacobian, method='lm', **kwargs)
+    r = residuals(res.x)
+    return res.x.copy(), float(r @ r), int(res.nfev)
+
+
+def _narma_sequence(steps: int, n_out: int, rng: np.random.Generator):
+    """A NARMA-like plant y(k+1) = 0.5 y(k) sin(y(k-1)) + 0.3 tanh(u(k)) + 0.1 u(k)^2 + noise
+    with a linear nominal model; returns inputs [y(k), y(k-1), u(k)] (steps, 3) and the
+    target fy = y(k+1) - nominal prediction (steps, n_out)."""
+    u = np.sin(0.05 * np.arange(steps + 2)) + 0.3 * rng.standard_normal(steps + 2)
+    y = np.zeros(steps + 2)
+    for k in range(1, steps + 1):
+        y[k + 1] = (0.5 * y[k] * math.sin(y[k - 1]) + 0.3 * math.tanh(u[k])
+                    + 0.1 * u[k] ** 2 + 0.01 * rng.standard_normal())
+    k = np.arange(1, steps + 1)
+    X = np.column_stack([y[k], y[k - 1], u[k]])
+    nominal = 0.3 * y[k] + 0.3 * u[k]
+    fy = y[k + 1] - nominal
+    T = np.column_stack([fy] + [0.5 * fy * X[:, 2] + 0.2 * X[:, 0] for _ in range(n_out - 1)])
+    return X, T
+
+
+def compare_with_scipy(*, layers: Sequence[int] = (3, 3, 1), window: int = 20,
+                       steps: int = 2000, seed: int = 0, options: LmbrOptions = LmbrOptions(),
+                       converged_every: int = 10) -> dict:
+    """Benchmark the on-line fit against scipy's MINPACK LM on a simulated sequence.
+
+    A NARMA-like plant (``_narma_sequence``) gives the patterns; at every step the window
+    shifts by one sample and the warm-started Bayesian-regularization fit runs as in the
+    regulator ('br'). From the same starting parameters, and with the alpha, beta that fit
+    started the step with held fixed, the same objective F is also minimized by: our LM with
+    the evidence updates off and the same ``max_iterations`` ('fixed'); scipy
+    ``least_squares(method='lm')`` with as many residual evaluations as 'fixed' used that
+    step ('scipy_equal'); and, every ``converged_every`` steps (it is slow), scipy with its
+    default budget and tolerances ('scipy_converged', the reference optimum; fractions
+    against it are over those steps). All objectives are at that step's fixed alpha, beta.
+    'br' minimizes a moving objective (alpha, beta change every iteration), so its fraction
+    is reported for information, not as a like-for-like comparison. Only the solver calls
+    are timed (for scipy, not building its residual closures).
+
+    Returns
+    -------
+    dict
+        Per-step timings in microseconds (p50, p99), speed ratios of the p50s, the median
+        residual evaluations (budgets), fractions of steps where our objective is <=
+        scipy's * (1 + 1e-9) + 1e-12, and median objectives.
+    """
+    from scipy.optimize import least_squares   # benchmark-only dependency
+
+    rng = np.random.default_rng(seed)
+    layers = tuple(layers)
+    X, T = _narma_sequence(steps + window, layers[2], rng)
+    est = WindowEstimator(layers=layers, window=window, seed=seed, options=options)
+    clock = time.perf_counter
+    times = {key: [] for key in ('br', 'fixed', 'scipy_equal', 'scipy_converged')}
+    objectives = {key: [] for key in times}
+    objectives['fixed_sampled'] = []   # 'fixed' on the steps with a converged reference
+    nfev = {key: [] for key in ('fixed', 'scipy_equal', 'scipy_converged')}
+    njev = {key: [] for key in ('scipy_equal', 'scipy_converged')}
+    stops: dict = {}
+    for k in range(steps + window):
+        est.add(X[k], T[k])
+        if not est.ready:
+            continue
+        net = est.network
+        if net.alpha is None:           # first fit: initializes alpha, beta
+            est.fit()
+            continue
+        Xw, Tw = (a.copy() for a in est.samples())
+        a0, b0 = net.alpha, net.beta
+        twin = net.copy()
+        residuals, jacobian, x0 = _augmented_problem(net, Xw, Tw, a0, b0)
+        t0 = clock()
+        res = est.fit()
+        times['br'].append(clock() - t0)
+        stops[res.stop] = stops.get(res.stop, 0) + 1
+        objectives['br'].append(net.objective(Xw, Tw, alpha=a0, beta=b0))
+        t0 = clock()
+        res = twin.fit(Xw, Tw, alpha=a0, beta=b0)
+        times['fixed'].append(clock() - t0)
+        objectives['fixed'].append(twin.objective(Xw, Tw, alpha=a0, beta=b0))
+        nfev['fixed'].append(res.evaluations)
+        runs = [('scipy_equal', {'max_nfev': res.evaluations})]
+        if len(times['fixed']) % converged_every == 1 or converged_every == 1:
+            runs.append(('scipy_converged', {}))
+            objectives['fixed_sampled'].append(objectives['fixed'][-1])
+        for key, budget in runs:
+            t0 = clock()
+            sol = least_squares(residuals, x0, jac=jacobian, method='lm', **budget)
+            times[key].append(clock() - t0)
+            r = residuals(sol.x)
+            objectives[key].append(float(r @ r))
+            nfev[key].append(int(sol.nfev))
+            njev[key].append(int(sol.njev))
+
+    def pct(key, q):
+        return round(float(np.percentile(np.asarray(times[key]) * 1e6, q)), 1)
+
+    def leq(a, b, factor=1.0):
+        a, b = np.asarray(objectives[a]), np.asarray(objectives[b]) * factor
+        return round(float(np.mean(a <= b * (1.0 + 1e-9) + 1e-12)), 4)
+
+    return {
+        'layers': layers, 'window': window, 'steps': len(times['br']),
+        'converged_reference_steps': len(times['scipy_converged']),
+        'max_iterations': options.max_iterations,
+        'time_us_p50_p99': {key: (pct(key, 50), pct(key, 99)) for key in times},
+        'speedup_p50': {'fixed_vs_scipy_equal': round(pct('scipy_equal', 50)
+                                                      / pct('fixed', 50), 2),
+                        'fixed_vs_scipy_converged': round(pct('scipy_converged', 50)
+                                                          / pct('fixed', 50), 2),
+                        'br_vs_scipy_equal': round(pct('scipy_equal', 50) / pct('br', 50), 2)},
+        'median_nfev': {key: float(np.median(v)) for key, v in nfev.items()},
+        'median_njev': {key: float(np.median(v)) for key, v in njev.items()},
+        'frac_leq': {'fixed_vs_scipy_equal': leq('fixed', 'scipy_equal'),
+                     'fixed_vs_scipy_converged': leq('fixed_sampled', 'scipy_converged'),
+                     'fixed_within_1pct_of_scipy_converged':
+                         leq('fixed_sampled', 'scipy_converged', 1.01),
+                     'br_vs_scipy_equal': leq('br', 'scipy_equal')},
+        'median_objective': {key: float(np.median(v)) for key, v in objectives.items()
+                             if key != 'fixed_sampled'},
+        'br_stops': stops,
+    }

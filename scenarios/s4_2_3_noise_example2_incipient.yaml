@@ -1,0 +1,56 @@
+# Section 4.2.3, second part: 4.2.2 (incipient) with measurement noise of variance 2.25e-4.
+name: s4_2_3_noise_example2_incipient
+section: '4.2.3'
+description: "Case 2 with Gaussian measurement noise of variance 2.25e-4: example 2, consecutive incipient failures (Figs. 4.65-4.69). Run length not given, 800 steps."
+steps: 800
+seed: 0
+mode: lockstep
+plant:
+  model: narma
+  params: {dt: 0.01, c: 5.0, k1: 100.0, m: 1.0}
+  y_initial: [0.0, 0.0]
+  output_limit: 10.0
+failures:
+  - name: f1
+    T: 20
+    profile: incipient
+    alpha: 0.05
+    expression: '0.5*sin(y(k)*y(k-1))'
+  - name: f2
+    T: 100
+    profile: incipient
+    alpha: 0.05
+    expression: '0.005*y(k)*u(k)'
+noise:
+  variance: 2.25e-4
+reference:
+  r: '0.2*sin(k*pi/100)'
+  a: [0.6, 0.2]
+regulator:
+  law: search                  # gradient search (3.10)-(3.15); nominal for the comparison
+  nominal: deadbeat            # (4.3)
+  nominal_model: analytic      # case 2: the nominal dynamics are known, linear in control
+  a: 10.0                      # sliding surface (4.4)
+  estimator:                   # initialized at the first alarm
+    type: lmbr                 # Levenberg-Marquardt with Bayesian regularization
+    layers: [3, 3, 1]
+    inputs: ['y(k)', 'y(k-1)', '0.01*u(k)']   # u(k) scaled by dt/m: |u| reaches ~50 (docs)
+    window: 20                 # j of (3.25): the most recent samples
+    max_iterations: 5          # LM iterations per step, warm-started
+    regularization: true
+    warmup: 10                 # the search starts once 10 samples are in, as with j = 10 (the
+                               # text: "after the time step 32"); the window then fills to j
+  search:                      # section 3.1.1 variable learning rate
+    learning_rate: 5000.0      # 1/(2 G^2) with G = dN^y/du = dt/m = 0.01: one step solves
+    rate_min: 1.0
+    rate_max: 100000.0
+    increase: 1.5              # g
+    decrease: 0.5              # q
+    max_iterations: 20
+    u_tolerance: 1.0e-6         # |step| below this: u(k) has converged
+    start: compensated         # nominal controller aimed at Desire - nfy (docs)
+detector:
+  type: tracking_mse
+  window: 5
+  threshold: 1.0e-3             # step 3 of the off-line stage: above the noise (5-sample MSE of
+                               # noise of variance 2.25e-4 stays below 9.2e-4 with p = 0.999)

@@ -1,0 +1,361 @@
+import math
+import tracemalloc
+
+import numpy as np
+import pytest
+from fda_regulator import lmbr
+from fda_regulator.lmbr import LmbrNetwork, LmbrOptions, WindowEstimator
+
+NETS = [(3, 3, 1), (3, 4, 2)]
+
+
+def _data(n, layers, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1.0, 1.0, (n, layers[0]))
+    T = np.column_stack([0.5 * np.tanh(1.5 * X[:, 0]) + 0.3 * X[:, 1] * X[:, 2] - 0.2 * X[:, 2]
+                         + o * 0.4 * np.sin(2.0 * X[:, 1]) for o in range(layers[2])])
+    return X, T + 0.01 * rng.standard_normal(T.shape)
+
+
+def _smooth(X):
+    return 0.5 * np.tanh(1.5 * X[:, :1]) + 0.3 * X[:, 1:2] * X[:, 2:3] - 0.2 * X[:, 2:3]
+
+
+def _init_hyperparameters(net, X, T):
+    """trainbr's first-fit rule, written out independently."""
+    e = net.predict_batch(X) - T
+    sse, ssw, p = float(np.sum(e * e)), float(net.parameters @ net.parameters), net.n_params
+    beta = (e.size - p) / (2.0 * sse)
+    beta = beta if beta > 0.0 else 1.0
+    return p / (2.0 * ssw), beta
+
+
+@pytest.mark.parametrize('layers', NETS)
+def test_residual_jacobian_matches_central_differences(layers):
+    net = LmbrNetwork(layers=layers, seed=3)
+    net.set_parameters(net.parameters + np.random.default_rng(1).normal(0.0, 0.3, net.n_params))
+    X, T = _data(7, layers)
+    e, jac = net.residual_jacobian(X, T)
+    np.testing.assert_allclose(e, (net.predict_batch(X) - T).ravel(), rtol=0, atol=1e-14)
+    p0, h = net.parameters, 1e-6
+    numeric = np.empty_like(jac)
+    for i in range(net.n_params):
+        step = np.zeros(net.n_params)
+        step[i] = h
+        net.set_parameters(p0 + step)
+        up = (net.predict_batch(X) - T).ravel()
+        net.set_parameters(p0 - step)
+        down = (net.predict_batch(X) - T).ravel()
+        numeric[:, i] = (up - down) / (2.0 * h)
+    assert jac.shape == (7 * layers[2], net.n_params)
+    np.testing.assert_allclose(jac, numeric, rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize('layers', NETS)
+def test_input_jacobian_and_predict_match(layers):
+    net = LmbrNetwork(layers=layers, seed=5)
+    x = np.array([0.3, -0.7, 0.2])
+    y, dydx = net.input_jacobian(x)
+    np.testing.assert_allclose(y, net.predict(x), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(net.predict_batch(x[None])[0], y, rtol=0, atol=1e-15)
+    numeric = np.empty((layers[2], layers[0]))
+    for i in range(layers[0]):
+        dx = np.zeros(3)
+        dx[i] = 1e-6
+        numeric[:, i] = (net.predict(x + dx) - net.predict(x - dx)) / 2e-6
+    assert dydx.shape == (layers[2], layers[0])
+    np.testing.assert_allclose(dydx, numeric, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize('layers', NETS)
+@pytest.mark.parametrize('regularization', [True, False])
+def test_one_iteration_is_the_trainbr_step_and_update(layers, regularization):
+    """Written-out trainbr: init, LM step, gamma at the new point, MacKay update."""
+    X, T = _data(25, layers)
+    opts = LmbrOptions(max_iterations=1, regularization=regularization)
+    net = LmbrNetwork(layers=layers, seed=2, options=opts)
+    w0 = net.parameters
+    e, jac = net.residual_jacobian(X, T)
+    if regularization:
+        alpha, beta = _init_hyperparameters(net, X, T)
+    else:
+        alpha, beta = 0.0, 1.0
+    p = net.n_params
+    res = net.fit(X, T)
+    assert (res.iterations, res.stop) == (1, 'iterations')
+    # the accepted trial was the (evaluations - 1)-th: mu raised tenfold after each failure
+    mu = opts.mu_initial * opts.mu_increase ** (res.evaluations - 2)
+    assert res.mu == pytest.approx(mu * opts.mu_decrease)
+    step = np.linalg.solve(beta * jac.T @ jac + (mu + alpha) * np.eye(p),
+                           beta * jac.T @ e + alpha * w0)
+    np.testing.assert_allclose(net.parameters, w0 - step, rtol=1e-10, atol=1e-12)
+    e1, jac1 = net.residual_jacobian(X, T)
+    sse, ssw = float(e1 @ e1), float(net.parameters @ net.parameters)
+    assert res.sse == pytest.approx(sse, rel=1e-12)
+    if regularization:
+        gamma = p - alpha * np.trace(np.linalg.inv(beta * jac1.T @ jac1 + alpha * np.eye(p)))
+        assert res.gamma == pytest.approx(gamma, rel=1e-9)
+        assert res.alpha == pytest.approx(gamma / (2.0 * ssw), rel=1e-9)
+        assert res.beta == pytest.approx((e1.size - gamma) / (2.0 * sse), rel=1e-9)
+    else:   # plain LM on the SSE
+        assert (res.alpha, res.beta, res.gamma) == (0.0, 1.0, float(p))
+        assert (net.alpha, net.beta) == (0.0, 1.0)
+    assert res.objective == pytest.approx(res.beta * sse + res.alpha * ssw, rel=1e-12)
+
+
+def test_each_fit_decreases_its_objective_and_plain_lm_the_sse():
+    X, T = _data(25, (3, 3, 1))
+    net = LmbrNetwork(layers=(3, 3, 1), seed=0, options=LmbrOptions(max_iterations=1))
+    net.fit(X, T)
+    for _ in range(30):
+        alpha, beta = net.alpha, net.beta
+        before = net.objective(X, T)
+        res = net.fit(X, T)
+        assert res.initial_objective == pytest.approx(before, rel=1e-12)
+        # F at the hyperparameters the step was taken with never increases
+        assert net.objective(X, T, alpha=alpha, beta=beta) <= before * (1.0 + 1e-12)
+        if res.iterations:
+            assert net.objective(X, T, alpha=alpha, beta=beta) < before
+        # after the evidence update F = beta E_D + alpha E_W = N_e / 2 (no guard active)
+        assert res.objective == pytest.approx(T.size / 2.0, rel=1e-9)
+    plain = LmbrNetwork(layers=(3, 3, 1), seed=0, options=LmbrOptions(regularization=False))
+    results = [plain.fit(X, T) for _ in range(20)]
+    sse = [results[0].initial_objective] + [r.sse for r in results]   # alpha 0, beta 1
+    assert all(b <= a for a, b in zip(sse, sse[1:]))
+    assert sse[-1] < 0.01 * sse[0]
+
+
+def test_converges_on_smooth_functions():
+    x = np.linspace(-2.0, 2.0, 25)[:, None]
+    net = LmbrNetwork(layers=(1, 4, 1), seed=0)
+    for _ in range(60):
+        res = net.fit(x, np.sin(1.5 * x))
+    assert math.sqrt(res.sse / 25) < 0.01      # the target's rms is 0.7
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-1.0, 1.0, (25, 3))
+    net = LmbrNetwork(layers=(3, 4, 1), seed=0)
+    for _ in range(100):
+        res = net.fit(X, _smooth(X))
+    assert math.sqrt(res.sse / 25) < 0.03
+    assert 1.0 < res.gamma < net.n_params
+    test = rng.uniform(-1.0, 1.0, (200, 3))
+    assert np.sqrt(np.mean((net.predict_batch(test) - _smooth(test)) ** 2)) < 0.1   # std 0.38
+
+
+def _exact_targets(X):
+    teacher = LmbrNetwork(layers=(3, 4, 2), seed=11)
+    return teacher.predict_batch(X)
+
+
+@pytest.mark.parametrize('case', ['few_errors', 'zero_targets', 'exact_targets', 'tiny_targets'])
+def test_hyperparameters_stay_valid(case):
+    rng = np.random.default_rng(4)
+    n = 5 if case == 'few_errors' else 20    # N_e = 10 < n_params = 26
+    X = rng.uniform(-1.0, 1.0, (n, 3))
+    T = {'few_errors': rng.normal(0.0, 0.5, (n, 2)), 'zero_targets': np.zeros((n, 2)),
+         'exact_targets': _exact_targets(X), 'tiny_targets': 1e-9 * rng.standard_normal((n, 2))}
+    net = LmbrNetwork(layers=(3, 4, 2), seed=0)
+    for _ in range(60):
+        res = net.fit(X, T[case])
+        assert 0.0 < res.gamma <= net.n_params
+        for value in (res.alpha, res.beta, res.objective, res.mu):
+            assert math.isfinite(value) and value > 0.0
+        assert net.finite()
+        assert res.stop in lmbr.STOP_REASONS
+    if case == 'exact_targets':
+        assert res.sse < 1e-6
+
+
+def test_warm_start_continues_from_the_previous_fit():
+    X, T = _data(20, (3, 3, 1))
+    net = LmbrNetwork(layers=(3, 3, 1), seed=1, options=LmbrOptions(max_iterations=2))
+    first = net.fit(X, T)
+    assert net.objective(X, T) == pytest.approx(first.objective, rel=1e-12)
+    weights = net.parameters
+    second = net.fit(X, T)
+    assert second.initial_objective == pytest.approx(first.objective, rel=1e-12)
+    # the same as one fit of 4 iterations: weights, alpha, beta and mu all carried over
+    once = LmbrNetwork(layers=(3, 3, 1), seed=1, options=LmbrOptions(max_iterations=4))
+    once.fit(X, T)
+    np.testing.assert_allclose(once.parameters, net.parameters, rtol=1e-9, atol=1e-12)
+    assert (once.alpha, once.mu) == pytest.approx((net.alpha, net.mu), rel=1e-9)
+    assert not np.array_equal(weights, net.parameters)
+
+    def mu_after(mu, res):   # x10 per failed trial, x0.1 per accepted one
+        return mu * 10.0 ** (res.evaluations - 1 - 2 * res.iterations)
+
+    assert second.mu == pytest.approx(mu_after(first.mu, second), rel=1e-12)   # warm
+    reset = LmbrNetwork(layers=(3, 3, 1), seed=1,
+                        options=LmbrOptions(max_iterations=2, reset_mu=True))
+    reset.fit(X, T)
+    res = reset.fit(X, T)
+    assert res.mu == pytest.approx(mu_after(LmbrOptions().mu_initial, res), rel=1e-12)
+
+
+def test_fixed_hyperparameters_leave_the_network_hyperparameters_alone():
+    X, T = _data(20, (3, 3, 1))
+    net = LmbrNetwork(layers=(3, 3, 1), seed=1)
+    net.fit(X, T)
+    state = (net.alpha, net.beta, net.gamma)
+    before = net.objective(X, T, alpha=0.5, beta=40.0)
+    res = net.fit(X, T, alpha=0.5, beta=40.0)
+    assert (net.alpha, net.beta, net.gamma) == state
+    assert (res.alpha, res.beta) == (0.5, 40.0) and math.isnan(res.gamma)
+    assert res.objective == pytest.approx(net.objective(X, T, alpha=0.5, beta=40.0))
+    assert res.objective < before
+    with pytest.raises(ValueError):
+        net.fit(X, T, alpha=1.0)
+
+
+def test_lm_matches_scipy_least_squares_at_fixed_hyperparameters():
+    pytest.importorskip('scipy')
+    for window, seed in [(10, 0), (20, 1), (25, 2)]:
+        X, T = _data(window, (3, 3, 1), seed=seed)
+        net = LmbrNetwork(layers=(3, 3, 1), seed=seed,
+                          options=LmbrOptions(max_iterations=3))
+        net.fit(X, T)                                   # a realistic warm start
+        alpha, beta = net.alpha, net.beta
+        start = net.copy()
+        _, scipy_objective, _ = lmbr.scipy_window_fit(start, X, T, alpha=alpha, beta=beta)
+        ours = net.copy()
+        ours.options = LmbrOptions(max_iterations=1000, min_gradient=0.0)   # to convergence
+        ours.fit(X, T, alpha=alpha, beta=beta)
+        mine = ours.objective(X, T, alpha=alpha, beta=beta)
+        assert mine <= scipy_objective * (1.0 + 1e-9) + 1e-12
+        np.testing.assert_allclose(start.parameters, net.parameters, rtol=0, atol=0)
+
+
+def test_public_lapack_fallback_gives_the_same_fit(monkeypatch):
+    X, T = _data(20, (3, 4, 2))
+    fast = LmbrNetwork(layers=(3, 4, 2), seed=0)
+    results = [fast.fit(X, T) for _ in range(5)]
+    monkeypatch.setattr(lmbr, '_SOLVE', lmbr._solve_public)
+    monkeypatch.setattr(lmbr, '_INV', lmbr._inv_public)
+    slow = LmbrNetwork(layers=(3, 4, 2), seed=0)
+    for want in results:
+        got = slow.fit(X, T)
+        assert got.objective == pytest.approx(want.objective, rel=1e-9)
+    np.testing.assert_allclose(slow.parameters, fast.parameters, rtol=1e-8, atol=1e-10)
+
+
+def test_singular_plain_lm_and_nonfinite_data_are_handled():
+    X, T = _data(4, (3, 3, 1))      # N_e = 4 < 16 parameters: J^T J singular
+    plain = LmbrNetwork(layers=(3, 3, 1), options=LmbrOptions(regularization=False))
+    with np.errstate(all='raise'):
+        for _ in range(20):
+            plain.fit(X, T)
+    assert plain.finite()
+    net = LmbrNetwork(layers=(3, 3, 1))
+    weights = net.parameters
+    T[1, 0] = np.nan
+    res = net.fit(X, T)
+    assert res.stop == 'nonfinite' and res.iterations == 0
+    assert np.array_equal(net.parameters, weights) and net.alpha is None
+
+
+def _narma(steps, seed):
+    return lmbr._narma_sequence(steps, 1, np.random.default_rng(seed))
+
+
+def test_dead_hidden_layer_is_restarted_on_line():
+    """fy of a few hundredths: without the restart the hidden weights decay to exactly 0 and
+    the estimator is a moving average for good; with it, it tracks the failure dynamics."""
+    X, T = _narma(600, 0)
+
+    def one_step_mse(options):
+        est = WindowEstimator(layers=(3, 3, 1), window=20, seed=0, options=options)
+        errors, restarts = [], 0
+        for k in range(len(X) - 1):
+            est.add(X[k], T[k])
+            if est.ready:
+                restarts += est.fit().restarted
+                if k >= 300:
+                    errors.append(float(est.predict(X[k + 1])[0] - T[k + 1, 0]) ** 2)
+        return np.mean(errors), restarts, est.network
+
+    dead_mse, restarts, dead = one_step_mse(LmbrOptions(restart_dead=False))
+    assert restarts == 0 and not np.abs(dead.parameters[:-1]).any()   # only b2 left
+    live_mse, restarts, _ = one_step_mse(LmbrOptions())
+    assert restarts >= 1
+    assert live_mse < 0.25 * dead_mse
+    assert live_mse < 0.1 * T[300:].var()
+
+
+def test_alpha_cap_keeps_the_collapsed_state_bounded():
+    X, T = _data(20, (3, 3, 1))
+    T = T * 0 + 0.01 * np.random.default_rng(3).standard_normal(T.shape)   # no structure
+    net = LmbrNetwork(layers=(3, 3, 1), options=LmbrOptions(restart_dead=False))
+    for _ in range(50):
+        res = net.fit(X, T)
+        assert res.alpha <= 1e4 * res.beta * 20 * (1.0 + 1e-12)
+
+
+def test_window_estimator_ring_buffer():
+    est = WindowEstimator(layers=(2, 3, 1), window=4, min_samples=3)
+    buffers = (est._x, est._t)
+    rows = [(np.array([k, -k], dtype=float), np.array([10.0 * k])) for k in range(1000)]
+    for k, (x, t) in enumerate(rows[:10]):
+        est.add(x, t)
+        X, T = est.samples()
+        n = min(k + 1, 4)
+        assert est.ready == (k + 1 >= 3)
+        np.testing.assert_array_equal(X[:, 0], np.arange(k + 1 - n, k + 1))
+        np.testing.assert_array_equal(T[:, 0], 10.0 * np.arange(k + 1 - n, k + 1))
+    with pytest.raises(RuntimeError):
+        WindowEstimator(layers=(2, 3, 1), window=4).fit()
+    for x, t in rows[10:]:
+        est.add(x, t)
+    assert est._x is buffers[0] and est._t is buffers[1] and est._x.shape == (8, 2)
+    np.testing.assert_array_equal(est.samples()[0][:, 0], [996, 997, 998, 999])
+    with pytest.raises(ValueError):
+        WindowEstimator(layers=(2, 3, 1), window=4, min_samples=5)
+
+
+def test_window_estimator_memory_does_not_grow():
+    X, T = _narma(1000, 1)
+    est = WindowEstimator(layers=(3, 3, 1), window=20)
+    for k in range(100):
+        est.add(X[k], T[k])
+        if est.ready:
+            est.fit()
+    tracemalloc.start()
+    try:
+        for k in range(100, 300):
+            est.add(X[k], T[k])
+            est.fit()
+        first = tracemalloc.get_traced_memory()[0]
+        for k in range(300, 1000):
+            est.add(X[k], T[k])
+            est.fit()
+            est.predict(X[k])
+            est.input_jacobian(X[k])
+        last = tracemalloc.get_traced_memory()[0]
+    finally:
+        tracemalloc.stop()
+    assert last - first < 4096
+    assert len(est.network._work) == 1
+
+
+def test_same_seed_gives_bit_identical_parameters():
+    X, T = _narma(400, 2)
+
+    def run(seed):
+        est = WindowEstimator(layers=(3, 3, 1), window=10, seed=seed)
+        for k in range(len(X)):
+            est.add(X[k], T[k])
+            if est.ready:
+                est.fit()
+        return est.network.parameters, est.network.alpha
+
+    (a, alpha_a), (b, alpha_b) = run(7), run(7)
+    assert np.array_equal(a, b) and alpha_a == alpha_b
+    assert not np.array_equal(a, run(8)[0])
+
+
+def test_options_are_validated():
+    for bad in ({'max_iterations': 0}, {'mu_decrease': 1.5}, {'mu_initial': 0.0},
+                {'min_gradient': -1.0}, {'max_alpha_ratio': 0.0}):
+        with pytest.raises(ValueError):
+            LmbrOptions(**bad)
+    with pytest.raises(ValueError):
+        LmbrNetwork(layers=(3, 2, 2, 1))
