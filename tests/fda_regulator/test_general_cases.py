@@ -83,3 +83,54 @@ def test_a_general_run_is_reproducible_bit_for_bit():
     np.testing.assert_array_equal(a['y'], b['y'])
     np.testing.assert_array_equal(a['u'], b['u'])
     np.testing.assert_array_equal(a['estimator_output'], b['estimator_output'])
+
+
+@pytest.mark.parametrize('name', ['s4_3_1_abrupt_incipient', 's4_3_2_abrupt', 's4_4_1_abrupt'])
+def test_cases_3_and_4_bounded_under_the_regulator_while_nominal_control_is_not(name):
+    s, nominal = run(name, **{'regulator.law': 'nominal'})
+    assert not bounded(nominal, s)
+    for seed in range(3):
+        s, out = run(name, seed=seed)
+        assert bounded(out, s), seed
+        assert rms_after_fault(out, s) < 0.4, seed
+
+
+def test_4_4_2_regulator_recovers_from_the_replaced_dynamics():
+    # Nominal control stays bounded here but barely follows (|y| < 0.6 for |y_d| up to 1).
+    s, nominal = run('s4_4_2_abrupt', **{'regulator.law': 'nominal'})
+    s, out = run('s4_4_2_abrupt')
+    assert bounded(out, s)
+    assert rms_after_fault(out, s) * 3 < rms_after_fault(nominal, s)
+    err = np.abs(out['y_desired'] - out['y'])[:, 0]
+    # "within 25 time steps, the failure condition has been properly controlled": back within
+    # 0.1 of the reference before the second failure, and again after it
+    assert err[100:171].max() < 0.1 and err[260:].max() < 0.2
+
+
+def test_4_4_3_mimo_both_outputs_return_to_their_references_after_each_failure():
+    s, nominal = run('s4_4_3_mimo', **{'regulator.law': 'nominal'})
+    assert not bounded(nominal, s)
+    s, out = run('s4_4_3_mimo')
+    assert bounded(out, s)
+    err = np.abs(out['y_desired'] - out['y'])
+    assert err.shape[1] == 2
+    assert err[100:123].max() < 0.05          # before the third failure (T11 = 123)
+    assert err[-100:].max() < 0.05            # and at the end
+    assert np.all(np.isfinite(out['estimator_output'][30:]))   # one shared 3-4-2 estimator
+
+
+def test_4_4_4_false_alarm_keeps_tracking():
+    s, out = run('s4_4_4_false_alarm')
+    assert out['first_alarm_step'] == 26
+    assert np.any(out['searched'])
+    err = (out['y_desired'] - out['y'])[26:]
+    assert math.sqrt(float(np.mean(err ** 2))) < 1e-3
+
+
+def test_nn_artifact_that_does_not_fit_the_plant_is_refused(tmp_path):
+    from fda_plant.errors import ScenarioError
+    with pytest.raises(ScenarioError, match='regulator.nominal_model') as info:
+        run('s4_4_1_abrupt', **{'regulator.nominal_model': 'mimo_nominal_model'})
+    assert 's4_4_1_abrupt.yaml' in str(info.value)
+    with pytest.raises(ScenarioError, match='regulator.nominal_controller'):
+        run('s4_4_1_abrupt', **{'regulator.nominal_controller': str(tmp_path / 'none.json')})

@@ -10,7 +10,8 @@ from fda_plant.models import history_rows
 from .laws import first_law_target
 
 NOMINAL_LAWS = ('deadbeat', 'sliding')
-_TARGET = re.compile(r'^target([1-9][0-9]?)?$')  # NN controller inputs that take Desire(k)
+# NN controller inputs that take Desire(k): y*(k+1), or y1*(k+1), y2*(k+1) ... per output
+_TARGET = re.compile(r'^y([1-9][0-9]?)?\*\(k\+1\)$')
 
 
 class NominalController:
@@ -158,8 +159,8 @@ class NnNominalModel:
 class NnNominalController:
     """An off-line NN nominal controller (section 4.3.1): u(k) = C(y(k), y(k-1), ...,
     Desire(k)), where Desire(k) = Ybar(k) (a + 1/dt)^-1 of (3.10) is the y(k+1) that puts
-    S(k+1) = 0; its inputs named ``target`` (``target1``, ``target2``, ... with several outputs)
-    take Desire, the others are expressions of the past outputs.
+    S(k+1) = 0; its inputs named ``y*(k+1)`` (``y1*(k+1)``, ``y2*(k+1)``, ... with several
+    outputs) take Desire, the others are expressions of the past outputs.
 
     Parameters
     ----------
