@@ -129,3 +129,19 @@ def test_each_section_4_1_scenario_runs_briefly(tmp_path, index, name):
         assert key in summary
     if law != 'nominal' and summary['first_alarm_step'] is not None:
         assert summary['estimator_start_step'] == summary['first_alarm_step']
+
+
+GENERAL = sorted(p.stem for p in (ROOT / 'scenarios').glob('s4_[234]_*.yaml'))
+
+
+@pytest.mark.parametrize('index, name', list(enumerate(GENERAL)))
+def test_each_case_2_to_4_scenario_runs_briefly(tmp_path, index, name):
+    law = ('search', 'nominal')[index % 2]
+    out = tmp_path / 'run'
+    run_sh('--scenario', name, '--law', law, '--steps', '120', '--out', str(out), '--no-plots')
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['law'] == law and summary['steps'] == 120
+    assert summary['first_alarm_step'] is not None
+    if law == 'search':
+        assert summary['search_steps'] > 0 and summary['search_iterations_max'] is not None
+        assert summary['bounded'] is True

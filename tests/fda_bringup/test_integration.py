@@ -161,3 +161,31 @@ def test_nodes_in_one_executor_raise_the_emergency_on_diagnostics(tmp_path):
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_mimo_case_4_in_process_matches_the_offline_core_bit_for_bit(tmp_path):
+    # section 4.4.3 through the real nodes: NN nominal model and controller, shared 3-4-2
+    # LM estimator, gradient search; the graph must give exactly the offline core's numbers
+    import pathlib
+
+    from fda_bringup.simulate import simulate
+    from fda_plant.scenario import load_scenario
+    root = pathlib.Path(__file__).resolve().parents[2]
+    out = tmp_path / 'run'
+    assert run_main(['--scenario', 's4_4_3_mimo', '--steps', '160', '--out', str(out),
+                     '--in-process']) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['law'] == 'search' and summary['window'] == 25
+    assert summary['search_steps'] > 100 and summary['search_iterations_max'] >= 1
+    assert 0.5 < summary['inequality_held_fraction'] <= 1.0
+    assert {'estimator.png', 'sliding_surface.png'} <= {p.name for p in (out / 'plots').iterdir()}
+    arrays = run_arrays(out / 'bag')
+    offline = simulate(load_scenario(root / 'scenarios' / 's4_4_3_mimo.yaml',
+                                     overrides={'steps': 160}))
+    np.testing.assert_array_equal(arrays['y'], offline['y'])
+    np.testing.assert_array_equal(arrays['u'], offline['u'])
+    np.testing.assert_array_equal(arrays['estimator_output'][:, :2],
+                                  offline['estimator_output'])
+    np.testing.assert_array_equal(arrays['search_iterations'], offline['search_iterations'])
+    np.testing.assert_array_equal(arrays['inequality_held'], offline['inequality_held'])
+    assert arrays['u'].shape == (160, 2)
