@@ -58,6 +58,8 @@ class EstimatorSpec:
     max_iterations: int = 5  # LM iterations per step (lmbr)
     regularization: bool = True  # Bayesian regularization on (lmbr); off: plain LM
     warmup: int = 0        # samples collected after the alarm before the estimator is used
+    min_gradient: float = 1e-7    # LM stops when |dF/dw| falls below this (lmbr)
+    objective_tolerance: float = 0.0  # LM stops when F decreases by less than this fraction
 
     @property
     def shared(self) -> bool:
@@ -162,7 +164,7 @@ DEFAULTS: dict[str, Any] = {
         'estimator': {'type': 'backprop', 'layers': [2, 30, 30, 1], 'inputs': ['y(k)', 'y(k-1)'],
                       'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh',
                       'window': 20, 'max_iterations': 5, 'regularization': True,
-                      'warmup': None},
+                      'warmup': None, 'min_gradient': 1e-7, 'objective_tolerance': 0.0},
         'search': {'learning_rate': 1.0, 'rate_min': 1e-6, 'rate_max': 1e6, 'increase': 1.5,
                    'decrease': 0.5, 'max_iterations': 20, 'u_tolerance': 1e-6,
                    'start': 'compensated'},
@@ -511,7 +513,12 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         max_iterations=f.integer(est['max_iterations'], 'regulator.estimator.max_iterations',
                                  low=1, high=1000),
         regularization=f.boolean(est['regularization'], 'regulator.estimator.regularization'),
-        warmup=warmup)
+        warmup=warmup,
+        min_gradient=f.number(est['min_gradient'], 'regulator.estimator.min_gradient',
+                              nonnegative=True),
+        objective_tolerance=f.number(est['objective_tolerance'],
+                                     'regulator.estimator.objective_tolerance',
+                                     nonnegative=True))
     if est['warmup'] is None:
         est['warmup'] = warmup
     sea = regulator['search'] = f.mapping(regulator['search'], 'regulator.search',

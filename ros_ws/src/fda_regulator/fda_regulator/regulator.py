@@ -150,7 +150,9 @@ class Regulator:
         n_nets = 1 if spec.shared else len(self.controlled)
         if spec.type == 'lmbr':
             options = LmbrOptions(max_iterations=spec.max_iterations,
-                                  regularization=spec.regularization)
+                                  regularization=spec.regularization,
+                                  min_gradient=spec.min_gradient,
+                                  objective_tolerance=spec.objective_tolerance)
             # fitted from its first sample on (the window fills while it learns); it drives
             # u(k) once ``warmup`` samples are in
             self.estimators = [WindowEstimator(layers=spec.layers, window=spec.window,
@@ -221,7 +223,7 @@ class Regulator:
         # the nominal prediction behind fy(k+1) must use the u the plant really applies, or the
         # estimator learns the clipping as a failure.
         u = np.asarray(u, dtype=float)
-        decision.u = np.clip(u, *self.u_limits)
+        decision.u = np.minimum(np.maximum(u, self.u_limits[0]), self.u_limits[1])
         self._watch_controllability(k, surface, decision, raw=u)
         self._predicted = self.nominal_model.predict(decision.u)[0]
         self.history.u.appendleft(decision.u.copy())

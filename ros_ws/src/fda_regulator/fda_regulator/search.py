@@ -129,7 +129,8 @@ def search_control(predict: Callable[[np.ndarray], tuple], u0, *, desire, band, 
     desire = np.asarray(desire, dtype=float)
     band = np.asarray(band, dtype=float)
     low, high = u_limits
-    u = np.clip(np.asarray(u0, dtype=float), low, high)
+    # np.minimum/np.maximum: np.clip costs twice as much on these tiny arrays
+    u = np.minimum(np.maximum(np.asarray(u0, dtype=float), low), high)
     prediction, jacobian = predict(u)
     error = desire - prediction
     cost = float(error @ error)
@@ -139,10 +140,10 @@ def search_control(predict: Callable[[np.ndarray], tuple], u0, *, desire, band, 
     held = inequality_holds(error, band)
     while not held and iterations < spec.max_iterations:
         step = rate * (scale * (error @ jacobian))  # (3.13) with (3.15), mean over outputs
-        if float(np.max(np.abs(step))) < spec.u_tolerance:
+        if max(map(abs, step.tolist())) < spec.u_tolerance:
             break  # the control input has converged
         iterations += 1
-        candidate = np.clip(u - step, low, high)
+        candidate = np.minimum(np.maximum(u - step, low), high)
         cand_prediction, cand_jacobian = predict(candidate)
         cand_error = desire - cand_prediction
         cand_cost = float(cand_error @ cand_error)
