@@ -3,6 +3,9 @@
 #   scripts/bench.sh graph     [--steps N] [--repeats R]   lock-step graph vs bare round trip
 #   scripts/bench.sh realtime  [--steps N] [--rates 100 1000]  deadline misses vs bare timer
 #   scripts/bench.sh regulator [--scenario S]              per-law compute per step, numpy vs torch
+#        estimator; case 4 (4.4.1): search-step compute, LM vs scipy on the run's window fits, RSS
+#        growth [--skip-case1] [--case4-steps N] [--case4-runs R] [--case4-windows W]
+#        [--case4-repeats R] [--memory-steps N (default 100000, ~1-2 min)]
 #   scripts/bench.sh all       graph and realtime
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)

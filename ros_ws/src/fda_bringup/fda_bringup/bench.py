@@ -5,11 +5,16 @@
   bench realtime  deadline-miss rate of the graph in real-time mode at 100 Hz and 1 kHz against
                   the late-tick rate of a bare rclpy timer at the same rate
   bench regulator per-law p50/p99 compute time of one regulator step (in-process, no DDS), and
-                  the numpy estimator's training step against a plain torch implementation
+                  the numpy estimator's training step against a plain torch implementation;
+                  then case 4 (4.4.1): per-step compute of the search law, our LM-BR window
+                  fits against scipy's MINPACK LM on the run's own windows, and the
+                  regulator's RSS growth over a long run
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import gc
 import json
 import pathlib
 import statistics
@@ -159,6 +164,12 @@ def bench_realtime(args) -> None:
 
 
 def bench_regulator(args) -> None:
+    if not args.skip_case1:
+        _bench_case1(args)
+    _bench_case4(args)
+
+
+def _bench_case1(args) -> None:
     import numpy as np
     from fda_plant.scenario import load_scenario
 
@@ -180,6 +191,286 @@ def bench_regulator(args) -> None:
           f'{np.percentile(torch_us, 50):.1f} us (torch / numpy = '
           f'{np.percentile(torch_us, 50) / np.percentile(numpy_us, 50):.1f}x)')
     print('target: corrective law p99 <= 200 us')
+
+
+CASE4_SCENARIO, STEADY_SCENARIO = 's4_4_1_abrupt', 's4_2_2_abrupt'
+REL_TOL = 1e-9          # ours counts as <= scipy when F_ours <= F_scipy (1 + REL_TOL)
+MAX_ITERATIONS_TO_OPTIMUM = 200
+
+
+def _pct(values, q) -> float:
+    import numpy as np
+    return float(np.percentile(np.asarray(values, dtype=float), q))
+
+
+def _bench_case4(args) -> None:
+    from .run import resolve_scenario
+    path = resolve_scenario(CASE4_SCENARIO)
+    fits, layers, options = _case4_compute(path, args.case4_steps, max(args.case4_runs, 1))
+    _case4_lm_vs_scipy(fits, layers, options, windows=args.case4_windows,
+                       repeats=args.case4_repeats)
+    bounded = _case4_memory(path, args.memory_steps, steady=False)
+    if not bounded:
+        _case4_memory(resolve_scenario(STEADY_SCENARIO), args.memory_steps, steady=True)
+
+
+def _case4_compute(path, steps: int | None, runs: int):
+    """Per-step compute of the 4.4.1 run (``runs`` identical runs); every window fit of the
+    first run, recorded."""
+    import numpy as np
+    from fda_plant.scenario import load_scenario
+    from fda_regulator.lmbr import WindowEstimator
+
+    from .simulate import simulate
+    overrides = {} if steps is None else {'steps': steps}
+    scenario = load_scenario(path, overrides=overrides)
+    fits = []
+    nets = []
+    original = WindowEstimator.fit
+
+    def recording_fit(self):
+        net = self.network
+        if net.alpha is not None:       # the first fit initializes alpha, beta: not comparable
+            X, T = self.samples()
+            fits.append((X.copy(), T.copy(), net.parameters, net.alpha, net.beta, net.mu))
+        if not nets:
+            nets.append(net)
+        return original(self)
+    WindowEstimator.fit = recording_fit
+    try:
+        outs = [simulate(scenario)]
+    finally:
+        WindowEstimator.fit = original
+    outs += [simulate(scenario) for _ in range(runs - 1)]
+    out = outs[0]
+    same = all(np.array_equal(out['u'], other['u']) for other in outs[1:])
+    n = scenario.steps
+    alarm = max(out['first_alarm_step'], 0)
+    searched = out['searched']
+    us = np.median([o['compute_time'] for o in outs], axis=0) * 1e6
+    after = us[alarm:]
+    print(f'\ncase 4: {path.stem}, {n} steps, offline core in-process (no DDS); first alarm at '
+          f'step {alarm}, search law on {int(searched.sum())} steps')
+    label = f'per step, median over {runs} identical runs' if runs > 1 else 'per step'
+    print(f'  regulator compute ({label}): search steps p50 {_pct(us[searched], 50):6.1f} us  '
+          f'p99 {_pct(us[searched], 99):6.1f} us | all {after.size} steps from the alarm on p50 '
+          f'{_pct(after, 50):6.1f} us  p99 {_pct(after, 99):6.1f} us')
+    single = ', '.join(f'{_pct(o["compute_time"][searched] * 1e6, 50):.1f} / '
+                       f'{_pct(o["compute_time"][searched] * 1e6, 99):.1f}' for o in outs)
+    print(f'  single runs, search steps p50 / p99 us: {single} (the first records the window '
+          f'fits: X, T, parameter copies)')
+    its = out['search_iterations'][searched]
+    print(f'  search iterations per search step: p50 {_pct(its, 50):.0f}  max {its.max():.0f}'
+          + (f'  (the runs gave the same u bit for bit: {"yes" if same else "NO"})'
+             if runs > 1 else ''))
+    p50, p99 = _pct(us[searched], 50), _pct(us[searched], 99)
+    print(f'target: search-step p50 <= 300 us ({"met" if p50 <= 300 else "NOT met"}), p99 <= '
+          f'1000 us ({"met" if p99 <= 1000 else "NOT met"})')
+    net = nets[0]
+    return fits, net.layers, net.options
+
+
+def _best_time(call, reset, repeats: int):
+    """min over ``repeats`` of the perf_counter time of ``call()`` (``reset()`` untimed before
+    each); the result of the last call."""
+    best = float('inf')
+    result = None
+    for _ in range(repeats):
+        reset()
+        start = time.perf_counter()
+        result = call()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> None:
+    """Ours (LmbrNetwork.fit at fixed alpha, beta) against scipy least_squares(method='lm') on
+    the same objective, start point and window, for the recorded window fits."""
+    import numpy as np
+    from fda_regulator.lmbr import LmbrNetwork, _augmented_problem
+    from scipy.optimize import least_squares
+
+    picked = np.unique(np.linspace(0, len(fits) - 1, min(windows, len(fits))).astype(int))
+    keys = ('a', 'b', 'c', 'd')
+    times = {key: [] for key in keys}
+    objectives = {key: [] for key in keys}
+    ours_evals, scipy_nfev, scipy_njev, to_optimum = [], {'b': [], 'c': []}, \
+        {'b': [], 'c': []}, []
+    reached, stops, sizes = [], [], []
+    net = LmbrNetwork(layers=layers, options=options)
+    stepper = LmbrNetwork(layers=layers, options=dataclasses.replace(options, max_iterations=1))
+    probe = LmbrNetwork(layers=layers, options=options)
+    started = time.perf_counter()
+    for i in picked:
+        X, T, w0, alpha, beta, mu0 = fits[i]
+        sizes.append(X.shape[0])
+
+        def objective(vec):
+            probe.set_parameters(vec)
+            return probe.objective(X, T, alpha=alpha, beta=beta)
+
+        def start(network):
+            def reset():
+                network.set_parameters(w0)
+                network.mu = mu0
+            return reset
+        # (a) ours, the run's budget
+        t, res = _best_time(lambda: net.fit(X, T, alpha=alpha, beta=beta), start(net), repeats)
+        times['a'].append(t)
+        objectives['a'].append(objective(net.parameters))
+        ours_evals.append(res.evaluations)
+        # (b), (c) scipy from the same start: only least_squares is timed
+        probe.set_parameters(w0)
+        residuals, jacobian, x0 = _augmented_problem(probe, X, T, alpha, beta)
+        for key, budget in (('b', {'max_nfev': res.evaluations}), ('c', {})):
+            t, sol = _best_time(lambda: least_squares(residuals, x0, jac=jacobian, method='lm',
+                                                      **budget), lambda: None, repeats)
+            times[key].append(t)
+            objectives[key].append(objective(sol.x))
+            scipy_nfev[key].append(int(sol.nfev))
+            scipy_njev[key].append(int(sol.njev))
+        # (d) ours until F <= scipy converged's F (1 + tol): iterations found untimed one LM
+        # iteration per call, then one call with that budget timed
+        target = objectives['c'][-1] * (1.0 + REL_TOL)
+        start(stepper)()
+        count, stop = 0, 'cap'
+        while objective(stepper.parameters) > target:
+            if count >= MAX_ITERATIONS_TO_OPTIMUM:
+                break
+            res = stepper.fit(X, T, alpha=alpha, beta=beta)
+            count += res.iterations
+            if res.stop != 'iterations':   # 'mu_max' (no decrease above rounding), 'gradient'
+                stop = 'stalled'
+                break
+        else:
+            stop = 'reached'
+        stops.append(stop)
+        count = min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM)
+        long = LmbrNetwork(layers=layers,
+                           options=dataclasses.replace(options, max_iterations=count))
+        t, res = _best_time(lambda: long.fit(X, T, alpha=alpha, beta=beta), start(long),
+                            repeats)
+        times['d'].append(t)
+        objectives['d'].append(objective(long.parameters))
+        to_optimum.append(res.iterations)
+        reached.append(objectives['d'][-1] <= target)
+    elapsed = time.perf_counter() - started
+    us = {key: np.asarray(v) * 1e6 for key, v in times.items()}
+    obj = {key: np.asarray(v) for key, v in objectives.items()}
+    print(f'\nLM vs scipy on the window fits of that run: {len(fits)} fits with alpha, beta set '
+          f'(the first, which initializes them, left out), {len(picked)} compared (evenly '
+          f'spaced), windows of {min(sizes)}..{max(sizes)} samples, {layers[0]}-{layers[1]}-'
+          f'{layers[2]} net')
+    print('  every solver minimizes F = beta E_D + alpha E_W with the alpha, beta that fit '
+          'started with HELD FIXED (no evidence updates),\n  from the fit\'s start parameters '
+          f'(ours also from its mu); time = min of {repeats} runs per window; ours timed '
+          'including the copy of\n  the window into its work arrays, scipy on least_squares '
+          'alone (analytic Jacobian; residual/Jacobian closures over\n  the same numpy code '
+          'built outside the timer); the F of every result evaluated by the same code')
+    rows = (
+        ('a', f'(a) ours, {options.max_iterations} LM iterations (the run\'s budget)',
+         f'residual evals p50 {_pct(ours_evals, 50):.0f}'),
+        ('b', '(b) scipy lm, max_nfev = the evals (a) used',
+         f'nfev p50 {_pct(scipy_nfev["b"], 50):.0f}, njev p50 {_pct(scipy_njev["b"], 50):.0f}'),
+        ('c', '(c) scipy lm converged (default tolerances)',
+         f'nfev p50 {_pct(scipy_nfev["c"], 50):.0f}, njev p50 {_pct(scipy_njev["c"], 50):.0f}'),
+        ('d', f'(d) ours until F <= (c) F (1 + {REL_TOL:g}), <= {MAX_ITERATIONS_TO_OPTIMUM} it.',
+         f'LM iterations p50 {_pct(to_optimum, 50):.0f}, max {max(to_optimum)}'),
+    )
+    for key, label, extra in rows:
+        print(f'  {label:56s} p50 {_pct(us[key], 50):7.1f} us  p99 {_pct(us[key], 99):7.1f} us'
+              f'  median F {np.median(obj[key]):.6g}  ({extra})')
+    verdicts = []
+    for name, ours, theirs, what in (
+            ('equal budget', 'a', 'b', 'ours F <= scipy F'),
+            ('to scipy\'s optimum', 'd', 'c', 'ours reached (c)\'s F')):
+        ratio = _pct(us[theirs], 50) / _pct(us[ours], 50)
+        per_window = float(np.median(us[theirs] / us[ours]))
+        frac = float(np.mean(obj[ours] <= obj[theirs] * (1.0 + REL_TOL)))
+        print(f'  {name} ({theirs})/({ours}): scipy / ours time {ratio:.2f}x on the p50s, '
+              f'{per_window:.2f}x median per window; {what} (rel. tol {REL_TOL:g}) on '
+              f'{100 * frac:.1f} % of windows')
+        meets = 'meets' if ratio >= 3.0 and frac >= 1.0 else 'does not meet'
+        verdicts.append(f'({theirs})/({ours}) {meets} it')
+    share = {key: 100.0 * stops.count(key) / len(stops) for key in ('reached', 'stalled', 'cap')}
+    ok = np.asarray(reached)
+    where = ''
+    if ok.any():
+        ratio = _pct(us['c'][ok], 50) / _pct(us['d'][ok], 50)
+        where = f'; on those windows scipy / ours time {ratio:.2f}x on the p50s'
+    print(f'  (d) reached (c)\'s F on {share["reached"]:.1f} % of windows, stalled (no decrease '
+          f'above rounding, or |grad| < min) on {share["stalled"]:.1f} %, hit the '
+          f'{MAX_ITERATIONS_TO_OPTIMUM}-iteration cap on {share["cap"]:.1f} %{where}')
+    print(f'target: >= 3x faster than scipy at an equal or lower objective (read as: p50 ratio '
+          f'>= 3 and F <= scipy\'s on every window\n  compared): {"; ".join(verdicts)}  '
+          f'[comparison took {elapsed:.1f} s]')
+
+
+def _rss_mib() -> float:
+    with open('/proc/self/status') as status:
+        for row in status:
+            if row.startswith('VmRSS:'):
+                return int(row.split()[1]) / 1024.0
+    return float('nan')
+
+
+def _case4_memory(path, steps: int, *, steady: bool) -> bool:
+    """RSS growth of the core objects stepped ``steps`` times, nothing stored per step; True
+    if |y| stayed within the scenario's output limit."""
+    import numpy as np
+    from fda_diagnosis.detectors import make_detector
+    from fda_plant.build import make_plant, make_reference
+    from fda_plant.loop import PlantLoop
+    from fda_plant.scenario import load_scenario
+    from fda_regulator.regulator import Regulator
+    begun = time.perf_counter()
+    warmup = min(2000, steps // 2)
+    s = load_scenario(path, overrides={'steps': steps})
+    plant = make_plant(s)
+    loop = PlantLoop(plant, steps=s.steps, realtime=False)
+    detector = make_detector(kind=s.detector_type, window=s.detector_window,
+                             threshold=s.detector_threshold, evaluate_every=s.detector_every,
+                             forced_alarm_step=s.forced_alarm_step)
+    y_desired = make_reference(s)
+    regulator = Regulator(s)
+    channels = regulator.controlled
+    sample = loop.last_sample
+    peak, searched, first_over = 0.0, 0, -1
+    limit = s.output_limit
+    rss0 = start = 0.0
+    for k in range(steps):
+        if k == warmup:
+            gc.collect()
+            rss0, start = _rss_mib(), time.perf_counter()
+        y = sample.y
+        detection = detector.update(k, y[channels], y_desired[k][channels])
+        decision = regulator.decide(k, y, detection.first_alarm_step >= 0)
+        searched += decision.law == 'search'
+        top = float(np.abs(y).max())
+        if top > peak:
+            peak = top
+            if first_over < 0 and not top <= limit:
+                first_over = k
+        sample = loop.on_command(k, decision.u)
+    elapsed = time.perf_counter() - start
+    gc.collect()
+    rss1 = _rss_mib()
+    bounded = first_over < 0
+    what = ' (steady failures, same LM-BR estimator and search law)' if steady else ''
+    print(f'\nmemory: {path.stem}{what}, {steps} steps of plant, detector and regulator core '
+          '(nothing stored per step, no tracemalloc)')
+    print(f'  RSS {rss0:.1f} MiB after {warmup} warm-up steps -> {rss1:.1f} MiB after {steps}: '
+          f'growth {rss1 - rss0:+.2f} MiB over {steps - warmup} steps (target < 5 MB); '
+          f'{(steps - warmup) / elapsed:.0f} steps/s; search law on {searched} steps '
+          f'[{time.perf_counter() - begun:.1f} s]')
+    if bounded:
+        print(f'  y bounded: yes (max |y| {peak:.3g} <= output limit {limit:g})')
+    else:
+        print(f'  y bounded: NO (|y| > {limit:g} from step {first_over}, max |y| {peak:.3g}, '
+              f'plant held at its state limit on {plant.state_clipped} steps; regulator '
+              f'emergency: {regulator.emergency_reason or "none"})'
+              + ('' if steady else f'; not representative, {STEADY_SCENARIO} follows'))
+    return bounded
 
 
 def _estimator_step_times(spec, samples: int):
@@ -236,10 +527,22 @@ def main(argv=None) -> int:
     r = sub.add_parser('realtime', help='deadline misses vs bare timer late ticks')
     r.add_argument('--steps', type=int, default=10000)
     r.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0])
-    g = sub.add_parser('regulator', help='per-law compute per step; numpy vs torch estimator')
+    g = sub.add_parser('regulator', help='per-law compute per step; numpy vs torch '
+                       'estimator; case 4: compute, LM vs scipy, memory')
     g.add_argument('--scenario', default='s4_1_1_1_abrupt')
     g.add_argument('--steps', type=int, default=2000)
     g.add_argument('--samples', type=int, default=2000)
+    g.add_argument('--skip-case1', action='store_true', help='only the case-4 section')
+    g.add_argument('--case4-steps', type=int, default=None,
+                   help=f'steps of the {CASE4_SCENARIO} run (default: its own, 500)')
+    g.add_argument('--case4-runs', type=int, default=3,
+                   help='identical runs; per-step compute is their per-step median')
+    g.add_argument('--case4-windows', type=int, default=400,
+                   help='window fits compared with scipy (evenly spaced subsample)')
+    g.add_argument('--case4-repeats', type=int, default=3,
+                   help='timed runs per window fit and solver (the minimum is kept)')
+    g.add_argument('--memory-steps', type=int, default=100000,
+                   help='regulator steps of the RSS-growth check')
     args = ap.parse_args(argv)
     {'graph': bench_graph, 'realtime': bench_realtime,
      'regulator': bench_regulator}[args.what](args)
