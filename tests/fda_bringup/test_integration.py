@@ -189,3 +189,37 @@ def test_mimo_case_4_in_process_matches_the_offline_core_bit_for_bit(tmp_path):
     np.testing.assert_array_equal(arrays['search_iterations'], offline['search_iterations'])
     np.testing.assert_array_equal(arrays['inequality_held'], offline['inequality_held'])
     assert arrays['u'].shape == (160, 2)
+
+
+def test_mm_fda_6_2_1_1_with_all_nodes_in_one_process(tmp_path):
+    # chapter VI through the real nodes: detector (6.1), diagnosis node (6.2), regulator obeying
+    # it, plant, recorder; the status sequence of Fig. 6.4
+    out = tmp_path / 'run'
+    assert run_main(['--scenario', 's6_2_1_1_anticipated_then_combined', '--out', str(out),
+                     '--in-process']) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    timeline = summary['status_timeline']
+    assert [t[1] for t in timeline] == ['NOMINAL', 'UNANTICIPATED', 'ANTICIPATED',
+                                        'UNANTICIPATED']
+    assert timeline[2][2] == 'post_failure_1' and timeline[2][0] - timeline[1][0] <= 20
+    assert 430 < timeline[3][0] <= 440
+    assert summary['first_recognition_step'] == {'f1': timeline[2][0], 'f2': None}
+    assert summary['bounded'] is True
+    assert 0.3 < summary['step_saving_vs_unanticipated'] < 0.6
+    assert summary['compute_saving_vs_unanticipated'] is not None
+    assert {'status.png', 'signatures.png'} <= {p.name for p in (out / 'plots').iterdir()}
+    arrays = run_arrays(out / 'bag')
+    assert arrays['model_names'] == ['post_failure_1', 'post_failure_2', 'post_failure_3',
+                                     'post_failure_4']
+    sources = arrays['regulator_source']
+    assert np.all(sources[timeline[2][0]:timeline[3][0]] == 1)   # POST_FAILURE
+    # the graph gives the offline core's statuses step for step
+    import pathlib
+
+    from fda_bringup.simulate import simulate
+    from fda_plant.scenario import load_scenario
+    root = pathlib.Path(__file__).resolve().parents[2]
+    offline = simulate(load_scenario(root / 'scenarios' /
+                                     's6_2_1_1_anticipated_then_combined.yaml'))
+    np.testing.assert_array_equal(arrays['status'], offline['status'])
+    np.testing.assert_array_equal(arrays['y'], offline['y'])

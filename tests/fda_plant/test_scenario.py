@@ -30,7 +30,8 @@ def test_resolved_scenario_has_every_default_filled_in():
     s = parse_scenario('plant: {model: narma}\nfailures: [{T: 3, expression: "1"}]\n')
     assert s.raw['plant']['params'] == {'dt': 0.01, 'c': 5.0, 'k1': 100.0, 'm': 1.0}
     assert s.raw['failures'][0] == {'name': 'f1', 'T': 3, 'profile': 'abrupt', 'alpha': 0.05,
-                                    'origin': None, 'expression': '1', 'channel': 0}
+                                    'origin': None, 'expression': '1', 'channel': 0,
+                                    'bank_model': None}
     assert s.raw['period'] == 0.01 and s.raw['noise'] == {'std': 0.0, 'variance': None}
 
 
@@ -199,7 +200,8 @@ def test_every_field_is_documented():
                 walk(f'{prefix}{key}.', value)
     walk('', s.raw)
     fields += ['failures[].' + k
-               for k in ('name', 'T', 'profile', 'alpha', 'origin', 'expression', 'channel')]
+               for k in ('name', 'T', 'profile', 'alpha', 'origin', 'expression', 'channel',
+                         'bank_model')]
     fields += ['noise.std', 'noise.variance', 'plant.params']
     missing = [f for f in fields if f'`{f}`' not in doc]
     assert not missing, f'docs/scenarios.md does not document {missing}'

@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'detector = fda_diagnosis.detector_node:main',
+            'diagnosis = fda_diagnosis.diagnosis_node:main',
         ],
     },
 )

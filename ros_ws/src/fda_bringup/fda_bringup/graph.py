@@ -21,22 +21,34 @@ class NodeSpec:
 NODES = (
     NodeSpec('fda_bringup', 'recorder', 'recorder'),
     NodeSpec('fda_diagnosis', 'detector', 'detector'),
+    NodeSpec('fda_diagnosis', 'diagnosis', 'diagnosis'),
     NodeSpec('fda_regulator', 'regulator', 'regulator'),
     NodeSpec('fda_plant', 'plant', 'plant'),
 )
 
 
-def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str) -> dict:
+def graph_nodes(*, diagnosis: bool) -> tuple:
+    """The nodes of a run: the diagnosis node only with the multiple-model FDA (chapter VI)."""
+    return tuple(n for n in NODES if diagnosis or n.name != 'diagnosis')
+
+
+def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
+                diagnosis: bool = False) -> dict:
     """ROS params YAML content (``--ros-args --params-file``) for every node of a run."""
-    plant_subscribers = 2 + (1 if bag else 0)  # detector, regulator (+ recorder)
+    from fda_plant.topics import DIAGNOSIS_STATUS, TYPES
+    # detector, regulator (+ diagnosis) (+ recorder) listen to plant/output
+    plant_subscribers = 2 + (1 if diagnosis else 0) + (1 if bag else 0)
     params = {
         'plant': {'ros__parameters': {'scenario': scenario_file, 'mode': mode,
                                       'expected_subscribers': plant_subscribers}},
         'detector': {'ros__parameters': {'scenario': scenario_file}},
         'regulator': {'ros__parameters': {'scenario': scenario_file}},
     }
+    if diagnosis:
+        params['diagnosis'] = {'ros__parameters': {'scenario': scenario_file}}
     if bag:
-        params['recorder'] = {'ros__parameters': {'bag': bag, 'steps': steps}}
+        topics = [t for t in TYPES if diagnosis or t != DIAGNOSIS_STATUS]
+        params['recorder'] = {'ros__parameters': {'bag': bag, 'steps': steps, 'topics': topics}}
     return params
 
 

@@ -17,7 +17,7 @@ import time
 from fda_plant.errors import FdaError, ScenarioError
 from fda_plant.scenario import LAWS, MODES, dump_scenario, load_scenario
 
-from .graph import NODES, node_command, node_params, write_params
+from .graph import graph_nodes, node_command, node_params, write_params
 from .summary import plot_run, run_arrays, summarize, table, write_summary
 
 
@@ -64,6 +64,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument('--seed', type=int, default=None, help='override the seed')
     ap.add_argument('--steps', type=int, default=None, help='override the number of steps')
     ap.add_argument('--no-plots', action='store_true', help='skip plots/*.png')
+    ap.add_argument('--no-bank', action='store_true',
+                    help='diagnosis without the post-failure bank: every alarm unanticipated')
     ap.add_argument('--timeout', type=float, default=None,
                     help='give up after this many seconds (default: generous, from the steps)')
     ap.set_defaults(processes=False)
@@ -91,6 +93,8 @@ def execute(args: argparse.Namespace) -> int:
     check_dds_profile()
     overrides = {k: v for k, v in (('regulator.law', args.law), ('seed', args.seed),
                                    ('steps', args.steps), ('mode', args.mode)) if v is not None}
+    if args.no_bank:
+        overrides['diagnosis.use_bank'] = False
     source = resolve_scenario(args.scenario)
     scenario = load_scenario(source, overrides=overrides)
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
@@ -102,8 +106,9 @@ def execute(args: argparse.Namespace) -> int:
     scenario_file = run_dir / 'scenario.yaml'
     scenario_file.write_text(f'# resolved from {source}\n' + dump_scenario(scenario))
     bag = run_dir / 'bag'
+    diagnosis = scenario.diagnosis.enabled
     params = node_params(scenario_file=str(scenario_file.resolve()), bag=str(bag.resolve()),
-                         steps=scenario.steps, mode=scenario.mode)
+                         steps=scenario.steps, mode=scenario.mode, diagnosis=diagnosis)
     params_file = run_dir / 'params.yaml'
     write_params(params_file, params)
     timeout = args.timeout or 60.0 + scenario.steps * max(scenario.period, 0.005) * 4
@@ -112,18 +117,26 @@ def execute(args: argparse.Namespace) -> int:
           f'law {scenario.law}, seed {scenario.seed} -> {run_dir}', flush=True)
     start = time.monotonic()
     if args.processes:
-        code = run_processes(params_file, run_dir, timeout)
+        code = run_processes(params_file, run_dir, timeout, diagnosis=diagnosis)
     else:
-        code = run_in_process(params_file, timeout)
+        code = run_in_process(params_file, timeout, diagnosis=diagnosis)
     wall = time.monotonic() - start
     if not (bag / 'metadata.yaml').exists():
         print(f'error: the run left no finalized bag in {bag}', file=sys.stderr)
         return code or 1
     arrays = run_arrays(bag)
+    baseline = None
+    if diagnosis and scenario.diagnosis.use_bank:
+        # the cost the bank saves, against the same scenario with every alarm unanticipated
+        from .simulate import compute_saving
+        baseline = compute_saving(scenario)
     summary = summarize(scenario, arrays, mode=scenario.mode, wall_s=wall,
-                        bag=str(bag))
+                        bag=str(bag), baseline=baseline)
     write_summary(run_dir / 'summary.json', summary)
     if not args.no_plots and len(arrays['step']):
+        if arrays['diagnosed']:
+            from fda_diagnosis.diagnosis import replay_signatures
+            arrays['signatures'] = replay_signatures(scenario, arrays['y'], arrays['u_applied'])
         plot_run(arrays, summary, run_dir / 'plots')
     print(table(summary))
     print(f'[run] wrote {run_dir}')
@@ -134,12 +147,13 @@ def execute(args: argparse.Namespace) -> int:
     return code
 
 
-def run_in_process(params_file: pathlib.Path, timeout: float) -> int:
+def run_in_process(params_file: pathlib.Path, timeout: float, *, diagnosis: bool = False) -> int:
     """All nodes in this process, one executor (see fda_plant.executor)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
     from fda_diagnosis.detector_node import DetectorNode
+    from fda_diagnosis.diagnosis_node import DiagnosisNode
     from fda_plant.executor import make_executor
     from fda_plant.plant_node import PlantNode
     from fda_regulator.regulator_node import RegulatorNode
@@ -149,7 +163,9 @@ def run_in_process(params_file: pathlib.Path, timeout: float) -> int:
     rclpy.init(args=['--ros-args', '--params-file', str(params_file)])
     nodes = []
     try:
-        for factory in (RecorderNode, DetectorNode, RegulatorNode, PlantNode):
+        factories = (RecorderNode, DetectorNode) + ((DiagnosisNode,) if diagnosis else ()) + (
+            RegulatorNode, PlantNode)
+        for factory in factories:
             nodes.append(factory())
         recorder = nodes[0]
         executor = make_executor()
@@ -175,14 +191,15 @@ def run_in_process(params_file: pathlib.Path, timeout: float) -> int:
         rclpy.try_shutdown()
 
 
-def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: float) -> int:
+def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: float, *,
+                  diagnosis: bool = False) -> int:
     """Each node in its own process; the recorder ends the run when it has every step."""
     logs = run_dir / 'logs'
     logs.mkdir(exist_ok=True)
     procs = {}
     interrupted = False
     try:
-        for spec in NODES:
+        for spec in graph_nodes(diagnosis=diagnosis):
             cmd = node_command(spec, str(params_file))
             with open(logs / f'{spec.name}.log', 'wb') as log:
                 procs[spec.name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 from fda_diagnosis.detectors import make_detector
+from fda_diagnosis.diagnosis import DiagnosisCore
 from fda_plant.build import make_plant, make_reference
 from fda_plant.loop import PlantLoop
 from fda_plant.scenario import Scenario
+from fda_regulator.nominal import NominalPredictor
 from fda_regulator.regulator import Regulator
 
 
@@ -25,6 +27,10 @@ def simulate(scenario: Scenario) -> dict:
                              forced_alarm_step=scenario.forced_alarm_step)
     y_desired = make_reference(scenario)
     regulator = Regulator(scenario)
+    # chapter VI: the detector compares y with the nominal model's ny(k) (6.1), and the
+    # diagnosis picks the source of every step (Fig. 6.2)
+    predictor = NominalPredictor(scenario) if scenario.detector_type == 'residual_mse' else None
+    diagnosis = DiagnosisCore(scenario) if scenario.diagnosis.enabled else None
     channels = regulator.controlled
     n = scenario.steps
     sample = loop.last_sample
@@ -40,18 +46,41 @@ def simulate(scenario: Scenario) -> dict:
     out['inequality_held'] = np.zeros(n, dtype=bool)
     out['searched'] = np.zeros(n, dtype=bool)
     out['source'] = np.zeros(n, dtype=int)
+    out['status'] = np.zeros(n + 1, dtype=int)
+    out['matched'] = [''] * (n + 1)
+    out['residual'] = np.full(n + 1, np.nan)
+    n_bank = len(diagnosis.names) if diagnosis else 0
+    out['model_scores'] = np.full((n + 1, n_bank), np.nan)
+    out['signatures'] = np.full((n + 1, n_bank), np.nan)
+    out['model_names'] = list(diagnosis.names) if diagnosis else []
     # the detector sees the controlled outputs only (its node does the same)
     detection = None
     for k in range(n + 1):
         out['y'][k] = sample.y
         out['failure_output'][k] = sample.failure_output
         out['y_desired'][k] = y_desired[k]
-        detection = detector.update(k, sample.y[channels], y_desired[k][channels])
+        reference = y_desired[k]
+        if predictor is not None:
+            reference = predictor.update(sample.y, sample.u_applied)
+        detection = detector.update(k, sample.y[channels], reference[channels])
         out['alarm'][k] = detection.alarm
         out['metric'][k] = detection.metric
+        status = None
+        if diagnosis is not None:
+            d = diagnosis.step(k, y=sample.y, u_previous=sample.u_applied,
+                               nominal_prediction=reference, alarm=detection.alarm)
+            status, matched = d.status, d.matched
+            out['status'][k], out['matched'][k] = status, matched
+            out['model_scores'][k] = d.scores
+            out['signatures'][k] = diagnosis.signature_values()
+            out['residual'][k] = sample.y[channels[0]] - reference[channels[0]]
         if k == n:
             break
-        decision = regulator.decide(k, sample.y, detection.first_alarm_step >= 0)
+        if status is None:
+            decision = regulator.decide(k, sample.y, detection.first_alarm_step >= 0)
+        else:
+            decision = regulator.decide(k, sample.y, detection.alarm, status=status,
+                                        matched=matched)
         out['u'][k] = decision.u
         out['compute_time'][k] = decision.compute_time
         out['search_iterations'][k] = decision.search_iterations
@@ -70,3 +99,40 @@ def simulate(scenario: Scenario) -> dict:
     out['convergence_step'] = (regulator.corrective[0].convergence_step
                                if regulator.corrective else -1)
     return out
+
+
+def compute_saving(scenario: Scenario, *, repeats: int = 3) -> dict:
+    """What the post-failure bank saves (section 6.2.1.1): the regulator's compute from the
+    first alarm on, with the bank and with it disabled (every alarm unanticipated), both runs
+    offline on this machine; per step the least of ``repeats`` identical runs, against noise.
+
+    Returns the ``summary.json`` keys ``compute_saving_vs_unanticipated`` (1 - with / without),
+    ``unanticipated_steps`` and ``unanticipated_steps_baseline`` (steps driven by the on-line
+    regulator), ``step_saving_vs_unanticipated`` (1 - their ratio) and ``baseline_bounded``.
+    """
+    import dataclasses
+
+    def timed(s):
+        runs = [simulate(s) for _ in range(max(1, repeats))]
+        times = np.min([r['compute_time'] for r in runs], axis=0)
+        return runs[0], times
+    with_bank, t_bank = timed(scenario)
+    baseline = dataclasses.replace(
+        scenario, diagnosis=dataclasses.replace(scenario.diagnosis, use_bank=False))
+    without, t_base = timed(baseline)
+    first = without['first_alarm_step']
+    if first < 0:
+        return {'compute_saving_vs_unanticipated': None}
+    cost, base = float(t_bank[first:].sum()), float(t_base[first:].sum())
+    steps = int(np.count_nonzero(with_bank['source'][first:] == 2))
+    base_steps = int(np.count_nonzero(without['source'][first:] == 2))
+    return {
+        'compute_saving_vs_unanticipated': round(1.0 - cost / base, 4) if base > 0 else None,
+        'regulator_compute_s_offline': round(cost, 6),
+        'regulator_compute_s_baseline': round(base, 6),
+        'unanticipated_steps': steps,
+        'unanticipated_steps_baseline': base_steps,
+        'step_saving_vs_unanticipated': round(1.0 - steps / base_steps, 4) if base_steps
+        else None,
+        'baseline_bounded': bool(np.all(np.abs(without['y']) < scenario.output_limit)),
+    }

@@ -8,9 +8,12 @@ import pathlib
 import numpy as np
 from fda_plant.errors import FdaError
 from fda_plant.scenario import Scenario
-from fda_plant.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, PLANT_TRUTH, REGULATOR_STATE
+from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT, PLANT_TRUTH,
+                              REGULATOR_STATE)
 
 from .bag import read_bag
+
+STATUS_NAMES = ('NOMINAL', 'ANTICIPATED', 'UNANTICIPATED', 'FALSE_ALARM')  # DiagnosisStatus
 
 
 def run_arrays(bag_path: str | pathlib.Path) -> dict:
@@ -40,6 +43,7 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
     statuses = by_step(FAULT_STATUS)
     states = by_step(REGULATOR_STATE)
     truths = by_step(PLANT_TRUTH)
+    diagnoses = by_step(DIAGNOSIS_STATUS)
     nu = len(next(iter(commands.values())).u) if commands else 1
 
     def column(msgs, length, field, width=None, dtype=float, fill=np.nan):
@@ -55,7 +59,7 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
 
     expected = {PLANT_OUTPUT: (outputs, n_out), FAULT_STATUS: (statuses, n_out),
                 COMMAND: (commands, n_cmd), REGULATOR_STATE: (states, n_cmd),
-                PLANT_TRUTH: (truths, n_out)}
+                PLANT_TRUTH: (truths, n_out), DIAGNOSIS_STATUS: (diagnoses, n_out)}
     gaps = {topic: length - sum(1 for k in msgs if k < length)
             for topic, (msgs, length) in expected.items() if topic in topics}
     # The loop's time span runs from the last copy of y(0) (start-up may re-send it) to y(N).
@@ -65,13 +69,29 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
     first_status = statuses[min(statuses)] if statuses else None
     last_status = statuses[max(statuses)] if statuses else None
     last_state = states[max(states)] if states else None
+    reference = column(statuses, n_out, 'y_desired', ny)
+    nominal_prediction = np.full((n_out, ny), np.nan)
+    if first_status is not None and first_status.detector == 'residual_mse':
+        # (6.1) compares y with ny(k): the status carries ny, the commands carry y_d(k+1)
+        nominal_prediction = reference
+        reference = np.full((n_out, ny), np.nan)
+        for k, m in commands.items():
+            if k + 1 < n_out and len(m.y_desired) == ny:
+                reference[k + 1] = list(m.y_desired)
+    names = list(diagnoses[min(diagnoses)].model_names) if diagnoses else []
     return {
+        'status': column(diagnoses, n_out, 'status', dtype=int, fill=0),
+        'matched': [diagnoses[k].matched_model if k in diagnoses else '' for k in range(n_out)],
+        'model_names': names,
+        'model_scores': column(diagnoses, n_out, 'model_scores', len(names)),
+        'diagnosed': bool(diagnoses),
+        'nominal_prediction': nominal_prediction,
         'step': np.arange(n_out),
         'y': column(outputs, n_out, 'y', ny),
         'span_s': span,
         'u': column(commands, n_cmd, 'u', nu),
         'u_applied': column(outputs, n_out, 'u_applied', nu)[1:],
-        'y_desired': column(statuses, n_out, 'y_desired', ny),
+        'y_desired': reference,
         'alarm': column(statuses, n_out, 'alarm', dtype=bool, fill=False),
         'metric': column(statuses, n_out, 'metric'),
         'threshold': float(first_status.threshold) if first_status else math.nan,
@@ -101,7 +121,7 @@ def _seconds(stamp) -> float:
 
 
 def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
-              bag: str) -> dict:
+              bag: str, baseline: dict | None = None) -> dict:
     """summary.json of a run (key names are a contract: later capabilities add keys)."""
     y, yd = arrays['y'], arrays['y_desired']  # both indexed by step; NaN where not recorded
     err = yd - y
@@ -137,6 +157,7 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
         'recording_gaps': arrays['recording_gaps'],
         'window': scenario.estimator.window if scenario.estimator.type == 'lmbr' else None,
         **_regulator_figures(arrays),
+        **(_diagnosis_figures(scenario, arrays, baseline) if arrays['diagnosed'] else {}),
         'wall_s': round(wall_s, 3),
         'steps_per_s': round(steps_done / span, 1) if span > 0 else None,
         'bag': bag,
@@ -169,6 +190,33 @@ def _regulator_figures(arrays: dict) -> dict:
         'inequality_held_fraction': round(float(np.mean(arrays['inequality_held'][searched])), 4)
         if iterations.size else None,
     }
+
+
+def _diagnosis_figures(scenario: Scenario, arrays: dict, baseline: dict | None) -> dict:
+    """The multiple-model FDA's figures: status over time and what it saved (section 6.2)."""
+    status, matched = arrays['status'], arrays['matched']
+    timeline = [[0, STATUS_NAMES[status[0]], matched[0]]]
+    for k in range(1, len(status)):
+        if status[k] != status[k - 1] or matched[k] != matched[k - 1]:
+            timeline.append([k, STATUS_NAMES[status[k]], matched[k]])
+    fractions = {name: round(float(np.mean(status == i)), 4) for i, name in
+                 enumerate(STATUS_NAMES)}
+    recognition = {}
+    for f in scenario.failures:
+        if f.bank_model:
+            hits = [k for k in range(f.onset, len(status))
+                    if status[k] == 1 and matched[k] == f.bank_model]
+            recognition[f.name] = hits[0] if hits else None
+    times = arrays['compute_time']
+    figures = {
+        'status_timeline': timeline,
+        'status_fractions': fractions,
+        'first_recognition_step': recognition,
+        'regulator_compute_s': round(float(np.nansum(times)), 6),
+    }
+    if baseline is not None:
+        figures.update(baseline)
+    return figures
 
 
 def _rms(sq: np.ndarray) -> float | None:
@@ -290,6 +338,41 @@ def plot_run(arrays: dict, summary: dict, folder: pathlib.Path) -> list[pathlib.
                    title=f'Estimator vs true failure dynamics: {title}')
             ax.legend(loc='upper right')
         written.append(_save(fig, folder / 'estimator.png'))
+    if arrays.get('diagnosed'):
+        written += _plot_diagnosis(arrays, summary, folder, title, plt)
+    return written
+
+
+def _plot_diagnosis(arrays: dict, summary: dict, folder: pathlib.Path, title: str, plt) -> list:
+    """status.png (Figs. 6.4, 6.7, ...) and signatures.png (Figs. 6.5, 6.8, ...)."""
+    written = []
+    status, matched, names = arrays['status'], arrays['matched'], arrays['model_names']
+    # one row per status, anticipated split by bank model: NOMINAL, post failures..., UNANT.
+    rows = ['NOMINAL', 'FALSE_ALARM'] + names + ['UNANTICIPATED']
+    level = [rows.index(matched[k]) if status[k] == 1 and matched[k] in rows
+             else rows.index(STATUS_NAMES[status[k]]) for k in range(len(status))]
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    ax.step(arrays['step'], level, where='post', lw=1.2)
+    ax.set_yticks(range(len(rows)), rows)
+    for f in summary['faults']:
+        ax.axvline(f['T'], color='grey', lw=0.8, ls=':')
+    ax.set(xlabel='step k', title=f'System status: {title}')
+    written.append(_save(fig, folder / 'status.png'))
+
+    fig, ax = plt.subplots(figsize=(9, 4))
+    residual = arrays['y'][:, 0] - arrays['nominal_prediction'][:, 0]
+    ax.plot(arrays['step'], residual, 'k', lw=1.4, label='actual failure dynamics y - ny')
+    truth = arrays['failure_output'][:, 0]
+    if np.any(np.isfinite(truth)):
+        ax.plot(arrays['step'], truth, color='grey', lw=0.8, ls=':', label='true failure output')
+    for i, name in enumerate(names):
+        signature = arrays.get('signatures')
+        if signature is not None:
+            ax.plot(arrays['step'], signature[:, i], lw=0.8, ls='--', label=name)
+    ax.set(xlabel='step k', ylabel='failure output',
+           title=f'Post-failure signatures vs actual failure dynamics: {title}')
+    ax.legend(loc='upper right', fontsize=8)
+    written.append(_save(fig, folder / 'signatures.png'))
     return written
 
 

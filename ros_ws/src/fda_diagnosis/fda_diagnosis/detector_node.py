@@ -9,6 +9,7 @@ from fda_plant.build import make_reference
 from fda_plant.ros_common import (SCENARIO, declare, node_scenario, publisher, run_node, stamp,
                                   subscription)
 from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
+from fda_regulator.nominal import NominalPredictor
 from rclpy.node import Node
 
 from .detectors import make_detector
@@ -29,6 +30,9 @@ class DetectorNode(Node):
                                       evaluate_every=scenario.detector_every,
                                       forced_alarm_step=scenario.forced_alarm_step)
         self.y_desired = make_reference(scenario)
+        # (6.1) compares y(k) with the nominal model's ny(k) instead of y_d(k)
+        self.predictor = NominalPredictor(scenario) if scenario.detector_type == 'residual_mse' \
+            else None
         # (3.57) over the controlled outputs (tanks 1 and 2 of the three-tank benchmark)
         self.channels = list(scenario.model().controlled_outputs)
         self.next_step = 0
@@ -49,6 +53,8 @@ class DetectorNode(Node):
         n_y = len(msg.y)
         y_desired = self.y_desired[k] if k < len(self.y_desired) else np.full(n_y, np.nan)
         y = np.asarray(msg.y)
+        if self.predictor is not None:
+            y_desired = self.predictor.update(y, np.asarray(msg.u_applied))
         detection = self.detector.update(k, y[self.channels], y_desired[self.channels])
         self.next_step = k + 1
         out = self._msg

@@ -1,4 +1,5 @@
-"""Fault detectors: decide from the tracking error whether the plant left its nominal range."""
+"""Fault detectors: decide from a windowed mean square error whether the plant left its nominal
+range: the tracking error y_d - y of (3.57), or the residual ny - y of (6.1)."""
 from __future__ import annotations
 
 from collections import deque
@@ -40,7 +41,8 @@ class TrackingMseDetector:
     name = 'tracking_mse'
 
     def __init__(self, *, window: int, threshold: float, evaluate_every: int = 1,
-                 forced_alarm_step: int = -1) -> None:
+                 forced_alarm_step: int = -1, name: str = 'tracking_mse') -> None:
+        self.name = name
         if window < 1 or evaluate_every < 1 or not threshold > 0:
             raise ValueError('window and evaluate_every must be >= 1 and threshold > 0')
         self.window = window
@@ -84,8 +86,10 @@ class TrackingMseDetector:
 def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: int,
                   forced_alarm_step: int = -1):
     """Detector named ``kind`` (see fda_plant.scenario.DETECTORS)."""
-    if kind == 'tracking_mse':
+    if kind in ('tracking_mse', 'residual_mse'):
+        # (6.1) is the same windowed mean square, of ny(k) - y(k) instead of y_d(k) - y(k): the
+        # caller passes the nominal model's prediction ny(k) in place of y_d(k)
         return TrackingMseDetector(window=window, threshold=threshold,
                                    evaluate_every=evaluate_every,
-                                   forced_alarm_step=forced_alarm_step)
+                                   forced_alarm_step=forced_alarm_step, name=kind)
     raise ValueError(f'unknown detector {kind!r}')

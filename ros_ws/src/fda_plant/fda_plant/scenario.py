@@ -28,7 +28,8 @@ ACTIVATIONS = ('tanh', 'sigmoid')
 D_ESTIMATES = ('finite_difference', 'analytic')
 NOMINAL_LAWS = ('deadbeat', 'sliding', 'nn')
 SEARCH_STARTS = ('compensated', 'nominal', 'previous')
-DETECTORS = ('tracking_mse',)
+DETECTORS = ('tracking_mse', 'residual_mse')
+ACTIONS = ('compensate', 'controller')
 MAX_STEPS = 10_000_000
 
 
@@ -41,6 +42,7 @@ class FailureSpec:
     expression: Expression  # f_i(y(k), ..., u(k), ..., k)
     channel: int           # output index the failure adds to
     origin: int | None = None  # incipient exponential counted from here (None: T)
+    bank_model: str = ''   # the post-failure bank model this failure is (ground truth), or ''
 
     def time_profile(self) -> FailureProfile:
         return FailureProfile(self.profile, self.onset, self.alpha, self.origin)
@@ -93,6 +95,32 @@ class CorrectiveSpec:
 
 
 @dataclass(frozen=True)
+class BankEntry:
+    """One post-failure model of the bank (section 6.1): its signature pf(k+1), the diagnostic
+    threshold of (6.2) and the post-failure control action."""
+
+    name: str
+    signature: Expression | None  # pf(k+1) over y(k), y(k-1), u(k) ...; None: an NN model
+    signature_model: str    # NN post-failure model (name or path); '' with an expression
+    threshold: float        # of Psi_fdiag (6.2) (plant units^2)
+    action: str             # 'compensate': the nominal controller aimed at its target - pf(k+1)
+    action_controller: str  # NN post-failure controller (name or path) of action 'controller'
+
+
+@dataclass(frozen=True)
+class DiagnosisSpec:
+    """The multiple-model FDA of chapter VI: diagnosis against the post-failure bank."""
+
+    enabled: bool = False
+    bank_path: str = ''
+    bank: tuple = ()         # BankEntry, in bank order
+    use_bank: bool = True    # False: every alarm is unanticipated (the cost baseline)
+    window: int = 10         # omega_fdiag of (6.2) (samples)
+    threshold: float = 5e-6  # the fallback of entries without their own (plant units^2)
+    confirm_windows: int = 2  # quiet detector evaluations that revoke an alarm
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario; ``raw`` keeps the (defaults-filled) mapping it came from."""
 
@@ -132,6 +160,7 @@ class Scenario:
     plant_equations: tuple = ()   # compiled nominal equations of an 'expression' plant
     plant_inputs: int = 1         # inputs of an 'expression' plant
     reference_r_per_output: tuple = ()  # one r(k) per output, when the file gives a list
+    diagnosis: DiagnosisSpec = DiagnosisSpec()
     raw: dict = field(repr=False, default_factory=dict)
 
     @property
@@ -175,7 +204,11 @@ DEFAULTS: dict[str, Any] = {
     },
     'detector': {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5, 'evaluate_every': 1,
                  'forced_alarm_step': None},
+    'diagnosis': {'enabled': False, 'bank': None, 'use_bank': True, 'window': 10,
+                  'threshold': 5e-6, 'confirm_windows': 2},
 }
+BANK_ENTRY_DEFAULTS = {'name': None, 'signature': None, 'signature_model': None,
+                       'threshold': None, 'action': 'compensate', 'action_controller': None}
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -374,7 +407,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         raise f.error('failures', 'expected a list of failures')
     failures = []
     failure_defaults = {'name': None, 'T': None, 'profile': 'abrupt', 'alpha': 0.05,
-                        'origin': None, 'expression': None, 'channel': 0}
+                        'origin': None, 'expression': None, 'channel': 0,
+                        'bank_model': None}
     for i, item in enumerate(raw['failures']):
         where = f'failures[{i}]'
         item = raw['failures'][i] = f.mapping(item, where, failure_defaults)
@@ -403,7 +437,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
             name=f.string(item['name'], f'{where}.name'),
             onset=f.integer(item['T'], f'{where}.T', low=0),
             profile=profile, alpha=alpha, expression=expression, channel=channel,
-            origin=origin))
+            origin=origin, bank_model='' if item['bank_model'] is None else f.string(
+                item['bank_model'], f'{where}.bank_model')))
 
     noise = raw['noise'] = f.mapping(raw['noise'], 'noise', {'std': None, 'variance': None})
     if noise['std'] is not None and noise['variance'] is not None:
@@ -574,6 +609,16 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     forced = -1 if det['forced_alarm_step'] is None else f.integer(
         det['forced_alarm_step'], 'detector.forced_alarm_step', low=0)
 
+    diagnosis = _diagnosis(raw, f, path, nominal)
+    known = {e.name for e in diagnosis.bank}
+    for i, failure in enumerate(failures):
+        if failure.bank_model and diagnosis.bank and failure.bank_model not in known:
+            raise f.error(f'failures[{i}].bank_model', f'{failure.bank_model!r} is not in the '
+                          f'bank ({", ".join(sorted(known))})')
+    if diagnosis.enabled and detector_type != 'residual_mse':
+        raise f.error('detector.type', "the diagnosis compares y - ny: it needs the "
+                      "'residual_mse' detector (6.1)")
+
     dt = float(params.get('dt', 0.01))
     period = dt if raw['period'] is None else f.number(raw['period'], 'period', positive=True)
     raw['name'] = name
@@ -592,7 +637,102 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         emergency_surface_bound=surface_bound, emergency_saturation_steps=saturation_steps,
         estimator=estimator, corrective=corrective, detector_type=detector_type,
         detector_window=window, detector_threshold=threshold, detector_every=every,
-        forced_alarm_step=forced, raw=raw)
+        forced_alarm_step=forced, diagnosis=diagnosis, raw=raw)
+
+
+def _diagnosis(raw: dict, f: _Fields, path: str, nominal) -> DiagnosisSpec:
+    diag = raw['diagnosis'] = f.mapping(raw['diagnosis'], 'diagnosis', DEFAULTS['diagnosis'])
+    enabled = f.boolean(diag['enabled'], 'diagnosis.enabled')
+    use_bank = f.boolean(diag['use_bank'], 'diagnosis.use_bank')
+    window = f.integer(diag['window'], 'diagnosis.window', low=1, high=100_000)
+    threshold = f.number(diag['threshold'], 'diagnosis.threshold', positive=True)
+    confirm = f.integer(diag['confirm_windows'], 'diagnosis.confirm_windows', low=1, high=1000)
+    bank, bank_path = (), ''
+    if diag['bank'] is not None:
+        name = f.string(diag['bank'], 'diagnosis.bank')
+        bank_file = pathlib.Path(name)
+        if not bank_file.is_absolute():  # relative to the scenario file
+            bank_file = pathlib.Path(path).resolve().parent / bank_file
+        bank_path = str(bank_file)
+        diag['bank'] = bank_path  # the dumped scenario must find it from the run folder too
+        bank = load_bank(bank_file, n_outputs=len(nominal.controlled_outputs),
+                         n_inputs=nominal.n_inputs, default_threshold=threshold)
+    if enabled and diag['bank'] is None and use_bank:
+        raise f.error('diagnosis.bank', 'the diagnosis needs a bank file (or use_bank: false '
+                      'for the all-unanticipated baseline)')
+    return DiagnosisSpec(enabled=enabled, bank_path=bank_path, bank=bank, use_bank=use_bank,
+                         window=window, threshold=threshold, confirm_windows=confirm)
+
+
+def load_bank(path: str | pathlib.Path, *, n_outputs: int = 1, n_inputs: int = 1,
+              default_threshold: float = 5e-6) -> tuple:
+    """Read and validate the post-failure bank file ``path`` (YAML: ``bank: [entries]``);
+    errors name the bank file and the field."""
+    path = pathlib.Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise ScenarioError(f'cannot read the bank file: {err.strerror}', path=str(path)) from err
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise ScenarioError('not a UTF-8 text file', path=str(path)) from err
+    try:
+        raw = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.YAMLError as err:
+        raise ScenarioError(f'not valid YAML: {getattr(err, "problem", err)}',
+                            path=str(path)) from err
+    except (ValueError, RecursionError) as err:
+        raise ScenarioError(f'not a usable YAML file: {err}', path=str(path)) from err
+    if raw is None:
+        raise ScenarioError('empty file', path=str(path))
+    f = _Fields(str(path))
+    raw = f.mapping(raw, '', {'bank': None, 'description': ''})
+    items = raw['bank']
+    if not isinstance(items, list) or not items:
+        raise f.error('bank', 'expected a non-empty list of post-failure models')
+    entries, names = [], set()
+    for i, item in enumerate(items):
+        where = f'bank[{i}]'
+        item = f.mapping(item, where, BANK_ENTRY_DEFAULTS)
+        name = f.string(item['name'] if item['name'] is not None else f'post_failure_{i + 1}',
+                        f'{where}.name')
+        if name in names:
+            raise f.error(f'{where}.name', f'duplicate name {name!r}')
+        names.add(name)
+        has_expr, has_model = item['signature'] is not None, item['signature_model'] is not None
+        if has_expr == has_model:
+            raise f.error(f'{where}.signature', 'give either signature (an expression) or '
+                          'signature_model (an NN post-failure model), not both')
+        signature = None
+        if has_expr:
+            signature = f.expression(item['signature'], f'{where}.signature')
+            for kind, width in (('y', n_outputs), ('u', n_inputs)):
+                if signature.channels[kind] >= width:
+                    used = f'{kind}{signature.channels[kind] + 1}'
+                    raise f.error(f'{where}.signature', f'uses {used} but the plant has {width}')
+        model = f.string(item['signature_model'], f'{where}.signature_model') if has_model \
+            else ''
+        threshold = default_threshold if item['threshold'] is None else f.number(
+            item['threshold'], f'{where}.threshold', positive=True)
+        action = f.choice(item['action'], f'{where}.action', ACTIONS)
+        controller = ''
+        if action == 'controller':
+            if item['action_controller'] is None:
+                raise f.error(f'{where}.action_controller', "action 'controller' needs an NN "
+                              'post-failure controller')
+            controller = f.string(item['action_controller'], f'{where}.action_controller')
+        elif item['action_controller'] is not None:
+            raise f.error(f'{where}.action_controller', "only with action: controller")
+        if action == 'compensate' and signature is not None and signature.min_lag['u'] == 0:
+            raise f.error(f'{where}.action', 'compensate needs a signature free of u(k); give '
+                          'an NN controller (action: controller)')
+        if action == 'compensate' and signature is None:
+            raise f.error(f'{where}.action', 'compensate needs an expression signature; give an '
+                          'NN controller (action: controller) with an NN signature')
+        entries.append(BankEntry(name=name, signature=signature, signature_model=model,
+                                 threshold=threshold, action=action, action_controller=controller))
+    return tuple(entries)
 
 
 def _model_defaults(model: str) -> dict:

@@ -198,11 +198,11 @@ class NnNominalController:
 
     @classmethod
     def load(cls, name: str, *, n_outputs: int, n_inputs: int, y_initial=(), a: float = 10.0,
-             dt: float = 0.01) -> 'NnNominalController':
-        """Load the controller file or packaged controller ``name``; refuse one that does not
-        match the plant."""
+             dt: float = 0.01, kind: str = 'nominal_controller') -> 'NnNominalController':
+        """Load the controller file or packaged controller ``name`` (of ``kind``); refuse one
+        that does not match the plant."""
         from .nn_models import load_model
-        net = load_model(name, kind='nominal_controller')
+        net = load_model(name, kind=kind)
         if net.layers[-1] != n_inputs:
             raise ValueError(f'{name}: the controller has {net.layers[-1]} outputs, the plant '
                              f'{n_inputs} inputs')
@@ -241,3 +241,70 @@ class NnNominalController:
         for i, out in self._targets:
             x[i] = targets[out]
         return self.net.predict(x)
+
+
+def make_nominal(scenario, model=None):
+    """The nominal controller and nominal model N^y of ``scenario``: analytic for a
+    linear-in-control plant, or the off-line NN files it names. A file that does not fit is a
+    :class:`fda_plant.errors.ScenarioError` naming the scenario and the field."""
+    from fda_plant.errors import FdaError, ScenarioError
+    model = model or scenario.model()
+    nu, ny = model.n_inputs, model.n_outputs
+    try:
+        if scenario.nominal_law == 'nn':
+            controller = NnNominalController.load(
+                scenario.nominal_controller, n_outputs=ny, n_inputs=nu,
+                y_initial=scenario.y_initial, a=scenario.sliding_a, dt=scenario.dt)
+        else:
+            controller = NominalController(model, scenario.y_initial, law=scenario.nominal_law,
+                                           a=scenario.sliding_a, dt=scenario.dt)
+    except (OSError, ValueError, FdaError) as err:
+        raise ScenarioError(str(err), path=scenario.path,
+                            field='regulator.nominal_controller') from err
+    try:
+        if scenario.nominal_model == 'analytic':
+            nominal_model = AnalyticNominalModel(controller)
+        else:
+            nominal_model = NnNominalModel.load(scenario.nominal_model, n_outputs=ny,
+                                                n_inputs=nu)
+    except (OSError, ValueError, FdaError) as err:
+        raise ScenarioError(str(err), path=scenario.path,
+                            field='regulator.nominal_model') from err
+    return controller, nominal_model
+
+
+class NominalPredictor:
+    """ny(k): the nominal model's prediction of y(k) from y(k-1), ... and the applied u(k-1),
+    so that y(k) - ny(k) is the failure output the detector (6.1) and the diagnosis (6.2)
+    compare; the same N^y the regulator uses.
+
+    Parameters
+    ----------
+    scenario : :class:`fda_plant.scenario.Scenario`
+    """
+
+    def __init__(self, scenario) -> None:
+        from fda_plant.history import SignalHistory
+        model = scenario.model()
+        self.controller, self.model = make_nominal(scenario, model)
+        lags = [max(e.max_lag['y'], e.max_lag['u'])
+                for e in getattr(self.model, 'input_expressions', ())]
+        self.history = SignalHistory(2 + max([model.output_lags] + lags), model.n_outputs,
+                                     model.n_inputs, scenario.y_initial)
+        self._started = False
+
+    def update(self, y, u_previous) -> np.ndarray:
+        """Take y(k) and the u(k-1) the plant applied; return ny(k), shape (n_outputs,)
+        (y(0) itself at k = 0: no prediction exists)."""
+        y = np.asarray(y, dtype=float)
+        if self._started:
+            u_previous = np.asarray(u_previous, dtype=float)
+            self.model.begin(0, self.history.sampler(0))   # history holds y(k-1) here
+            predicted = self.model.predict(u_previous)[0]
+            self.history.push_input(u_previous)
+        else:
+            predicted = y.copy()
+        self.controller.observe(y)
+        self.history.push_output(y)
+        self._started = True
+        return predicted

@@ -11,23 +11,24 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 from fda_plant.build import make_reference
-from fda_plant.errors import FdaError, ScenarioError
-from fda_plant.models import history_rows
+from fda_plant.history import SignalHistory
 from fda_plant.scenario import Scenario
 
 from .estimator import OnlineMlp
 from .laws import CorrectiveLaw, CorrectiveParams, first_law_target, sliding_surface
 from .lmbr import LmbrOptions, WindowEstimator
-from .nominal import (AnalyticNominalModel, NnNominalController, NnNominalModel,
-                      NominalController)
+from fda_plant.errors import FdaError, ScenarioError
+
+from .nominal import NnNominalController, make_nominal
 from .search import InputMap, search_control
 
 NOMINAL, POST_FAILURE, REGULATOR = 0, 1, 2  # ControlCommand source constants
+# DiagnosisStatus constants (chapter VI)
+STATUS_NOMINAL, STATUS_ANTICIPATED, STATUS_UNANTICIPATED, STATUS_FALSE_ALARM = 0, 1, 2, 3
 
 
 @dataclass
@@ -50,29 +51,6 @@ class Decision:
     inequality_held: bool = False   # (3.8)/(3.9) held at the searched u(k)
     emergency: bool = False
     emergency_reason: str = ''
-
-
-class _History:
-    """Past outputs and inputs, newest first, for the estimator's input expressions."""
-
-    def __init__(self, depth: int, n_outputs: int, n_inputs: int, y_initial) -> None:
-        self.y = deque([np.zeros(n_outputs) for _ in range(depth)], maxlen=depth)
-        self.u = deque([np.zeros(n_inputs) for _ in range(depth)], maxlen=depth)
-        for i, row in enumerate(history_rows(y_initial, n_outputs)[1:depth]):
-            self.y[i] = row.copy()
-
-    def sampler(self, offset: int):
-        """Sample accessor ``(kind, channel, lag, u_now)`` as seen ``offset`` steps ago; during
-        step k, y[0] is y(k) and u[0] is u(k-1), so u(k) (lag 0, offset 0) is the candidate
-        ``u_now`` of the decision being made."""
-        y, u = self.y, self.u
-
-        def sample(kind: str, channel: int, lag: int, u_now=None) -> float:
-            if kind == 'y':
-                return float(y[lag + offset][channel])
-            at = lag + offset - 1
-            return float(u_now[channel] if at < 0 else u[at][channel])
-        return sample
 
 
 class Regulator:
@@ -99,7 +77,7 @@ class Regulator:
                 for group in spec.inputs for e in group]
         lags += [max(e.max_lag['y'], e.max_lag['u']) for e in self._model_inputs()]
         depth = 2 + max([0] + lags)
-        self.history = _History(depth, ny, nu, scenario.y_initial)
+        self.history = SignalHistory(depth, ny, nu, scenario.y_initial)
         # estimator inputs: at offset 0 for nfy(k+1) (u(k) the candidate), offset 1 to train
         self.estimator_inputs = [InputMap(group, nu) for group in spec.inputs]
         self.estimators: list | None = None
@@ -115,31 +93,50 @@ class Regulator:
         self.emergency_reason = ''      # latched once set
         self.emergency_step = -1
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
+        self._action_controllers = []
+        self.post_failure_actions = self._post_failure_actions(scenario)
 
     def _nominal_parts(self, scenario: Scenario):
-        """The nominal controller and the nominal model N^y the regulator predicts with."""
-        nu, ny = self.model.n_inputs, self.model.n_outputs
-        try:
-            if scenario.nominal_law == 'nn':
-                controller = NnNominalController.load(
-                    scenario.nominal_controller, n_outputs=ny, n_inputs=nu,
-                    y_initial=scenario.y_initial, a=scenario.sliding_a, dt=scenario.dt)
+        return make_nominal(scenario, self.model)
+
+    def _post_failure_actions(self, scenario: Scenario) -> dict:
+        """The pre-stored control action of every bank model (section 6.1), by name."""
+        diagnosis = scenario.diagnosis
+        if not diagnosis.enabled:
+            return {}
+        actions = {}
+        for entry in diagnosis.bank:
+            if entry.action == 'compensate':
+                actions[entry.name] = self._compensating_action(entry.signature)
             else:
-                controller = NominalController(self.model, scenario.y_initial,
-                                               law=scenario.nominal_law, a=scenario.sliding_a,
-                                               dt=scenario.dt)
-        except (OSError, ValueError, FdaError) as err:
-            raise ScenarioError(str(err), path=scenario.path,
-                                field='regulator.nominal_controller') from err
-        try:
-            if scenario.nominal_model == 'analytic':
-                model = AnalyticNominalModel(controller)
-            else:
-                model = NnNominalModel.load(scenario.nominal_model, n_outputs=ny, n_inputs=nu)
-        except (OSError, ValueError, FdaError) as err:
-            raise ScenarioError(str(err), path=scenario.path,
-                                field='regulator.nominal_model') from err
-        return controller, model
+                try:
+                    controller = NnNominalController.load(
+                        entry.action_controller, n_outputs=self.model.n_outputs,
+                        n_inputs=self.model.n_inputs, y_initial=scenario.y_initial,
+                        a=scenario.sliding_a, dt=scenario.dt, kind='post_failure_controller')
+                except (OSError, ValueError, FdaError) as err:
+                    raise ScenarioError(str(err), path=diagnosis.bank_path,
+                                        field=f'{entry.name}.action_controller') from err
+                actions[entry.name] = self._controller_action(controller)
+        return actions
+
+    def _compensating_action(self, signature):
+        """The nominal controller aimed at its own target minus pf(k+1): for (4.3) exactly the
+        post-failure control actions (6.4)."""
+        def act(yd_next, yd):
+            sample = self.history.sampler(0)
+            pf = signature(0, lambda kind, ch, lag: sample(kind, ch, lag, None))
+            targets = self.nominal.targets(yd_next, yd) - pf
+            return self.nominal.command_for(targets, free_gain=self._free_gain())
+        return act
+
+    def _controller_action(self, controller):
+        """An off-line NN post-failure controller (section 6.2.2); it sees every output."""
+        self._action_controllers.append(controller)  # they see every y(k), active or not
+
+        def act(yd_next, yd):
+            return controller.command(yd_next, yd)
+        return act
 
     def _model_inputs(self):
         return getattr(self.nominal_model, 'input_expressions', ()) + getattr(
@@ -185,6 +182,8 @@ class Regulator:
         plant holds the last command over this step, and the histories say so."""
         y = np.asarray(y, dtype=float)
         self.nominal.observe(y)
+        for controller in self._action_controllers:
+            controller.observe(y)
         self.history.y.appendleft(y.copy())
         held = self.history.u[0].copy()
         self._predicted = self._predict_nominal(step, held)
@@ -195,10 +194,16 @@ class Regulator:
         self.nominal_model.begin(k, self.history.sampler(0))
         return self.nominal_model.predict(u)[0]
 
-    def decide(self, step: int, y, alarm: bool) -> Decision:
+    def decide(self, step: int, y, alarm: bool, *, status: int | None = None,
+               matched: str = '') -> Decision:
+        """u(k) from y(k) and the health of step k: the alarm (Fig. 3.2), or with the
+        multiple-model FDA of chapter VI the diagnosis ``status`` and ``matched`` bank model,
+        which pick the one source that drives the plant (Fig. 6.1)."""
         start = time.perf_counter()
         y = np.asarray(y, dtype=float)
         self.nominal.observe(y)
+        for controller in self._action_controllers:
+            controller.observe(y)
         self.history.y.appendleft(y.copy())
         k = step
         yd = self.y_desired[k]
@@ -208,14 +213,26 @@ class Regulator:
         surface = [sliding_surface(y_desired=yd[c], y_desired_prev=yd_prev[c], y=y[c],
                                    y_prev=y_prev[c], a=self.a, dt=self.dt)
                    for c in self.controlled]
-        if alarm and self.law != 'nominal' and self.estimators is None:
+        action = None
+        if status is None:  # Fig. 3.2: the regulator runs from the first alarm on
+            unanticipated = alarm
+        else:               # Fig. 6.1/6.2: one source per step, as diagnosed
+            unanticipated = status == STATUS_UNANTICIPATED
+            if status == STATUS_ANTICIPATED:
+                action = self.post_failure_actions.get(matched)
+            if not unanticipated:
+                self.estimators = self.corrective = None  # a fresh one on the next entry
+        if unanticipated and self.law != 'nominal' and self.estimators is None:
             self._start_estimator(k, y)
 
         self.nominal_model.begin(k, self.history.sampler(0))
         decision = Decision(step=k, u=np.zeros(self.model.n_inputs), y_desired_next=yd_next,
                             source=NOMINAL, law='nominal', compute_time=0.0,
                             sliding_surface=surface)
-        if self.estimators is None:
+        if action is not None:
+            u = action(yd_next, yd)
+            decision.source, decision.law = POST_FAILURE, f'post_failure:{matched}'
+        elif self.estimators is None:
             u = self.nominal.command(yd_next, yd, free_gain=self._free_gain())
         else:
             u = self._accommodate(k, y, yd, yd_next, surface, decision)

@@ -4,11 +4,12 @@ from __future__ import annotations
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput, RegulatorState
+from fda_msgs.msg import (ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput,
+                          RegulatorState)
 from fda_plant.ros_common import (SCENARIO, Param, declare, node_scenario, publisher, run_node,
                                   stamp, subscription)
-from fda_plant.topics import (COMMAND, DIAGNOSTICS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
-                              REGULATOR_STATE)
+from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, DIAGNOSTICS, EMERGENCY, FAULT_STATUS,
+                              PLANT_OUTPUT, REGULATOR_STATE)
 from rclpy.node import Node
 
 from .regulator import Decision, Regulator
@@ -32,6 +33,9 @@ class RegulatorNode(Node):
         self.next_step = 0
         self._outputs: dict[int, PlantOutput] = {}
         self._alarms: dict[int, bool] = {}
+        # chapter VI: the diagnosis of step k picks the source (it implies the fault status)
+        self.diagnosed = scenario.diagnosis.enabled
+        self._diagnoses: dict[int, tuple] = {}
         self._command = ControlCommand()
         self._state = RegulatorState()
         self.command_pub = publisher(self, ControlCommand, COMMAND)
@@ -42,6 +46,8 @@ class RegulatorNode(Node):
         self.create_timer(1.0, self.publish_diagnostics)
         subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
         subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
+        if self.diagnosed:
+            subscription(self, DiagnosisStatus, DIAGNOSIS_STATUS, self.on_diagnosis)
 
     def on_output(self, msg: PlantOutput) -> None:
         if msg.final:
@@ -58,11 +64,21 @@ class RegulatorNode(Node):
             self._alarms[msg.step] = msg.first_alarm_step >= 0
             self.try_step()
 
+    def on_diagnosis(self, msg: DiagnosisStatus) -> None:
+        if msg.step >= self.next_step:
+            self._diagnoses[msg.step] = (int(msg.status), msg.matched_model)
+            self.try_step()
+
+    def _ready(self, k: int) -> bool:
+        if self.diagnosed:
+            return k in self._diagnoses or not self.wait_for_status
+        return k in self._alarms or not self.wait_for_status
+
     def try_step(self) -> None:
         # Act on the newest step whose inputs are all in. In lock-step that is always
         # next_step; in real time a step whose status was lost or late is skipped, not waited
         # for (the plant counts the miss).
-        ready = [k for k in self._outputs if not self.wait_for_status or k in self._alarms]
+        ready = [k for k in self._outputs if self._ready(k)]
         if not ready:
             return
         k = max(ready)
@@ -72,7 +88,12 @@ class RegulatorNode(Node):
         alarm = self._alarms.get(k, False)
         self._outputs = {s: m for s, m in self._outputs.items() if s > k}
         self._alarms = {s: a for s, a in self._alarms.items() if s > k}
-        decision = self.regulator.decide(k, output.y, alarm)
+        if self.diagnosed:
+            status, matched = self._diagnoses.get(k, (0, ''))
+            self._diagnoses = {s: d for s, d in self._diagnoses.items() if s > k}
+            decision = self.regulator.decide(k, output.y, alarm, status=status, matched=matched)
+        else:
+            decision = self.regulator.decide(k, output.y, alarm)
         self.next_step = k + 1
         self.publish(decision)
 

@@ -1,0 +1,217 @@
+"""Failure diagnosis against the post-failure model bank (chapter VI): signature matching (6.2)
+and the system status of Fig. 6.2 (nominal, anticipated, unanticipated, false alarm)."""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+NOMINAL, ANTICIPATED, UNANTICIPATED, FALSE_ALARM = 0, 1, 2, 3  # DiagnosisStatus constants
+STATUS_NAMES = {NOMINAL: 'NOMINAL', ANTICIPATED: 'ANTICIPATED', UNANTICIPATED: 'UNANTICIPATED',
+                FALSE_ALARM: 'FALSE_ALARM'}
+
+
+def evaluation_due(step: int, *, window: int, every: int) -> bool:
+    """True at the steps a windowed detector evaluates: the first full window (k = omega - 1),
+    then every ``every`` steps (chapter VI's (6.1): every omega steps)."""
+    return step >= window - 1 and (step - window + 1) % every == 0
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """Status of step k and the signature mismatch of every bank model (6.2)."""
+
+    step: int
+    status: int
+    matched: str            # the bank model while ANTICIPATED, else ''
+    scores: list = field(default_factory=list)   # Psi_fdiag_i (plant units^2), bank order
+    evaluated: bool = False  # the status was (re)decided at this step
+
+
+class Signatures:
+    """pf_i(k) of every bank model: the failure output each would have put into y(k), from
+    y(k-1), y(k-2), ... and u(k-1) (its expression or NN model at offset 1 of the history).
+
+    Parameters
+    ----------
+    entries : sequence of :class:`fda_plant.scenario.BankEntry`
+    n_inputs : int
+        Plant inputs.
+    """
+
+    def __init__(self, entries, n_inputs: int) -> None:
+        from fda_plant.expr import compile_expression
+        self.names = [e.name for e in entries]
+        self._models = []
+        self.input_expressions = []
+        for e in entries:
+            if e.signature is not None:
+                self._models.append(('expr', e.signature, None))
+                self.input_expressions.append(e.signature)
+            else:
+                from fda_regulator.nn_models import load_model
+                net = load_model(e.signature_model, kind='post_failure_model')
+                inputs = [compile_expression(name) for name in net.inputs]
+                self._models.append(('nn', net, inputs))
+                self.input_expressions.extend(inputs)
+        self.n_inputs = n_inputs
+
+    def evaluate(self, sampler, *, offset_u=None) -> np.ndarray:
+        """pf_i for the sample accessor ``sampler(kind, channel, lag)`` (already shifted to the
+        step whose output the signature predicts), shape (n_models,)."""
+        values = np.empty(len(self._models))
+        for i, (kind, model, inputs) in enumerate(self._models):
+            try:
+                if kind == 'expr':
+                    values[i] = model(0, sampler)
+                else:
+                    values[i] = model.predict(np.array([e(0, sampler) for e in inputs]))[0]
+            except Exception:   # noqa: BLE001 - a signature outside its domain matches nothing
+                values[i] = np.nan
+        return values
+
+
+class Diagnoser:
+    """The status logic of Fig. 6.2, decided at each detector evaluation.
+
+    Alarm: compare the last ``window`` samples of the residual y - ny with each signature,
+    Psi_i = sum (r - pf_i)^2 (6.2); the best match under its threshold is ANTICIPATED with that
+    model, no match is UNANTICIPATED (the on-line regulator takes over). No alarm while a failure
+    status holds: after ``confirm_windows`` quiet evaluations in a row (the text's "double
+    check") the alarm was false: FALSE_ALARM for one evaluation period, then NOMINAL; while
+    ANTICIPATED, only if the matched model no longer explains the residual either.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Bank models, in bank order.
+    thresholds : sequence of float
+        Each model's threshold of Psi_i (plant units^2).
+    window : int
+        omega_fdiag (samples).
+    confirm_windows : int
+        Quiet evaluations that revoke an alarm.
+    use_bank : bool
+        False: every alarm is unanticipated (the baseline of the cost comparison).
+    """
+
+    def __init__(self, *, names, thresholds, window: int, confirm_windows: int = 2,
+                 use_bank: bool = True) -> None:
+        self.names = list(names)
+        self.thresholds = np.asarray(thresholds, dtype=float)
+        self.window = int(window)
+        self.confirm_windows = int(confirm_windows)
+        self.use_bank = use_bank and bool(self.names)
+        self._sq = deque(maxlen=self.window)   # (r - pf_i)^2 per step, shape (n_models,)
+        self.status = NOMINAL
+        self.matched = ''
+        self._quiet = 0
+
+    def update(self, step: int, *, residual: float, signatures, evaluate: bool,
+               alarm: bool) -> Diagnosis:
+        """Take the residual r(k) = y(k) - ny(k) and the signatures pf_i(k) of step k; decide
+        the status when ``evaluate`` (the detector evaluated at k, with ``alarm``)."""
+        sq = (residual - np.asarray(signatures, dtype=float)) ** 2
+        self._sq.append(np.where(np.isfinite(sq), sq, np.inf))
+        scores = np.sum(self._sq, axis=0) if self._sq else np.zeros(len(self.names))
+        if evaluate:
+            self._decide(alarm, scores)
+        return Diagnosis(step=step, status=self.status, matched=self.matched,
+                         scores=scores.tolist(), evaluated=evaluate)
+
+    def _explains(self, name: str, scores: np.ndarray) -> bool:
+        i = self.names.index(name)
+        return bool(scores[i] < self.thresholds[i])
+
+    def _decide(self, alarm: bool, scores: np.ndarray) -> None:
+        if alarm:
+            self._quiet = 0
+            match = -1
+            if self.use_bank and len(self._sq) == self.window:
+                under = np.flatnonzero(scores < self.thresholds)
+                if under.size:
+                    match = int(under[np.argmin(scores[under])])
+            if match >= 0:
+                self.status, self.matched = ANTICIPATED, self.names[match]
+            else:
+                self.status, self.matched = UNANTICIPATED, ''
+            return
+        if self.status == FALSE_ALARM:
+            self.status, self.matched = NOMINAL, ''
+        elif self.status == ANTICIPATED and self._explains(self.matched, scores):
+            # a quiet residual that the matched model still explains (its signature is small
+            # here too, e.g. 1 - exp(-0.7 |y(k) - y(k-1)|) on a flat stretch) revokes nothing
+            self._quiet = 0
+        elif self.status in (ANTICIPATED, UNANTICIPATED):
+            self._quiet += 1
+            if self._quiet >= self.confirm_windows:
+                self.status, self.matched, self._quiet = FALSE_ALARM, '', 0
+
+
+class DiagnosisCore:
+    """The diagnosis of one run, step by step: the history of y and u, the bank's signatures,
+    and the :class:`Diagnoser`; what the diagnosis node and the offline run both call.
+
+    Parameters
+    ----------
+    scenario : :class:`fda_plant.scenario.Scenario`
+        Its ``diagnosis`` block and detector schedule; the bank diagnoses output 0 (the text's
+        banks are SISO).
+    """
+
+    def __init__(self, scenario) -> None:
+        from fda_plant.history import SignalHistory
+        spec = scenario.diagnosis
+        model = scenario.model()
+        self.signatures = Signatures(spec.bank, model.n_inputs)
+        lags = [max(e.max_lag['y'], e.max_lag['u']) for e in self.signatures.input_expressions]
+        self.history = SignalHistory(3 + max([0] + lags), model.n_outputs, model.n_inputs,
+                                     scenario.y_initial)
+        self.diagnoser = Diagnoser(names=self.signatures.names,
+                                   thresholds=[e.threshold for e in spec.bank],
+                                   window=spec.window, confirm_windows=spec.confirm_windows,
+                                   use_bank=spec.use_bank)
+        self.window = scenario.detector_window
+        self.every = scenario.detector_every
+        self.forced_alarm_step = scenario.forced_alarm_step
+        self.channel = model.controlled_outputs[0]
+
+    @property
+    def names(self) -> list:
+        return self.signatures.names
+
+    def step(self, k: int, *, y, u_previous, nominal_prediction, alarm: bool) -> Diagnosis:
+        """Take y(k), the applied u(k-1), ny(k) and the detector's alarm of step k."""
+        self.history.push_input(u_previous)
+        self.history.push_output(y)
+        residual = float(y[self.channel]) - float(nominal_prediction[self.channel])
+        signatures = self.signatures.evaluate(self.history.sampler(1))
+        due = evaluation_due(k, window=self.window, every=self.every) or \
+            k == self.forced_alarm_step
+        return self.diagnoser.update(k, residual=residual, signatures=signatures, evaluate=due,
+                                     alarm=alarm)
+
+    def signature_values(self) -> list:
+        """pf_i(k) of the last step, bank order (for plots)."""
+        return self.signatures.evaluate(self.history.sampler(1)).tolist()
+
+
+def replay_signatures(scenario, y, u_applied) -> np.ndarray:
+    """pf_i(k) of every bank model along a recorded run: ``y`` (N+1, ny) and the applied
+    ``u_applied`` (N, nu), u(k-1) of each sample k >= 1. Shape (N+1, n_models); NaN where a
+    row of the record is missing."""
+    core = DiagnosisCore(scenario)
+    n = y.shape[0]
+    out = np.full((n, len(core.names)), np.nan)
+    zero = np.zeros(u_applied.shape[1] if u_applied.ndim == 2 else 1)
+    for k in range(n):
+        u = u_applied[k - 1] if k > 0 else zero
+        if not (np.all(np.isfinite(y[k])) and np.all(np.isfinite(u))):
+            core.history.push_input(np.nan_to_num(u))
+            core.history.push_output(np.nan_to_num(y[k]))
+            continue
+        core.history.push_input(u)
+        core.history.push_output(y[k])
+        out[k] = core.signature_values()
+    return out

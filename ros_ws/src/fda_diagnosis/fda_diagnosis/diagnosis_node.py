@@ -1,0 +1,99 @@
+"""Diagnosis node (chapter VI): for each step k with y(k) and the fault status of k in,
+publishes the system status against the post-failure model bank."""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from fda_msgs.msg import DiagnosisStatus, FaultStatus, PlantOutput
+from fda_plant.ros_common import (SCENARIO, declare, node_scenario, publisher, run_node, stamp,
+                                  subscription)
+from fda_plant.topics import DIAGNOSIS_STATUS, DIAGNOSTICS, FAULT_STATUS, PLANT_OUTPUT
+from rclpy.node import Node
+
+from .diagnosis import (ANTICIPATED, FALSE_ALARM, NOMINAL, STATUS_NAMES, UNANTICIPATED,
+                        DiagnosisCore)
+
+PARAMS = (SCENARIO,)
+# /diagnostics level of each status: a recognized failure is a warning (it is handled by its
+# pre-stored action), an unanticipated one an error (the on-line regulator is fighting it)
+LEVELS = {NOMINAL: DiagnosticStatus.OK, FALSE_ALARM: DiagnosticStatus.OK,
+          ANTICIPATED: DiagnosticStatus.WARN, UNANTICIPATED: DiagnosticStatus.ERROR}
+
+
+class DiagnosisNode(Node):
+    """Thin wrapper of :class:`fda_diagnosis.diagnosis.DiagnosisCore`; steps in order."""
+
+    def __init__(self) -> None:
+        super().__init__('diagnosis', start_parameter_services=False)
+        p = declare(self, PARAMS)
+        self.scenario = node_scenario(p)
+        self.core = DiagnosisCore(self.scenario)
+        self.next_step = 0
+        self._outputs: dict[int, PlantOutput] = {}
+        self._statuses: dict[int, FaultStatus] = {}
+        self._msg = DiagnosisStatus()
+        self._msg.model_names = list(self.core.names)
+        self.status_pub = publisher(self, DiagnosisStatus, DIAGNOSIS_STATUS)
+        self.diagnostics_pub = publisher(self, DiagnosticArray, DIAGNOSTICS)
+        self.create_timer(1.0, self.publish_diagnostics)
+        subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
+        subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
+
+    def on_output(self, msg: PlantOutput) -> None:
+        if msg.step < self.next_step:
+            if msg.step == self.next_step - 1:
+                self.status_pub.publish(self._msg)  # a re-sent sample: the same answer
+            return
+        self._outputs[msg.step] = msg
+        self.try_step()
+
+    def on_status(self, msg: FaultStatus) -> None:
+        if msg.step >= self.next_step:
+            self._statuses[msg.step] = msg
+            self.try_step()
+
+    def try_step(self) -> None:
+        # The diagnosis keeps windows of every step, so it takes them in order, none skipped.
+        while self.next_step in self._outputs and self.next_step in self._statuses:
+            k = self.next_step
+            output, status = self._outputs.pop(k), self._statuses.pop(k)
+            previous = self._msg.status
+            d = self.core.step(k, y=np.asarray(output.y), u_previous=np.asarray(output.u_applied),
+                               nominal_prediction=np.asarray(status.y_desired),
+                               alarm=status.alarm)
+            self.next_step = k + 1
+            out = self._msg
+            stamp(self, out.header)
+            out.step = k
+            out.status = d.status
+            out.matched_model = d.matched
+            out.model_scores = d.scores
+            self.status_pub.publish(out)
+            if d.status != previous:
+                self.get_logger().info(f'step {k}: {STATUS_NAMES[d.status]}'
+                                       + (f' ({d.matched})' if d.matched else ''))
+                self.publish_diagnostics()
+
+    def publish_diagnostics(self) -> None:
+        """/diagnostics: the FDA status with the standard levels, for standard ROS tools."""
+        status = self._msg.status
+        entry = DiagnosticStatus(
+            name=f'{self.get_fully_qualified_name()}: FDA status',
+            hardware_id=self.scenario.name, level=LEVELS.get(status, DiagnosticStatus.OK),
+            message=STATUS_NAMES.get(status, '?') + (f': {self._msg.matched_model}'
+                                                     if self._msg.matched_model else ''))
+        entry.values = [KeyValue(key='step', value=str(self._msg.step)),
+                        KeyValue(key='matched_model', value=self._msg.matched_model)]
+        array = DiagnosticArray(status=[entry])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_pub.publish(array)
+
+
+def main(args=None) -> None:
+    sys.exit(run_node(DiagnosisNode, args))
+
+
+if __name__ == '__main__':
+    main()
