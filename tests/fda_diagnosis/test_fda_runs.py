@@ -75,3 +75,40 @@ def test_6_2_1_3_larger_threshold_bounces_between_post_failure_2_and_unanticipat
 def test_no_false_alarm_status_without_noise(name):
     _, out = run(name)
     assert not np.any(out['status'] == FALSE_ALARM)
+
+
+@pytest.mark.parametrize('name, onset, model, second', [
+    ('s6_2_2_1_nn_anticipated_then_unanticipated', 70, 'post_failure_3', 314),
+    ('s6_2_2_3_nn_anticipated_then_unanticipated', 68, 'post_failure_1', 523),
+])
+def test_6_2_2_nn_bank_recognizes_the_anticipated_failure_then_the_unanticipated(name, onset,
+                                                                                  model, second):
+    s, out = run(name)
+    changes = timeline(out)
+    recognized = [k for k, st, m in changes if st == ANTICIPATED and m == model]
+    assert recognized and recognized[0] - onset <= 15     # text: "within 10 time steps"
+    after = [c for c in changes if c[0] > second]
+    assert after and after[0][1] == UNANTICIPATED and after[0][0] - second <= 15
+    assert np.all(np.abs(out['y']) < s.output_limit)
+
+
+def test_6_2_2_2_slow_incipient_failure_is_recognized_near_step_300():
+    # text: "can not be sure of the actual failure situation until the time step almost
+    # reaches 300 ... some diagnostic oscillation before time step 290"
+    s, out = run('s6_2_2_2_nn_slow_incipient_then_abrupt')
+    settled = [k for k, st, m in timeline(out) if st == ANTICIPATED and m == 'post_failure_2']
+    last_before_601 = [k for k in settled if k < 601][-1]
+    assert 250 <= last_before_601 <= 320
+    assert np.all(out['status'][last_before_601:601] == ANTICIPATED)
+    assert np.all(np.abs(out['y']) < s.output_limit)
+
+
+def test_6_3_every_noise_burst_ends_in_a_false_alarm_then_nominal():
+    s, out = run('s6_3_false_alarm_noise_bursts')
+    changes = timeline(out)
+    for start, end, _ in s.noise_bursts:
+        burst = [c for c in changes if start <= c[0] <= end + 40]
+        kinds = [c[1] for c in burst]
+        assert kinds[:1] == [UNANTICIPATED] and kinds[-2:] == [FALSE_ALARM, NOMINAL], burst
+    assert out['status'][-1] == NOMINAL
+    assert np.all(out['source'][-50:] == 0)     # no post-failure action left engaged

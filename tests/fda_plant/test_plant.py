@@ -178,3 +178,13 @@ def test_expression_plant_outside_its_domain_is_held_finite():
     plant = SimulatedPlant(model=model, y_initial=[-1.0], state_limit=100.0)
     assert np.all(np.isfinite(plant.step([0.0])))
     assert plant.state_clipped == 1
+
+
+def test_noise_bursts_touch_only_their_steps():
+    plant = SimulatedPlant(model=NarmaPlant(), noise_bursts=[(2, 3, 0.3)], seed=5)
+    measured = []
+    for k in range(6):
+        measured.append(plant.measure()[0] - plant.y[0])
+        plant.step([0.0])
+    assert measured[0] == measured[1] == measured[4] == measured[5] == 0.0
+    assert 0 < abs(measured[2]) <= 0.3 and 0 < abs(measured[3]) <= 0.3

@@ -32,7 +32,8 @@ def test_resolved_scenario_has_every_default_filled_in():
     assert s.raw['failures'][0] == {'name': 'f1', 'T': 3, 'profile': 'abrupt', 'alpha': 0.05,
                                     'origin': None, 'expression': '1', 'channel': 0,
                                     'bank_model': None}
-    assert s.raw['period'] == 0.01 and s.raw['noise'] == {'std': 0.0, 'variance': None}
+    assert s.raw['period'] == 0.01 and s.raw['noise'] == {'std': 0.0, 'variance': None,
+                                                          'bursts': []}
 
 
 def test_noise_variance_becomes_std():
@@ -202,6 +203,6 @@ def test_every_field_is_documented():
     fields += ['failures[].' + k
                for k in ('name', 'T', 'profile', 'alpha', 'origin', 'expression', 'channel',
                          'bank_model')]
-    fields += ['noise.std', 'noise.variance', 'plant.params']
+    fields += ['noise.std', 'noise.variance', 'noise.bursts', 'plant.params']
     missing = [f for f in fields if f'`{f}`' not in doc]
     assert not missing, f'docs/scenarios.md does not document {missing}'

@@ -1,8 +1,10 @@
-"""The off-line NN artifacts of sections 4.3.1/4.4.3: the packaged files, the numpy loader and
-its refusals, and a small deterministic training run."""
+"""The off-line NN artifacts of sections 4.3.1/4.4.3 (nominal) and 6.2.2 (post-failure bank of
+case 4): the packaged files, the numpy loader and its refusals, and small deterministic training
+runs."""
 import hashlib
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -13,10 +15,15 @@ from fda_regulator.nn_models import (FORMAT, VERSION, ModelFileError, NnModel, f
                                      load_model, model_from_dict, packaged_model_names)
 
 SPEC = yaml.safe_load((nn_models.MODELS_DIR / 'training.yaml').read_text())['artifacts']
-NAMES = ['case3_nominal_model', 'case3_nominal_controller', 'case4_nominal_model',
-         'case4_nominal_controller', 'mimo_nominal_model', 'mimo_nominal_controller']
-MODELS = [n for n in NAMES if n.endswith('_model')]
-CONTROLLERS = [n for n in NAMES if n.endswith('_controller')]
+NOMINAL = ['case3_nominal_model', 'case3_nominal_controller', 'case4_nominal_model',
+           'case4_nominal_controller', 'mimo_nominal_model', 'mimo_nominal_controller']
+POST_FAILURE = [f'case4_post_failure_{i}_{part}' for part in ('model', 'controller')
+                for i in (1, 2, 3)]
+NAMES = NOMINAL + POST_FAILURE
+MODELS = [n for n in NOMINAL if n.endswith('_model')]
+CONTROLLERS = [n for n in NOMINAL if n.endswith('_controller')]
+PF_MODELS = [n for n in POST_FAILURE if n.endswith('_model')]
+PF_CONTROLLERS = [n for n in POST_FAILURE if n.endswith('_controller')]
 SIGNAL = {'y(k)': ('y', 0, 0), 'y(k-1)': ('y', 0, 1), 'u(k)': ('u', 0, 0),
           'y1(k)': ('y', 0, 0), 'y2(k)': ('y', 1, 0), 'u1(k)': ('u', 0, 0), 'u2(k)': ('u', 1, 0)}
 
@@ -48,6 +55,10 @@ def box_points(model, n, seed, bound=math.inf):
     return low + (high - low) * rng.random((n, model.n_inputs))
 
 
+def sha256_of(name):
+    return hashlib.sha256((nn_models.MODELS_DIR / f'{name}.json').read_bytes()).hexdigest()
+
+
 def test_packaged_names():
     assert packaged_model_names() == sorted(NAMES)
 
@@ -65,14 +76,20 @@ def test_artifact_matches_its_spec(name):
     np.testing.assert_array_equal(model.input_min, -1.5)
     np.testing.assert_array_equal(model.input_max, 1.5)
     t = model.training
-    assert t['samples'] == 2000 and t['sampling'] == 'box'
+    # 2,000 patterns (section 4.3.1), 3,000 for the post-failure models (section 6.2.2).
+    assert t['samples'] == spec.get('samples', 2000) and t['sampling'] == 'box'
     # Accuracy goals, so that a poorer retraining fails here.
     if spec['kind'] == 'nominal_model':
         assert max(t['test_rmse']) < 1e-3
+    elif spec['kind'] == 'post_failure_model':
+        assert t['samples'] == 3000 and max(t['test_rmse']) < 1e-4
+        assert t['model'] == spec['model'] and t['model_sha256'] == sha256_of(spec['model'])
     else:
         assert max(t['closed_loop']['max_window_mse']) < 1e-5  # the text's lambda = 1e-5
-        assert t['model_sha256'] == hashlib.sha256(
-            (nn_models.MODELS_DIR / f'{spec["model"]}.json').read_bytes()).hexdigest()
+        assert t['model_sha256'] == sha256_of(spec['model'])
+    if spec['kind'] == 'post_failure_controller':
+        assert t['failure_model'] == spec['failure_model']
+        assert t['failure_model_sha256'] == sha256_of(spec['failure_model'])
 
 
 @pytest.mark.parametrize('name', MODELS)
@@ -140,6 +157,102 @@ def test_controller_inverts_the_model(name):
     true_next = equations_at(SPEC[name]['model'], np.hstack([X[:, :n_y], u]))
     atol = 2.0 * np.array(ctl.training['test_target_max_abs'])
     assert_within(true_next, X[:, n_y:], atol)
+
+
+def test_post_failure_bank_is_the_texts():
+    # Section 6.2.2: 3-30-1, 2-20-1, 1-20-1 failure models; 3-20-1, 3-20-1, 3-10-1 controllers.
+    layers = [[3, 30, 1], [2, 20, 1], [1, 20, 1], [3, 20, 1], [3, 20, 1], [3, 10, 1]]
+    inputs = [['y(k)', 'y(k-1)', 'u(k)'], ['y(k)', 'u(k)'], ['u(k)']] + \
+        [['y(k)', 'y(k-1)', 'y*(k+1)']] * 3
+    for name, net, names in zip(POST_FAILURE, layers, inputs):
+        kind = 'post_failure_' + name.rsplit('_', 1)[1]
+        model = load_model(name, kind=kind, layers=net)
+        assert model.kind == kind and list(model.inputs) == names
+        assert SPEC[name]['model'] == 'case4_nominal_model'
+    for i, name in enumerate(PF_CONTROLLERS, 1):
+        assert SPEC[name]['failure_model'] == f'case4_post_failure_{i}_model'
+
+
+def nominal_plus_failure(name, X3, nets=False):
+    """The plant under failure ``name`` (a post-failure model) at rows [y(k), y(k-1), u(k)]:
+    the true equations (nominal + failure), or the NN nominal model + the NN failure model."""
+    nominal = SPEC[name]['model']
+    cols = [SPEC[nominal]['inputs'].index(n) for n in SPEC[name]['inputs']]
+    if nets:
+        return (load_model(nominal).predict_batch(X3)
+                + load_model(name).predict_batch(X3[:, cols]))
+    return equations_at(nominal, X3) + equations_at(name, X3[:, cols])
+
+
+@pytest.mark.parametrize('name', PF_MODELS)
+def test_post_failure_model_predicts_its_failure(name):
+    model = load_model(name, kind='post_failure_model')
+    t = model.training
+    assert t['equations'] == SPEC[name]['equations']
+    assert t['nominal_equations'] == SPEC[SPEC[name]['model']]['equations']
+    # Tolerance: twice the largest error against the failure equations alone that the training
+    # run recorded on 10,000 held-out points of the same box.
+    X = box_points(model, 300, seed=5)
+    atol = 2.0 * np.array(t['test_max_abs'])
+    assert np.all(atol < 1e-4)                        # against the outputs' range of ~1 to ~20
+    assert_within(model.predict_batch(X), equations_at(name, X), atol)
+    # NN nominal + NN failure against the true plant under failure, at [y(k), y(k-1), u(k)]:
+    # that is the error against the fitted target (which holds the nominal model's error).
+    X3 = box_points(load_model(SPEC[name]['model']), 300, seed=6)
+    assert_within(nominal_plus_failure(name, X3, nets=True), nominal_plus_failure(name, X3),
+                  2.0 * np.array(t['test_target_max_abs']))
+
+
+@pytest.mark.parametrize('name', PF_CONTROLLERS)
+def test_post_failure_controller_inverts_model_plus_failure(name):
+    ctl = load_model(name, kind='post_failure_controller')
+    failure = SPEC[name]['failure_model']
+    nominal = load_model(SPEC[name]['model'], kind='nominal_model')
+    # Reachable box targets: the plant under each failure is monotonic in u on [-1.5, 1.5]
+    # (dy/du = 4, 2u - 5 - 0.05 y sin(u), 0.4u - 1.5), so y*(k+1) is reachable when it lies
+    # between the outputs at u = -1.5 and u = 1.5 (post failure 3 cannot reach its whole box).
+    X = box_points(ctl, 400, seed=7)
+    ends = [nominal_plus_failure(failure, np.hstack([X[:, :2], np.full((len(X), 1), u)]),
+                                 nets=True)[:, 0]
+            for u in (nominal.input_min[2], nominal.input_max[2])]
+    keep = (X[:, 2] >= np.minimum(*ends)) & (X[:, 2] <= np.maximum(*ends))
+    assert keep.sum() > 300
+    X = X[keep]
+    u = ctl.predict_batch(X)
+    assert np.all(np.abs(u) <= 1.5)
+    X_next = np.hstack([X[:, :2], u])
+    # (NN nominal + NN failure)(y, C(y, t)) = t, to twice the largest recorded error on 10,000
+    # held-out reachable box targets; and through the true plant under failure.
+    atol = 2.0 * np.array(ctl.training['test_model_target_max_abs'])
+    assert np.all(atol < 1e-3)
+    assert_within(nominal_plus_failure(failure, X_next, nets=True), X[:, 2:], atol)
+    assert_within(nominal_plus_failure(failure, X_next), X[:, 2:],
+                  2.0 * np.array(ctl.training['test_target_max_abs']))
+    cl = ctl.training['closed_loop']
+    assert cl['plant'] == [f'({a}) + ({b})' for a, b in zip(
+        SPEC['case4_nominal_model']['equations'], SPEC[failure]['equations'])]
+    assert cl['steps_outside_domain'] == 0
+
+
+def test_post_failure_1_flips_the_gain():
+    # Plant under post failure 1: 0.06 y(k)^2 + 4 u(k), dy/du = 4 against 2u - 5 nominally.
+    X3 = np.array([[0.2, -0.1, u] for u in (-0.5, 0.0, 0.5)])
+    y = nominal_plus_failure('case4_post_failure_1_model', X3, nets=True)[:, 0]
+    np.testing.assert_allclose(np.diff(y), [2.0, 2.0], atol=1e-4)
+
+
+@pytest.mark.parametrize('name', POST_FAILURE)
+def test_post_failure_kinds_are_refused_elsewhere(name):
+    kind = 'post_failure_' + name.rsplit('_', 1)[1]
+    for other in nn_models.KINDS:
+        if other != kind:
+            with pytest.raises(ModelFileError, match=rf'kind: the file holds a {kind}, '
+                               rf'expected a {other}'):
+                load_model(name, kind=other)
+    nominal = name.replace('post_failure_1', 'nominal').replace(
+        'post_failure_2', 'nominal').replace('post_failure_3', 'nominal')
+    with pytest.raises(ModelFileError, match=f'holds a {nominal.split("_", 1)[1]}'):
+        load_model(nominal, kind=kind)
 
 
 def test_shape_errors_and_read_only():
@@ -313,6 +426,63 @@ def test_search_drops_unreachable_targets():
     assert -1.5 <= u[2, 0] <= 1.5
 
 
+def test_search_through_a_failure_model():
+    from fda_regulator.train_models import search_inputs
+    model = load_model('case4_nominal_model')
+    failure = load_model('case4_post_failure_3_model')
+    # Under post failure 3, y(k+1) = 0.3 y + 0.6 y1 + 0.2 u^2 - 1.5 u: -1.8 .. 2.7 at y = y1 = 0.
+    y_part = np.zeros((3, 2))
+    u, ok = search_inputs(model, y_part, np.array([[-1.0], [2.5], [-2.5]]), failure=failure)
+    assert ok.tolist() == [True, True, False]
+    np.testing.assert_allclose(0.2 * u[:2, 0] ** 2 - 1.5 * u[:2, 0], [-1.0, 2.5], atol=1e-4)
+    assert u[2, 0] == pytest.approx(1.5)
+
+
+def test_tiny_post_failure_training(tmp_path):
+    from fda_regulator.train_models import train_artifacts
+    runs = train_artifacts(tmp_path, only=['case4_post_failure_3_controller'], overrides=TINY,
+                           log=lambda line: None)
+    # The controller's nominal and failure models were trained first.
+    assert list(runs) == ['case4_nominal_model', 'case4_post_failure_3_model',
+                          'case4_post_failure_3_controller']
+    sha = {n: hashlib.sha256(r['path'].read_bytes()).hexdigest() for n, r in runs.items()}
+    pf = load_model(runs['case4_post_failure_3_model']['path'], kind='post_failure_model')
+    assert pf.training['model_sha256'] == sha['case4_nominal_model']
+    ctl = load_model(runs['case4_post_failure_3_controller']['path'],
+                     kind='post_failure_controller', layers=(3, 10, 1))
+    t = ctl.training
+    assert t['model_sha256'] == sha['case4_nominal_model']
+    assert t['failure_model_sha256'] == sha['case4_post_failure_3_model']
+    # Part of the box is out of reach under post failure 3 (y*(k+1) - 0.3 y - 0.6 y1 < -1.8).
+    assert 0 < t['search']['dropped'] < 40 and t['search']['kept'] + t['search']['dropped'] == 200
+
+
+def _spec_with(tmp_path, name, **changes):
+    raw = yaml.safe_load((nn_models.MODELS_DIR / 'training.yaml').read_text())
+    raw['artifacts'][name].update(changes)
+    path = tmp_path / 'training.yaml'
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+@pytest.mark.parametrize('name, changes, fld', [
+    ('case4_post_failure_1_controller', {'failure_model': 'case4_nominal_model'},
+     'failure_model'),
+    ('case4_post_failure_1_controller', {'model': 'case3_nominal_model'}, 'failure_model'),
+    ('case4_nominal_controller', {'failure_model': 'case4_post_failure_1_model'},
+     'failure_model'),
+    ('case4_post_failure_2_model', {'inputs': ['y(k)', 'u2(k)']}, 'inputs'),
+    ('case4_post_failure_2_model', {'model': 'case4_nominal_controller'}, 'model'),
+    ('case4_post_failure_3_model', {'equations': ['-0.8*u(k']}, 'equations[0]'),
+    ('case4_post_failure_3_model', {'layers': [1, 20, 2], 'outputs': ['a', 'b'],
+                                    'equations': ['u(k)', 'u(k)']}, 'outputs'),
+])
+def test_spec_refuses_bad_post_failure_entries(tmp_path, name, changes, fld):
+    from fda_regulator.train_models import TrainingSpecError, load_spec
+    with pytest.raises(TrainingSpecError, match=rf'artifacts\.{name}\.{re.escape(fld)}: '):
+        load_spec(_spec_with(tmp_path, name, **changes))
+
+
 def test_equation_reader_matches_the_spec():
     from fda_regulator.train_models import evaluate_equations
     X = np.array([[0.5, -0.25, 0.1]])
@@ -325,8 +495,10 @@ def test_equation_reader_matches_the_spec():
 
 def test_spec_is_complete():
     assert list(SPEC) == NAMES
-    for name in CONTROLLERS:
+    for name in CONTROLLERS + PF_MODELS + PF_CONTROLLERS:
         assert SPEC[SPEC[name]['model']]['kind'] == 'nominal_model'
+    for name in PF_CONTROLLERS:
+        assert SPEC[SPEC[name]['failure_model']]['kind'] == 'post_failure_model'
 
 
 def test_trajectory_sampling(tmp_path):

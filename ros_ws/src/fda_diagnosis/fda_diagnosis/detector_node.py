@@ -6,8 +6,8 @@ import sys
 import numpy as np
 from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_plant.build import make_reference
-from fda_plant.ros_common import (SCENARIO, declare, node_scenario, publisher, run_node, stamp,
-                                  subscription)
+from fda_plant.ros_common import (SCENARIO, declare, health_reporter, node_scenario, publisher,
+                                  run_node, stamp, subscription)
 from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
 from fda_regulator.nominal import NominalPredictor
 from rclpy.node import Node
@@ -41,7 +41,16 @@ class DetectorNode(Node):
         self._msg.window = scenario.detector_window
         self._msg.detector = self.detector.name
         self.status_pub = publisher(self, FaultStatus, FAULT_STATUS)
+        health_reporter(self, self._health)
         subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
+
+    def _health(self) -> tuple:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        m = self._msg
+        level = DiagnosticStatus.WARN if m.alarm else DiagnosticStatus.OK
+        return level, ('alarm' if m.alarm else 'healthy') + f' at step {m.step}', {
+            'step': m.step, 'metric': m.metric, 'threshold': m.threshold,
+            'first_alarm_step': m.first_alarm_step}
 
     def on_output(self, msg: PlantOutput) -> None:
         if msg.step < self.next_step:

@@ -14,7 +14,8 @@ def make_plant(scenario: Scenario) -> SimulatedPlant:
     failures = [Failure(name=f.name, profile=f.time_profile(), dynamics=f.expression,
                         channel=f.channel) for f in scenario.failures]
     return SimulatedPlant(model=model, failures=failures, y_initial=scenario.y_initial,
-                          noise_std=scenario.noise_std, u_limits=scenario.u_limits,
+                          noise_std=scenario.noise_std, noise_bursts=scenario.noise_bursts,
+                          u_limits=scenario.u_limits,
                           seed=scenario.seed, state_limit=scenario.state_limit,
                           uncertainty=scenario.uncertainty)
 

@@ -37,6 +37,9 @@ class SimulatedPlant:
         y(0), y(-1), ... (plant units); missing rows are zero.
     noise_std : float
         Standard deviation of the measurement noise (plant units); 0 disables it.
+    noise_bursts : sequence of (int, int, float)
+        (from, to, amplitude): uniform noise in [-amplitude, amplitude] added to the measured
+        y(from) ... y(to) (section 6.3's unexpected disturbances), drawn from the same seed.
     u_limits : (float, float)
         Actuator limits applied to every command (plant units).
     seed : int
@@ -50,11 +53,13 @@ class SimulatedPlant:
     """
 
     def __init__(self, *, model, failures: Sequence[Failure] = (), y_initial=(),
-                 noise_std: float = 0.0, u_limits=(-np.inf, np.inf), seed: int = 0,
+                 noise_std: float = 0.0, noise_bursts=(), u_limits=(-np.inf, np.inf),
+                 seed: int = 0,
                  state_limit: float = 1e6, uncertainty=()) -> None:
         self.model = model
         self.failures = tuple(failures)
         self.noise_std = float(noise_std)
+        self.noise_bursts = tuple((int(a), int(b), float(c)) for a, b, c in noise_bursts)
         self.u_limits = (float(u_limits[0]), float(u_limits[1]))
         self.state_limit = float(state_limit)
         self.uncertainty = np.asarray(uncertainty, dtype=float)
@@ -79,9 +84,13 @@ class SimulatedPlant:
 
     def measure(self) -> np.ndarray:
         """Measured output y(k) + v(k), v ~ N(0, noise_std^2); shape (n_outputs,)."""
-        if self.noise_std == 0.0:
-            return self.y
-        return self._y[0] + self._rng.normal(0.0, self.noise_std, self._y[0].shape)
+        y = self._y[0]
+        if self.noise_std != 0.0:
+            y = y + self._rng.normal(0.0, self.noise_std, y.shape)
+        for start, end, amplitude in self.noise_bursts:
+            if start <= self.k <= end:
+                y = y + self._rng.uniform(-amplitude, amplitude, y.shape)
+        return y.copy()
 
     def clip(self, u) -> np.ndarray:
         """Actuator limits; a non-finite command is replaced by 0 before limiting."""

@@ -9,8 +9,8 @@ from rclpy.node import Node
 
 from .build import make_plant
 from .loop import PlantLoop, Sample
-from .ros_common import (SCENARIO, Param, declare, node_scenario, publisher, run_node, stamp,
-                         subscription)
+from .ros_common import (SCENARIO, Param, declare, health_reporter, node_scenario, publisher,
+                         run_node, stamp, subscription)
 from .scenario import MODES
 from .topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
 
@@ -55,10 +55,22 @@ class PlantNode(Node):
         self._started = False
         self._last_progress = None
         self._poll = self.create_timer(0.01, self.on_poll)
+        health_reporter(self, self._health)
         self._tick = None
         self._t0 = None
         self.get_logger().info(f'scenario {scenario.name}: {scenario.steps} steps, {mode}'
                                + (f' at {1.0 / self.period:g} Hz' if mode == 'realtime' else ''))
+
+    def _health(self) -> tuple:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        sample = self.loop.last_sample
+        misses = self.loop.deadline_misses
+        clipped = self.loop.plant.state_clipped
+        level = DiagnosticStatus.WARN if misses or clipped else DiagnosticStatus.OK
+        message = (f'step {sample.step}' + (f', {misses} deadline misses' if misses else '')
+                   + (f', held at the state limit on {clipped} steps' if clipped else ''))
+        return level, message, {'step': sample.step, 'deadline_misses': misses,
+                                'state_clipped': clipped}
 
     def on_poll(self) -> None:
         now = self.get_clock().now()

@@ -122,6 +122,29 @@ def subscription(node: Node, msg_type, topic: str, callback, qos: QoSProfile = R
         event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
 
+def health_reporter(node: Node, report: Callable[[], tuple], *, period: float = 1.0):
+    """Publish the node's health on /diagnostics (diagnostic_msgs/DiagnosticArray) every
+    ``period`` s, the way standard ROS tools (rqt_robot_monitor, Foxglove) show it.
+    ``report()`` returns (level, message, {key: value}); level is a DiagnosticStatus constant.
+    Returns a function that publishes at once (call it on a change)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from .topics import DIAGNOSTICS
+    pub = publisher(node, DiagnosticArray, DIAGNOSTICS)
+
+    def publish() -> None:
+        level, message, values = report()
+        status = DiagnosticStatus(name=f'{node.get_fully_qualified_name()}', level=level,
+                                  message=message,
+                                  values=[KeyValue(key=k, value=str(v)) for k, v in
+                                          values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = node.get_clock().now().to_msg()
+        pub.publish(array)
+    node.create_timer(period, publish)
+    return publish
+
+
 def stamp(node: Node, header) -> None:
     header.stamp = node.get_clock().now().to_msg()
 

@@ -161,6 +161,7 @@ class Scenario:
     plant_inputs: int = 1         # inputs of an 'expression' plant
     reference_r_per_output: tuple = ()  # one r(k) per output, when the file gives a list
     diagnosis: DiagnosisSpec = DiagnosisSpec()
+    noise_bursts: tuple = ()  # (from, to, amplitude): uniform noise on y(from) ... y(to)
     raw: dict = field(repr=False, default_factory=dict)
 
     @property
@@ -440,7 +441,22 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
             origin=origin, bank_model='' if item['bank_model'] is None else f.string(
                 item['bank_model'], f'{where}.bank_model')))
 
-    noise = raw['noise'] = f.mapping(raw['noise'], 'noise', {'std': None, 'variance': None})
+    noise = raw['noise'] = f.mapping(raw['noise'], 'noise',
+                                     {'std': None, 'variance': None, 'bursts': []})
+    if not isinstance(noise['bursts'], list):
+        raise f.error('noise.bursts', 'expected a list of {from, to, amplitude}')
+    bursts = []
+    for i, item in enumerate(noise['bursts']):
+        where = f'noise.bursts[{i}]'
+        item = noise['bursts'][i] = f.mapping(item, where,
+                                              {'from': None, 'to': None, 'amplitude': None})
+        for key in ('from', 'to', 'amplitude'):
+            if item[key] is None:
+                raise f.error(f'{where}.{key}', 'required')
+        start = f.integer(item['from'], f'{where}.from', low=0)
+        end = f.integer(item['to'], f'{where}.to', low=start)
+        bursts.append((start, end, f.number(item['amplitude'], f'{where}.amplitude',
+                                            positive=True)))
     if noise['std'] is not None and noise['variance'] is not None:
         raise f.error('noise', 'give std or variance, not both')
     if noise['variance'] is not None:
@@ -628,7 +644,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         plant_model=model, plant_params=params, y_initial=y_initial, u_limits=u_limits,
         output_limit=output_limit, state_limit=state_limit, uncertainty=uncertainty,
         failures=tuple(failures),
-        noise_std=noise_std,
+        noise_std=noise_std, noise_bursts=tuple(bursts),
         reference_r=reference_r, reference_a=reference_a,
         reference_y_initial=reference_y_initial, law=law, nominal_law=nominal_law,
         nominal_model=nominal_model, nominal_controller=controller or '', search=search,

@@ -1,10 +1,12 @@
-"""Off-line trained MLPs of sections 4.3.1 and 4.4.3: the NN nominal models and the NN nominal
-controllers, loaded from versioned JSON files and evaluated with numpy (no torch here).
+"""Off-line trained MLPs of sections 4.3.1, 4.4.3 and 6.2.2: the NN nominal models and NN nominal
+controllers, and the NN post-failure models and controllers, loaded from versioned JSON files
+and evaluated with numpy (no torch here).
 
 A model file is plain JSON and never executes anything (no pickle, no ``torch.load``)::
 
     {"format": "fda-nn-model", "version": 1, "name": "case3_nominal_model",
-     "kind": "nominal_model" | "nominal_controller", "layers": [3, 30, 1],
+     "kind": "nominal_model" | "nominal_controller" | "post_failure_model"
+             | "post_failure_controller", "layers": [3, 30, 1],
      "activation": "tanh", "inputs": ["y(k)", "y(k-1)", "u(k)"], "outputs": ["y(k+1)"],
      "input_min": [...], "input_max": [...], "output_min": [...], "output_max": [...],
      "weights": [W1, W2, ...], "biases": [b1, b2, ...], "training": {...}}
@@ -31,7 +33,10 @@ import numpy as np
 from fda_plant.errors import FdaError
 
 FORMAT, VERSION = 'fda-nn-model', 1
-KINDS = ('nominal_model', 'nominal_controller')
+# A post_failure_model is the residual f of a failure on top of a nominal model (section 6.2.2):
+# plant with failure = NN nominal model + NN post-failure model; a post_failure_controller inverts
+# that sum.
+KINDS = ('nominal_model', 'nominal_controller', 'post_failure_model', 'post_failure_controller')
 ACTIVATIONS = ('tanh',)
 FIELDS = ('format', 'version', 'name', 'kind', 'layers', 'activation', 'inputs', 'outputs',
           'input_min', 'input_max', 'output_min', 'output_max', 'weights', 'biases', 'training')

@@ -1,5 +1,6 @@
 """Off-line training of the NN nominal models and NN nominal controllers (sections 4.3.1 and
-4.4.3), with torch, into the JSON files :mod:`fda_regulator.nn_models` reads.
+4.4.3) and of the NN post-failure models and controllers (section 6.2.2), with torch, into the
+JSON files :mod:`fda_regulator.nn_models` reads.
 
 Usage::
 
@@ -8,9 +9,11 @@ Usage::
 Every artifact is described in ``models/training.yaml`` (the data, the network, the optimizer,
 the controller search and the closed-loop check; its comments give the choices made where the
 text is silent). Controllers are trained after their model: their data are searched through the
-trained NN model. The files are byte-reproducible from the seed on a given machine and software
-stack: data from numpy's PCG64, initial weights from a seeded torch generator, float64, one
-thread, deterministic algorithms, floats written in their shortest round-trip repr.
+trained NN model. A post-failure model is the residual of a failure on top of a trained NN
+nominal model, and a post-failure controller is searched through the sum of the two (section
+6.2.2). The files are byte-reproducible from the seed on a given machine and software stack:
+data from numpy's PCG64, initial weights from a seeded torch generator, float64, one thread,
+deterministic algorithms, floats written in their shortest round-trip repr.
 ``--check`` retrains into a temporary folder and compares with the files in ``--out``.
 """
 from __future__ import annotations
@@ -47,7 +50,7 @@ _SIGNAL = re.compile(r'^(y|u)([1-9][0-9]?)?\(k(?:-([0-9]+))?\)$')   # y(k), u2(k
 _TARGET = re.compile(r'^y([1-9][0-9]?)?\*\(k\+1\)$')                 # y*(k+1), y2*(k+1)
 _ARTIFACT_KEYS = {'kind', 'description', 'layers', 'inputs', 'outputs', 'equations', 'model',
                   'sampling', 'box', 'samples', 'test_samples', 'regions', 'optimizer',
-                  'search', 'closed_loop'}
+                  'search', 'closed_loop', 'failure_model'}
 
 
 class TrainingSpecError(FdaError):
@@ -139,7 +142,9 @@ def _check_artifact(name: str, c: dict, every: Mapping, where: str) -> None:
     opt = c.get('optimizer', {})
     if opt.get('method') not in METHODS:
         raise fail('optimizer.method', f'expected one of {", ".join(METHODS)}')
-    if c['kind'] == 'nominal_model':
+    if 'failure_model' in c and c['kind'] != 'post_failure_controller':
+        raise fail('failure_model', 'only a post_failure_controller names a failure_model')
+    if c['kind'] in ('nominal_model', 'post_failure_model'):
         signals = [_signal(n) for n in c['inputs']]
         if None in signals:
             raise fail('inputs', 'model inputs are signals such as y(k), y(k-1), u1(k)')
@@ -151,6 +156,7 @@ def _check_artifact(name: str, c: dict, every: Mapping, where: str) -> None:
                 compile_expression(text)
             except FdaError as err:
                 raise fail(f'equations[{i}]', str(err)) from None
+    if c['kind'] == 'nominal_model':
         if c['sampling'] == 'trajectory' and any(s[2] > 0 for s in signals if s[0] == 'u'):
             raise fail('inputs', 'trajectory sampling takes u(k) only, no past inputs')
         return
@@ -158,6 +164,14 @@ def _check_artifact(name: str, c: dict, every: Mapping, where: str) -> None:
     if model not in every or every[model]['kind'] != 'nominal_model':
         raise fail('model', f'{model!r} is not a nominal_model of this file')
     m = every[model]
+    if c['kind'] == 'post_failure_model':
+        # The residual is sampled over the nominal model's inputs; the network sees a subset.
+        if not set(c['inputs']) <= set(m['inputs']):
+            raise fail('inputs', f'expected some of the nominal model\'s inputs {m["inputs"]}')
+        if layers[-1] != len(m['outputs']):
+            raise fail('outputs', f'expected one output per output of {model}: '
+                       f'{len(m["outputs"])}')
+        return
     y_in = [n for n in m['inputs'] if _signal(n)[0] == 'y']
     u_in = [n for n in m['inputs'] if _signal(n)[0] == 'u']
     targets = [f'y{i + 1 if len(m["outputs"]) > 1 else ""}*(k+1)'
@@ -170,6 +184,19 @@ def _check_artifact(name: str, c: dict, every: Mapping, where: str) -> None:
     refs = c.get('closed_loop', {}).get('references')
     if not isinstance(refs, list) or len(refs) != len(m['outputs']):
         raise fail('closed_loop.references', 'expected one reference per model output')
+    if c['kind'] == 'post_failure_controller':
+        pf = c.get('failure_model')
+        if (pf not in every or every[pf]['kind'] != 'post_failure_model'
+                or every[pf].get('model') != model):
+            raise fail('failure_model', f'{pf!r} is not a post_failure_model of {model} in this '
+                       'file')
+
+
+def _dependencies(c: Mapping) -> list:
+    """Names of the artifacts an artifact is trained through (none for a nominal model)."""
+    if c['kind'] == 'nominal_model':
+        return []
+    return [c['model']] + ([c['failure_model']] if 'failure_model' in c else [])
 
 
 def _signal(name: str):
@@ -436,8 +463,8 @@ def _trajectory(rng, config, n):
 # Controller data: inversion of the NN model
 
 def search_inputs(model: NnModel, y_part: np.ndarray, targets: np.ndarray, *,
-                  margin: float = 1.0, iterations: int = 50,
-                  tolerance: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+                  margin: float = 1.0, iterations: int = 50, tolerance: float = 1e-10,
+                  failure: NnModel | None = None) -> tuple[np.ndarray, np.ndarray]:
     """u such that the NN model's output is the target, by Newton's method through the model's
     input Jacobian (damped by step halving), for a batch.
 
@@ -452,6 +479,9 @@ def search_inputs(model: NnModel, y_part: np.ndarray, targets: np.ndarray, *,
     margin : float
         u is kept in the model's u domain [input_min, input_max] scaled by margin about its
         centre.
+    failure : NnModel, optional
+        A post-failure model of ``model`` (its inputs some of the model's): the search then
+        goes through the plant with failure NN(y, u) + NN_f(its inputs), within both domains.
 
     Returns
     -------
@@ -462,19 +492,23 @@ def search_inputs(model: NnModel, y_part: np.ndarray, targets: np.ndarray, *,
     kinds = [_signal(n)[0] for n in model.inputs]
     u_cols = [j for j, k in enumerate(kinds) if k == 'u']
     y_cols = [j for j, k in enumerate(kinds) if k == 'y']
-    centre = (model.input_min[u_cols] + model.input_max[u_cols]) / 2.0
-    half = (model.input_max[u_cols] - model.input_min[u_cols]) / 2.0 * margin
+    predict, jacobian, dom_min, dom_max = _through(model, failure)
+    centre = (dom_min[u_cols] + dom_max[u_cols]) / 2.0
+    half = (dom_max[u_cols] - dom_min[u_cols]) / 2.0 * margin
     low, high = centre - half, centre + half
     n = len(targets)
     X = np.empty((n, model.n_inputs))
     X[:, y_cols] = y_part
     X[:, u_cols] = centre
     eye = np.eye(len(u_cols)) * 1e-12
+    # A row no step halving improves stays where it is, and the same u gives the same step: it
+    # is left out of the later iterations (typically an unreachable target, u on its bound).
+    stuck = np.zeros(n, dtype=bool)
     for _ in range(iterations):
-        out, jac = model.input_jacobian_batch(X)
+        out, jac = jacobian(X)
         res = targets - out
         norm = np.sqrt(np.sum(res * res, axis=1))
-        active = norm > tolerance
+        active = (norm > tolerance) & ~stuck
         if not np.any(active):
             break
         ju = jac[:, :, u_cols]
@@ -485,16 +519,40 @@ def search_inputs(model: NnModel, y_part: np.ndarray, targets: np.ndarray, *,
         for _ in range(40):
             trial = X.copy()
             trial[:, u_cols] = np.clip(X[:, u_cols] + scale[:, None] * step, low, high)
-            res_t = targets - model.predict_batch(trial)
+            res_t = targets - predict(trial)
             better = np.sqrt(np.sum(res_t * res_t, axis=1)) < norm
             if np.all(better | ~active):
                 break
             scale = np.where(better | ~active, scale, scale / 2.0)
         move = active & better
         X[move] = trial[move]
-    res = targets - model.predict_batch(X)
+        stuck |= active & ~better
+    res = targets - predict(X)
     ok = np.sqrt(np.sum(res * res, axis=1)) <= tolerance
     return X[:, u_cols], ok
+
+
+def _through(model: NnModel, failure: NnModel | None):
+    """Output, input Jacobian (batch functions) and input domain of ``model``, or of the plant
+    with failure ``model + failure`` (the failure model reading its inputs among the model's)."""
+    if failure is None:
+        return model.predict_batch, model.input_jacobian_batch, model.input_min, model.input_max
+    cols = [model.inputs.index(n) for n in failure.inputs]
+
+    def predict(X):
+        return model.predict_batch(X) + failure.predict_batch(X[:, cols])
+
+    def jacobian(X):
+        out, jac = model.input_jacobian_batch(X)
+        out_f, jac_f = failure.input_jacobian_batch(X[:, cols])
+        jac = jac.copy()
+        jac[:, :, cols] += jac_f
+        return out + out_f, jac
+
+    dom_min, dom_max = model.input_min.copy(), model.input_max.copy()
+    dom_min[cols] = np.maximum(dom_min[cols], failure.input_min)
+    dom_max[cols] = np.minimum(dom_max[cols], failure.input_max)
+    return predict, jacobian, dom_min, dom_max
 
 
 # --------------------------------------------------------------------------------------------
@@ -635,21 +693,95 @@ def train_model(name: str, c: Mapping[str, Any], seed: int) -> dict:
     return data
 
 
+def train_post_failure_model(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
+                             model_config: Mapping[str, Any], model_sha256: str) -> dict:
+    """Train one post-failure model, the residual of a failure on top of the trained NN nominal
+    ``model`` (section 6.2.2); returns the content of its file.
+
+    The operating point [y(k), y(k-1), u(k)] (the nominal model's inputs) is drawn uniformly,
+    the post-failure model's own inputs in its box, the others in the nominal model's domain.
+    The target is the plant under failure minus the NN nominal model, nominal(x) + f(x) -
+    NN(x) (step 3 of the text: "the differences between the system outputs and the outputs
+    from the NN nominal model"), so the NN nominal model's error enters the target; the
+    figures are given against both the target and the failure equations f alone.
+    """
+    rng_train, rng_test, *rng_regions = _rngs(seed, name, 2 + len(c['regions']) + 1)
+    torch_seed = int(rng_regions.pop().integers(2 ** 62))
+    box = _box(c, len(c['inputs']))
+    m_inputs = list(model_config['inputs'])
+    cols = [m_inputs.index(n) for n in c['inputs']]
+    full_box = np.column_stack([model.input_min, model.input_max])
+    full_box[cols] = box
+
+    def dataset(rng, sample_box, n):
+        X = _uniform(rng, sample_box, n)
+        nominal_error = evaluate_equations(model_config['equations'], m_inputs, X) - \
+            model.predict_batch(X)
+        failure = evaluate_equations(c['equations'], c['inputs'], X[:, cols])
+        return X[:, cols], failure, failure + nominal_error, nominal_error
+
+    Xf, _, target, _ = dataset(rng_train, full_box, c['samples'])
+    x_min, x_max = box[:, 0], box[:, 1]
+    y_min, y_max = target.min(axis=0), target.max(axis=0)
+    weights, biases, info = fit_mlp(_normalize(Xf, x_min, x_max),
+                                    _normalize(target, y_min, y_max), c['layers'][1],
+                                    seed=torch_seed, optimizer=c['optimizer'])
+    record = _common_record(c, seed, box, info)
+    record['sampling'] = 'box'      # post-failure models always sample the box
+    record['sampled_inputs'] = m_inputs
+    record['sampled_box'] = full_box.tolist()
+    record['model'] = model.name
+    record['model_sha256'] = model_sha256
+    record['equations'] = list(c['equations'])
+    record['nominal_equations'] = list(model_config['equations'])
+    data = _artifact(name, c, weights, biases, x_min, x_max, y_min, y_max, record)
+    net = model_from_dict(data, source=name)
+    # train_*: against the target fitted; test_*: against the failure equations; test_target_*:
+    # against the target; test_nominal_error_*: the NN nominal model's own error in the target.
+    record['train_rmse'], record['train_max_abs'] = _errors(net.predict_batch(Xf), target)
+    X_test, f_test, t_test, e_test = dataset(rng_test, full_box, c['test_samples'])
+    pred = net.predict_batch(X_test)
+    record['test_rmse'], record['test_max_abs'] = _errors(pred, f_test)
+    record['test_target_rmse'], record['test_target_max_abs'] = _errors(pred, t_test)
+    record['test_nominal_error_rmse'], record['test_nominal_error_max_abs'] = _errors(
+        e_test, np.zeros_like(e_test))
+    record['regions'] = []
+    for bound, rng in zip(c['regions'], rng_regions):
+        Xr, fr, tr, _ = dataset(rng, _region_box(full_box, float(bound)), c['test_samples'])
+        pred = net.predict_batch(Xr)
+        rmse, worst = _errors(pred, fr)
+        t_rmse, t_max = _errors(pred, tr)
+        record['regions'].append({'bound': float(bound), 'rmse': rmse, 'max_abs': worst,
+                                  'target_rmse': t_rmse, 'target_max_abs': t_max})
+    return data
+
+
 def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
-                     model_config: Mapping[str, Any], model_sha256: str) -> dict:
-    """Train one nominal controller through the trained NN ``model``; returns the content of
-    its file."""
+                     model_config: Mapping[str, Any], model_sha256: str,
+                     failure: tuple | None = None) -> dict:
+    """Train one nominal controller through the trained NN ``model``, or one post-failure
+    controller through the NN plant with failure (``model`` plus the NN post-failure model);
+    returns the content of its file.
+
+    ``failure`` is (post-failure NnModel, its configuration, the sha256 of its file) for a
+    post_failure_controller. Errors through the plant are over the reachable samples (those
+    the search solved).
+    """
     rng_train, rng_test, *rng_regions = _rngs(seed, name, 2 + len(c['regions']) + 1)
     torch_seed = int(rng_regions.pop().integers(2 ** 62))
     box = _box(c, len(c['inputs']))
     n_y = len(c['inputs']) - model.n_outputs
     search = c['search']
+    f_net, f_config, f_sha256 = failure if failure is not None else (None, None, None)
+    if f_net is not None and f_net.training.get('model_sha256') != model_sha256:
+        raise TrainingSpecError(f'{f_net.name} was trained on another {model.name} file; '
+                                'retrain it', field=f'artifacts.{name}.failure_model')
 
     def dataset(rng, region_box, n):
         Xc = _uniform(rng, region_box, n)
         U, ok = search_inputs(model, Xc[:, :n_y], Xc[:, n_y:], margin=float(search['margin']),
                               iterations=int(search['iterations']),
-                              tolerance=float(search['tolerance']))
+                              tolerance=float(search['tolerance']), failure=f_net)
         return Xc, U, ok
 
     Xc, U, ok = dataset(rng_train, box, c['samples'])
@@ -663,6 +795,10 @@ def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
     record['model'] = model.name
     record['model_sha256'] = model_sha256
     record['equations'] = list(model_config['equations'])
+    if f_net is not None:
+        record['failure_model'] = f_net.name
+        record['failure_model_sha256'] = f_sha256
+        record['failure_equations'] = list(f_config['equations'])
     record['search'] = dict(search)
     record['search'].update({'dropped': int(np.sum(~ok)), 'kept': int(np.sum(ok))})
     data = _artifact(name, c, weights, biases, x_min, x_max, u_min, u_max, record)
@@ -670,6 +806,7 @@ def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
     m_inputs = model_config['inputs']
     y_cols = [j for j, n in enumerate(m_inputs) if _signal(n)[0] == 'y']
     u_cols = [j for j, n in enumerate(m_inputs) if _signal(n)[0] == 'u']
+    nn_plant = _through(model, f_net)[0]
 
     def figures(Xs, Us, oks):
         u_nn = ctl.predict_batch(Xs)
@@ -677,9 +814,11 @@ def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
         Xm[:, y_cols] = Xs[:, :n_y]
         Xm[:, u_cols] = u_nn
         plant = evaluate_equations(model_config['equations'], m_inputs, Xm)
+        if f_net is not None:
+            plant = plant + evaluate_equations(f_config['equations'], m_inputs, Xm)
         u_rmse, u_max = _errors(u_nn[oks], Us[oks])
-        t_rmse, t_max = _errors(plant, Xs[:, n_y:])
-        m_rmse, m_max = _errors(model.predict_batch(Xm), Xs[:, n_y:])
+        t_rmse, t_max = _errors(plant[oks], Xs[oks, n_y:])
+        m_rmse, m_max = _errors(nn_plant(Xm)[oks], Xs[oks, n_y:])
         return u_rmse, u_max, t_rmse, t_max, m_rmse, m_max
 
     record['train_rmse'], record['train_max_abs'] = figures(Xc, U, ok)[:2]
@@ -694,7 +833,14 @@ def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
         u_rmse, u_max, t_rmse, t_max, _, _ = figures(Xr, Ur, okr)
         record['regions'].append({'bound': float(bound), 'rmse': u_rmse, 'max_abs': u_max,
                                   'target_rmse': t_rmse, 'target_max_abs': t_max})
-    record['closed_loop'] = closed_loop(ctl, model_config['equations'], c['closed_loop'])
+    if f_net is None:
+        record['closed_loop'] = closed_loop(ctl, model_config['equations'], c['closed_loop'])
+    else:
+        # The true plant under failure: the nominal equations plus the failure equations.
+        plant = [f'({a}) + ({b})' for a, b in zip(model_config['equations'],
+                                                  f_config['equations'])]
+        record['closed_loop'] = closed_loop(ctl, plant, c['closed_loop'])
+        record['closed_loop']['plant'] = plant
     return data
 
 
@@ -749,16 +895,29 @@ def train_artifacts(out_dir=MODELS_DIR, *, spec_path=SPEC_PATH, seed: int | None
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     search_dirs = [out_dir] + [Path(d) for d in model_dirs]
-    for n in list(wanted):
-        model = configs[n].get('model')
-        if (configs[n]['kind'] == 'nominal_controller' and model not in wanted
-                and not any((d / f'{model}.json').is_file() for d in search_dirs)):
-            log(f'[train] {n} needs {model}, which has no file yet: training it too')
-            wanted.insert(wanted.index(n), model)
-    order = ([n for n in wanted if configs[n]['kind'] == 'nominal_model']
-             + [n for n in wanted if configs[n]['kind'] == 'nominal_controller'])
+    for n in wanted:                    # grows while it is walked: dependencies of dependencies
+        for dep in _dependencies(configs[n]):
+            if (dep not in wanted
+                    and not any((d / f'{dep}.json').is_file() for d in search_dirs)):
+                log(f'[train] {n} needs {dep}, which has no file yet: training it too')
+                wanted.append(dep)
+    # Dependencies first: KINDS lists nominal models, nominal controllers, post-failure models
+    # (of a nominal model) and post-failure controllers (through both).
+    order = [n for kind in KINDS for n in wanted if configs[n]['kind'] == kind]
     saved = _set_torch_state(threads)
     results = {}
+
+    def trained(dep):
+        """The NnModel of a dependency and the sha256 of its file."""
+        if dep in results:
+            text = format_model_json(results[dep]['data'])
+            net = model_from_dict(results[dep]['data'], source=dep)
+        else:
+            path = next(d / f'{dep}.json' for d in search_dirs if (d / f'{dep}.json').is_file())
+            text = path.read_text(encoding='utf-8')
+            net = load_model(path, kind=configs[dep]['kind'], layers=configs[dep]['layers'])
+        return net, hashlib.sha256(text.encode('utf-8')).hexdigest()
+
     try:
         for n in order:
             c = configs[n]
@@ -766,18 +925,16 @@ def train_artifacts(out_dir=MODELS_DIR, *, spec_path=SPEC_PATH, seed: int | None
             if c['kind'] == 'nominal_model':
                 data = train_model(n, c, seed)
             else:
-                model_name = c['model']
-                if model_name in results:
-                    text = format_model_json(results[model_name]['data'])
-                    model = model_from_dict(results[model_name]['data'], source=model_name)
+                model, sha = trained(c['model'])
+                if c['kind'] == 'post_failure_model':
+                    data = train_post_failure_model(n, c, seed, model, configs[c['model']], sha)
                 else:
-                    path = next(d / f'{model_name}.json' for d in search_dirs
-                                if (d / f'{model_name}.json').is_file())
-                    text = path.read_text(encoding='utf-8')
-                    model = load_model(path, kind='nominal_model',
-                                       layers=configs[model_name]['layers'])
-                sha = hashlib.sha256(text.encode('utf-8')).hexdigest()
-                data = train_controller(n, c, seed, model, configs[model_name], sha)
+                    failure = None
+                    if c['kind'] == 'post_failure_controller':
+                        f_net, f_sha = trained(c['failure_model'])
+                        failure = (f_net, configs[c['failure_model']], f_sha)
+                    data = train_controller(n, c, seed, model, configs[c['model']], sha,
+                                            failure)
             seconds = time.perf_counter() - start
             path = out_dir / f'{n}.json'
             _write(path, format_model_json(data))
@@ -803,17 +960,25 @@ def _fmt(values) -> str:
 def _summary(name: str, data: Mapping, seconds: float) -> list[str]:
     t = data['training']
     opt = t['optimizer']
-    unit = 'u' if data['kind'] == 'nominal_controller' else 'y(k+1)'
+    controller = data['kind'].endswith('_controller')
+    unit = 'u' if controller else data['outputs'][0] if len(data['outputs']) == 1 else 'y(k+1)'
     lines = [f'[train] {name} ({"-".join(map(str, data["layers"]))}, {t["samples"]} samples, '
              f'{opt["method"]} {opt["iterations_run"]} it, {seconds:.1f} s)',
              f'  {unit} error  train rmse {_fmt(t["train_rmse"])}  test rmse '
              f'{_fmt(t["test_rmse"])}  test max {_fmt(t["test_max_abs"])}']
+    if data['kind'] == 'post_failure_model':
+        lines[-1] = lines[-1].replace('train rmse', 'train (target) rmse').replace(
+            'test rmse', 'test (failure equations) rmse')
+        lines.append(f'  target (plant with failure - NN nominal): test rmse '
+                     f'{_fmt(t["test_target_rmse"])} max {_fmt(t["test_target_max_abs"])}; NN '
+                     f'nominal error in it: rmse {_fmt(t["test_nominal_error_rmse"])} max '
+                     f'{_fmt(t["test_nominal_error_max_abs"])}')
     for region in t['regions']:
         lines.append(f'  |inputs| <= {region["bound"]:g}: rmse {_fmt(region["rmse"])}  max '
                      f'{_fmt(region["max_abs"])}' + (
                          f'  plant target rmse {_fmt(region["target_rmse"])} max '
                          f'{_fmt(region["target_max_abs"])}' if 'target_rmse' in region else ''))
-    if data['kind'] == 'nominal_controller':
+    if controller:
         s = t['search']
         lines.append(f'  search: {s["dropped"]} of {s["dropped"] + s["kept"]} samples dropped '
                      f'(test set: {t["test_dropped"]}); plant(y, C(y, t)) - t: rmse '
@@ -832,8 +997,8 @@ def _summary(name: str, data: Mapping, seconds: float) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog='python -m fda_regulator.train_models',
-        description='Train the NN nominal models and controllers of training.yaml into JSON '
-                    'model files (sections 4.3.1, 4.4.3).')
+        description='Train the NN nominal and post-failure models and controllers of '
+                    'training.yaml into JSON model files (sections 4.3.1, 4.4.3, 6.2.2).')
     parser.add_argument('--out', type=Path, default=MODELS_DIR,
                         help='folder of the model files (default: the package\'s models folder)')
     parser.add_argument('--seed', type=int, default=None, help='replace the seed of the spec')

@@ -1,5 +1,6 @@
 # Off-line stage of sections 4.3.1 (SISO cases 3 and 4) and 4.4.3 (MIMO): the NN nominal models
-# and the NN nominal controllers. Read by `python -m fda_regulator.train_models`
+# and the NN nominal controllers; of section 6.2.2 (case 4): the NN post-failure models and
+# controllers. Read by `python -m fda_regulator.train_models`
 # (scripts/train_models.sh), which writes <name>.json next to this file; re-running it with the
 # same seed reproduces those files byte for byte (see --check).
 #
@@ -33,6 +34,21 @@
 # - Errors are also reported on `regions`: every input within [-bound, bound]. The reference
 #   above swings to about +-0.98, so 1.0 covers the closed-loop operating region; 0.5 its
 #   central part.
+# - Post-failure bank of section 6.2.2 (failures (6.8) of case 4), `kind: post_failure_model`:
+#   the residual f_i of failure i on top of the NN nominal model named by `model`. As for the
+#   nominal models, "3,000 uniformly distributed random input signals from -1.5 to 1.5" is read
+#   as the box: the nominal model's inputs [y(k), y(k-1), u(k)] are drawn uniformly in
+#   [-1.5, 1.5]^3 (the network's own inputs in its `box`, the others in the nominal model's
+#   domain), the target is (nominal + f_i)(y, y1, u) - NN_nominal(y, y1, u) ("the differences
+#   between the system outputs and the outputs from the NN nominal model"), so the nominal
+#   model's error enters the target, and the network fits it on its own inputs (2-20-1 and
+#   1-20-1 see only part of them). The file records its errors both against f_i alone (test_*)
+#   and against the target (test_target_*).
+# - Post-failure controllers, `kind: post_failure_controller`: as the nominal controllers (the
+#   technique of section 4.3, 2,000 patterns), the search going through NN_nominal + NN_f_i
+#   (`model` + `failure_model`); targets no u in [-1.5, 1.5] reaches are dropped (counted).
+#   Closed-loop check on the true plant with failure i, the nominal equations plus f_i, with the
+#   reference of the nominal controllers.
 format: fda-nn-training
 version: 1
 seed: 0
@@ -118,3 +134,66 @@ artifacts:
       references:
         - {r: '0.2*sin(k*pi/100)', a: [0.6, 0.2]}
         - {r: '0.2*cos(k*pi/100)', a: [0.6, 0.2]}   # our choice for y2
+
+  # Section 6.2.2: post-failure bank of case 4, failures (6.8) of the nominal plant (4.13).
+  case4_post_failure_1_model:
+    kind: post_failure_model
+    description: Case 4 post failure 1 (6.8), 3-30-1 MLP, residual on case4_nominal_model
+    model: case4_nominal_model
+    layers: [3, 30, 1]
+    inputs: ['y(k)', 'y(k-1)', 'u(k)']
+    outputs: ['fy(k+1)']
+    equations: ['-(0.3*y(k) + 0.6*y(k-1) + u(k)**2 - 5*u(k)) + 0.06*y(k)**2 + 4*u(k)']
+    samples: 3000
+    optimizer: {iterations: 2500}
+
+  case4_post_failure_2_model:
+    kind: post_failure_model
+    description: Case 4 post failure 2 (6.8), 2-20-1 MLP, residual on case4_nominal_model
+    model: case4_nominal_model
+    layers: [2, 20, 1]
+    inputs: ['y(k)', 'u(k)']
+    outputs: ['fy(k+1)']
+    equations: ['0.05*y(k)*cos(u(k))']
+    samples: 3000
+
+  case4_post_failure_3_model:
+    kind: post_failure_model
+    description: Case 4 post failure 3 (6.8), 1-20-1 MLP, residual on case4_nominal_model
+    model: case4_nominal_model
+    layers: [1, 20, 1]
+    inputs: ['u(k)']
+    outputs: ['fy(k+1)']
+    equations: ['-0.8*u(k)**2 + 3.5*u(k)']
+    samples: 3000
+    optimizer: {iterations: 3000}   # 1,000 stop at a test RMSE of ~1e-5, 3,000 reach ~2e-6
+
+  case4_post_failure_1_controller:
+    kind: post_failure_controller
+    description: Case 4 post-failure 1 NN controller, 3-20-1 MLP searched through
+      case4_nominal_model + case4_post_failure_1_model
+    model: case4_nominal_model
+    failure_model: case4_post_failure_1_model
+    layers: [3, 20, 1]
+    inputs: ['y(k)', 'y(k-1)', 'y*(k+1)']
+    outputs: ['u(k)']
+
+  case4_post_failure_2_controller:
+    kind: post_failure_controller
+    description: Case 4 post-failure 2 NN controller, 3-20-1 MLP searched through
+      case4_nominal_model + case4_post_failure_2_model
+    model: case4_nominal_model
+    failure_model: case4_post_failure_2_model
+    layers: [3, 20, 1]
+    inputs: ['y(k)', 'y(k-1)', 'y*(k+1)']
+    outputs: ['u(k)']
+
+  case4_post_failure_3_controller:
+    kind: post_failure_controller
+    description: Case 4 post-failure 3 NN controller, 3-10-1 MLP searched through
+      case4_nominal_model + case4_post_failure_3_model
+    model: case4_nominal_model
+    failure_model: case4_post_failure_3_model
+    layers: [3, 10, 1]
+    inputs: ['y(k)', 'y(k-1)', 'y*(k+1)']
+    outputs: ['u(k)']
