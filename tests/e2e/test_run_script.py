@@ -145,3 +145,27 @@ def test_each_case_2_to_4_scenario_runs_briefly(tmp_path, index, name):
     if law == 'search':
         assert summary['search_steps'] > 0 and summary['search_iterations_max'] is not None
         assert summary['bounded'] is True
+
+
+CHAPTER_6 = sorted(p.stem for p in (ROOT / 'scenarios').glob('s6_*.yaml'))
+
+
+@pytest.mark.parametrize('name', CHAPTER_6)
+def test_each_chapter_6_scenario_runs_briefly(tmp_path, name):
+    out = tmp_path / 'run'
+    run_sh('--scenario', name, '--steps', '150', '--out', str(out), '--no-plots')
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['steps'] == 150 and summary['bounded'] is True
+    assert summary['status_timeline'][0] == [0, 'NOMINAL', '']
+    assert abs(sum(summary['status_fractions'].values()) - 1.0) < 1e-3
+
+
+def test_default_run_is_6_2_1_1_with_every_node_its_own_process(tmp_path):
+    out = tmp_path / 'run'
+    run_sh('--processes', '--out', str(out))
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['scenario'] == 's6_2_1_1_anticipated_then_combined'
+    assert [t[1] for t in summary['status_timeline']] == [
+        'NOMINAL', 'UNANTICIPATED', 'ANTICIPATED', 'UNANTICIPATED']
+    assert (out / 'logs' / 'diagnosis.log').exists()
+    assert (out / 'plots' / 'status.png').exists()

@@ -81,8 +81,8 @@ def test_no_false_alarm_status_without_noise(name):
     ('s6_2_2_1_nn_anticipated_then_unanticipated', 70, 'post_failure_3', 314),
     ('s6_2_2_3_nn_anticipated_then_unanticipated', 68, 'post_failure_1', 523),
 ])
-def test_6_2_2_nn_bank_recognizes_the_anticipated_failure_then_the_unanticipated(name, onset,
-                                                                                  model, second):
+def test_6_2_2_nn_bank_recognizes_the_anticipated_then_the_unanticipated(name, onset, model,
+                                                                         second):
     s, out = run(name)
     changes = timeline(out)
     recognized = [k for k, st, m in changes if st == ANTICIPATED and m == model]

@@ -51,7 +51,7 @@ def resolve_scenario(name_or_path: str) -> pathlib.Path:
 def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog='run.sh', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument('--scenario', default='s4_1_1_1_abrupt',
+    ap.add_argument('--scenario', default='s6_2_1_1_anticipated_then_combined',
                     help='scenario name (scenarios/NAME.yaml) or path (default: %(default)s)')
     ap.add_argument('--out', default=None, help='run folder (default: runs/<scenario>-<time>)')
     ap.add_argument('--mode', choices=MODES, default=None, help='override the scenario mode')

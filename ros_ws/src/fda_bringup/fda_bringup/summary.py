@@ -246,10 +246,13 @@ def table(summary: dict) -> str:
             'first_out_of_bounds_step', 'estimator_start_step', 'estimator_converged_step',
             'estimator_rms_error', 'regulator_us_p50', 'regulator_us_p99',
             'search_iterations_p50', 'search_iterations_max', 'inequality_held_fraction',
-            'deadline_misses',
+            'first_recognition_step', 'compute_saving_vs_unanticipated',
+            'step_saving_vs_unanticipated', 'deadline_misses',
             'steps_per_s', 'wall_s')
     rows = []
     for key in keys:
+        if key not in summary:
+            continue
         value = summary.get(key)
         if isinstance(value, float):
             value = f'{value:.6g}'
