@@ -354,8 +354,206 @@ def test_same_seed_gives_bit_identical_parameters():
 
 def test_options_are_validated():
     for bad in ({'max_iterations': 0}, {'mu_decrease': 1.5}, {'mu_initial': 0.0},
-                {'min_gradient': -1.0}, {'max_alpha_ratio': 0.0}):
+                {'min_gradient': -1.0}, {'max_alpha_ratio': 0.0}, {'damping': 'nielsen'},
+                {'mu_tau': 0.0}):
         with pytest.raises(ValueError):
             LmbrOptions(**bad)
     with pytest.raises(ValueError):
         LmbrNetwork(layers=(3, 2, 2, 1))
+
+
+# ------------------------------------------------------------------ damping 'gain_ratio'
+GAIN = LmbrOptions(damping='gain_ratio')
+DAMPING = lmbr.DAMPING_SCHEDULES
+
+
+@pytest.mark.parametrize('layers', NETS)
+def test_one_gain_ratio_iteration_is_nielsens_step_and_update(layers):
+    """Written-out Nielsen (1999): mu from tau max diag(beta J^T J + alpha I), x2, x4, ... on
+    failed trials, then x max(1/3, 1 - (2 rho - 1)^3) from the gain ratio of the step."""
+    X, T = _data(25, layers)
+    opts = LmbrOptions(max_iterations=1, damping='gain_ratio')
+    net = LmbrNetwork(layers=layers, seed=2, options=opts)
+    assert math.isnan(net.mu)                              # set by the first fit
+    w0 = net.parameters
+    e, jac = net.residual_jacobian(X, T)
+    alpha, beta = _init_hyperparameters(net, X, T)
+    p = net.n_params
+    a = beta * jac.T @ jac + alpha * np.eye(p)
+    grad = beta * jac.T @ e + alpha * w0                   # grad F / 2
+    mu = opts.mu_tau * np.max(np.diag(a))
+    res = net.fit(X, T)
+    assert (res.iterations, res.stop) == (1, 'iterations')
+    failed = res.evaluations - 2
+    mu *= 2.0 ** (failed * (failed + 1) // 2)              # nu = 2, 4, 8, ...
+    step = np.linalg.solve(a + mu * np.eye(p), grad)
+    np.testing.assert_allclose(net.parameters, w0 - step, rtol=1e-9, atol=1e-12)
+    before = beta * (e @ e) + alpha * (w0 @ w0)
+    after = beta * res.sse + alpha * res.ssw               # at the step's alpha, beta
+    model = before - (beta * np.sum((e - jac @ step) ** 2) + alpha * np.sum((w0 - step) ** 2))
+    assert model == pytest.approx(step @ grad + mu * (step @ step), rel=1e-9)   # L(0) - L(h)
+    rho = (before - after) / model
+    assert rho > 0.0
+    assert res.mu == pytest.approx(mu * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), rel=1e-9)
+
+
+@pytest.mark.parametrize('layers', NETS)
+def test_gain_ratio_decreases_f_at_fixed_hyperparameters(layers):
+    X, T = _data(20, layers, seed=1)
+    net = LmbrNetwork(layers=layers, seed=0, options=GAIN)
+    net.fit(X, T)
+    alpha, beta = net.alpha, net.beta
+    net.options = LmbrOptions(damping='gain_ratio', max_iterations=1, min_gradient=0.0)
+    values = [net.objective(X, T, alpha=alpha, beta=beta)]
+    for _ in range(80):
+        res = net.fit(X, T, alpha=alpha, beta=beta)
+        values.append(net.objective(X, T, alpha=alpha, beta=beta))
+        assert res.objective == pytest.approx(values[-1], rel=1e-12)
+        if res.iterations:
+            assert values[-1] < values[-2]
+        else:
+            assert values[-1] == values[-2] and res.stop in ('mu_max', 'gradient')
+    assert all(b <= a for a, b in zip(values, values[1:]))
+    assert values[-1] < 0.9 * values[0]
+
+
+def test_gain_ratio_converges_on_smooth_functions():
+    x = np.linspace(-2.0, 2.0, 25)[:, None]
+    net = LmbrNetwork(layers=(1, 4, 1), seed=0, options=GAIN)
+    for _ in range(60):
+        res = net.fit(x, np.sin(1.5 * x))
+    assert math.sqrt(res.sse / 25) < 0.01      # the target's rms is 0.7
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-1.0, 1.0, (25, 3))
+    net = LmbrNetwork(layers=(3, 4, 1), seed=0, options=GAIN)
+    for _ in range(100):
+        res = net.fit(X, _smooth(X))
+    assert math.sqrt(res.sse / 25) < 0.03
+    assert 1.0 < res.gamma < net.n_params
+    test = rng.uniform(-1.0, 1.0, (200, 3))
+    assert np.sqrt(np.mean((net.predict_batch(test) - _smooth(test)) ** 2)) < 0.1
+
+
+def test_gain_ratio_reaches_scipy_converged_objective():
+    """At fixed alpha, beta from a warm start: scipy's converged F (MINPACK, default
+    tolerances) within 150 LM iterations, and in fewer evaluations than trainbr's schedule
+    needs from the same start and mu (it does not always get there in 300 iterations)."""
+    pytest.importorskip('scipy')
+    for window, seed in [(10, 0), (20, 1), (25, 2), (20, 3), (15, 5)]:
+        X, T = _data(window, (3, 3, 1), seed=seed)
+        net = LmbrNetwork(layers=(3, 3, 1), seed=seed,
+                          options=LmbrOptions(max_iterations=3, damping='gain_ratio'))
+        net.fit(X, T)
+        alpha, beta = net.alpha, net.beta
+        _, target, _ = lmbr.scipy_window_fit(net, X, T, alpha=alpha, beta=beta)
+        target = target * (1.0 + 1e-9) + 1e-12
+        evaluations = {}
+        for damping in DAMPING:
+            ours = net.copy()
+            ours.options = LmbrOptions(max_iterations=1, min_gradient=0.0, damping=damping)
+            iterations = evaluations[damping] = 0
+            while ours.objective(X, T, alpha=alpha, beta=beta) > target and iterations < 300:
+                res = ours.fit(X, T, alpha=alpha, beta=beta)
+                assert res.stop == 'iterations'
+                iterations += 1
+                evaluations[damping] += res.evaluations - 1
+            if damping == 'gain_ratio':
+                assert ours.objective(X, T, alpha=alpha, beta=beta) <= target
+                assert iterations <= 150
+        assert evaluations['gain_ratio'] < evaluations['matlab']
+
+
+@pytest.mark.parametrize('damping', DAMPING)
+def test_same_seed_gives_bit_identical_results_for_both_schedules(damping):
+    X, T = _narma(400, 2)
+
+    def run(seed):
+        est = WindowEstimator(layers=(3, 3, 1), window=10, seed=seed,
+                              options=LmbrOptions(damping=damping))
+        results = []
+        for k in range(len(X)):
+            est.add(X[k], T[k])
+            if est.ready:
+                results.append(est.fit())
+        return est.network.parameters, results
+
+    (a, res_a), (b, res_b) = run(7), run(7)
+    assert np.array_equal(a, b) and res_a == res_b
+    assert not np.array_equal(a, run(8)[0])
+
+
+@pytest.mark.parametrize('case', ['few_errors', 'zero_targets', 'exact_targets', 'tiny_targets'])
+def test_gain_ratio_hyperparameters_stay_valid(case):
+    rng = np.random.default_rng(4)
+    n = 5 if case == 'few_errors' else 20
+    X = rng.uniform(-1.0, 1.0, (n, 3))
+    T = {'few_errors': rng.normal(0.0, 0.5, (n, 2)), 'zero_targets': np.zeros((n, 2)),
+         'exact_targets': _exact_targets(X), 'tiny_targets': 1e-9 * rng.standard_normal((n, 2))}
+    net = LmbrNetwork(layers=(3, 4, 2), seed=0, options=GAIN)
+    for _ in range(60):
+        res = net.fit(X, T[case])
+        assert 0.0 < res.gamma <= net.n_params
+        for value in (res.alpha, res.beta, res.objective, res.mu):
+            assert math.isfinite(value) and value > 0.0
+        assert net.finite()
+        assert res.stop in lmbr.STOP_REASONS
+    if case == 'exact_targets':
+        assert res.sse < 1e-6
+
+
+def test_gain_ratio_warm_start_singular_and_nonfinite_cases():
+    X, T = _data(20, (3, 3, 1))
+    net = LmbrNetwork(layers=(3, 3, 1), seed=1,
+                      options=LmbrOptions(max_iterations=2, damping='gain_ratio'))
+    net.fit(X, T)
+    net.fit(X, T)
+    once = LmbrNetwork(layers=(3, 3, 1), seed=1,
+                       options=LmbrOptions(max_iterations=4, damping='gain_ratio'))
+    once.fit(X, T)     # nu is 2 after every accepted step: two calls of 2 = one call of 4
+    np.testing.assert_allclose(once.parameters, net.parameters, rtol=1e-9, atol=1e-12)
+    assert once.mu == pytest.approx(net.mu, rel=1e-9)
+    net.mu = 123.0     # an assigned mu is the warm start; with reset_mu, tau's rule again
+    twin = net.copy()
+    twin.options = LmbrOptions(max_iterations=1, damping='gain_ratio', reset_mu=True)
+    first = net.copy()
+    first.options = twin.options
+    first.mu = math.nan
+    assert twin.fit(X, T).mu == first.fit(X, T).mu
+    X4, T4 = _data(4, (3, 3, 1))      # N_e = 4 < 16 parameters: J^T J singular
+    plain = LmbrNetwork(layers=(3, 3, 1),
+                        options=LmbrOptions(regularization=False, damping='gain_ratio'))
+    with np.errstate(all='raise'):
+        for _ in range(20):
+            plain.fit(X4, T4)
+    assert plain.finite()
+    T4[1, 0] = np.nan
+    fresh = LmbrNetwork(layers=(3, 3, 1), options=GAIN)
+    res = fresh.fit(X4, T4)
+    assert res.stop == 'nonfinite' and res.iterations == 0 and fresh.alpha is None
+
+
+def test_gain_ratio_restarts_a_dead_hidden_layer():
+    """As test_dead_hidden_layer_is_restarted_on_line: the schedule does not avoid the dead
+    fixed point, the restart (which re-initializes mu from mu_tau) still gets out of it."""
+    X, T = _narma(600, 0)
+
+    def one_step_mse(options):
+        est = WindowEstimator(layers=(3, 3, 1), window=20, seed=0, options=options)
+        errors, restarts = [], 0
+        for k in range(len(X) - 1):
+            est.add(X[k], T[k])
+            if est.ready:
+                res = est.fit()
+                restarts += res.restarted
+                assert math.isfinite(res.mu) and res.mu > 0.0
+                if k >= 300:
+                    errors.append(float(est.predict(X[k + 1])[0] - T[k + 1, 0]) ** 2)
+        return np.mean(errors), restarts, est.network
+
+    dead_mse, restarts, dead = one_step_mse(LmbrOptions(damping='gain_ratio',
+                                                        restart_dead=False))
+    assert restarts == 0 and not np.abs(dead.parameters[:-1]).any()
+    live_mse, restarts, _ = one_step_mse(GAIN)
+    assert restarts >= 1
+    assert live_mse < 0.25 * dead_mse
+    assert live_mse < 0.1 * T[300:].var()

@@ -62,6 +62,7 @@ class EstimatorSpec:
     warmup: int = 0        # samples collected after the alarm before the estimator is used
     min_gradient: float = 1e-7    # LM stops when |dF/dw| falls below this (lmbr)
     objective_tolerance: float = 0.0  # LM stops when F decreases by less than this fraction
+    damping: str = 'matlab'       # LM damping schedule: 'matlab' (trainbr's) or 'gain_ratio'
 
     @property
     def shared(self) -> bool:
@@ -194,7 +195,8 @@ DEFAULTS: dict[str, Any] = {
         'estimator': {'type': 'backprop', 'layers': [2, 30, 30, 1], 'inputs': ['y(k)', 'y(k-1)'],
                       'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh',
                       'window': 20, 'max_iterations': 5, 'regularization': True,
-                      'warmup': None, 'min_gradient': 1e-7, 'objective_tolerance': 0.0},
+                      'warmup': None, 'min_gradient': 1e-7, 'objective_tolerance': 0.0,
+                      'damping': 'matlab'},
         'search': {'learning_rate': 1.0, 'rate_min': 1e-6, 'rate_max': 1e6, 'increase': 1.5,
                    'decrease': 0.5, 'max_iterations': 20, 'u_tolerance': 1e-6,
                    'start': 'compensated'},
@@ -569,7 +571,9 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
                               nonnegative=True),
         objective_tolerance=f.number(est['objective_tolerance'],
                                      'regulator.estimator.objective_tolerance',
-                                     nonnegative=True))
+                                     nonnegative=True),
+        damping=f.choice(est['damping'], 'regulator.estimator.damping',
+                         ('matlab', 'gain_ratio')))
     if est['warmup'] is None:
         est['warmup'] = warmup
     sea = regulator['search'] = f.mapping(regulator['search'], 'regulator.search',

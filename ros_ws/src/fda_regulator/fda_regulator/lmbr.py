@@ -17,7 +17,9 @@ preallocated work arrays: an analytic Jacobian, no Python loop over samples.
 
 Two guards go beyond trainbr, both needed by the on-line, warm-started use on tiny windows
 (see ``LmbrOptions``): a cap on alpha / beta, and the restart of a network whose hidden layer
-the evidence updates have switched off for good.
+the evidence updates have switched off for good. Besides trainbr's damping schedule (mu / 10
+after a success, x 10 after a failed trial) the gain-ratio schedule of Nielsen (1999) is
+available (``LmbrOptions.damping``); it fits the same objective with the same evidence updates.
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 STOP_REASONS = ('iterations', 'gradient', 'objective', 'mu_max', 'nonfinite')
+DAMPING_SCHEDULES = ('matlab', 'gain_ratio')
 
 _MU_MIN = 1e-20        # trainbr: mu never falls below this
 _SS_FLOOR = 1e-100     # floor of E_D and E_W in alpha, beta (keeps both finite)
@@ -47,8 +50,9 @@ class LmbrOptions:
     max_iterations : int
         LM iterations (accepted steps) per ``fit`` call; bounded for on-line use.
     mu_initial, mu_decrease, mu_increase, mu_max : float
-        Marquardt damping: start value, factor on a successful step, factor on a failed trial,
-        and the value above which the fit gives up (stop 'mu_max').
+        Marquardt damping: start value, factor on a successful step, factor on a failed trial
+        (the three of damping 'matlab'), and the value above which the fit gives up (stop
+        'mu_max', both schedules).
     min_gradient : float
         Stop when the norm of the gradient of F, 2 (beta J^T e + alpha w), is below this.
     objective_tolerance : float
@@ -56,9 +60,10 @@ class LmbrOptions:
     regularization : bool
         False: plain LM on the SSE (alpha = 0, beta = 1, no evidence updates).
     reset_mu : bool
-        True: every ``fit`` call starts from ``mu_initial`` as MATLAB's train() does. False
-        (default): mu is warm-started from the previous call like the weights, alpha and beta
-        (it is still reset once it has exceeded ``mu_max``).
+        True: every ``fit`` call starts from the initial mu (``mu_initial``, or mu_tau's rule
+        under 'gain_ratio') as MATLAB's train() does. False (default): mu is warm-started
+        from the previous call like the weights, alpha and beta (it is still reset once it has
+        exceeded ``mu_max``).
     max_alpha_ratio : float
         Cap on alpha / (beta N), N the samples in the window (not in MATLAB; inf disables it).
         On a window without significant structure the evidence updates drive alpha to
@@ -80,6 +85,23 @@ class LmbrOptions:
         max|W1| max|W2| max|x|, below 1e-9 max|t| of the window, the next fit starts from a
         fresh initialization (the seeded stream continued) with the hyperparameters reset
         as at the first fit; FitResult.restarted reports it.
+    damping : str
+        The mu schedule. 'matlab' (default): trainbr's, mu * mu_decrease after a successful
+        trial, mu * mu_increase after a failed one. 'gain_ratio': Nielsen's (1999; Madsen,
+        Nielsen & Tingleff, Methods for non-linear least squares problems, sec. 3.2) from the
+        gain ratio rho = (F(w) - F(w + h)) / (L(0) - L(h)) of the step h, L the Gauss-Newton
+        model of F = beta E_D + alpha E_W (alpha, beta those of the step): a trial that lowers
+        F is accepted (as in 'matlab') and mu *= max(1/3, 1 - (2 rho - 1)^3), nu = 2; a
+        failed trial gives mu *= nu, nu *= 2 (nu starts at 2 every call). Fewer failed trials
+        and longer steps: at fixed alpha, beta it reaches a lower F per evaluation (the case-4
+        comparison with scipy's MINPACK in ``fda_bringup.bench``); 'matlab' stays the default
+        because it was the more robust one in closed loop.
+    mu_tau : float
+        'gain_ratio' only: mu starts (at the first fit, after a restart, after mu_max, or at
+        every call with ``reset_mu``) at mu_tau * max diag(beta J^T J + alpha I), Nielsen's
+        tau, instead of the absolute ``mu_initial``: beta ranges over many decades with the
+        target scale (1e2 .. 1e7 in the 4.4 runs), and this keeps the relative damping of the
+        first step, from a random start, the same whatever that scale.
     """
 
     max_iterations: int = 5
@@ -93,6 +115,8 @@ class LmbrOptions:
     reset_mu: bool = False
     max_alpha_ratio: float = 1e4
     restart_dead: bool = True
+    damping: str = 'matlab'
+    mu_tau: float = 1e-3
 
     def __post_init__(self) -> None:
         if self.max_iterations < 1:
@@ -105,6 +129,10 @@ class LmbrOptions:
             raise ValueError('min_gradient and objective_tolerance must be >= 0')
         if not self.max_alpha_ratio > 0.0:
             raise ValueError('max_alpha_ratio must be > 0')
+        if self.damping not in DAMPING_SCHEDULES:
+            raise ValueError(f'damping must be one of {DAMPING_SCHEDULES}, got {self.damping!r}')
+        if not self.mu_tau > 0.0:
+            raise ValueError('mu_tau must be > 0')
 
 
 @dataclass
@@ -125,12 +153,13 @@ class FitResult:
         Effective number of parameters, in (0, n_params]; n_params without regularization,
         NaN when alpha and beta were held fixed.
     mu : float
-        Marquardt damping after the fit.
+        Marquardt damping after the fit (trainbr's mu, in the units of F's curvature, for
+        both schedules).
     stop : str
         'iterations' (max_iterations steps taken), 'gradient' (|grad F| < min_gradient),
         'objective' (relative decrease < objective_tolerance), 'mu_max' (no trial lowered F
         before mu exceeded mu_max, or earlier, once the largest decrease still possible was
-        below the rounding of F; the next call restarts from mu_initial), or 'nonfinite'
+        below the rounding of F; the next call restarts from the initial mu), or 'nonfinite'
         (the data gave a non-finite error: nothing was changed).
     initial_objective : float
         F at the start of the call, with the hyperparameters the call started with.
@@ -256,7 +285,8 @@ class LmbrNetwork:
     gamma : float
         Effective number of parameters of the last fit (n_params before the first).
     mu : float
-        Marquardt damping carried to the next fit.
+        Marquardt damping carried to the next fit (NaN under damping 'gain_ratio' until a
+        fit sets it from mu_tau; any value assigned is used as the warm start).
     """
 
     def __init__(self, *, layers: Sequence[int], seed: int = 0,
@@ -316,7 +346,8 @@ class LmbrNetwork:
         else:
             self.alpha, self.beta = 0.0, 1.0
         self.gamma = float(self.n_params)
-        self.mu = self.options.mu_initial
+        # NaN: set from mu_tau by the next fit (not <= mu_max, so _fit initializes it)
+        self.mu = self.options.mu_initial if self.options.damping == 'matlab' else math.nan
 
     @property
     def parameters(self) -> np.ndarray:
@@ -490,12 +521,20 @@ class LmbrNetwork:
             alpha = min(p / (2.0 * max(ssw, _SS_FLOOR)), opt.max_alpha_ratio * beta * work.n)
         else:
             alpha, beta = self.alpha, self.beta
-        mu = self.mu
-        if opt.reset_mu or not mu <= opt.mu_max:
-            mu = opt.mu_initial
         objective = initial_objective = beta * sse + alpha * ssw
         gamma = self.gamma
         self._jacobian(work, cur)
+        gain_ratio = opt.damping == 'gain_ratio'
+        mu = self.mu
+        if opt.reset_mu or not mu <= opt.mu_max:   # also NaN: not set yet
+            if gain_ratio:   # tau max diag(beta J^T J + alpha I) (Nielsen; see mu_tau)
+                mu = opt.mu_tau * (beta * float(work.diag0.max()) + alpha)
+                if not mu >= _MU_MIN:    # also NaN
+                    mu = _MU_MIN
+                elif mu > opt.mu_max:
+                    mu = opt.mu_max
+            else:
+                mu = opt.mu_initial
 
         # The hot loop, everything bound to locals. Every solve uses the system divided by
         # beta, (J^T J + c I) dw = J^T e + (alpha / beta) w with c = (mu + alpha) / beta: the
@@ -515,6 +554,7 @@ class LmbrNetwork:
         mu_dec, mu_inc, mu_max = opt.mu_decrease, opt.mu_increase, opt.mu_max
         min_grad2 = opt.min_gradient ** 2
         ratio_cap = opt.max_alpha_ratio * work.n
+        nu = 2.0   # gain_ratio: factor of the next failed trial
         evaluations = 1
         iterations = 0
         stop = 'iterations'
@@ -540,11 +580,24 @@ class LmbrNetwork:
                 objective_t = beta * sse_t + alpha * ssw_t
                 evaluations += 1
                 if objective_t < objective:   # False for NaN too
-                    mu *= mu_dec
+                    if gain_ratio:
+                        # L(0) - L(h) = beta g.dw + mu dw.dw (> 0: the matrix is positive
+                        # definite), from (beta J^T J + alpha I + mu I) dw = beta g
+                        model = beta * float(dot(g, dw)) + mu * float(dot(dw, dw))
+                        gain = (objective - objective_t) / model if model > 0.0 else 1.0
+                        r = 2.0 * gain - 1.0
+                        mu *= max(1.0 / 3.0, 1.0 - r * r * r)
+                        nu = 2.0
+                    else:
+                        mu *= mu_dec
                     if mu < _MU_MIN:
                         mu = _MU_MIN
                     break
-                mu *= mu_inc
+                if gain_ratio:
+                    mu *= nu
+                    nu *= 2.0
+                else:
+                    mu *= mu_inc
                 # A larger mu only shortens the step. Once even this one could not lower F
                 # by more than its rounding (the model decrease is at most 2 beta g.dw), the
                 # remaining trials up to mu_max are wasted: stop as trainbr would, early.

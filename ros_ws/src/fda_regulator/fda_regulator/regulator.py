@@ -149,7 +149,8 @@ class Regulator:
             options = LmbrOptions(max_iterations=spec.max_iterations,
                                   regularization=spec.regularization,
                                   min_gradient=spec.min_gradient,
-                                  objective_tolerance=spec.objective_tolerance)
+                                  objective_tolerance=spec.objective_tolerance,
+                                  damping=spec.damping)
             # fitted from its first sample on (the window fills while it learns); it drives
             # u(k) once ``warmup`` samples are in
             self.estimators = [WindowEstimator(layers=spec.layers, window=spec.window,
