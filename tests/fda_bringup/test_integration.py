@@ -43,7 +43,10 @@ def test_in_process_run_writes_the_run_folder(tmp_path):
     # every step on every topic, in order; only a start-up re-send of step 0 may repeat
     from fda_bringup.bag import read_bag
     from fda_plant.topics import FINAL_STEP_OFFSET
-    for topic, msgs in read_bag(out / 'bag').items():
+    bag = read_bag(out / 'bag')
+    (_, truth), = bag.pop('ground_truth')     # the failure schedule, once
+    assert list(truth.onsets) == [20, 100]
+    for topic, msgs in bag.items():
         steps = [m.step for _, m in msgs]
         expected = list(range(300 + FINAL_STEP_OFFSET[topic] + 1))
         assert sorted(set(steps)) == expected, topic

@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DiagnosisStatus.msg"
   "msg/RegulatorState.msg"
   "msg/PlantTruth.msg"
+  "msg/FailureSchedule.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -71,7 +71,7 @@ class BagRecorder:
     """
 
     def __init__(self, path: str | pathlib.Path, topics: Mapping[str, str], *,
-                 typestore=None) -> None:
+                 typestore=None, chunk_messages: int = 500) -> None:
         self.path = pathlib.Path(path)
         store = typestore or fda_typestore()
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
@@ -80,10 +80,24 @@ class BagRecorder:
                              for topic, msgtype in topics.items()}
         self.closed = False
         self.count = 0
+        self.chunk_messages = chunk_messages
 
     def write(self, topic: str, timestamp_ns: int, raw: bytes | memoryview) -> None:
         self._writer.write(self._connections[topic], timestamp_ns, raw)
         self.count += 1
+        if self.count % self.chunk_messages == 0:
+            self.flush()
+
+    def flush(self) -> None:
+        """Close the pending MCAP chunk and push it to the file. rosbags buffers up to 1 MiB
+        per chunk in memory; a recorder killed with SIGKILL loses only the open chunk, and a
+        truncated bag is read up to its last complete chunk (:func:`read_raw`)."""
+        storage = getattr(self._writer, 'storage', None)
+        chunk = getattr(storage, 'chunk', None)
+        if chunk is None or not chunk.bio.tell():
+            return
+        storage.close_chunk()
+        storage.bio.flush()
 
     def close(self) -> None:
         if not self.closed:
@@ -116,3 +130,58 @@ def message_class(msgtype: str):
     import importlib
     package, _, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+class BagReadError(Exception):
+    """A file that is no readable bag at all (one-line error for the scripts, exit code 2)."""
+
+
+def read_raw(path: str | pathlib.Path) -> tuple[list, dict, str]:
+    """The raw CDR messages of a bag, tolerating a truncated file.
+
+    Parameters
+    ----------
+    path : run folder, bag folder or .mcap file
+
+    Returns
+    -------
+    messages : list of (topic, timestamp_ns, raw bytes), in log order
+    types : {topic: message type}
+    note : '' for a complete bag, else how much was recovered and why
+    """
+    path = pathlib.Path(path)
+    if (path / 'bag').is_dir():
+        path = path / 'bag'
+    try:
+        with Reader(path) as reader:
+            types = {c.topic: c.msgtype for c in reader.connections}
+            messages = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+        return messages, types, ''
+    except Exception as err:  # noqa: BLE001 - any rosbags failure: try the MCAP file itself
+        first_error = err
+    files = [path] if path.suffix == '.mcap' else sorted(path.glob('*.mcap'))
+    if not files:
+        raise BagReadError(f'{path}: not a bag ({first_error})')
+    return _read_mcap_tolerant(files[0], first_error)
+
+
+def _read_mcap_tolerant(file: pathlib.Path, first_error: Exception) -> tuple[list, dict, str]:
+    # A recorder killed mid-run leaves no summary section and maybe half a chunk: the stream
+    # reader goes through the chunks in order and the last complete one is where it stops.
+    from mcap.reader import NonSeekingReader
+    messages, types = [], {}
+    reason = ''
+    try:
+        with open(file, 'rb') as stream:
+            reader = NonSeekingReader(stream)   # the summary at the end may be missing
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                types[channel.topic] = schema.name if schema else ''
+                messages.append((channel.topic, message.log_time, bytes(message.data)))
+    except Exception as err:  # noqa: BLE001 - the truncation point
+        reason = 'the file ends inside a chunk' if type(err).__name__ == 'EndOfFile' else \
+            f'{type(err).__name__}: {err}'
+    if not messages:
+        raise BagReadError(f'{file}: no readable messages ({reason or first_error})')
+    note = (f'{file}: recovered {len(messages)} messages up to the last complete chunk'
+            + (f' ({reason})' if reason else ''))
+    return messages, types, note

@@ -48,7 +48,8 @@ def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
         params['diagnosis'] = {'ros__parameters': {'scenario': scenario_file}}
     if bag:
         topics = [t for t in TYPES if diagnosis or t != DIAGNOSIS_STATUS]
-        params['recorder'] = {'ros__parameters': {'bag': bag, 'steps': steps, 'topics': topics}}
+        params['recorder'] = {'ros__parameters': {'bag': bag, 'steps': steps, 'topics': topics,
+                                                  'scenario': scenario_file}}
     return params
 
 

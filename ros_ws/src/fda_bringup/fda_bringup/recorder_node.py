@@ -9,7 +9,8 @@ import sys
 
 from fda_plant.errors import FdaError
 from fda_plant.ros_common import Param, declare, subscription, run_node
-from fda_plant.topics import TYPES
+from fda_plant.scenario import load_scenario
+from fda_plant.topics import GROUND_TRUTH, GROUND_TRUTH_TYPE, TYPES
 from rclpy.node import Node
 
 from .bag import BagRecorder, RunCompletion, message_class, step_of
@@ -21,7 +22,21 @@ PARAMS = (
     Param('steps', 0, 'stop after the last step of an N-step run; 0: record until stopped',
           low=0, high=10_000_000),
     Param('topics', list(TYPES), 'topics to record (relative names)'),
+    Param('scenario', '', 'scenario file of a simulated run: its failure schedule is written '
+          'into the bag as ground truth (topic ground_truth); empty: none'),
 )
+
+
+def failure_schedule(scenario):
+    """The FailureSchedule message (ground truth) of ``scenario``."""
+    from fda_msgs.msg import FailureSchedule
+    f = scenario.failures
+    return FailureSchedule(
+        scenario=scenario.name, names=[x.name for x in f], onsets=[x.onset for x in f],
+        profiles=[x.profile for x in f], alphas=[float(x.alpha) for x in f],
+        origins=[-1 if x.origin is None else x.origin for x in f],
+        expressions=[x.expression.source for x in f], channels=[x.channel for x in f],
+        bank_models=[x.bank_model for x in f])
 
 
 class RecorderNode(Node):
@@ -36,13 +51,20 @@ class RecorderNode(Node):
         if unknown:
             raise FdaError(f'parameter topics: unknown topic {unknown[0]!r}')
         topics = {t: TYPES[t] for t in p['topics']}
+        schedule = failure_schedule(load_scenario(p['scenario'])) if p['scenario'] else None
         try:
-            self.recorder = BagRecorder(p['bag'], topics)
+            self.recorder = BagRecorder(p['bag'], {**topics, **(
+                {GROUND_TRUTH: GROUND_TRUTH_TYPE} if schedule is not None else {})})
         except Exception as err:  # rosbags raises its own errors for an existing folder etc.
             raise FdaError(f'parameter bag: cannot write {p["bag"]}: {err}') from err
         self.completion = RunCompletion(p['steps'], topics) if p['steps'] else None
         self.finished = False
         self._clock = self.get_clock()
+        if schedule is not None:
+            from rclpy.serialization import serialize_message
+            schedule.header.stamp = self._clock.now().to_msg()
+            self.recorder.write(GROUND_TRUTH, self._clock.now().nanoseconds,
+                                serialize_message(schedule))
         for topic, msgtype in topics.items():
             subscription(self, message_class(msgtype), topic, self._callback(topic), raw=True)
 

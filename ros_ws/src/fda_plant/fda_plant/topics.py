@@ -19,6 +19,10 @@ TYPES = {
     DIAGNOSIS_STATUS: 'fda_msgs/msg/DiagnosisStatus',
 }
 
+# Written by the recorder itself, once, at the start of a simulated run (not a live topic).
+GROUND_TRUTH = 'ground_truth'              # fda_msgs/FailureSchedule
+GROUND_TRUTH_TYPE = 'fda_msgs/msg/FailureSchedule'
+
 # Step of the last message of each topic in a run of N steps, as N + offset: commands answer
 # samples 0 .. N-1, statuses and outputs cover 0 .. N.
 FINAL_STEP_OFFSET = {PLANT_OUTPUT: 0, COMMAND: -1, REGULATOR_STATE: -1, FAULT_STATUS: 0,

@@ -1,0 +1,227 @@
+"""Bag replay into a live graph: ``scripts/replay.sh BAG [--rate X | --lockstep] ...``.
+
+Republishes recorded topics from the bag's raw CDR (the bag's own message types), so live
+detector and diagnosis nodes can be exercised on recorded data. ``--lockstep`` keeps the step
+semantics: the samples of step k go out once the live nodes have answered step k-1, so a replayed
+diagnosis gives the same status sequence as the original run (``--live`` starts the detector
+and diagnosis nodes in this process and ``--compare`` checks exactly that).
+"""
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+
+from .bag import BagReadError, read_raw, step_of
+
+DEFAULT_TOPICS = ('plant/output',)
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(prog='replay.sh', description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('bag', help='a run folder, its bag/ folder or the .mcap file')
+    how = ap.add_mutually_exclusive_group()
+    how.add_argument('--rate', type=float, default=1.0,
+                     help='replay speed relative to the recording (default 1)')
+    how.add_argument('--lockstep', action='store_true',
+                     help='step k only after the live nodes answered step k-1 (see --await)')
+    ap.add_argument('--topics', nargs='+', default=list(DEFAULT_TOPICS),
+                    help='recorded topics to republish (default: plant/output)')
+    ap.add_argument('--remap', action='append', default=[], metavar='FROM:=TO',
+                    help='publish recorded topic FROM under the name TO')
+    ap.add_argument('--await', dest='await_topics', nargs='+', default=None,
+                    help='lock-step: topics whose step-k message releases step k+1 (default: '
+                    'diagnosis/status if the bag has it, else diagnosis/fault_status)')
+    ap.add_argument('--live', action='store_true',
+                    help='start the detector (and diagnosis) nodes here, from the run folder\'s '
+                    'scenario.yaml or --scenario')
+    ap.add_argument('--scenario', default=None, help='scenario for --live')
+    ap.add_argument('--compare', action='store_true',
+                    help='with --live --lockstep: compare the live statuses with the recorded')
+    ap.add_argument('--timeout', type=float, default=120.0, help='give up after this long (s)')
+    args = ap.parse_args(argv)
+    remaps = {}
+    for item in args.remap:
+        if ':=' not in item:
+            ap.error(f'--remap {item!r}: expected FROM:=TO')
+        a, b = item.split(':=', 1)
+        remaps[a.strip('/')] = b
+    args.remaps = remaps
+    return args
+
+
+class Replay:
+    """The messages to republish, grouped for lock-step (by step) or timed (by stamp)."""
+
+    def __init__(self, path, topics) -> None:
+        messages, self.types, self.note = read_raw(path)
+        missing = [t for t in topics if t not in self.types]
+        if missing:
+            raise BagReadError(f'{path}: the bag has no topic {missing[0]!r} '
+                               f'(it has: {", ".join(sorted(self.types))})')
+        self.topics = list(topics)
+        self.messages = [(t, ts, raw) for t, ts, raw in messages if t in self.topics]
+        self.recorded_types = self.types
+        self.all_messages = messages
+
+    def by_step(self) -> list:
+        """[(step, [(topic, raw), ...])] in step order; a re-sent duplicate is kept once."""
+        steps: dict[int, list] = {}
+        seen = set()
+        for topic, _, raw in self.messages:
+            k = step_of(raw)
+            if (topic, k) in seen:
+                continue
+            seen.add((topic, k))
+            steps.setdefault(k, []).append((topic, raw))
+        return sorted(steps.items())
+
+
+def run(args) -> int:
+    import rclpy
+    from fda_plant.executor import make_executor
+    from fda_plant.ros_common import RELIABLE, check_dds_profile, publisher, subscription
+    from rclpy.node import Node
+
+    from .bag import message_class
+    check_dds_profile()
+    replay = Replay(args.bag, args.topics)
+    if replay.note:
+        print(f'[replay] {replay.note}', file=sys.stderr)
+    recorded_status = 'diagnosis/status' in replay.types
+    awaits = args.await_topics or (['diagnosis/status'] if recorded_status
+                                   else ['diagnosis/fault_status'])
+    rclpy.init(args=['--ros-args'] + _live_params(args) if args.live else None)
+    nodes = []
+    try:
+        node = Node('replay', start_parameter_services=False)
+        nodes.append(node)
+        pubs = {t: publisher(node, message_class(replay.types[t]), args.remaps.get(t, t),
+                             RELIABLE) for t in replay.topics}
+        answered: dict[str, int] = {t: -1 for t in awaits}
+        live: dict[int, object] = {}
+
+        def on_answer(topic):
+            def cb(raw) -> None:
+                k = step_of(raw)
+                answered[topic] = max(answered[topic], k)
+                if topic == 'diagnosis/status' and args.compare:
+                    live[k] = raw
+            return cb
+        if args.lockstep:
+            for t in awaits:
+                subscription(node, message_class(_type_of(t)), t, on_answer(t), raw=True)
+        if args.live:
+            nodes += _live_nodes(args, recorded_status)
+        executor = make_executor()
+        for n in nodes:
+            executor.add_node(n)
+        deadline = time.monotonic() + args.timeout
+        # every live consumer must be listening before the first sample (a reliable,
+        # transient-local publisher then never loses one)
+        wanted = 1 if args.lockstep or args.live else 0
+        while any(p.get_subscription_count() < wanted for p in pubs.values()):
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                print('error: no subscriber for the replayed topics', file=sys.stderr)
+                return 1
+        count = 0
+        if args.lockstep:
+            for k, items in replay.by_step():
+                for topic, raw in items:
+                    pubs[topic].publish(raw)
+                    count += 1
+                while any(answered[t] < k for t in awaits):
+                    executor.spin_once(timeout_sec=0.05)
+                    if time.monotonic() > deadline:
+                        print(f'error: step {k} not answered on {awaits} in time',
+                              file=sys.stderr)
+                        return 1
+        else:
+            t0 = replay.messages[0][1] if replay.messages else 0
+            start = time.monotonic()
+            for topic, ts, raw in replay.messages:
+                due = start + (ts - t0) * 1e-9 / args.rate
+                while time.monotonic() < due:
+                    executor.spin_once(timeout_sec=max(0.0, min(0.01, due - time.monotonic())))
+                pubs[topic].publish(raw)
+                count += 1
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+        print(f'[replay] republished {count} messages of {", ".join(replay.topics)}'
+              + (' in lock-step' if args.lockstep else f' at {args.rate:g}x'))
+        if args.compare:
+            return _compare(replay, live)
+        return 0
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        for n in reversed(nodes):
+            n.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _type_of(topic: str) -> str:
+    from fda_plant.topics import TYPES
+    return TYPES[topic]
+
+
+def _scenario_file(args) -> str:
+    if args.scenario:
+        return str(pathlib.Path(args.scenario).resolve())
+    bag = pathlib.Path(args.bag).resolve()
+    for folder in (bag, bag.parent, bag.parent.parent):
+        if (folder / 'scenario.yaml').is_file():
+            return str(folder / 'scenario.yaml')
+    raise BagReadError(f'{args.bag}: no scenario.yaml next to the bag; give --scenario')
+
+
+def _live_params(args) -> list:
+    scenario = _scenario_file(args)
+    return ['-p', f'scenario:={scenario}']
+
+
+def _live_nodes(args, recorded_status: bool) -> list:
+    from fda_diagnosis.detector_node import DetectorNode
+    nodes = [DetectorNode()]
+    if recorded_status:
+        from fda_diagnosis.diagnosis_node import DiagnosisNode
+        nodes.append(DiagnosisNode())
+    return nodes
+
+
+def _compare(replay: Replay, live: dict) -> int:
+    from rclpy.serialization import deserialize_message
+
+    from .bag import message_class
+    cls = message_class('fda_msgs/msg/DiagnosisStatus')
+    recorded = {}
+    for topic, _, raw in replay.all_messages:
+        if topic == 'diagnosis/status':
+            recorded.setdefault(step_of(raw), raw)
+    diffs = []
+    for k, raw in sorted(recorded.items()):
+        a = deserialize_message(raw, cls)
+        b = live.get(k)
+        b = deserialize_message(b, cls) if b is not None else None
+        if b is None or (a.status, a.matched_model) != (b.status, b.matched_model):
+            diffs.append(k)
+    print(f'[replay] diagnosis status: {len(recorded) - len(diffs)} of {len(recorded)} steps '
+          'equal to the recording' + (f'; first difference at step {diffs[0]}' if diffs else ''))
+    return 0 if not diffs else 1
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        return run(args)
+    except BagReadError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
