@@ -6,6 +6,7 @@
 #        estimator; case 4 (4.4.1): search-step compute, LM vs scipy on the run's window fits, RSS
 #        growth [--skip-case1] [--case4-steps N] [--case4-runs R] [--case4-windows W]
 #        [--case4-repeats R] [--memory-steps N (default 100000, ~1-2 min)]
+#   scripts/bench.sh tune      [--steps N] [--points P]   tune.sh scorer: steps x points/s per core
 #   scripts/bench.sh all       graph and realtime
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)

@@ -9,6 +9,8 @@
                   then case 4 (4.4.1): per-step compute of the search law, our LM-BR window
                   fits against scipy's MINPACK LM on the run's own windows, and the
                   regulator's RSS growth over a long run
+  bench tune      the replay scorer of scripts/tune.sh: steps x grid points per second on one
+                  core (detector (6.1) + diagnoser of Fig. 6.2 on the 4-model bank of 6.2.1)
 """
 from __future__ import annotations
 
@@ -167,6 +169,58 @@ def bench_regulator(args) -> None:
     if not args.skip_case1:
         _bench_case1(args)
     _bench_case4(args)
+
+
+def bench_tune(args) -> None:
+    """Throughput of tune.py's vectorized replay scorer on one core: a 6.2.1.1 run made
+    offline (the 4-model bank (6.3)), its residual and signatures repeated to ``--steps``."""
+    import math
+
+    import numpy as np
+    from fda_plant.scenario import load_scenario
+
+    from . import tune
+    from .run import resolve_scenario
+    from .simulate import simulate
+    scenario = load_scenario(resolve_scenario(args.scenario))
+    run = simulate(scenario)
+    u_previous = np.vstack([np.zeros((1, run['u'].shape[1])), run['u']])
+    onsets, names, models = tune.failures_of(scenario)
+    start = time.perf_counter()
+    rec = tune.prepare(scenario, run['y'], u_previous, label=scenario.name, onsets=onsets,
+                       failure_names=names, bank_models=models)
+    prep_s = time.perf_counter() - start
+    recorded = rec.steps
+    reps = math.ceil(args.steps / recorded)
+    rec = dataclasses.replace(rec, det_sq=np.tile(rec.det_sq, reps)[:args.steps],
+                              diag_sq=np.tile(rec.diag_sq, (reps, 1))[:args.steps])
+    per = max(1, math.ceil(args.points / 4))
+    grids = {
+        'one detector schedule (window 5, every 5)': [
+            f'detector.threshold=1e-5:1e-3:log:{per}', 'diagnosis.window=5,10',
+            'diagnosis.confirm_windows=2,3'],
+        'four detector windows 3, 5, 10, 20 (every = window)': [
+            f'detector.threshold=1e-5:1e-3:log:{per}', 'detector.window=3,5,10,20'],
+    }
+    print(f'tune replay scorer, {scenario.name} ({len(rec.names)}-model bank): {args.steps} '
+          f'steps (the {recorded}-step offline run repeated) x {args.points} grid points, one '
+          f'process, best of {args.repeats}')
+    for label, specs in grids.items():
+        _, points = tune.expand_grid(specs)
+        settings = [tune.setting_for(p, rec.defaults) for p in points[:args.points]]
+        best = math.inf
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            tune.score(rec, tune.replay(rec, settings), len(settings))
+            best = min(best, time.perf_counter() - start)
+        rate = args.steps * len(settings) / best
+        print(f'  {label}: {best * 1e3:8.1f} ms  ->  {rate:14,.0f} steps/s per core')
+    print('  a step = one time step of one grid point: the windowed MSE decision (6.1), the '
+          'signature scores (6.2) of every bank model and the status logic of Fig. 6.2, with '
+          'its scores')
+    print(f'  once per bag, not per grid point: ny(k) and the signatures pf_i(k), '
+          f'{recorded / prep_s:,.0f} steps/s')
+    print('target: >= 100,000 steps/s per core')
 
 
 def _bench_case1(args) -> None:
@@ -543,9 +597,14 @@ def main(argv=None) -> int:
                    help='timed runs per window fit and solver (the minimum is kept)')
     g.add_argument('--memory-steps', type=int, default=100000,
                    help='regulator steps of the RSS-growth check')
+    t = sub.add_parser('tune', help='replay scorer of tune.sh: steps x grid points/s per core')
+    t.add_argument('--scenario', default='s6_2_1_1_anticipated_then_combined')
+    t.add_argument('--steps', type=int, default=20000)
+    t.add_argument('--points', type=int, default=64)
+    t.add_argument('--repeats', type=int, default=3)
     args = ap.parse_args(argv)
     {'graph': bench_graph, 'realtime': bench_realtime,
-     'regulator': bench_regulator}[args.what](args)
+     'regulator': bench_regulator, 'tune': bench_tune}[args.what](args)
     return 0
 
 

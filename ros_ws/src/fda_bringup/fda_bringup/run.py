@@ -68,6 +68,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help='diagnosis without the post-failure bank: every alarm unanticipated')
     ap.add_argument('--timeout', type=float, default=None,
                     help='give up after this many seconds (default: generous, from the steps)')
+    ap.add_argument('--params', default=None, metavar='FILE',
+                    help='YAML mapping of dotted scenario fields to values (e.g. the params.yaml '
+                    'of scripts/tune.sh), applied over the scenario; the flags above win')
     ap.set_defaults(processes=False)
     return ap.parse_args(argv)
 
@@ -95,6 +98,9 @@ def execute(args: argparse.Namespace) -> int:
                                    ('steps', args.steps), ('mode', args.mode)) if v is not None}
     if args.no_bank:
         overrides['diagnosis.use_bank'] = False
+    if args.params:
+        from .tune import read_params
+        overrides = {**read_params(args.params), **overrides}
     source = resolve_scenario(args.scenario)
     scenario = load_scenario(source, overrides=overrides)
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
