@@ -1,0 +1,1427 @@
+"""Reproduction report: every experiment of chapters IV and VI, checked against the text.
+
+``scripts/reproduce.sh`` runs the experiment scenarios of chapters IV and VI under each law the
+text shows, measures the marker the text states (detection step, divergence step, recognition
+delay, cost saving, "bounded", ...), judges it, regenerates the run's figures with the plotting
+of ``scripts/run.sh`` and writes a Markdown report with one row per check. Chapter V (the
+DC-motor experiments on hardware) is not reproduced yet and is skipped.
+
+    scripts/reproduce.sh                  # full: docs/reproduction.md, docs/reproduction/<id>/
+    scripts/reproduce.sh --quick          # one experiment per section, seed 0 (CI, < 2 min);
+                                          # default folder runs/reproduction-quick/
+                         --out DIR        # figures folder; the report is DIR.md beside it
+                         --jobs N         # experiments in N processes (default 2)
+                         --graph          # every run through the node graph (lock-step,
+                                          # in-process) instead of the offline core
+                         --seeds N        # seeds 0 .. N-1 where a claim is judged over seeds
+                         --only PATTERN   # only experiments whose id matches (fnmatch)
+                         --list           # list the experiments (quick ones marked)
+
+Exit code 0 when every check passes or is a known deviation, 1 otherwise.
+"""
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import contextlib
+import dataclasses
+import datetime
+import fcntl
+import fnmatch
+import io
+import math
+import multiprocessing
+import os
+import pathlib
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Callable
+
+import numpy as np
+from fda_diagnosis.diagnosis import ANTICIPATED, FALSE_ALARM, NOMINAL, UNANTICIPATED
+from fda_plant.scenario import Scenario, load_scenario
+
+from .run import resolve_scenario
+from .simulate import compute_saving, simulate
+
+PASS, FAIL, DEVIATION = 'pass', 'fail', 'known deviation'
+STATUS = {NOMINAL: 'NOMINAL', ANTICIPATED: 'ANTICIPATED', UNANTICIPATED: 'UNANTICIPATED',
+          FALSE_ALARM: 'FALSE_ALARM'}
+FULL_SEEDS = 5
+LABELS = {'response': 'response', 'control': 'control', 'alarm': 'alarm', 'sliding_surface': 'S',
+          'identification_error': 'id. error', 'estimator': 'estimator', 'status': 'status',
+          'signatures': 'signatures'}  # figure file stem -> link text
+DASH = '\u2013'
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    """The outcome of one check.
+
+    Attributes
+    ----------
+    measured : str
+        What the run gave, as report text (with the band it was judged against).
+    status : str
+        ``'pass'``, ``'fail'`` or ``'known deviation'`` (the text's marker is not reproduced,
+        for a reason the project documents; does not fail the report).
+    """
+
+    measured: str
+    status: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """One row of the report: a scenario under a law, the text's claim and its check.
+
+    Attributes
+    ----------
+    id : str
+        Unique name; the row's figures go to ``<out>/<id>/``.
+    title : str
+        What is checked, in a few words.
+    section : str
+        Section of the text.
+    figures : str
+        The text's figures of the experiment.
+    scenario : str
+        Scenario name (``scenarios/<name>.yaml``).
+    law : str or None
+        ``regulator.law`` override; None keeps the scenario's.
+    claim : str
+        The text's claim, quoted.
+    check : callable
+        ``check(ctx, experiment) -> Verdict``: measures from the runs of ``ctx`` and judges.
+    quick : bool
+        Part of the ``--quick`` subset.
+    quick_steps : int or None
+        Run length under ``--quick`` (shorter where the claim allows).
+    plot_from : str or None
+        Id of the row whose figures show this row's run (the same run): no figures of its own.
+    show : tuple of str
+        With ``plot_from``: the figures (file stems) to link; empty links them all.
+    note : str
+        Why a known deviation is one, or what a failure means; printed under the table when
+        the row does not pass.
+    """
+
+    id: str
+    title: str
+    section: str
+    figures: str
+    scenario: str
+    law: str | None
+    claim: str
+    check: Callable[['Context', 'Experiment'], Verdict]
+    quick: bool = False
+    quick_steps: int | None = None
+    plot_from: str | None = None
+    show: tuple = ()
+    note: str = ''
+
+
+class Context:
+    """The runs of one experiment, cached by (scenario, law, seed).
+
+    Parameters
+    ----------
+    graph : bool
+        Run through the node graph (``fda_bringup.run``, lock-step, in-process) instead of the
+        offline core ``fda_bringup.simulate.simulate``.
+    seeds : int
+        Number of seeds (0 .. seeds - 1) of the checks judged over seeds.
+    steps : int or None
+        Run length override (``--quick``); None keeps each scenario's.
+    """
+
+    def __init__(self, *, graph: bool = False, seeds: int = FULL_SEEDS,
+                 steps: int | None = None) -> None:
+        self.graph = graph
+        self.seeds = range(max(1, seeds))
+        self.steps = steps
+        self._runs: dict = {}
+
+    def scenario(self, name: str, *, law: str | None = None,
+                 seed: int | None = None) -> Scenario:
+        """The scenario ``name`` with the overrides of this context and of the call."""
+        overrides = {}
+        if law is not None:
+            overrides['regulator.law'] = law
+        if seed is not None:
+            overrides['seed'] = seed
+        if self.steps is not None:
+            overrides['steps'] = self.steps
+        return load_scenario(resolve_scenario(name), overrides=overrides)
+
+    def run(self, name: str, *, law: str | None = None,
+            seed: int | None = None) -> tuple[Scenario, dict]:
+        """A run of the scenario: ``(scenario, arrays)`` with the keys of ``simulate()``.
+
+        Parameters
+        ----------
+        name : str
+            Scenario name.
+        law : str or None
+            ``regulator.law`` override.
+        seed : int or None
+            Seed override; None keeps the scenario's.
+
+        Returns
+        -------
+        tuple
+            The resolved scenario and the per-step arrays of the run.
+        """
+        scenario = self.scenario(name, law=law, seed=seed)
+        key = (name, scenario.law, scenario.seed, scenario.steps)
+        if key not in self._runs:
+            out = graph_run(scenario) if self.graph else simulate(scenario)
+            self._runs[key] = (scenario, out)
+        return self._runs[key]
+
+
+# -- the graph instead of the offline core ---------------------------------------------------
+
+def graph_run(scenario: Scenario) -> dict:
+    """Run ``scenario`` through the node graph in this process and return simulate()'s keys.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A resolved scenario (its file, law, seed and steps are passed to ``fda_bringup.run``).
+
+    Returns
+    -------
+    dict
+        ``run_arrays`` of the recorded bag plus the ``simulate()`` names the checks read:
+        ``source``, ``estimator_start_step``, ``residual`` and ``signatures``.
+    """
+    from .run import execute, parse_args
+    from .summary import run_arrays
+    with tempfile.TemporaryDirectory(prefix='fda-reproduce-') as tmp:
+        folder = pathlib.Path(tmp) / 'run'
+        argv = ['--scenario', scenario.path, '--out', str(folder), '--in-process',
+                '--no-plots', '--law', scenario.law, '--seed', str(scenario.seed),
+                '--steps', str(scenario.steps)]
+        log = pathlib.Path(tmp) / 'graph.log'
+        with open(log, 'w') as handle, _stderr_to(handle), \
+                contextlib.redirect_stdout(io.StringIO()):
+            code = execute(parse_args(argv))  # the nodes' log lines go to the log file
+        if code != 0:
+            tail = ' / '.join(log.read_text(errors='replace').splitlines()[-5:])
+            raise RuntimeError(f'graph run of {scenario.name} exited with {code}: {tail}')
+        arrays = run_arrays(folder / 'bag')
+    out = dict(arrays)
+    out['source'] = arrays['regulator_source']
+    started = np.flatnonzero(out['source'] != 0)
+    out['estimator_start_step'] = int(started[0]) if started.size else -1
+    out['residual'] = arrays['y'][:, 0] - arrays['nominal_prediction'][:, 0]
+    if arrays['diagnosed']:
+        from fda_diagnosis.diagnosis import replay_signatures
+        out['signatures'] = replay_signatures(scenario, arrays['y'], arrays['u_applied'])
+    return out
+
+
+@contextlib.contextmanager
+def _stderr_to(handle):
+    """Send file descriptor 2 (Python's and the ROS loggers' stderr) to ``handle``."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    os.dup2(handle.fileno(), 2)
+    try:
+        yield
+    finally:
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+_DOMAIN_LOCK = None
+
+
+def _claim_domain() -> None:
+    """Worker initializer of ``--graph --jobs N``: a ROS_DOMAIN_ID of this process's own."""
+    global _DOMAIN_LOCK
+    folder = pathlib.Path(os.environ.get('TMPDIR', '/tmp')) / 'fda-domains'
+    folder.mkdir(parents=True, exist_ok=True)
+    ids = list(range(1, 101))
+    random.shuffle(ids)
+    for domain in ids:
+        handle = open(folder / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _DOMAIN_LOCK = handle  # held for the life of the worker
+        os.environ['ROS_DOMAIN_ID'] = str(domain)
+        return
+    raise RuntimeError(f'no free ROS_DOMAIN_ID in 1..100 (locks in {folder})')
+
+
+# -- figures -----------------------------------------------------------------------------------
+
+def plot_arrays(scenario: Scenario, out: dict) -> dict:
+    """The ``run_arrays``-shaped dict ``summary.plot_run`` and ``summarize`` read.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario of the run.
+    out : dict
+        ``simulate()`` output (or :func:`graph_run`'s, which has the run keys already).
+
+    Returns
+    -------
+    dict
+        ``out`` with ``step``, ``threshold``, ``diagnosed``, ``nominal_prediction``,
+        ``regulator_source``, ``u_applied`` and the graph-only figures (no deadline misses, no
+        recording gaps) filled in.
+    """
+    arrays = dict(out)
+    n = len(out['y'])
+    arrays.setdefault('step', np.arange(n))
+    arrays.setdefault('threshold', scenario.detector_threshold)
+    arrays.setdefault('diagnosed', scenario.diagnosis.enabled)
+    if 'nominal_prediction' not in arrays:
+        # (6.1) compares y with ny(k); simulate() keeps the residual y - ny of the first output
+        prediction = np.full_like(out['y'], np.nan)
+        if arrays['diagnosed']:
+            prediction[:, 0] = out['y'][:, 0] - out['residual']
+        arrays['nominal_prediction'] = prediction
+    arrays.setdefault('regulator_source', out['source'])
+    arrays.setdefault('u_applied', out['u'])
+    for key, value in (('span_s', 0.0), ('deadline_misses', 0), ('late_ticks', 0),
+                       ('recording_gaps', {})):
+        arrays.setdefault(key, value)
+    return arrays
+
+
+def write_figures(scenario: Scenario, out: dict, folder: pathlib.Path, *,
+                  mode: str) -> list[pathlib.Path]:
+    """Plot a run as ``scripts/run.sh`` does, into ``folder``; PNGs re-encoded with a palette.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario of the run.
+    out : dict
+        Its arrays (``simulate()`` keys).
+    folder : pathlib.Path
+        Where the PNGs go (emptied first).
+    mode : str
+        Recorded in the summary the plots are titled from.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The written files.
+    """
+    from .summary import plot_run, summarize
+    arrays = plot_arrays(scenario, out)
+    summary = summarize(scenario, arrays, mode=mode, wall_s=0.0, bag='')
+    if folder.exists():
+        shutil.rmtree(folder)
+    paths = plot_run(arrays, summary, folder)
+    for path in paths:
+        _shrink_png(path)
+    return paths
+
+
+def _shrink_png(path: pathlib.Path) -> None:
+    """Re-encode a plot with a 64-colour palette: a quarter of the size, the same lines."""
+    try:
+        from PIL import Image
+    except ImportError:
+        return
+    with Image.open(path) as image:
+        small = image.convert('RGB').quantize(colors=64, method=Image.Quantize.FASTOCTREE,
+                                              dither=Image.Dither.NONE)
+    small.save(path, optimize=True)
+
+
+# -- measures ----------------------------------------------------------------------------------
+
+def _first_fault(scenario: Scenario) -> int:
+    return min(f.onset for f in scenario.failures)
+
+
+def _rms(out: dict, scenario: Scenario, start: int | None = None,
+         end: int | None = None) -> float:
+    """RMS tracking error over every output, y(start + 1) .. y(end - 1); start: first fault."""
+    first = _first_fault(scenario) if start is None else start
+    err = (out['y_desired'] - out['y'])[first + 1:end]
+    sq = np.sum(err ** 2, axis=1)
+    sq = sq[np.isfinite(sq)]
+    return math.sqrt(float(np.mean(sq))) if sq.size else math.nan
+
+
+def _first_unbounded(out: dict, scenario: Scenario) -> int | None:
+    """First step k with |y_i(k)| >= the scenario's output limit, or None."""
+    y = out['y']
+    outside = ~(np.abs(y) < scenario.output_limit).all(axis=1) & np.isfinite(y).any(axis=1)
+    idx = np.flatnonzero(outside)
+    return int(idx[0]) if idx.size else None
+
+
+def _bounded(out: dict, scenario: Scenario) -> bool:
+    return _first_unbounded(out, scenario) is None
+
+
+def _estimator_start(out: dict) -> int | None:
+    """First step with an identification error: the on-line estimator is learning."""
+    idx = np.flatnonzero(np.isfinite(out['estimator_error']).any(axis=1))
+    return int(idx[0]) if idx.size else None
+
+
+def _regulator_start(out: dict) -> int | None:
+    """First step driven by anything but the nominal controller."""
+    idx = np.flatnonzero(np.asarray(out['source']) != 0)
+    return int(idx[0]) if idx.size else None
+
+
+def _span(values, spec: str = '.3g') -> str:
+    """'low-high' of the finite values (one number when they print the same)."""
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    if not values:
+        return 'n/a'
+    low, high = format(min(values), spec), format(max(values), spec)
+    return low if low == high else f'{low}{DASH}{high}'
+
+
+def _seeds(ctx: Context) -> str:
+    n = len(ctx.seeds)
+    return 'seed 0' if n == 1 else f'seeds 0{DASH}{n - 1}'
+
+
+def _timeline(out: dict) -> list[tuple[int, int, str]]:
+    """(step, status, matched model) at every change of the diagnosed status."""
+    status, matched = out['status'], out['matched']
+    changes = [(0, int(status[0]), matched[0])]
+    for k in range(1, len(status)):
+        if status[k] != status[k - 1] or matched[k] != matched[k - 1]:
+            changes.append((k, int(status[k]), matched[k]))
+    return changes
+
+
+def _describe(changes) -> str:
+    return ', '.join(f'{m or STATUS[s]} ({k})' for k, s, m in changes)
+
+
+def _result(ok: bool) -> str:
+    return PASS if ok else FAIL
+
+
+# -- checks ------------------------------------------------------------------------------------
+
+def diverges(low: int, high: int):
+    """Nominal control only: |y| leaves the output limit between steps ``low`` and ``high``."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        k = _first_unbounded(out, s)
+        if k is None:
+            return Verdict(f'bounded (|y| < {s.output_limit:g} throughout; band {low}{DASH}'
+                           f'{high})', FAIL)
+        return Verdict(f'|y| >= {s.output_limit:g} from step {k} (band {low}{DASH}{high})',
+                       _result(low <= k <= high))
+    return check
+
+
+def degrades_after_fault(min_rms: float):
+    """Nominal control only: exact tracking before the first fault, RMS >= ``min_rms`` after."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        first = _first_fault(s)
+        before = float(np.max(np.abs(out['y_desired'] - out['y'])[:first + 1]))
+        after = _rms(out, s)
+        ok = before < 1e-6 and after >= min_rms
+        return Verdict(f'max error up to step {first}: {before:.1g}; RMS error after the fault '
+                       f'{after:.3f} (needs < 1e-6 and >= {min_rms:g})', _result(ok))
+    return check
+
+
+def beats_nominal(factor: float, *, better_than: str | None = None):
+    """Over the seeds: bounded, RMS after the first fault <= ``factor`` x nominal control's
+    (or nominal control unbounded), and below law ``better_than``'s on every seed."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        got, base, other, ok = [], [], [], True
+        for seed in ctx.seeds:
+            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+            sn, nominal = ctx.run(exp.scenario, law='nominal', seed=seed)
+            rms = _rms(out, s)
+            got.append(rms)
+            ok &= _bounded(out, s)
+            if _bounded(nominal, sn):
+                base.append(_rms(nominal, sn))
+                ok &= rms <= factor * base[-1]
+            if better_than:
+                so, o = ctx.run(exp.scenario, law=better_than, seed=seed)
+                other.append(_rms(o, so))
+                ok &= rms < other[-1]
+        reference = (f'nominal {_span(base)}' if base else 'nominal unbounded')
+        text = (f'RMS error after the first fault {_span(got)} ({_seeds(ctx)}), bounded; '
+                f'{reference} (needs <= {factor:g} x nominal')
+        if better_than:
+            text += f' and below {better_than} {_span(other)} on every seed'
+        return Verdict(text + ')', _result(ok))
+    return check
+
+
+def bounded_over_seeds(*, max_rms: float | None = None, noise_free: str | None = None):
+    """Bounded on every seed; RMS after the first fault below ``max_rms``; with
+    ``noise_free``, the RMS above that noise-free scenario's (same law, same seed)."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        got, clean, ok, bounded = [], [], True, 0
+        for seed in ctx.seeds:
+            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+            rms = _rms(out, s)
+            got.append(rms)
+            bounded += _bounded(out, s)
+            if max_rms is not None:
+                ok &= rms < max_rms
+            if noise_free:
+                sc, o = ctx.run(noise_free, law=exp.law, seed=seed)
+                clean.append(_rms(o, sc))
+                ok &= rms > clean[-1]
+        n = len(ctx.seeds)
+        ok &= bounded == n
+        text = f'bounded on {bounded} of {n} seeds; RMS error after the first fault {_span(got)}'
+        needs = []
+        if max_rms is not None:
+            needs.append(f'< {max_rms:g}')
+        if noise_free:
+            text += f'; noise-free `{noise_free}` {_span(clean)}'
+            needs.append('above the noise-free RMS on every seed')
+        return Verdict(text + (f' (needs {" and ".join(needs)})' if needs else ''),
+                       _result(ok))
+    return check
+
+
+def alarm_step(text_step: int, *, documented: int | None = None):
+    """The first alarm against the text's step (+/- 2). Known deviation: our documented step
+    (``documented``), or without one, any alarm between the onset and the text's step (the
+    detector (3.57) with lambda = 1e-5 flags earlier than the text: docs/scenarios.md)."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        alarm, onset = out['first_alarm_step'], _first_fault(s)
+        text = f'first alarm at step {alarm} (failure onset {onset}; text {text_step})'
+        if alarm >= 0 and abs(alarm - text_step) <= 2:
+            return Verdict(text, PASS)
+        if documented is not None:
+            known = alarm == documented
+            text += f'; documented: {documented}'
+        else:
+            known = onset < alarm < text_step - 2
+            text += '; earlier than the text'
+        return Verdict(text, DEVIATION if known else FAIL)
+    return check
+
+
+def incipient_settling(text_step: int):
+    """Section 4.1.1.2: where the incipient profile 1 - e^(-alpha (k - T)) reaches 99 %."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s = ctx.scenario(exp.scenario, law=exp.law)
+        f = next(f for f in s.failures if f.profile == 'incipient')
+        origin = f.onset if getattr(f, 'origin', None) is None else f.origin
+        settled = origin + math.ceil(math.log(100.0) / f.alpha)
+        text = (f'alpha = {f.alpha:g}: the profile reaches 99 % at step {settled} '
+                f'(text {text_step})')
+        if abs(settled - text_step) <= 0.1 * text_step:
+            return Verdict(text, PASS)
+        return Verdict(text + '; alpha as printed', DEVIATION if f.alpha == 0.05 else FAIL)
+    return check
+
+
+def convergence_step(text_step: int, text_alarm: int):
+    """Section 4.1.1.1: T_c, when the learning criterion (3.56) first holds (the text's T_c
+    and alarm steps for the report)."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        steps = []
+        for seed in ctx.seeds:
+            _, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+            steps.append(out['convergence_step'])
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        alarm = out['first_alarm_step']
+        delays = _span([k - alarm for k in steps], 'd')
+        text = (f'T_c at step {_span(steps, "d")} ({_seeds(ctx)}), {delays} steps after the '
+                f'alarm at {alarm} (text {text_step}, {text_step - text_alarm} after its alarm at '
+                f'{text_alarm})')
+        if all(abs(k - text_step) <= 10 for k in steps):
+            return Verdict(text, PASS)
+        return Verdict(text, DEVIATION if all(k > alarm for k in steps) else FAIL)
+    return check
+
+
+def tanks_drop():
+    """Section 4.1.3, nominal: tanks 1 and 2 end (last 50 steps) below their initial level."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        initial = np.asarray(s.y_initial[0], dtype=float)[:2]
+        end = out['y'][-50:, :2].mean(axis=0)
+        return Verdict(f'tanks 1, 2 over the last 50 steps: {end[0]:.3f}, {end[1]:.3f} m '
+                       f'(initial {initial[0]:g}, {initial[1]:g} m; needs below)',
+                       _result(bool(np.all(end < initial))))
+    return check
+
+
+def tanks_held(tolerance: float = 0.01):
+    """Section 4.1.3, regulated: tanks 1 and 2 at their reference (last 50 steps), pumps
+    within limits, no emergency, on every seed."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        ends, targets, ok = [], [], True
+        for seed in ctx.seeds:
+            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+            end = out['y'][-50:, :2].mean(axis=0)
+            target = out['y_desired'][-50:, :2].mean(axis=0)
+            ends.extend(end.tolist())
+            targets.extend(target.tolist())
+            low, high = s.u_limits
+            ok &= bool(np.all(np.abs(end - target) <= tolerance))
+            ok &= bool(low <= out['u'].min() and out['u'].max() <= high)
+            ok &= out['emergency'] is None
+        levels = _span(ends, '.4f')
+        return Verdict(f'tanks 1, 2 over the last 50 steps {levels} m ({_seeds(ctx)}; '
+                       f'reference {_span(targets, ".4g")} m +/- {tolerance:g}), pumps within '
+                       'limits',
+                       _result(ok))
+    return check
+
+
+def false_alarm(max_rms: float, *, searched: bool = False):
+    """Sections 4.1.4 / 4.4.4: the forced alarm starts the on-line estimator at that step,
+    and the RMS error after it stays below ``max_rms`` on every seed."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        got, ok = [], True
+        for seed in ctx.seeds:
+            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+            forced = s.forced_alarm_step
+            ok &= out['first_alarm_step'] == forced and _estimator_start(out) == forced
+            if searched:
+                ok &= bool(np.any(out['searched']))
+            got.append(_rms(out, s, start=forced))
+            ok &= got[-1] < max_rms
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        return Verdict(f'alarm forced at {s.forced_alarm_step}: estimator learning from step '
+                       f'{_estimator_start(out)}, regulator in control from '
+                       f'{_regulator_start(out)}; RMS error after the alarm {_span(got)} '
+                       f'({_seeds(ctx)}; needs < {max_rms:g})', _result(ok))
+    return check
+
+
+def search_after_window(text_step: int):
+    """Section 4.2.1, 10-sample window: detected almost at once; the search starts once the
+    window is full (within 3 steps of the text's); controlled through the second fault."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        alarm, onset = out['first_alarm_step'], _first_fault(s)
+        searched = np.flatnonzero(out['searched'])
+        start = int(searched[0]) if searched.size else None
+        warmup = s.estimator.warmup or s.estimator.window
+        bounded = sum(_bounded(ctx.run(exp.scenario, law=exp.law, seed=k)[1], s)
+                      for k in ctx.seeds)
+        ok = (0 <= alarm - onset <= 2 and start is not None and start - alarm + 1 == warmup
+              and abs(start - text_step) <= 3 and _bounded(out, s))
+        return Verdict(f'fault at {onset}, alarm at {alarm}; search from step {start} '
+                       f'({warmup} samples in; text after {text_step}, needs +/- 3); bounded on '
+                       f'{bounded} of {len(ctx.seeds)} seeds (seed 0 needed)', _result(ok))
+    return check
+
+
+def window_beats(other: str):
+    """Section 4.2.1: this window tracks better than scenario ``other``'s on every seed, and
+    both stay bounded."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        mine, theirs, ok = [], [], True
+        for seed in ctx.seeds:
+            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+            so, o = ctx.run(other, law=exp.law, seed=seed)
+            mine.append(_rms(out, s))
+            theirs.append(_rms(o, so))
+            ok &= _bounded(out, s) and _bounded(o, so) and mine[-1] < theirs[-1]
+        return Verdict(f'RMS error after the first fault {_span(mine)} against `{other}` '
+                       f'{_span(theirs)} ({_seeds(ctx)}; needs lower on every seed, both '
+                       f'bounded)', _result(ok))
+    return check
+
+
+def error_grows():
+    """Section 4.2.2, nominal: an appreciable error between the faults, larger after the
+    second."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        t1, t2 = sorted(f.onset for f in s.failures)[:2]
+        between, after = _rms(out, s, t1, t2 + 1), _rms(out, s, t2)
+        return Verdict(f'RMS error {between:.3f} between the faults ({t1}{DASH}{t2}), {after:.3f}'
+                       f' after (needs >= 0.1, then larger)',
+                       _result(between >= 0.1 and after > between))
+    return check
+
+
+def recovers_within(steps: int, tolerance: float):
+    """Section 4.4.2: after each failure onset, the output is back within ``tolerance`` of the
+    reference (and stays there until the next onset) within ``steps`` steps."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        err = np.max(np.abs(out['y_desired'] - out['y']), axis=1)
+        onsets = sorted(f.onset for f in s.failures) + [len(err)]
+        delays, ok = [], _bounded(out, s)
+        for onset, end in zip(onsets, onsets[1:]):
+            back = next((k for k in range(onset + 1, end) if np.all(err[k:end] < tolerance)),
+                        None)
+            delays.append(f'{back - onset} steps after {onset}' if back is not None
+                          else f'not after {onset}')
+            ok &= back is not None and back - onset <= steps
+        weak = float(err[100:171].max()) < 0.1 and float(err[260:].max()) < 0.2
+        return Verdict(f'back within {tolerance:g} of y_d: {", ".join(delays)} (needs <= '
+                       f'{steps}); the tests\' weaker criterion (within 0.1 over 100{DASH}170, '
+                       f'0.2 after 260) {"holds" if weak else "fails"}', _result(ok))
+    return check
+
+
+def mimo_tracks(tolerance: float = 0.05):
+    """Section 4.4.3: both outputs within ``tolerance`` of their references before the third
+    failure (100..122) and over the last 100 steps; bounded; on every seed."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        before, end, ok = [], [], True
+        for seed in ctx.seeds:
+            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+            err = np.abs(out['y_desired'] - out['y'])
+            third = max(f.onset for f in s.failures)
+            ok &= err.shape[1] == 2 and _bounded(out, s)
+            before.append(float(err[100:third].max()))
+            end.append(float(err[-100:].max()))
+            ok &= before[-1] < tolerance and end[-1] < tolerance
+        return Verdict(f'max error of y1, y2 over 100{DASH}122: {_span(before)}, last 100 steps: '
+                       f'{_span(end)} ({_seeds(ctx)}; needs < {tolerance:g}), bounded',
+                       _result(ok))
+    return check
+
+
+def recognition(model: str, *, within_alarm: int, within_onset: int | None = 15,
+                then_within: int = 15, changes: int | None = None):
+    """Chapter VI: the failure whose bank model is ``model`` is recognized (ANTICIPATED with
+    it) within ``within_alarm`` steps of the alarm (and ``within_onset`` of its onset), after
+    an UNANTICIPATED status from the alarm on; the next failure onset turns the status
+    UNANTICIPATED within ``then_within`` steps; bounded."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        timeline = _timeline(out)
+        alarm = out['first_alarm_step']
+        failure = next(f for f in s.failures if f.bank_model == model)
+        later = [f.onset for f in s.failures if f.onset > failure.onset]
+        hits = [k for k, st, m in timeline if st == ANTICIPATED and m == model]
+        ok = bool(hits) and _bounded(out, s) and len(timeline) > 1
+        ok &= timeline[1][:2] == (alarm, UNANTICIPATED)
+        text = f'{_describe(timeline)}'
+        if hits:
+            k = hits[0]
+            ok &= 0 < k - alarm <= within_alarm
+            ok &= within_onset is None or k - failure.onset <= within_onset
+            text += (f'; recognized {k - alarm} steps after the alarm, {k - failure.onset} '
+                     f'after the onset (needs <= {within_alarm}'
+                     + (f', <= {within_onset}' if within_onset is not None else '') + ')')
+        if later:
+            second = later[0]
+            after = [c for c in timeline if c[0] > second]
+            ok &= bool(after) and after[0][1] == UNANTICIPATED
+            ok &= bool(after) and after[0][0] - second <= then_within
+            if after:
+                text += (f'; UNANTICIPATED {after[0][0] - second} steps after the onset at '
+                         f'{second} (needs <= {then_within})')
+        if changes is not None:
+            ok &= len(timeline) == changes
+        if hits and s.diagnosis.enabled:
+            # one source per step: the pre-stored action while anticipated
+            k = hits[0]
+            end = next((c[0] for c in timeline if c[0] > k), len(out['source']))
+            ok &= bool(np.all(np.asarray(out['source'])[k:end] == 1))
+        return Verdict(text, _result(ok))
+    return check
+
+
+def cost_saving(low: float, high: float):
+    """Section 6.2.1.1: what the bank saves against every alarm unanticipated. Judged on the
+    step-based saving (exact); the compute-time saving is timed on this machine, reported."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s = ctx.scenario(exp.scenario, law=exp.law)
+        saving = compute_saving(s, repeats=1 if ctx.steps else 3)
+        steps = saving.get('step_saving_vs_unanticipated')
+        timed = saving.get('compute_saving_vs_unanticipated')
+        if steps is None:
+            return Verdict('no alarm: no saving to measure', FAIL)
+        ok = low <= steps <= high and saving['baseline_bounded']
+        return Verdict(f'step saving {steps:.0%} ({saving["unanticipated_steps"]} on-line '
+                       f'regulator steps instead of {saving["unanticipated_steps_baseline"]}; '
+                       f'judged, needs {low:.0%}{DASH}{high:.0%}); compute-time saving '
+                       f'{timed:.0%} (timed here, reported only)', _result(ok))
+    return check
+
+
+def bouncing(after: int, model: str, low: int, high: int):
+    """Section 6.2.1.3: after step ``after`` the status bounces between ``model`` and
+    UNANTICIPATED, ``low`` .. ``high`` entries into ``model``."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        late = [c for c in _timeline(out) if c[0] > after]
+        entries = [c for c in late if c[1] == ANTICIPATED and c[2] == model]
+        only = {c[1] for c in late} <= {ANTICIPATED, UNANTICIPATED}
+        ok = low <= len(entries) <= high and only and _bounded(out, s)
+        return Verdict(f'after {after}: {_describe(late)}; {len(entries)} entries into {model} '
+                       f'(needs {low}{DASH}{high}, nothing but it and UNANTICIPATED)',
+                       _result(ok))
+    return check
+
+
+def slow_recognition(model: str, low: int, high: int, before: int):
+    """Section 6.2.2.2: status oscillates before ``before``, then ``model`` settles between
+    steps ``low`` and ``high`` and holds until the next failure."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        timeline = _timeline(out)
+        second = max(f.onset for f in s.failures)
+        settled = [k for k, st, m in timeline if st == ANTICIPATED and m == model and k < second]
+        k = settled[-1] if settled else None
+        oscillation = len([c for c in timeline if 0 < c[0] < before])
+        ok = (k is not None and low <= k <= high and oscillation >= 3 and _bounded(out, s)
+              and bool(np.all(out['status'][k:second] == ANTICIPATED)))
+        return Verdict(f'{oscillation} status changes before step {before}, {model} settled at '
+                       f'{k} and held until the onset at {second} (needs {low}{DASH}{high}, '
+                       f'>= 3 changes before)', _result(ok))
+    return check
+
+
+def false_alarm_bursts(grace: int = 40):
+    """Section 6.3: each noise burst gives UNANTICIPATED, then FALSE_ALARM and NOMINAL within
+    ``grace`` steps of its end; the nominal controller drives the end of the run."""
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        timeline, ok, seen = _timeline(out), _bounded(out, s), []
+        for start, end, _ in s.noise_bursts:
+            burst = [c for c in timeline if start <= c[0] <= end + grace]
+            kinds = [c[1] for c in burst]
+            ok &= kinds[:1] == [UNANTICIPATED] and kinds[-2:] == [FALSE_ALARM, NOMINAL]
+            steps = ' > '.join(f'{STATUS[st]} ({k})' for k, st, _ in burst)
+            seen.append(f'{start}{DASH}{end}: {steps}')
+        ok &= out['status'][-1] == NOMINAL and bool(np.all(np.asarray(out['source'])[-50:] == 0))
+        return Verdict('; '.join(seen) + '; NOMINAL at the end', _result(ok))
+    return check
+
+
+# -- the table ---------------------------------------------------------------------------------
+
+Q = '\u201c{}\u201d'.format  # the text's words
+DETECTOR_NOTE = ('The detector (3.57) is read as a sliding window evaluated every step with the '
+                 'chapter\'s lambda = 1e-5 (docs/scenarios.md, "Choices where the text is silent '
+                 'or ambiguous"): it flags a failure earlier than the text, and no window '
+                 'alignment reproduces the text\'s detection steps with that lambda.')
+
+
+def _section_4_1() -> list[Experiment]:
+    e = []
+    s = 's4_1_1_1_abrupt'
+    e += [
+        Experiment('4.1.1.1-nominal', 'single abrupt fault, nominal control', '4.1.1.1',
+                   'Fig. 4.1', s, 'nominal',
+                   Q('a large deviation from the desired trajectory starts after the time step '
+                     'reaches 100'), degrades_after_fault(0.1)),
+        Experiment('4.1.1.1-corrective', 'single abrupt fault, accommodated', '4.1.1.1',
+                   'Figs. 4.2-4.6', s, 'corrective',
+                   Q('drives the output of the unknown faulty system back to the desired '
+                     'trajectory with a small range of error') + '; the first law has '
+                   + Q('relatively larger error'), beats_nominal(0.25, better_than='first'),
+                   quick=True, quick_steps=800),
+        Experiment('4.1.1.1-alarm', 'detection step', '4.1.1.1', 'Fig. 4.2', s, 'corrective',
+                   Q('The fault is actually detected by the control regulator at time step '
+                     '115.'), alarm_step(115, documented=101), plot_from='4.1.1.1-corrective',
+                   show=('alarm',),
+                   note=DETECTOR_NOTE + ' Ours: step 101, as README.md and docs/scenarios.md '
+                   'state.'),
+        Experiment('4.1.1.1-tc', 'identification converged (T_c)', '4.1.1.1',
+                   'Figs. 4.4-4.5', s, 'corrective',
+                   Q('At time step, 180, the on-line identification error converges.'),
+                   convergence_step(180, 115), plot_from='4.1.1.1-corrective',
+                   show=('identification_error', 'sliding_surface'),
+                   note='T_c is the first step where the learning criterion Omega (3.56) <= '
+                   'delta. Omega compares the summed squared identification errors of two '
+                   'consecutive windows, not the error\'s size, so T_c is partly chance '
+                   '(../shared/SEED_NOTES.md); ours also starts earlier, with the earlier '
+                   'alarm (4.1.1.1-alarm); docs/scenarios.md lists it.'),
+        Experiment('4.1.1.1-first', 'single abrupt fault, first law', '4.1.1.1',
+                   'Figs. 4.7-4.8', s, 'first',
+                   Q('both control laws successfully drive the system output back to the '
+                     'desired trajectory within a small range of error'), beats_nominal(0.5)),
+    ]
+    s = 's4_1_1_2_incipient'
+    e += [
+        Experiment('4.1.1.2-nominal', 'single incipient fault, nominal control', '4.1.1.2',
+                   'Fig. 4.9', s, 'nominal',
+                   Q('the performance degrades slowly after the incipient fault occurs at time '
+                     'step 100'), degrades_after_fault(0.1)),
+        Experiment('4.1.1.2-corrective', 'single incipient fault, accommodated', '4.1.1.2',
+                   'Figs. 4.10-4.14', s, 'corrective',
+                   Q('Apparently, the result is greatly improved.'),
+                   beats_nominal(0.25, better_than='first')),
+        Experiment('4.1.1.2-alarm', 'detection step', '4.1.1.2', 'Fig. 4.10', s, 'corrective',
+                   Q('The actual fault is detected at time step 125 in this case.'),
+                   alarm_step(125), plot_from='4.1.1.2-corrective', show=('alarm',),
+                   note=DETECTOR_NOTE + ' docs/scenarios.md lists this case too; the same '
+                   'reading as 4.1.1.1 (and the fast alpha = 0.05 profile, next row).'),
+        Experiment('4.1.1.2-settling', 'incipient profile duration', '4.1.1.2', 'Fig. 4.11',
+                   s, 'corrective',
+                   Q('The system dynamics keep changing with time until the time step reaches '
+                     '900.'), incipient_settling(900), plot_from='4.1.1.2-corrective',
+                   show=('estimator',),
+                   note='alpha = 0.05 as printed contradicts the 900 steps, which need alpha of '
+                   'about 0.005; the scenario keeps the printed value (docs/scenarios.md; '
+                   'change failures[].alpha for the other reading).'),
+        Experiment('4.1.1.2-first', 'single incipient fault, first law', '4.1.1.2',
+                   'none (section 4.1.6)', s, 'first',
+                   'no figure for this case; section 4.1.6: the first law ' + Q(
+                       'compensates immediately for the failure dynamics'),
+                   beats_nominal(0.5)),
+    ]
+    s = 's4_1_2_1_consecutive_abrupt'
+    e += [
+        Experiment('4.1.2.1-nominal', 'consecutive abrupt faults, nominal control', '4.1.2.1',
+                   'Fig. 4.15', s, 'nominal',
+                   Q('the system finally becomes unstable and the output goes unbounded after '
+                     'time step 230'), diverges(220, 240), quick=True),
+        Experiment('4.1.2.1-corrective', 'consecutive abrupt faults, accommodated', '4.1.2.1',
+                   'Fig. 4.16', s, 'corrective',
+                   Q('the failure dynamics have been properly accommodated'),
+                   bounded_over_seeds()),
+        Experiment('4.1.2.1-first', 'consecutive abrupt faults, first law', '4.1.2.1',
+                   'Fig. 4.17', s, 'first',
+                   'bounded: ' + Q('the system response under the same failure situations '
+                                   'with the first control law'), bounded_over_seeds()),
+    ]
+    s = 's4_1_2_2_consecutive_incipient'
+    e += [
+        Experiment('4.1.2.2-nominal', 'consecutive incipient faults, nominal control',
+                   '4.1.2.2', 'Fig. 4.18', s, 'nominal',
+                   Q('the system output diverges to infinity') + ' (no step given)',
+                   diverges(1400, 1500)),
+        Experiment('4.1.2.2-corrective', 'consecutive incipient faults, accommodated',
+                   '4.1.2.2', 'Figs. 4.19-4.21', s, 'corrective',
+                   Q('confines the performance error within a bounded range'),
+                   bounded_over_seeds()),
+        Experiment('4.1.2.2-first', 'consecutive incipient faults, first law', '4.1.2.2',
+                   'Fig. 4.22', s, 'first',
+                   'bounded: ' + Q('the response under the first control law'),
+                   bounded_over_seeds()),
+    ]
+    s = 's4_1_2_3_incipient_then_abrupt'
+    both = Q('the proposed alternative corrective control law and the first control law '
+             'successfully accommodate both system failures')
+    e += [
+        Experiment('4.1.2.3-ia-nominal', 'incipient then abrupt, nominal control', '4.1.2.3',
+                   'Fig. 4.23', s, 'nominal',
+                   Q('the system becomes unstable at time step 240 when it is controlled only '
+                     'by the nominal controller'), diverges(225, 255)),
+        Experiment('4.1.2.3-ia-corrective', 'incipient then abrupt, accommodated', '4.1.2.3',
+                   'Fig. 4.24', s, 'corrective', both, bounded_over_seeds()),
+        Experiment('4.1.2.3-ia-first', 'incipient then abrupt, first law', '4.1.2.3',
+                   'Fig. 4.25', s, 'first', both, bounded_over_seeds()),
+    ]
+    s = 's4_1_2_3_abrupt_then_incipient'
+    e += [
+        Experiment('4.1.2.3-ai-nominal', 'abrupt then incipient, nominal control', '4.1.2.3',
+                   'Fig. 4.26', s, 'nominal',
+                   'no marker; the baseline of Fig. 4.27\'s ' + Q(
+                       'significant performance improvement'), degrades_after_fault(0.1)),
+        Experiment('4.1.2.3-ai-corrective', 'abrupt then incipient, accommodated', '4.1.2.3',
+                   'Fig. 4.27', s, 'corrective',
+                   Q('the significant performance improvement has been achieved'),
+                   beats_nominal(0.25)),
+    ]
+    s = 's4_1_3_three_tank'
+    e += [
+        Experiment('4.1.3-nominal', 'three tanks, nominal control', '4.1.3', 'Fig. 4.29', s,
+                   'nominal', Q('the liquid levels eventually drop below the initial '
+                                'condition'), tanks_drop()),
+        Experiment('4.1.3-corrective', 'three tanks, accommodated', '4.1.3', 'Fig. 4.30', s,
+                   'corrective', Q('significant performance improvement by proper '
+                                   'reconfiguration of the control inputs'), tanks_held(),
+                   quick=True),
+        Experiment('4.1.3-first', 'three tanks, first law', '4.1.3', 'Fig. 4.31', s, 'first',
+                   Q('The implementation of the first control law for this problem is '
+                     'straightforward'), tanks_held()),
+    ]
+    expectation = Q('The on-line estimator is triggered to learn the remaining uncertainty '
+                    'between the nominal model and the actual system dynamics')
+    e += [
+        Experiment('4.1.4-delay', 'detection delay', '4.1.4', 'Figs. 4.24-4.25',
+                   's4_1_2_3_incipient_then_abrupt', 'corrective',
+                   Q('One system failure occurred at time step 50 and it was not detected '
+                     'until the time step reached 100'), alarm_step(100),
+                   plot_from='4.1.2.3-ia-corrective', show=('alarm', 'response'),
+                   note=DETECTOR_NOTE + ' Here the incipient failure at 50 is flagged before '
+                   'the abrupt one at 100 arrives, as docs/scenarios.md lists.'),
+        Experiment('4.1.4-corrective', 'false alarm at 100, corrective law', '4.1.4',
+                   'Fig. 4.32', 's4_1_4_false_alarm', 'corrective', expectation,
+                   false_alarm(0.05), quick=True),
+        Experiment('4.1.4-first', 'false alarm at 100, first law', '4.1.4', 'Fig. 4.33',
+                   's4_1_4_false_alarm', 'first', expectation, false_alarm(0.05)),
+    ]
+    degrade = Q('the system performance degrades significantly in noisy environments')
+    for name, base, figs, quick in (
+            ('consecutive_abrupt', 's4_1_2_1_consecutive_abrupt', 'Figs. 4.34-4.35', True),
+            ('consecutive_incipient', 's4_1_2_2_consecutive_incipient', 'Figs. 4.36-4.37',
+             False),
+            ('abrupt_then_incipient', 's4_1_2_3_abrupt_then_incipient', 'Figs. 4.38-4.39',
+             False),
+            ('incipient_then_abrupt', 's4_1_2_3_incipient_then_abrupt', 'none', False)):
+        claim = degrade if figs != 'none' else ('not shown in the text (README.md lists it); '
+                                                'as the others: ' + degrade)
+        e.append(Experiment(f'4.1.5-{name.replace("_", "-")}',
+                            f'noise variance 4e-4, {name.replace("_", " ")}', '4.1.5', figs,
+                            f's4_1_5_noise_{name}', 'corrective', claim,
+                            bounded_over_seeds(noise_free=base), quick=quick))
+    return e
+
+
+def _sections_4_2_to_4_4() -> list[Experiment]:
+    improved = Q('when the proposed intelligent control regulator is applied, the system '
+                 'performance is apparently improved')
+    accommodated = Q('the system failures have been properly accommodated')
+    return [
+        Experiment('4.2.1-nominal', 'case 2, nominal control', '4.2.1', '(as Fig. 4.15)',
+                   's4_2_1_window20_abrupt', 'nominal',
+                   Q('the system behavior will go unbounded under the nominal controller'),
+                   diverges(220, 240)),
+        Experiment('4.2.1-window10', 'case 2, 10-sample window: search start', '4.2.1',
+                   'Figs. 4.40-4.42', 's4_2_1_window10_abrupt', None,
+                   Q('after the time step 32 (i.e., the first abrupt fault happened at time '
+                     'step 20, almost being detected immediately, and 10 sets of measurements '
+                     'were collected ...)'), search_after_window(32)),
+        Experiment('4.2.1-window20', 'case 2, 20 samples beat 10', '4.2.1', 'Figs. 4.43-4.46',
+                   's4_2_1_window20_abrupt', None,
+                   Q('A much better performance can be obtained if we increase the length of '
+                     'the time-shifting data window, j, from 10 to 20'),
+                   window_beats('s4_2_1_window10_abrupt'), quick=True),
+        Experiment('4.2.1-window20-incipient', 'case 2, consecutive incipient faults',
+                   '4.2.1', 'Figs. 4.47-4.50', 's4_2_1_window20_incipient', None,
+                   'section 4.2.4: case 2 ' + Q('can be solved by deploying an estimator to '
+                                                'identify the failure dynamics on-line'),
+                   beats_nominal(0.2)),
+        Experiment('4.2.2-nominal', 'case 2 example 2, nominal control', '4.2.2', 'Fig. 4.51',
+                   's4_2_2_abrupt', 'nominal',
+                   Q('Appreciable performance error appears after the first fault happened and '
+                     'the error gets even larger after the second fault occurred.'),
+                   error_grows()),
+        Experiment('4.2.2-abrupt', 'case 2 example 2, abrupt faults', '4.2.2',
+                   'Figs. 4.52-4.55', 's4_2_2_abrupt', None, improved, beats_nominal(0.2)),
+        Experiment('4.2.2-incipient', 'case 2 example 2, incipient faults', '4.2.2',
+                   'Figs. 4.56-4.59', 's4_2_2_incipient', None, improved, beats_nominal(0.2)),
+        Experiment('4.2.3-example1', 'case 2 with noise 2.25e-4, example 1', '4.2.3',
+                   'Figs. 4.60-4.64', 's4_2_3_noise_example1_abrupt', None,
+                   Q('Apparently, the system performance degrades as the noise variance '
+                     'increases.'),
+                   bounded_over_seeds(noise_free='s4_2_1_window20_abrupt')),
+        Experiment('4.2.3-example2', 'case 2 with noise 2.25e-4, example 2', '4.2.3',
+                   'Figs. 4.65-4.69', 's4_2_3_noise_example2_incipient', None,
+                   'as example 1: ' + Q('the system performance degrades as the noise variance '
+                                        'increases'),
+                   bounded_over_seeds(noise_free='s4_2_2_incipient')),
+        Experiment('4.3.1-nominal', 'case 3 example 1, nominal control', '4.3.1', 'Fig. 4.70',
+                   's4_3_1_abrupt_incipient', 'nominal',
+                   Q('the system behavior under nominal control law ... is eventually out of '
+                     'control'), diverges(20, 800)),
+        Experiment('4.3.1-search', 'case 3 example 1, accommodated', '4.3.1',
+                   'Figs. 4.71-4.73', 's4_3_1_abrupt_incipient', None,
+                   Q('the system failures have been properly accommodated such that the system '
+                     'output has been driven back to the desired trajectory'),
+                   bounded_over_seeds(max_rms=0.4), quick=True),
+        Experiment('4.3.2-search', 'case 3 example 2, accommodated', '4.3.2',
+                   'Figs. 4.74-4.76', 's4_3_2_abrupt', None,
+                   Q('the simulation tests in both examples show positive results'),
+                   bounded_over_seeds(max_rms=0.4)),
+        Experiment('4.4.1-nominal', 'case 4 example 1, nominal control', '4.4.1', 'Fig. 4.77',
+                   's4_4_1_abrupt', 'nominal',
+                   Q('the nominal control law cannot place the behavior of the time-varying '
+                     'system under control'), diverges(25, 500)),
+        Experiment('4.4.1-search', 'case 4 example 1, accommodated', '4.4.1',
+                   'Figs. 4.78-4.79', 's4_4_1_abrupt', None, accommodated,
+                   bounded_over_seeds(max_rms=0.4)),
+        Experiment('4.4.2-search', 'case 4 example 2, recovery time', '4.4.2',
+                   'Figs. 4.80-4.81', 's4_4_2_abrupt', None,
+                   Q('within 25 time steps, the failure condition has been properly controlled '
+                     '... It takes almost the same time') + ' after the second failure',
+                   recovers_within(25, 0.1),
+                   note='At step 25 the first failure replaces the nominal dynamics; the '
+                   'error stays large while the LM estimator collects its warm-up samples '
+                   '(`warmup: 10` after the alarm) and the search catches up, see the '
+                   'response figure and docs/scenarios.md. The tests claim only that tracking is '
+                   'back before the second failure (the weaker criterion in the row), not the '
+                   'text\'s 25 steps.'),
+        Experiment('4.4.3-nominal', 'MIMO, nominal control', '4.4.3', '(Figs. 4.82-4.83)',
+                   's4_4_3_mimo', 'nominal',
+                   Q('the nominal controller alone fails to maintain the system stability under '
+                     'multiple failures'), diverges(15, 500)),
+        Experiment('4.4.3-search', 'MIMO, both outputs', '4.4.3', 'Figs. 4.82-4.89',
+                   's4_4_3_mimo', None,
+                   'Figs. 4.82-4.83: both outputs follow their desired outputs',
+                   mimo_tracks(), quick=True),
+        Experiment('4.4.4-false-alarm', 'case 4, false alarm at 26', '4.4.4', 'Fig. 4.90',
+                   's4_4_4_false_alarm', None,
+                   Q('the on-line estimator tries to approximate the differences between the '
+                     'outputs of the NN nominal model and the actual measurements'),
+                   false_alarm(1e-3, searched=True)),
+    ]
+
+
+def _chapter_6() -> list[Experiment]:
+    return [
+        Experiment('6.2.1.1-status', 'status sequence, recognition delay', '6.2.1.1',
+                   'Figs. 6.3-6.5', 's6_2_1_1_anticipated_then_combined', None,
+                   Q('switched to the unanticipated situation') + ', then post failure 1 '
+                   + Q('Approximately 10 to 15 time steps later') + ', unanticipated after '
+                   + Q('the time step reaches 430'),
+                   recognition('post_failure_1', within_alarm=20, within_onset=None,
+                               then_within=10, changes=4), quick=True),
+        Experiment('6.2.1.1-saving', 'cost saved by the bank', '6.2.1.1', 'Fig. 6.4',
+                   's6_2_1_1_anticipated_then_combined', None,
+                   Q('approximately 43% of the computational cost has been saved'),
+                   cost_saving(0.3, 0.6), plot_from='6.2.1.1-status', show=('status',)),
+        Experiment('6.2.1.2', 'post failure 3, then unanticipated', '6.2.1.2',
+                   'Figs. 6.6-6.8', 's6_2_1_2_anticipated_then_unanticipated', None,
+                   Q('recognized as the post failure 3 and properly accommodated within 10 time '
+                     'steps until the second failure appears'),
+                   recognition('post_failure_3', within_alarm=10)),
+        Experiment('6.2.1.3', 'threshold 1e-4: bouncing', '6.2.1.3', 'Figs. 6.9-6.11',
+                   's6_2_1_3_threshold_1e-4', None,
+                   Q('bouncing around between post failure 2 and the unanticipated situation, '
+                     'three times after time step 550'), bouncing(550, 'post_failure_2', 2, 4)),
+        Experiment('6.2.2.1', 'NN bank: post failure 3, then unanticipated', '6.2.2.1',
+                   'Figs. 6.12-6.14', 's6_2_2_1_nn_anticipated_then_unanticipated', None,
+                   Q('quickly recognized by the diagnosis process') + '; after 314 '
+                   + Q('an unanticipated situation has occurred'),
+                   recognition('post_failure_3', within_alarm=15), quick=True),
+        Experiment('6.2.2.2', 'NN bank: slow incipient failure', '6.2.2.2', 'Figs. 6.15-6.17',
+                   's6_2_2_2_nn_slow_incipient_then_abrupt', None,
+                   Q('can not be sure of the actual failure situation until the time step '
+                     'almost reaches 300') + '; '
+                   + Q('some diagnostic oscillation before time step 290'),
+                   slow_recognition('post_failure_2', 250, 320, 290)),
+        Experiment('6.2.2.3', 'NN bank: post failure 1, then unanticipated', '6.2.2.3',
+                   'Figs. 6.18-6.20', 's6_2_2_3_nn_anticipated_then_unanticipated', None,
+                   Q('identified as post failure 1 within 10 time steps') + ', unanticipated '
+                   'after the failure at 523', recognition('post_failure_1', within_alarm=10)),
+        Experiment('6.3', 'false alarms from noise bursts', '6.3', 'Figs. 6.21-6.23',
+                   's6_3_false_alarm_noise_bursts', None,
+                   Q('After a double check of this situation, the fault detection scheme flags a '
+                     'false alarm signal and the system status is switched back to the nominal '
+                     'condition.'), false_alarm_bursts(), quick=True),
+    ]
+
+
+EXPERIMENTS: tuple[Experiment, ...] = tuple(_section_4_1() + _sections_4_2_to_4_4()
+                                            + _chapter_6())
+
+
+# -- running -----------------------------------------------------------------------------------
+
+def run_experiment(index: int, options: dict) -> dict:
+    """Run, check and plot one experiment (in a worker process).
+
+    Parameters
+    ----------
+    index : int
+        Index into :data:`EXPERIMENTS`.
+    options : dict
+        ``graph``, ``seeds``, ``quick`` and ``figures`` (the figures folder, a str).
+
+    Returns
+    -------
+    dict
+        ``index``, ``measured``, ``status``, ``figures`` (paths of the written PNGs, str) and
+        ``wall_s``.
+    """
+    exp = EXPERIMENTS[index]
+    start = time.monotonic()
+    ctx = Context(graph=options['graph'], seeds=options['seeds'],
+                  steps=exp.quick_steps if options['quick'] else None)
+    try:
+        verdict = exp.check(ctx, exp)
+    except Exception as err:  # a check that cannot run is a failed check, with the reason
+        verdict = Verdict(f'error: {type(err).__name__}: {err}', FAIL)
+    figures = []
+    if exp.plot_from is None:
+        try:
+            scenario, out = ctx.run(exp.scenario, law=exp.law)
+            mode = 'graph' if options['graph'] else 'offline'
+            figures = [str(p) for p in write_figures(
+                scenario, out, pathlib.Path(options['figures']) / exp.id, mode=mode)]
+        except Exception as err:
+            verdict = Verdict(f'{verdict.measured}; figures failed: {type(err).__name__}: '
+                              f'{err}', FAIL)
+    return {'index': index, 'measured': verdict.measured, 'status': verdict.status,
+            'figures': figures, 'wall_s': time.monotonic() - start}
+
+
+def select(quick: bool, patterns: list[str] | None) -> list[int]:
+    """Indexes of the experiments to run: all, the quick subset, or those matching a pattern."""
+    chosen = []
+    for i, exp in enumerate(EXPERIMENTS):
+        if quick and not exp.quick:
+            continue
+        if patterns and not any(fnmatch.fnmatch(exp.id, p) for p in patterns):
+            continue
+        chosen.append(i)
+    return chosen
+
+
+def run_all(indexes: list[int], options: dict, jobs: int) -> list[dict]:
+    """Run the experiments in ``jobs`` processes; results in table order."""
+    results = []
+
+    def report(result):
+        exp = EXPERIMENTS[result['index']]
+        print(f'[reproduce] {len(results):>3}/{len(indexes)} {exp.id:<28} {result["status"]:<16}'
+              f' {result["wall_s"]:6.1f} s', flush=True)
+
+    if jobs <= 1 or len(indexes) <= 1:
+        if options['graph']:
+            _claim_domain()
+        for i in indexes:
+            results.append(run_experiment(i, options))
+            report(results[-1])
+    else:
+        context = multiprocessing.get_context('fork')
+        init = _claim_domain if options['graph'] else None
+        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=context,
+                                                    initializer=init) as pool:
+            futures = [pool.submit(run_experiment, i, options) for i in indexes]
+            for future in concurrent.futures.as_completed(futures):
+                results.append(future.result())
+                report(results[-1])
+    return sorted(results, key=lambda r: r['index'])
+
+
+# -- the report --------------------------------------------------------------------------------
+
+def _cell(text: str) -> str:
+    """Markdown table cell: no unescaped '|', no line break."""
+    return ' '.join(str(text).split()).replace('|', '\\|')
+
+
+def _git(*args: str) -> str | None:
+    try:
+        proc = subprocess.run(['git', *args], cwd=_root(), capture_output=True, text=True,
+                              timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return proc.stdout.strip() if proc.returncode == 0 else None
+
+
+def _root() -> pathlib.Path:
+    return pathlib.Path(os.environ.get('FDA_ROOT', '.')).resolve()
+
+
+def _cores() -> str:
+    total = os.cpu_count() or 1
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = total
+    return f'{usable} cores' if usable == total else f'{usable} of {total} cores'
+
+
+def write_report(path: pathlib.Path, results: list[dict], *, wall_s: float, options: dict,
+                 jobs: int) -> dict:
+    """Write the Markdown report.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The report file.
+    results : list of dict
+        :func:`run_experiment` results, in table order.
+    wall_s : float
+        Wall time of the whole run (s).
+    options : dict
+        The run's options (``graph``, ``seeds``, ``quick``).
+    jobs : int
+        Worker processes used.
+
+    Returns
+    -------
+    dict
+        Counts per status.
+    """
+    counts = {PASS: 0, FAIL: 0, DEVIATION: 0}
+    for r in results:
+        counts[r['status']] += 1
+    commit = _git('rev-parse', '--short', 'HEAD') or 'unknown'
+    dirty = _git('status', '--porcelain', '--untracked-files=no')
+    if dirty:
+        commit += ' (plus uncommitted changes)'
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')
+    if options['graph']:
+        mode = ('node graph: every run through `fda_bringup.run` in-process, lock-step (plant, '
+                'detector, diagnosis, regulator and recorder nodes over DDS; arrays read back '
+                'from the bag)')
+    else:
+        mode = ('offline core: `fda_bringup.simulate.simulate`, the same core objects the nodes '
+                'call in the same order, bit-for-bit identical to a lock-step graph run '
+                '(`tests/e2e/test_run_script.py` checks it); `--graph` runs the node graph '
+                'instead')
+    doc = os.path.relpath(_root() / 'docs' / 'scenarios.md', path.parent.resolve())
+    scenarios_doc = f'[docs/scenarios.md]({doc})'
+    command = 'scripts/reproduce.sh' + (' --quick' if options['quick'] else '') + (
+        ' --graph' if options['graph'] else '')
+    scope = 'the quick subset' if options['quick'] else 'every experiment'
+    n_seeds = options['seeds']
+    seeds = 'seed 0' if n_seeds == 1 else f'seeds 0{DASH}{n_seeds - 1}'
+    lines = [
+        '# Reproduction report: chapters IV and VI',
+        '',
+        f'Generated by `{command}` ({scope}) on {stamp}, commit {commit}, on {_cores()} with '
+        f'{jobs} worker process{"es" if jobs != 1 else ""}: {wall_s:.0f} s wall time.',
+        '',
+        f'- Mode: {mode}.',
+        f'- Seeds: checks judged "over seeds" use {seeds} (the scenario\'s seed otherwise); '
+        'the figures show the scenario\'s own run (seed 0).',
+        '- Figures: `fda_bringup.summary.plot_run`, as `scripts/run.sh` plots a run, re-encoded '
+        'with a 64-colour palette to keep the committed folder small.',
+        '- Chapter V (the DC-motor experiments on hardware) is skipped: its motor plant has '
+        'not landed yet.',
+        '- Text quotes are from `../shared/seed/dissertation.txt`; choices where the text is '
+        f'ambiguous are in {scenarios_doc}.',
+        '',
+        f'**{counts[PASS]} pass / {counts[FAIL]} fail / {counts[DEVIATION]} known deviations** '
+        f'({len(results)} checks).',
+        '',
+        '| experiment | section / figure | law | text\'s claim | measured | result | figures |',
+        '|---|---|---|---|---|---|---|',
+    ]
+    by_id = {EXPERIMENTS[r['index']].id: r for r in results}
+    for r in results:
+        exp = EXPERIMENTS[r['index']]
+        figures = r['figures'] or by_id.get(exp.plot_from, {}).get('figures', [])
+        if exp.plot_from and exp.show:
+            figures = [f for f in figures if pathlib.Path(f).stem in exp.show]
+        links = ', '.join(f'[{LABELS.get(pathlib.Path(f).stem, pathlib.Path(f).stem)}]'
+                          f'({os.path.relpath(f, path.parent.resolve())})'
+                          for f in figures)
+        if exp.plot_from and links:
+            links = f'{links} (of {exp.plot_from})'
+        law = exp.law or load_scenario(resolve_scenario(exp.scenario)).law
+        result = {PASS: 'pass', FAIL: '**FAIL**', DEVIATION: 'known deviation'}[r['status']]
+        cells = [f'**{exp.id}**: {exp.title} (`{exp.scenario}`)',
+                 f'§{exp.section}, {exp.figures.replace("-", DASH)}', law, exp.claim,
+                 r['measured'], result, links or '-']
+        lines.append('| ' + ' | '.join(_cell(c) for c in cells) + ' |')
+    notes = [(r, EXPERIMENTS[r['index']]) for r in results if r['status'] != PASS]
+    lines += ['', '## Known deviations and failures', '',
+              f'The scenario choices are documented in {scenarios_doc}; a note says so where '
+              'a deviation is not listed there yet.', '']
+    if not notes:
+        lines.append('None: every check passed.')
+    for r, exp in notes:
+        label = 'Known deviation' if r['status'] == DEVIATION else 'FAIL'
+        lines.append(f'- **{exp.id}** ({label}): {r["measured"]}.'
+                     + (f' {exp.note}' if exp.note else ''))
+    lines += [
+        '',
+        '## Notes',
+        '',
+        '- §6.2.1.1 cost saving: `fda_bringup.simulate.compute_saving` runs the scenario with '
+        'the bank and with every alarm unanticipated. The text\'s 43 % counts the diagnosis '
+        'and the post-failure actions as free; ours are not, and the baseline without the bank '
+        'has quiet stretches where its false-alarm check hands control back to the nominal '
+        'law (README.md). The compute-time saving is timed on this machine and varies from run '
+        'to run, so the check judges the exact step-based saving '
+        '(`step_saving_vs_unanticipated`) against a 30-60 % band and only reports the time.',
+        '- §4.4.3: the text also sees "a relatively large tracking error ... around time '
+        'step, 110"; row 4.4.3-search measures the error over 100\u2013122, before the third '
+        'failure at 123 (see its response figure).',
+        '- A check is judged on measured values; the bands are the ones README.md and the '
+        'tests (`tests/fda_regulator/`, `tests/fda_diagnosis/test_fda_runs.py`) assert. A row '
+        'marked "known deviation" does not reproduce the text\'s marker, for a reason stated '
+        'above, and does not fail the run.',
+        '',
+    ]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text('\n'.join(lines))
+    return counts
+
+
+# -- command line ------------------------------------------------------------------------------
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options (see the module docstring)."""
+    ap = argparse.ArgumentParser(prog='reproduce.sh', description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--quick', action='store_true',
+                    help='one experiment per section, seed 0, shorter runs where the claim '
+                         'allows (CI)')
+    ap.add_argument('--out', default=None,
+                    help='figures folder; the report is written beside it as DIR.md '
+                         '(default: docs/reproduction, with --quick runs/reproduction-quick)')
+    ap.add_argument('--jobs', type=int, default=2, help='worker processes (default: 2)')
+    ap.add_argument('--graph', action='store_true',
+                    help='run through the node graph (fda_bringup.run, in-process, lock-step) '
+                         'instead of the offline core')
+    ap.add_argument('--seeds', type=int, default=None,
+                    help=f'seeds of the checks judged over seeds (default: {FULL_SEEDS}, '
+                         'with --quick 1)')
+    ap.add_argument('--only', action='append', default=None, metavar='PATTERN',
+                    help='only experiments whose id matches (fnmatch; repeatable)')
+    ap.add_argument('--list', action='store_true', help='list the experiments and exit')
+    return ap.parse_args(argv)
+
+
+def _size(folder: pathlib.Path) -> tuple[int, int]:
+    files = [p for p in folder.rglob('*') if p.is_file()] if folder.exists() else []
+    return sum(p.stat().st_size for p in files), len(files)
+
+
+def main(argv=None) -> int:
+    """Entry point of ``scripts/reproduce.sh``; returns the exit code."""
+    args = parse_args(argv)
+    indexes = select(args.quick, args.only)
+    if args.list:
+        for i in indexes:
+            exp = EXPERIMENTS[i]
+            print(f'{exp.id:<28} {"quick " if exp.quick else "      "}§{exp.section:<8} '
+                  f'{exp.scenario}')
+        return 0
+    if not indexes:
+        print('error: no experiment matches', file=sys.stderr)
+        return 2
+    root = _root()
+    default = 'runs/reproduction-quick' if args.quick else 'docs/reproduction'
+    figures = pathlib.Path(args.out or root / default).resolve()
+    report = figures.parent / f'{figures.name}.md'
+    seeds = args.seeds if args.seeds is not None else (1 if args.quick else FULL_SEEDS)
+    options = {'graph': args.graph, 'seeds': seeds, 'quick': args.quick,
+               'figures': str(figures)}
+    jobs = max(1, args.jobs)
+    figures.mkdir(parents=True, exist_ok=True)
+    known = {exp.id for exp in EXPERIMENTS}
+    for old in figures.iterdir():  # figures of experiments this run does not regenerate
+        if old.is_dir() and old.name in known and not args.only:
+            shutil.rmtree(old)
+    print(f'[reproduce] {len(indexes)} checks, {"graph" if args.graph else "offline core"}, '
+          f'{seeds} seed{"s" if seeds != 1 else ""}, {jobs} jobs -> {report}', flush=True)
+    start = time.monotonic()
+    results = run_all(indexes, options, jobs)
+    wall = time.monotonic() - start
+    counts = write_report(report, results, wall_s=wall, options=options, jobs=jobs)
+    size, n_files = _size(figures)
+    print(f'[reproduce] {counts[PASS]} pass / {counts[FAIL]} fail / {counts[DEVIATION]} known '
+          f'deviations in {wall:.0f} s')
+    for r in results:
+        if r['status'] == FAIL:
+            print(f'[reproduce] FAIL {EXPERIMENTS[r["index"]].id}: {r["measured"]}')
+    print(f'[reproduce] wrote {report}; {figures}: {n_files} files, {size / 1e6:.1f} MB')
+    return 1 if counts[FAIL] else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
