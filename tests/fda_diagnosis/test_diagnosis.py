@@ -123,3 +123,28 @@ def test_scenario_diagnosis_fields(tmp_path):
                        path=str(tmp_path / 'x'))
     with pytest.raises(ScenarioError, match='needs a bank'):
         parse_scenario('detector: {type: residual_mse}\ndiagnosis: {enabled: true}\n')
+
+
+def test_signatures_see_the_step_index_of_the_sample_they_predict(tmp_path):
+    bank = tmp_path / 'bank.yaml'
+    bank.write_text('bank: [{name: late, signature: "y(k)*(k > 100)"}]\n')
+    sig = Signatures(load_bank(bank), 1)
+
+    def sampler(kind, channel, lag):
+        return 2.0
+    # pf(k) predicts y(k) from step k-1: at k = 101 the expression sees k - 1 = 100
+    assert sig.evaluate(sampler, k=100)[0] == 0.0
+    assert sig.evaluate(sampler, k=101)[0] == 2.0
+
+
+def test_a_multi_output_plant_is_refused_by_the_diagnosis(tmp_path):
+    from fda_diagnosis.diagnosis import DiagnosisCore
+    (tmp_path / 'bank.yaml').write_text('bank: [{signature: "0.1*y2(k)"}]\n')
+    (tmp_path / 's.yaml').write_text(
+        'plant: {model: three_tank}\ndetector: {type: residual_mse}\n'
+        'diagnosis: {enabled: true, bank: bank.yaml}\n')
+    from fda_plant.scenario import load_scenario
+    s = load_scenario(tmp_path / 's.yaml')   # y2 of a 3-output plant is fine in the bank
+    with pytest.raises(ScenarioError, match='single-output') as info:
+        DiagnosisCore(s)
+    assert info.value.field == 'diagnosis.enabled'

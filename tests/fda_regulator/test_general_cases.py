@@ -134,3 +134,33 @@ def test_nn_artifact_that_does_not_fit_the_plant_is_refused(tmp_path):
     assert 's4_4_1_abrupt.yaml' in str(info.value)
     with pytest.raises(ScenarioError, match='regulator.nominal_controller'):
         run('s4_4_1_abrupt', **{'regulator.nominal_controller': str(tmp_path / 'none.json')})
+
+
+def test_the_regulator_trains_on_the_command_the_plant_applied():
+    # real time: over a missed deadline the plant holds u(k-2); the regulator must predict
+    # y(k) with what was applied, not with its own late command
+    from fda_regulator.regulator import Regulator
+    s = load_scenario(SCENARIOS / 's4_2_2_abrupt.yaml')
+    a, b = Regulator(s), Regulator(s)
+    ys = [0.0, 0.01, 0.03]
+    for k, y in enumerate(ys[:2]):
+        a.decide(k, [y], False)
+        b.decide(k, [y], False)
+    held = a.history.u[1].copy()            # u(0): what a plant would hold over step 1
+    a.decide(2, [ys[2]], False, u_applied=held)
+    b.decide(2, [ys[2]], False)
+    np.testing.assert_array_equal(a.history.u[1], held)
+    assert not np.array_equal(b.history.u[1], held)
+
+
+def test_an_nn_controller_reading_past_inputs_is_refused(tmp_path):
+    import json
+
+    from fda_regulator.nn_models import MODELS_DIR
+    from fda_regulator.nominal import NnNominalController
+    data = json.loads((MODELS_DIR / 'case4_nominal_controller.json').read_text())
+    data['inputs'][1] = 'u(k-1)'
+    path = tmp_path / 'c.json'
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match='only past outputs'):
+        NnNominalController.load(str(path), n_outputs=1, n_inputs=1)

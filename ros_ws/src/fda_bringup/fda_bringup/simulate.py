@@ -93,7 +93,7 @@ def simulate(scenario: Scenario) -> dict:
                 out[key][k, :len(values)] = values
         sample = loop.on_command(k, decision.u)
     out['first_alarm_step'] = detection.first_alarm_step
-    out['estimator_start_step'] = regulator.estimator_start_step
+    out['estimator_start_step'] = regulator.first_estimator_step
     out['emergency_step'] = regulator.emergency_step
     out['emergency'] = regulator.emergency_reason or None
     out['convergence_step'] = (regulator.corrective[0].convergence_step
@@ -124,8 +124,9 @@ def compute_saving(scenario: Scenario, *, repeats: int = 3) -> dict:
     if first < 0:
         return {'compute_saving_vs_unanticipated': None}
     cost, base = float(t_bank[first:].sum()), float(t_base[first:].sum())
-    steps = int(np.count_nonzero(with_bank['source'][first:] == 2))
-    base_steps = int(np.count_nonzero(without['source'][first:] == 2))
+    # steps the diagnosis handed to the on-line regulator (UNANTICIPATED), warm-up included
+    steps = int(np.count_nonzero(with_bank['status'][first:-1] == 2))
+    base_steps = int(np.count_nonzero(without['status'][first:-1] == 2))
     return {
         'compute_saving_vs_unanticipated': round(1.0 - cost / base, 4) if base > 0 else None,
         'regulator_compute_s_offline': round(cost, 6),

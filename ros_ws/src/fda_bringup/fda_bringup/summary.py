@@ -166,7 +166,7 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
 
 def _regulator_figures(arrays: dict) -> dict:
     source = arrays['regulator_source']
-    started = np.flatnonzero(source != 0)  # first step not driven by the nominal controller
+    started = np.flatnonzero(source == 2)  # first step driven by the on-line regulator
     start = int(started[0]) if started.size else None
     errors = arrays['estimator_error']
     finite = errors[np.isfinite(errors)]

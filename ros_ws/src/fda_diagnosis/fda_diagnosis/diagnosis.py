@@ -40,34 +40,51 @@ class Signatures:
         Plant inputs.
     """
 
-    def __init__(self, entries, n_inputs: int) -> None:
+    def __init__(self, entries, n_inputs: int, *, n_outputs: int = 1,
+                 bank_path: str = '<bank>') -> None:
+        from fda_plant.errors import ExpressionError, FdaError, ScenarioError
         from fda_plant.expr import compile_expression
         self.names = [e.name for e in entries]
         self._models = []
         self.input_expressions = []
-        for e in entries:
+        for i, e in enumerate(entries):
             if e.signature is not None:
                 self._models.append(('expr', e.signature, None))
                 self.input_expressions.append(e.signature)
-            else:
+                continue
+            field_name = f'bank[{i}].signature_model'
+            try:
                 from fda_regulator.nn_models import load_model
                 net = load_model(e.signature_model, kind='post_failure_model')
                 inputs = [compile_expression(name) for name in net.inputs]
-                self._models.append(('nn', net, inputs))
-                self.input_expressions.extend(inputs)
+            except (OSError, ValueError, FdaError) as err:
+                raise ScenarioError(str(err), path=bank_path, field=field_name) from err
+            for x in inputs:
+                for kind, width in (('y', n_outputs), ('u', n_inputs)):
+                    if x.channels[kind] >= width:
+                        raise ScenarioError(f'input {x.source!r} of {e.signature_model} uses '
+                                            f'{kind}{x.channels[kind] + 1}; the plant has '
+                                            f'{width}', path=bank_path, field=field_name)
+            if net.layers[-1] != 1:
+                raise ScenarioError(f'{e.signature_model} has {net.layers[-1]} outputs; a '
+                                    'signature has one', path=bank_path, field=field_name)
+            self._models.append(('nn', net, inputs))
+            self.input_expressions.extend(inputs)
         self.n_inputs = n_inputs
+        self._domain_errors = (ExpressionError, ArithmeticError, ValueError)
 
-    def evaluate(self, sampler, *, offset_u=None) -> np.ndarray:
-        """pf_i for the sample accessor ``sampler(kind, channel, lag)`` (already shifted to the
-        step whose output the signature predicts), shape (n_models,)."""
+    def evaluate(self, sampler, *, k: int = 0) -> np.ndarray:
+        """pf_i for the sample accessor ``sampler(kind, channel, lag)`` already shifted to the
+        step whose output the signature predicts, and that step's index ``k`` (the signature
+        pf(k) predicts y(k) from step k-1: pass k-1). Shape (n_models,)."""
         values = np.empty(len(self._models))
         for i, (kind, model, inputs) in enumerate(self._models):
             try:
                 if kind == 'expr':
-                    values[i] = model(0, sampler)
+                    values[i] = model(k, sampler)
                 else:
-                    values[i] = model.predict(np.array([e(0, sampler) for e in inputs]))[0]
-            except Exception:   # noqa: BLE001 - a signature outside its domain matches nothing
+                    values[i] = model.predict(np.array([e(k, sampler) for e in inputs]))[0]
+            except self._domain_errors:   # a signature outside its domain matches nothing
                 values[i] = np.nan
         return values
 
@@ -164,7 +181,14 @@ class DiagnosisCore:
         from fda_plant.history import SignalHistory
         spec = scenario.diagnosis
         model = scenario.model()
-        self.signatures = Signatures(spec.bank, model.n_inputs)
+        if len(model.controlled_outputs) != 1:
+            from fda_plant.errors import ScenarioError
+            raise ScenarioError('the post-failure bank diagnoses single-output plants (the '
+                                "text's banks); this plant has "
+                                f'{len(model.controlled_outputs)} controlled outputs',
+                                path=scenario.path, field='diagnosis.enabled')
+        self.signatures = Signatures(spec.bank, model.n_inputs, n_outputs=model.n_outputs,
+                                     bank_path=spec.bank_path)
         lags = [max(e.max_lag['y'], e.max_lag['u']) for e in self.signatures.input_expressions]
         self.history = SignalHistory(3 + max([0] + lags), model.n_outputs, model.n_inputs,
                                      scenario.y_initial)
@@ -186,15 +210,17 @@ class DiagnosisCore:
         self.history.push_input(u_previous)
         self.history.push_output(y)
         residual = float(y[self.channel]) - float(nominal_prediction[self.channel])
-        signatures = self.signatures.evaluate(self.history.sampler(1))
+        signatures = self.signatures.evaluate(self.history.sampler(1), k=k - 1)
+        self._k = k
         due = evaluation_due(k, window=self.window, every=self.every) or \
             k == self.forced_alarm_step
         return self.diagnoser.update(k, residual=residual, signatures=signatures, evaluate=due,
                                      alarm=alarm)
 
-    def signature_values(self) -> list:
-        """pf_i(k) of the last step, bank order (for plots)."""
-        return self.signatures.evaluate(self.history.sampler(1)).tolist()
+    def signature_values(self, k: int | None = None) -> list:
+        """pf_i(k) of the last step taken (or of step ``k``), bank order (for plots)."""
+        k = getattr(self, '_k', 0) if k is None else k
+        return self.signatures.evaluate(self.history.sampler(1), k=k - 1).tolist()
 
 
 def replay_signatures(scenario, y, u_applied) -> np.ndarray:
@@ -213,5 +239,5 @@ def replay_signatures(scenario, y, u_applied) -> np.ndarray:
             continue
         core.history.push_input(u)
         core.history.push_output(y[k])
-        out[k] = core.signature_values()
+        out[k] = core.signature_values(k)
     return out

@@ -675,7 +675,7 @@ def _diagnosis(raw: dict, f: _Fields, path: str, nominal) -> DiagnosisSpec:
             bank_file = pathlib.Path(path).resolve().parent / bank_file
         bank_path = str(bank_file)
         diag['bank'] = bank_path  # the dumped scenario must find it from the run folder too
-        bank = load_bank(bank_file, n_outputs=len(nominal.controlled_outputs),
+        bank = load_bank(bank_file, n_outputs=nominal.n_outputs,
                          n_inputs=nominal.n_inputs, default_threshold=threshold)
     if enabled and diag['bank'] is None and use_bank:
         raise f.error('diagnosis.bank', 'the diagnosis needs a bank file (or use_bank: false '

@@ -206,6 +206,11 @@ class NnNominalController:
         if net.layers[-1] != n_inputs:
             raise ValueError(f'{name}: the controller has {net.layers[-1]} outputs, the plant '
                              f'{n_inputs} inputs')
+        from fda_plant.expr import compile_expression
+        for name_ in net.inputs:
+            if not _TARGET.match(name_) and compile_expression(name_).max_lag['u'] >= 0:
+                raise ValueError(f'{name}: controller input {name_!r}: only past outputs and '
+                                 'the targets y*(k+1) are supported as NN controller inputs')
         found = sorted(out for name_ in net.inputs if (m := _TARGET.match(name_))
                        for out in [int(m.group(1) or 1) - 1])
         if found != list(range(n_outputs)):

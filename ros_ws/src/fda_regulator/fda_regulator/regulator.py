@@ -82,7 +82,8 @@ class Regulator:
         self.estimator_inputs = [InputMap(group, nu) for group in spec.inputs]
         self.estimators: list | None = None
         self.corrective = None
-        self.estimator_start_step = -1
+        self.estimator_start_step = -1     # the last (re)start
+        self.first_estimator_step = -1     # the first start
         self.estimator_diverged_step = -1
         self.samples_seen = 0
         self._zero_jacobian = np.zeros((len(self.controlled), nu))
@@ -115,8 +116,9 @@ class Regulator:
                         n_inputs=self.model.n_inputs, y_initial=scenario.y_initial,
                         a=scenario.sliding_a, dt=scenario.dt, kind='post_failure_controller')
                 except (OSError, ValueError, FdaError) as err:
+                    index = diagnosis.bank.index(entry)
                     raise ScenarioError(str(err), path=diagnosis.bank_path,
-                                        field=f'{entry.name}.action_controller') from err
+                                        field=f'bank[{index}].action_controller') from err
                 actions[entry.name] = self._controller_action(controller)
         return actions
 
@@ -125,7 +127,7 @@ class Regulator:
         post-failure control actions (6.4)."""
         def act(yd_next, yd):
             sample = self.history.sampler(0)
-            pf = signature(0, lambda kind, ch, lag: sample(kind, ch, lag, None))
+            pf = signature(self._step, lambda kind, ch, lag: sample(kind, ch, lag, None))
             targets = self.nominal.targets(yd_next, yd) - pf
             return self.nominal.command_for(targets, free_gain=self._free_gain())
         return act
@@ -176,11 +178,25 @@ class Regulator:
                                           d_low=c.d_range[0], d_high=c.d_range[1])
                 self.corrective.append(CorrectiveLaw(params, a=self.a, dt=self.dt))
         self.estimator_start_step = step
+        if self.first_estimator_step < 0:
+            self.first_estimator_step = step
         self.samples_seen = 0
 
-    def skip(self, step: int, y) -> None:
+    def _take_applied(self, step: int, u_applied) -> None:
+        if u_applied is None or self._predicted is None:
+            return
+        applied = np.asarray(u_applied, dtype=float)
+        if np.array_equal(applied, self.history.u[0]):
+            return
+        # y(k-1) is still the newest sample: redo N^y(k) with what the plant really applied
+        self.history.u[0] = applied.copy()
+        self.nominal_model.begin(step - 1, self.history.sampler(0))
+        self._predicted = self.nominal_model.predict(applied)[0]
+
+    def skip(self, step: int, y, u_applied=None) -> None:
         """Take y(step) without deciding (real time: its fault status came too late). The
         plant holds the last command over this step, and the histories say so."""
+        self._take_applied(step, u_applied)
         y = np.asarray(y, dtype=float)
         self.nominal.observe(y)
         for controller in self._action_controllers:
@@ -196,17 +212,20 @@ class Regulator:
         return self.nominal_model.predict(u)[0]
 
     def decide(self, step: int, y, alarm: bool, *, status: int | None = None,
-               matched: str = '') -> Decision:
+               matched: str = '', u_applied=None) -> Decision:
         """u(k) from y(k) and the health of step k: the alarm (Fig. 3.2), or with the
         multiple-model FDA of chapter VI the diagnosis ``status`` and ``matched`` bank model,
-        which pick the one source that drives the plant (Fig. 6.1)."""
+        which pick the one source that drives the plant (Fig. 6.1). ``u_applied``: the u(k-1)
+        the plant reports it applied (in real time it holds the last command over a missed
+        deadline), so the estimator never trains on a command that did not act."""
         start = time.perf_counter()
+        self._take_applied(step, u_applied)
         y = np.asarray(y, dtype=float)
         self.nominal.observe(y)
         for controller in self._action_controllers:
             controller.observe(y)
         self.history.y.appendleft(y.copy())
-        k = step
+        k = self._step = step
         yd = self.y_desired[k]
         yd_prev = self.y_desired[k - 1] if k > 0 else self.y_desired[0]
         yd_next = self.y_desired[k + 1]
@@ -230,6 +249,9 @@ class Regulator:
         decision = Decision(step=k, u=np.zeros(self.model.n_inputs), y_desired_next=yd_next,
                             source=NOMINAL, law='nominal', compute_time=0.0,
                             sliding_surface=surface)
+        if status == STATUS_ANTICIPATED and action is None:
+            raise ScenarioError(f'the diagnosis names bank model {matched!r}, which the '
+                                'regulator does not know', path=self.scenario.diagnosis.bank_path)
         if action is not None:
             u = action(yd_next, yd)
             decision.source, decision.law = POST_FAILURE, f'post_failure:{matched}'

@@ -36,6 +36,7 @@ class RegulatorNode(Node):
         # chapter VI: the diagnosis of step k picks the source (it implies the fault status)
         self.diagnosed = scenario.diagnosis.enabled
         self._diagnoses: dict[int, tuple] = {}
+        self._last_diagnosis = (0, '')
         self._command = ControlCommand()
         self._state = RegulatorState()
         self.command_pub = publisher(self, ControlCommand, COMMAND)
@@ -83,17 +84,21 @@ class RegulatorNode(Node):
             return
         k = max(ready)
         for skipped in sorted(s for s in self._outputs if s < k):
-            self.regulator.skip(skipped, self._outputs[skipped].y)  # keep the history right
+            msg = self._outputs[skipped]
+            self.regulator.skip(skipped, msg.y, msg.u_applied)  # keep the history right
         output = self._outputs[k]
         alarm = self._alarms.get(k, False)
         self._outputs = {s: m for s, m in self._outputs.items() if s > k}
         self._alarms = {s: a for s, a in self._alarms.items() if s > k}
         if self.diagnosed:
-            status, matched = self._diagnoses.get(k, (0, ''))
+            # a diagnosis not in (real time without waiting): the last one still holds
+            self._last_diagnosis = self._diagnoses.get(k, self._last_diagnosis)
+            status, matched = self._last_diagnosis
             self._diagnoses = {s: d for s, d in self._diagnoses.items() if s > k}
-            decision = self.regulator.decide(k, output.y, alarm, status=status, matched=matched)
+            decision = self.regulator.decide(k, output.y, alarm, status=status, matched=matched,
+                                             u_applied=output.u_applied)
         else:
-            decision = self.regulator.decide(k, output.y, alarm)
+            decision = self.regulator.decide(k, output.y, alarm, u_applied=output.u_applied)
         self.next_step = k + 1
         self.publish(decision)
 
