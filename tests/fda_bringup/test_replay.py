@@ -65,3 +65,23 @@ def test_remap_arguments():
         parse_args(['bag', '--remap', 'plant/output'])
     with pytest.raises(SystemExit):
         parse_args(['bag', '--rate', '2', '--lockstep'])
+
+
+def test_a_bag_with_a_missing_step_is_refused_by_a_lockstep_replay(run_6_2_1_2, tmp_path,
+                                                                   capsys):
+    from fda_bringup.bag import BagRecorder, step_of
+    messages, types, _ = read_raw(run_6_2_1_2)
+    gap = BagRecorder(tmp_path / 'gap', {t: types[t] for t in types if t != 'ground_truth'})
+    for topic, ts, raw in messages:
+        if topic != 'ground_truth' and not (topic == 'plant/output' and step_of(raw) == 200):
+            gap.write(topic, ts, raw)
+    gap.close()
+    assert replay_main([str(tmp_path / 'gap'), '--lockstep', '--live', '--scenario',
+                        str(run_6_2_1_2 / 'scenario.yaml')]) == 2
+    assert 'plant/output has no step 200' in capsys.readouterr().err
+
+
+def test_compare_needs_live_lockstep(capsys):
+    from fda_bringup.replay import parse_args
+    with pytest.raises(SystemExit):
+        parse_args(['bag', '--compare'])

@@ -404,3 +404,16 @@ def test_an_unreadable_bag_is_one_error_line_and_exit_2(tmp_path, capsys, conten
     assert len(err) == 1 and err[0].startswith('error: '), err
     assert tune.main([str(tmp_path / 'nothing-here')]) == 2
     assert 'no such run folder' in capsys.readouterr().err
+
+
+def test_combined_failures_are_scored_as_unanticipated(runs, tmp_path, capsys):
+    # From 430 on f1 and f2 act together: no single bank model is right, so matching
+    # post_failure_2 there is a misdiagnosis (the loose 1e-4 of section 6.2.1.3 does)
+    out = tmp_path / 'tune'
+    assert tune.main([str(runs[S1]), '--grid', 'diagnosis.threshold=5e-6,1e-4', '--out',
+                      str(out), '--quiet']) == 0
+    capsys.readouterr()
+    with open(out / 'scores.csv') as fh:
+        rows = {float(r['diagnosis.threshold']): r for r in csv.DictReader(fh)}
+    assert rows[5e-6]['misdiagnoses'] == '0' and int(rows[1e-4]['misdiagnoses']) > 0
+    assert rows[5e-6]['chosen'] == '1'

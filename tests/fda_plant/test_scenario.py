@@ -141,6 +141,10 @@ BAD = [
     ('reference: {r: ["k", "k"]}\n', 'reference.r', 'expected 1 expressions'),
     ('failures: [{T: 5, expression: "1", origin: -2}]\n', 'failures[0].origin',
      'must be >= 0'),
+    ('regulator: {estimator: {inputs: ["y(k)", "y2(k-1)"]}}\n', 'regulator.estimator.inputs[1]',
+     'uses y2'),
+    ('regulator: {nominal: nn, nominal_controller: c}\n', 'regulator.nominal_model',
+     'needs an NN nominal model too'),
 ]
 
 

@@ -178,8 +178,10 @@ def _read_mcap_tolerant(file: pathlib.Path, first_error: Exception) -> tuple[lis
                 types[channel.topic] = schema.name if schema else ''
                 messages.append((channel.topic, message.log_time, bytes(message.data)))
     except Exception as err:  # noqa: BLE001 - the truncation point
-        reason = 'the file ends inside a chunk' if type(err).__name__ == 'EndOfFile' else \
-            f'{type(err).__name__}: {err}'
+        if type(err).__name__ == 'EndOfFile' or isinstance(err, struct.error):
+            reason = 'the file ends inside a record'
+        else:
+            reason = f'{type(err).__name__}: {err}'
     if not messages:
         raise BagReadError(f'{file}: no readable messages ({reason or first_error})')
     note = (f'{file}: recovered {len(messages)} messages up to the last complete chunk'

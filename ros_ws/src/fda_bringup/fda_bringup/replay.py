@@ -42,6 +42,8 @@ def parse_args(argv):
                     help='with --live --lockstep: compare the live statuses with the recorded')
     ap.add_argument('--timeout', type=float, default=120.0, help='give up after this long (s)')
     args = ap.parse_args(argv)
+    if args.compare and not (args.live and args.lockstep):
+        ap.error('--compare needs --live --lockstep (the step-by-step comparison)')
     remaps = {}
     for item in args.remap:
         if ':=' not in item:
@@ -67,7 +69,8 @@ class Replay:
         self.all_messages = messages
 
     def by_step(self) -> list:
-        """[(step, [(topic, raw), ...])] in step order; a re-sent duplicate is kept once."""
+        """[(step, [(topic, raw), ...])] in step order; a re-sent duplicate is kept once.
+        A lock-step replay needs every step: a gap (a bag with a step missing) is refused."""
         steps: dict[int, list] = {}
         seen = set()
         for topic, _, raw in self.messages:
@@ -76,7 +79,14 @@ class Replay:
                 continue
             seen.add((topic, k))
             steps.setdefault(k, []).append((topic, raw))
-        return sorted(steps.items())
+        ordered = sorted(steps.items())
+        for topic in self.topics:
+            have = sorted(k for (t, k) in seen if t == topic)
+            missing = sorted(set(range(have[0], have[-1] + 1)) - set(have)) if have else []
+            if missing:
+                raise BagReadError(f'{topic} has no step {missing[0]} (of {len(missing)} '
+                                   'missing): a lock-step replay needs every step')
+        return ordered
 
 
 def run(args) -> int:
@@ -90,6 +100,7 @@ def run(args) -> int:
     replay = Replay(args.bag, args.topics)
     if replay.note:
         print(f'[replay] {replay.note}', file=sys.stderr)
+    steps = replay.by_step() if args.lockstep else None   # refuses a gap before starting
     recorded_status = 'diagnosis/status' in replay.types
     awaits = args.await_topics or (['diagnosis/status'] if recorded_status
                                    else ['diagnosis/fault_status'])
@@ -101,13 +112,17 @@ def run(args) -> int:
         pubs = {t: publisher(node, message_class(replay.types[t]), args.remaps.get(t, t),
                              RELIABLE) for t in replay.topics}
         answered: dict[str, int] = {t: -1 for t in awaits}
+        compared = 'diagnosis/status' if recorded_status else 'diagnosis/fault_status'
+        if args.compare and compared not in awaits:
+            awaits.append(compared)
+            answered[compared] = -1
         live: dict[int, object] = {}
 
         def on_answer(topic):
             def cb(raw) -> None:
                 k = step_of(raw)
                 answered[topic] = max(answered[topic], k)
-                if topic == 'diagnosis/status' and args.compare:
+                if args.compare and topic == compared:
                     live[k] = raw
             return cb
         if args.lockstep:
@@ -129,10 +144,11 @@ def run(args) -> int:
                 return 1
         count = 0
         if args.lockstep:
-            for k, items in replay.by_step():
+            for k, items in steps:
                 for topic, raw in items:
                     pubs[topic].publish(raw)
                     count += 1
+                deadline = time.monotonic() + args.timeout   # per step: answered or stuck
                 while any(answered[t] < k for t in awaits):
                     executor.spin_once(timeout_sec=0.05)
                     if time.monotonic() > deadline:
@@ -154,7 +170,7 @@ def run(args) -> int:
         print(f'[replay] republished {count} messages of {", ".join(replay.topics)}'
               + (' in lock-step' if args.lockstep else f' at {args.rate:g}x'))
         if args.compare:
-            return _compare(replay, live)
+            return _compare(replay, live, compared)
         return 0
     except KeyboardInterrupt:
         return 130
@@ -193,24 +209,33 @@ def _live_nodes(args, recorded_status: bool) -> list:
     return nodes
 
 
-def _compare(replay: Replay, live: dict) -> int:
+def _compare(replay: Replay, live: dict, topic: str) -> int:
+    """Compare the live nodes' answers with the recorded ones, step by step: the status and
+    matched model of the diagnosis, or the alarm and metric of the detector."""
     from rclpy.serialization import deserialize_message
 
     from .bag import message_class
-    cls = message_class('fda_msgs/msg/DiagnosisStatus')
+    diagnosis = topic == 'diagnosis/status'
+    cls = message_class(_type_of(topic))
     recorded = {}
-    for topic, _, raw in replay.all_messages:
-        if topic == 'diagnosis/status':
+    for t, _, raw in replay.all_messages:
+        if t == topic:
             recorded.setdefault(step_of(raw), raw)
+    if not recorded:
+        print(f'[replay] the bag holds no {topic} to compare with', file=sys.stderr)
+        return 1
+
+    def key(m):
+        return (m.status, m.matched_model) if diagnosis else (
+            m.alarm, m.first_alarm_step, repr(m.metric))
     diffs = []
     for k, raw in sorted(recorded.items()):
-        a = deserialize_message(raw, cls)
         b = live.get(k)
-        b = deserialize_message(b, cls) if b is not None else None
-        if b is None or (a.status, a.matched_model) != (b.status, b.matched_model):
+        if b is None or key(deserialize_message(raw, cls)) != key(deserialize_message(b, cls)):
             diffs.append(k)
-    print(f'[replay] diagnosis status: {len(recorded) - len(diffs)} of {len(recorded)} steps '
-          'equal to the recording' + (f'; first difference at step {diffs[0]}' if diffs else ''))
+    what = 'diagnosis status' if diagnosis else 'fault status (alarm, metric)'
+    print(f'[replay] {what}: {len(recorded) - len(diffs)} of {len(recorded)} steps equal to '
+          'the recording' + (f'; first difference at step {diffs[0]}' if diffs else ''))
     return 0 if not diffs else 1
 
 

@@ -532,13 +532,15 @@ def incipient_settling(text_step: int):
                 f'(text {text_step})')
         if abs(settled - text_step) <= 0.1 * text_step:
             return Verdict(text, PASS)
+        # a property of the printed alpha, not of a run: reported as a deviation of the text
         return Verdict(text + '; alpha as printed', DEVIATION if f.alpha == 0.05 else FAIL)
     return check
 
 
-def convergence_step(text_step: int, text_alarm: int):
+def convergence_step(text_step: int, text_alarm: int, *, documented=None):
     """Section 4.1.1.1: T_c, when the learning criterion (3.56) first holds (the text's T_c
-    and alarm steps for the report)."""
+    and alarm steps for the report); ``documented``: the (low, high) band docs/scenarios.md
+    gives for ours, the only known deviation."""
     def check(ctx: Context, exp: Experiment) -> Verdict:
         steps = []
         for seed in ctx.seeds:
@@ -552,6 +554,10 @@ def convergence_step(text_step: int, text_alarm: int):
                 f'{text_alarm})')
         if all(abs(k - text_step) <= 10 for k in steps):
             return Verdict(text, PASS)
+        if documented is not None:
+            low, high = documented
+            known = all(low <= k <= high for k in steps)
+            return Verdict(text + f'; documented: {low}-{high}', DEVIATION if known else FAIL)
         return Verdict(text, DEVIATION if all(k > alarm for k in steps) else FAIL)
     return check
 
@@ -843,7 +849,8 @@ def _section_4_1() -> list[Experiment]:
         Experiment('4.1.1.1-tc', 'identification converged (T_c)', '4.1.1.1',
                    'Figs. 4.4-4.5', s, 'corrective',
                    Q('At time step, 180, the on-line identification error converges.'),
-                   convergence_step(180, 115), plot_from='4.1.1.1-corrective',
+                   convergence_step(180, 115, documented=(115, 135)),
+                   plot_from='4.1.1.1-corrective',
                    show=('identification_error', 'sliding_surface'),
                    note='T_c is the first step where the learning criterion Omega (3.56) <= '
                    'delta. Omega compares the summed squared identification errors of two '
@@ -867,7 +874,8 @@ def _section_4_1() -> list[Experiment]:
                    beats_nominal(0.25, better_than='first')),
         Experiment('4.1.1.2-alarm', 'detection step', '4.1.1.2', 'Fig. 4.10', s, 'corrective',
                    Q('The actual fault is detected at time step 125 in this case.'),
-                   alarm_step(125), plot_from='4.1.1.2-corrective', show=('alarm',),
+                   alarm_step(125, documented=113), plot_from='4.1.1.2-corrective',
+                   show=('alarm',),
                    note=DETECTOR_NOTE + ' docs/scenarios.md lists this case too; the same '
                    'reading as 4.1.1.1 (and the fast alpha = 0.05 profile, next row).'),
         Experiment('4.1.1.2-settling', 'incipient profile duration', '4.1.1.2', 'Fig. 4.11',
@@ -957,7 +965,7 @@ def _section_4_1() -> list[Experiment]:
         Experiment('4.1.4-delay', 'detection delay', '4.1.4', 'Figs. 4.24-4.25',
                    's4_1_2_3_incipient_then_abrupt', 'corrective',
                    Q('One system failure occurred at time step 50 and it was not detected '
-                     'until the time step reached 100'), alarm_step(100),
+                     'until the time step reached 100'), alarm_step(100, documented=74),
                    plot_from='4.1.2.3-ia-corrective', show=('alarm', 'response'),
                    note=DETECTOR_NOTE + ' Here the incipient failure at 50 is flagged before '
                    'the abrupt one at 100 arrives, as docs/scenarios.md lists.'),

@@ -631,7 +631,11 @@ def score(rec: Recording, results, count: int) -> dict:
            'left_engaged': np.zeros(count, dtype=np.int64),
            'misdiagnoses': np.zeros(count, dtype=np.int64),
            'switches': np.zeros(count, dtype=np.int64), 'steps': n}
+    # Failures add up (the plant sums them, (4.5)): from the second onset on, a combination
+    # acts that no single bank model is, so only the first failure can be recognized, and only
+    # until the next one starts; with several active the right status is UNANTICIPATED.
     model_index = [rec.names.index(b) if b in rec.names else -1 for b in rec.bank_models]
+    model_index = [i if j == 0 else -1 for j, i in enumerate(model_index)]
     out['recognizable'] = np.array([i >= 0 for i in model_index], dtype=bool)
     onsets = rec.onsets
     for r in results:
@@ -649,7 +653,7 @@ def score(rec: Recording, results, count: int) -> dict:
                 good = (st == ANTICIPATED) & (mt == model_index[j])
                 held = np.searchsorted(steps, onsets[j], side='right') - 1
                 at_onset = good[:, held] if held >= 0 else np.zeros(len(p), dtype=bool)
-                after = good & (steps > onsets[j])[None, :]
+                after = good & ((steps > onsets[j]) & (steps < end))[None, :]
                 seen = after.any(axis=1)
                 when = np.where(at_onset, 0, steps[np.argmax(after, axis=1)] - onsets[j])
                 hit = at_onset | seen
@@ -660,8 +664,9 @@ def score(rec: Recording, results, count: int) -> dict:
         out['false_alarms'][p] = rising.sum(axis=1)
         if quiet_until > n - 1:
             out['left_engaged'][p] = st[:, -1] != NOMINAL
-        active = np.searchsorted(onsets, steps, side='right') - 1  # onsets are sorted
-        correct = np.array(model_index + [-2], dtype=np.int64)[active]  # -1 -> none active
+        active = np.searchsorted(onsets, steps, side='right')  # failures acting (sorted onsets)
+        sole = model_index[0] if f else -3
+        correct = np.where(active == 1, sole, -3)  # -3: no ANTICIPATED status is right
         out['misdiagnoses'][p] = ((st == ANTICIPATED) & (mt != correct[None, :])).sum(axis=1)
         prev_st = np.concatenate([np.full((len(p), 1), NOMINAL), st[:, :-1]], axis=1)
         prev_mt = np.concatenate([np.full((len(p), 1), -1), mt[:, :-1]], axis=1)

@@ -499,6 +499,9 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     if not linear and nominal_law != 'nn':
         raise f.error('regulator.nominal', f"a {model!r} plant is not linear in control: its "
                       "nominal controller must be 'nn' (an off-line NN controller)")
+    if nominal_law == 'nn' and nominal_model == 'analytic':
+        raise f.error('regulator.nominal_model', "nominal: nn needs an NN nominal model too "
+                      '(the analytic F, G belong to the analytic controllers)')
     if not linear and nominal_model == 'analytic':
         raise f.error('regulator.nominal_model', f"a {model!r} plant needs an NN nominal model "
                       '(a file or packaged name); analytic F, G exist for linear-in-control '
@@ -541,6 +544,11 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         inputs = inputs[:1]
     for g, group in enumerate(inputs):
         for i, e in enumerate(group):
+            for kind, width in (('y', nominal.n_outputs), ('u', nominal.n_inputs)):
+                if e.channels[kind] >= width:
+                    where = f'[{g}][{i}]' if per_output else f'[{i}]'
+                    raise f.error(f'regulator.estimator.inputs{where}',
+                                  f'uses {kind}{e.channels[kind] + 1} but the plant has {width}')
             if e.min_lag['u'] == 0 and law in ('first', 'corrective'):
                 where = f'[{g}][{i}]' if per_output else f'[{i}]'
                 raise f.error(f'regulator.estimator.inputs{where}',

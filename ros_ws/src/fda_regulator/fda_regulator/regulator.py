@@ -188,10 +188,12 @@ class Regulator:
         applied = np.asarray(u_applied, dtype=float)
         if np.array_equal(applied, self.history.u[0]):
             return
-        # y(k-1) is still the newest sample: redo N^y(k) with what the plant really applied
-        self.history.u[0] = applied.copy()
+        # y(k-1) is still the newest sample: redo N^y(k) with what the plant really applied, as
+        # at step k-1 (before u(k-1) entered the history)
+        self.history.u.popleft()
         self.nominal_model.begin(step - 1, self.history.sampler(0))
         self._predicted = self.nominal_model.predict(applied)[0]
+        self.history.u.appendleft(applied.copy())
 
     def skip(self, step: int, y, u_applied=None) -> None:
         """Take y(step) without deciding (real time: its fault status came too late). The
@@ -279,7 +281,8 @@ class Regulator:
         a row."""
         low, high = self.u_limits
         # plain floats: a few numpy calls here would cost more than the nominal law itself
-        at_limit = any(not low <= v <= high for v in raw.tolist())  # NaN counts as beyond
+        # at or beyond a limit (the search clips inside the limits); NaN counts as beyond
+        at_limit = any(not low < v < high for v in raw.tolist())
         self._saturated_run = self._saturated_run + 1 if at_limit else 0
         if not self.emergency_reason:
             reason = ''
@@ -294,7 +297,7 @@ class Regulator:
         decision.emergency = bool(self.emergency_reason)
         decision.emergency_reason = self.emergency_reason
 
-    def _train(self, y: np.ndarray) -> list:
+    def _train(self, y: np.ndarray, k: int) -> list:
         """One training step on fy(k) = y(k) - N^y(k): the failure output that entered y(k),
         with the inputs of step k-1 (offset 1). Returns fy - nfy per controlled output, from
         the estimator before this update."""
@@ -305,7 +308,7 @@ class Regulator:
         errors = []
         for i, net in enumerate(self.estimators):
             inputs = self.estimator_inputs[i]
-            inputs.begin(0, sampler)
+            inputs.begin(k - 1, sampler)
             x = inputs.values(self.history.u[0])  # u(k-1): the u(k) of that pattern
             target = fy if self.estimator_spec.shared else fy[i:i + 1]
             if isinstance(net, WindowEstimator):
@@ -343,7 +346,7 @@ class Regulator:
         return np.concatenate(values), np.vstack(jacs) if jacobian else None
 
     def _accommodate(self, k, y, yd, yd_next, surface, decision) -> np.ndarray:
-        errors = self._train(y)
+        errors = self._train(y, k)
         sampler = self.history.sampler(0)
         for inputs in self.estimator_inputs:
             inputs.begin(k, sampler)
