@@ -25,6 +25,7 @@ failures:
     T: 601
     profile: abrupt
     expression: '-0.8*u(k)**2 + 3.5*u(k)'
+    bank_model: post_failure_3     # itself anticipated; with failure 2 still acting, unknown
 reference:
   r: '0.2*sin(k*pi/100)'
   a: [0.6, 0.2]

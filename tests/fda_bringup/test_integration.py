@@ -226,3 +226,24 @@ def test_mm_fda_6_2_1_1_with_all_nodes_in_one_process(tmp_path):
                                      's6_2_1_1_anticipated_then_combined.yaml'))
     np.testing.assert_array_equal(arrays['status'], offline['status'])
     np.testing.assert_array_equal(arrays['y'], offline['y'])
+
+
+def test_diagnosis_node_skips_a_lost_step_instead_of_stalling():
+    # real time: a lost fault status must not stop the diagnosis for the rest of the run
+    import pathlib
+
+    from fda_diagnosis.diagnosis_node import DiagnosisNode
+    from fda_msgs.msg import FaultStatus, PlantOutput
+    root = pathlib.Path(__file__).resolve().parents[2]
+    scenario = root / 'scenarios' / 's6_2_1_1_anticipated_then_combined.yaml'
+    rclpy.init(args=['--ros-args', '-p', f'scenario:={scenario}'])
+    try:
+        node = DiagnosisNode()
+        for k in range(6):
+            node.on_output(PlantOutput(step=k, y=[0.0], u_applied=[0.0]))
+            if k != 2:
+                node.on_status(FaultStatus(step=k, alarm=False, y_desired=[0.0]))
+        assert node.next_step == 6 and node.skipped == 1
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -8,7 +8,7 @@ from __future__ import annotations
 import sys
 
 from fda_plant.errors import FdaError
-from fda_plant.ros_common import Param, declare, subscription, run_node
+from fda_plant.ros_common import Param, declare, health_reporter, run_node, subscription
 from fda_plant.scenario import load_scenario
 from fda_plant.topics import GROUND_TRUTH, GROUND_TRUTH_TYPE, TYPES
 from rclpy.node import Node
@@ -67,6 +67,15 @@ class RecorderNode(Node):
                                 serialize_message(schedule))
         for topic, msgtype in topics.items():
             subscription(self, message_class(msgtype), topic, self._callback(topic), raw=True)
+        health_reporter(self, self._health)
+
+    def _health(self) -> tuple:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        missing = self.completion.missing() if self.completion else {}
+        return DiagnosticStatus.OK, f'{self.recorder.count} messages in {self.recorder.path}', {
+            'messages': self.recorder.count,
+            'waiting_for': ', '.join(f'{t} ({last + 1}/{n + 1})' for t, (last, n) in
+                                     sorted(missing.items())) or 'nothing'}
 
     def _callback(self, topic: str):
         def on_message(raw: bytes) -> None:

@@ -31,6 +31,7 @@ class DiagnosisNode(Node):
         self.scenario = node_scenario(p)
         self.core = DiagnosisCore(self.scenario)
         self.next_step = 0
+        self.skipped = 0
         self._outputs: dict[int, PlantOutput] = {}
         self._statuses: dict[int, FaultStatus] = {}
         self._msg = DiagnosisStatus()
@@ -55,7 +56,20 @@ class DiagnosisNode(Node):
             self.try_step()
 
     def try_step(self) -> None:
-        # The diagnosis keeps windows of every step, so it takes them in order, none skipped.
+        # The diagnosis keeps windows of every step, so it takes them in order. In real time a
+        # step whose sample or status was lost would stall it: once a later step is complete,
+        # the incomplete ones before it are skipped and counted (lock-step never skips).
+        complete = [k for k in self._outputs if k in self._statuses]
+        if complete and self.next_step not in complete:
+            first = min(complete)
+            if first > self.next_step:
+                self.skipped += first - self.next_step
+                self.get_logger().warning(f'steps {self.next_step}..{first - 1} incomplete: '
+                                          f'skipped ({self.skipped} so far)')
+                for k in range(self.next_step, first):
+                    self._outputs.pop(k, None)
+                    self._statuses.pop(k, None)
+                self.next_step = first
         while self.next_step in self._outputs and self.next_step in self._statuses:
             k = self.next_step
             output, status = self._outputs.pop(k), self._statuses.pop(k)
@@ -85,7 +99,8 @@ class DiagnosisNode(Node):
             message=STATUS_NAMES.get(status, '?') + (f': {self._msg.matched_model}'
                                                      if self._msg.matched_model else ''))
         entry.values = [KeyValue(key='step', value=str(self._msg.step)),
-                        KeyValue(key='matched_model', value=self._msg.matched_model)]
+                        KeyValue(key='matched_model', value=self._msg.matched_model),
+                        KeyValue(key='skipped_steps', value=str(self.skipped))]
         array = DiagnosticArray(status=[entry])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics_pub.publish(array)
