@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'plant = fda_plant.plant_node:main',
+            'motor_driver = fda_plant.motor_driver_node:main',
         ],
     },
 )

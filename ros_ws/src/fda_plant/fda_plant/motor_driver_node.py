@@ -1,0 +1,108 @@
+"""Motor driver node: the simulated DC motor of chapter V behind ros2_control-style topics.
+
+Stands in for the real hardware: publishes ``sensor_msgs/JointState`` on ``joint_states`` (as
+joint_state_broadcaster does: name [joint], position [rad] and velocity [rad/s] from the
+encoder) at ``rate`` Hz, and takes the armature voltage from ``std_msgs/Float64MultiArray`` on
+``voltage_controller/commands`` (a forward_command_controller's topic), data[0] in volts, held
+until the next command. The brake follows experiment ``experiment``'s load profile
+(:func:`fda_plant.motor.experiment_load`).
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from .motor import RPM, DcMotor, DcMotorParams, experiment_load
+from .ros_common import Param, declare, health_reporter, publisher, run_node, stamp, subscription
+
+JOINT_STATES = 'joint_states'
+COMMANDS = 'voltage_controller/commands'
+
+# What joint_state_broadcaster and forward_command_controller use: reliable, keep last 10,
+# volatile (the system default QoS).
+DRIVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+_DEFAULTS = DcMotorParams()
+PARAMS = (
+    Param('joint', 'motor_joint', 'name of the motor joint in joint_states'),
+    Param('rate', 100.0, 'sampling and publishing rate (Hz); 100 Hz is the DSP\'s',
+          low=1.0, high=1000.0),
+    Param('seed', 0, 'seed of the measurement noise', low=0, high=2 ** 31 - 1),
+    Param('experiment', 0, 'dynamometer load: 0 none, 1-4 the profiles of sections 5.1-5.4',
+          low=0, high=4),
+    Param('noise_std_rpm', _DEFAULTS.noise_std_rpm,
+          'standard deviation of the speed measurement noise (rpm)', low=0.0, high=1000.0),
+    Param('v_max', _DEFAULTS.rated_voltage, 'armature voltage limit, symmetric (V)',
+          low=0.1, high=1000.0),
+)
+
+
+class MotorDriverNode(Node):
+    """Thin wrapper of :class:`fda_plant.motor.DcMotor`."""
+
+    def __init__(self) -> None:
+        super().__init__('motor_driver', start_parameter_services=False)
+        p = declare(self, PARAMS)
+        self.joint = p['joint']
+        self.experiment = p['experiment']
+        params = DcMotorParams(noise_std_rpm=p['noise_std_rpm'], dt=1.0 / p['rate'])
+        self.motor = DcMotor(params, seed=p['seed'], v_max=p['v_max'])
+        self.command = 0.0       # held armature voltage (V)
+        self.commands = 0
+        self.ignored = 0         # non-finite or empty commands
+        self.brake_fraction = 0.0
+        self.velocity = 0.0      # last measured speed (rad/s)
+        self._msg = JointState(name=[self.joint])
+        self.state_pub = publisher(self, JointState, JOINT_STATES, DRIVER_QOS)
+        self.command_sub = subscription(self, Float64MultiArray, COMMANDS, self.on_command,
+                                        DRIVER_QOS)
+        self._timer = self.create_timer(params.dt, self.on_tick)
+        health_reporter(self, self._health)
+        self.get_logger().info(f'{self.joint} at {p["rate"]:g} Hz, experiment '
+                               f'{self.experiment}, v_max {self.motor.v_max:g} V')
+
+    def on_command(self, msg: Float64MultiArray) -> None:
+        if len(msg.data) < 1 or not math.isfinite(msg.data[0]):
+            self.ignored += 1
+            return
+        self.command = float(msg.data[0])
+        self.commands += 1
+
+    def on_tick(self) -> None:
+        motor = self.motor
+        self.brake_fraction = experiment_load(self.experiment, motor.k, motor.params.dt)
+        motor.step(self.command, self.brake_fraction * motor.params.rated_torque)
+        self.velocity = motor.measure()
+        msg = self._msg
+        stamp(self, msg.header)
+        msg.position = [motor.position]
+        msg.velocity = [self.velocity]
+        self.state_pub.publish(msg)
+
+    def _health(self) -> tuple:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        motor = self.motor
+        level = DiagnosticStatus.WARN if self.ignored else DiagnosticStatus.OK
+        message = (f'{self.velocity / RPM:.0f} rpm at {motor.voltage:.1f} V, brake '
+                   f'{100 * self.brake_fraction:.1f} %'
+                   + (f', {self.ignored} commands ignored' if self.ignored else ''))
+        return level, message, {'step': motor.k, 'speed_rpm': f'{self.velocity / RPM:.1f}',
+                                'voltage': f'{motor.voltage:.3f}',
+                                'brake_percent': f'{100 * self.brake_fraction:.2f}',
+                                'commands': self.commands, 'ignored_commands': self.ignored,
+                                'clamped_samples': motor.clamped}
+
+
+def main(args=None) -> None:
+    sys.exit(run_node(MotorDriverNode, args))
+
+
+if __name__ == '__main__':
+    main()
