@@ -25,6 +25,7 @@ setup(
         'console_scripts': [
             'plant = fda_plant.plant_node:main',
             'motor_driver = fda_plant.motor_driver_node:main',
+            'motor_bridge = fda_plant.bridge_node:main',
         ],
     },
 )

@@ -1,0 +1,245 @@
+"""Motor bridge: the plant's hardware mode, between the FDA graph and a motor driver (chapter V).
+
+The FDA graph speaks in plant samples y(k) (the speed, in rpm) and commands u(k) (the armature
+voltage, in V); a ros2_control-style driver speaks in ``sensor_msgs/JointState`` (velocity in
+rad/s) and a forward command (V). :class:`MotorBridge` maps one to the other and guards the
+hardware: every command is clamped to [``v_min``, ``v_max``] and slew-rate limited, a non-finite
+command is replaced by the safe command, and sensor data older than ``stale_periods`` periods
+raises a stale alarm during which only the safe command goes out. No rclpy here: the node
+(:mod:`fda_plant.bridge_node`) is a thin wrapper.
+
+Step accounting follows the real-time mode of the simulated plant
+(:class:`fda_plant.loop.PlantLoop`): every valid sensor sample is a step k; a sample that comes
+before the command answering the previous step is a deadline miss (counted from the first
+command on, so a graph still connecting at start-up is not counted).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .motor import RPM
+
+UNITS = ('rpm', 'rad_s')
+SAFE = ('zero', 'hold')
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Configuration of a :class:`MotorBridge`.
+
+    Parameters
+    ----------
+    joint : str
+        Name of the motor joint in the joint states.
+    units : str
+        Units of the plant output: ``'rpm'`` or ``'rad_s'`` (the joint velocity is in rad/s).
+    v_min, v_max : float
+        Limits of the armature voltage sent to the driver (V); ``v_min < v_max``.
+    rate_limit : float
+        Slew-rate limit (V/s): a command moves at most ``rate_limit * period`` V from the last
+        one sent; 0 disables the limit.
+    period : float
+        Sampling period of the driver (s).
+    stale_periods : int
+        Sensor data is stale after this many periods without a valid sample.
+    safe_command : str
+        What goes out while stale or instead of a non-finite command: ``'zero'`` (0 V, clamped
+        to the limits) or ``'hold'`` (the last voltage sent).
+    """
+
+    joint: str = 'motor_joint'
+    units: str = 'rpm'
+    v_min: float = -90.0
+    v_max: float = 90.0
+    rate_limit: float = 1000.0
+    period: float = 0.01
+    stale_periods: int = 5
+    safe_command: str = 'zero'
+
+    def __post_init__(self) -> None:
+        if not self.joint:
+            raise ValueError('joint must not be empty')
+        if self.units not in UNITS:
+            raise ValueError(f'units must be one of {", ".join(UNITS)}, got {self.units!r}')
+        if self.safe_command not in SAFE:
+            raise ValueError(f'safe_command must be one of {", ".join(SAFE)}, '
+                             f'got {self.safe_command!r}')
+        if not (math.isfinite(self.v_min) and math.isfinite(self.v_max)
+                and self.v_min < self.v_max):
+            raise ValueError(f'need finite v_min < v_max, got {self.v_min!r}, {self.v_max!r}')
+        if not (math.isfinite(self.rate_limit) and self.rate_limit >= 0):
+            raise ValueError(f'rate_limit must be >= 0, got {self.rate_limit!r}')
+        if not (math.isfinite(self.period) and self.period > 0):
+            raise ValueError(f'period must be > 0, got {self.period!r}')
+        if self.stale_periods < 1:
+            raise ValueError(f'stale_periods must be >= 1, got {self.stale_periods!r}')
+
+    @property
+    def max_step(self) -> float:
+        """Largest voltage change per command (V); ``inf`` without a rate limit."""
+        return self.rate_limit * self.period if self.rate_limit > 0 else math.inf
+
+    @property
+    def stale_after(self) -> float:
+        """Age of the last valid sensor sample that makes the data stale (s)."""
+        return self.stale_periods * self.period
+
+
+@dataclass
+class BridgeCounters:
+    """What the bridge counted (all counts)."""
+
+    samples: int = 0              # valid sensor samples (steps)
+    missing_joint: int = 0        # joint-state messages without the configured joint
+    nonfinite_velocity: int = 0   # ... with a NaN/inf or missing velocity for it
+    commands: int = 0             # commands from the graph
+    nonfinite_commands: int = 0   # ... replaced by the safe command (NaN/inf)
+    clamped: int = 0              # ... clamped to [v_min, v_max]
+    rate_limited: int = 0         # ... cut by the slew-rate limit
+    duplicate_commands: int = 0   # ... re-sent for a step already applied (ignored)
+    late_commands: int = 0        # ... for a step older than the latest sample (applied)
+    safe_commands: int = 0        # safe commands sent (stale data, non-finite command)
+    deadline_misses: int = 0      # samples that came before the previous step's command
+    late_samples: int = 0         # samples more than 1.5 periods after the previous one
+    stale_events: int = 0         # times the sensor data went stale
+    recoveries: int = 0           # times it came back
+    reasons: dict = field(default_factory=dict)   # last rejection reason per counter
+
+
+class MotorBridge:
+    """Map joint states to plant samples and plant commands to driver commands, safely.
+
+    Times (``stamp_s``, ``now_s``) are seconds on one monotonic clock, the node's.
+
+    Parameters
+    ----------
+    config : BridgeConfig
+        Joint, units, limits, period, staleness and safe command.
+    start_s : float
+        Time the bridge started (s): before the first sample the data goes stale
+        ``stale_periods`` periods after it.
+    """
+
+    def __init__(self, config: BridgeConfig = BridgeConfig(), *, start_s: float = 0.0) -> None:
+        self.config = config
+        self.counters = BridgeCounters()
+        self.step = -1                 # k of the latest sample; -1 before the first
+        self.value: float | None = None   # latest plant output (config.units)
+        self.last_sent = self._clamp(0.0)[0]   # last voltage sent to the driver (V)
+        self.command_step = -1         # step of the command behind last_sent; -1 if none/safe
+        self.stale = False
+        self.stale_since: float | None = None     # time the current/last alarm began (s)
+        self.recovered_at: float | None = None    # time data last came back (s)
+        self._last_data = float(start_s)
+        self._answered = False         # the command for the latest step has arrived
+        self._commanded = False        # any command has arrived (deadline misses count after)
+
+    # -- sensor side ---------------------------------------------------------------------------
+    def on_joint_state(self, names, velocities, stamp_s: float) -> float | None:
+        """A joint-state message arrived at ``stamp_s`` (s).
+
+        Parameters
+        ----------
+        names : sequence of str
+            Joint names of the message.
+        velocities : sequence of float
+            Joint velocities (rad/s), parallel to ``names``.
+        stamp_s : float
+            Time of the sample (s), on the clock of :meth:`check_stale`.
+
+        Returns
+        -------
+        float or None
+            The configured joint's speed in ``config.units`` (rpm or rad/s), which starts a new
+            step; ``None`` if the joint is absent or its velocity missing or non-finite (counted
+            in ``missing_joint`` / ``nonfinite_velocity``, the reason in ``counters.reasons``;
+            such a message does not refresh the staleness clock).
+        """
+        c = self.counters
+        names = list(names)
+        if self.config.joint not in names:
+            c.missing_joint += 1
+            c.reasons['missing_joint'] = f'{self.config.joint!r} not in {names}'
+            return None
+        i = names.index(self.config.joint)
+        w = velocities[i] if i < len(velocities) else math.nan
+        if not math.isfinite(w):
+            c.nonfinite_velocity += 1
+            c.reasons['nonfinite_velocity'] = f'velocity of {self.config.joint!r} is {w!r}'
+            return None
+        if self.step >= 0 and stamp_s - self._last_data > 1.5 * self.config.period:
+            c.late_samples += 1
+        if self.step >= 0 and self._commanded and not self._answered:
+            c.deadline_misses += 1
+        if self.stale:
+            self.stale = False
+            self.recovered_at = stamp_s
+            c.recoveries += 1
+        self._last_data = stamp_s
+        self._answered = False
+        self.step += 1
+        c.samples += 1
+        self.value = w / RPM if self.config.units == 'rpm' else float(w)
+        return self.value
+
+    def check_stale(self, now_s: float) -> bool:
+        """Whether the sensor data is stale at ``now_s`` (s): no valid sample for more than
+        ``stale_periods`` periods. The first detection of an alarm is counted in
+        ``stale_events``; it ends with the next valid sample."""
+        if not self.stale and now_s - self._last_data > self.config.stale_after:
+            self.stale = True
+            self.stale_since = now_s
+            self.counters.stale_events += 1
+        return self.stale
+
+    # -- command side --------------------------------------------------------------------------
+    def command(self, u_volts: float, now_s: float, step: int | None = None) -> float:
+        """The voltage (V) to send for the graph's command ``u_volts`` (V) at ``now_s`` (s).
+
+        Clamped to [``v_min``, ``v_max``], then moved at most ``rate_limit * period`` V from the
+        last voltage sent. A non-finite command, or any command while the data is stale, gives
+        the safe command instead. ``step`` (the sample the command answers, optional) serves
+        the deadline accounting: a re-sent command for the step already applied is ignored
+        (the last voltage is returned), one for an older step is applied and counted late.
+        """
+        c = self.counters
+        c.commands += 1
+        self._commanded = True
+        if step is not None:
+            if step == self.command_step:
+                c.duplicate_commands += 1
+                return self.last_sent
+            if step == self.step:
+                self._answered = True
+            elif step < self.step:
+                c.late_commands += 1
+        if self.check_stale(now_s):
+            return self.safe()
+        if not math.isfinite(u_volts):
+            c.nonfinite_commands += 1
+            c.reasons['nonfinite_commands'] = f'command {u_volts!r} V'
+            return self.safe()
+        v, clamped = self._clamp(float(u_volts))
+        c.clamped += clamped
+        limit = self.config.max_step
+        if abs(v - self.last_sent) > limit:
+            v = self.last_sent + math.copysign(limit, v - self.last_sent)
+            c.rate_limited += 1
+        self.last_sent = v
+        self.command_step = -1 if step is None else step
+        return v
+
+    def safe(self) -> float:
+        """The safe command to send (V): 0 V (clamped to the limits) or the last voltage sent,
+        as ``config.safe_command`` says; counted in ``safe_commands``."""
+        self.counters.safe_commands += 1
+        if self.config.safe_command == 'zero':
+            self.last_sent = self._clamp(0.0)[0]
+        self.command_step = -1
+        return self.last_sent
+
+    def _clamp(self, v: float) -> tuple:
+        lo, hi = self.config.v_min, self.config.v_max
+        clamped = min(max(v, lo), hi)
+        return clamped, int(clamped != v)

@@ -1,0 +1,153 @@
+"""Motor bridge node: the plant node's hardware face, between the FDA graph and a motor driver.
+
+Subscribes the driver's ``sensor_msgs/JointState`` (``joint_states_topic``) and publishes every
+valid sample of the configured joint as ``plant/output`` (fda_msgs/PlantOutput: y = [speed] in
+``units``, u_applied = [last voltage sent], step k per sample, deadline misses as in the
+simulated plant's real-time mode); subscribes ``regulator/command`` (fda_msgs/ControlCommand)
+and sends u[0], clamped and rate limited, to the driver as ``std_msgs/Float64MultiArray``
+(``command_topic``, data = [V]). A timer at ``period`` checks the sensor data: after
+``stale_periods`` periods without a sample it sends the safe command every period and reports
+ERROR on /diagnostics until data returns. Thin wrapper of :class:`fda_plant.bridge.MotorBridge`.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from fda_msgs.msg import ControlCommand, PlantOutput
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from .bridge import SAFE, UNITS, BridgeConfig, MotorBridge
+from .errors import FdaError
+from .motor_driver_node import COMMANDS, DRIVER_QOS, JOINT_STATES
+from .ros_common import Param, declare, health_reporter, publisher, run_node, subscription
+from .topics import COMMAND, PLANT_OUTPUT
+
+_DEFAULTS = BridgeConfig()
+PARAMS = (
+    Param('joint', _DEFAULTS.joint, 'name of the motor joint in the joint states'),
+    Param('joint_states_topic', JOINT_STATES, 'driver topic of sensor_msgs/JointState'),
+    Param('command_topic', COMMANDS,
+          'driver topic of std_msgs/Float64MultiArray, data[0] the armature voltage (V)'),
+    Param('units', _DEFAULTS.units, 'units of the plant output y: rpm or rad/s',
+          choices=UNITS),
+    Param('v_min', _DEFAULTS.v_min, 'lower limit of the voltage sent (V)',
+          low=-1000.0, high=1000.0),
+    Param('v_max', _DEFAULTS.v_max, 'upper limit of the voltage sent (V)',
+          low=-1000.0, high=1000.0),
+    Param('rate_limit', _DEFAULTS.rate_limit,
+          'slew-rate limit of the voltage sent (V/s); 0: none', low=0.0, high=1e6),
+    Param('period', _DEFAULTS.period, 'sampling period of the driver (s)',
+          low=1e-4, high=10.0),
+    Param('stale_periods', _DEFAULTS.stale_periods,
+          'periods without a sensor sample before the stale alarm (count)', low=1, high=10000),
+    Param('safe_command', _DEFAULTS.safe_command,
+          'sent while stale or for a non-finite command: zero (0 V) or hold (last voltage)',
+          choices=SAFE),
+)
+
+
+class BridgeNode(Node):
+    """Thin wrapper of :class:`fda_plant.bridge.MotorBridge`."""
+
+    def __init__(self) -> None:
+        super().__init__('motor_bridge', start_parameter_services=False)
+        p = declare(self, PARAMS)
+        try:
+            config = BridgeConfig(joint=p['joint'], units=p['units'], v_min=p['v_min'],
+                                  v_max=p['v_max'], rate_limit=p['rate_limit'],
+                                  period=p['period'], stale_periods=p['stale_periods'],
+                                  safe_command=p['safe_command'])
+        except ValueError as err:
+            raise FdaError(f'parameters: {err}') from err
+        self.bridge = MotorBridge(config, start_s=time.monotonic())
+        self._out = PlantOutput(dt=config.period, final=False)
+        self._cmd = Float64MultiArray()
+        self.output_pub = publisher(self, PlantOutput, PLANT_OUTPUT)
+        self.driver_pub = publisher(self, Float64MultiArray, p['command_topic'], DRIVER_QOS)
+        self.state_sub = subscription(self, JointState, p['joint_states_topic'],
+                                      self.on_joint_state, DRIVER_QOS)
+        self.command_sub = subscription(self, ControlCommand, COMMAND, self.on_command)
+        self._timer = self.create_timer(config.period, self.on_timer)
+        self._publish_health = health_reporter(self, self._health)
+        self.get_logger().info(
+            f'{config.joint} on {p["joint_states_topic"]} -> {PLANT_OUTPUT} ({config.units}); '
+            f'{COMMAND} -> {p["command_topic"]} in [{config.v_min:g}, {config.v_max:g}] V, '
+            f'{config.rate_limit:g} V/s; stale after {config.stale_periods} x '
+            f'{config.period:g} s, safe command {config.safe_command}')
+
+    def on_joint_state(self, msg: JointState) -> None:
+        bridge = self.bridge
+        was_stale = bridge.stale
+        value = bridge.on_joint_state(msg.name, msg.velocity, time.monotonic())
+        if value is None:
+            reasons = bridge.counters.reasons
+            self.get_logger().warn(f'joint state ignored: {", ".join(reasons.values())}',
+                                   throttle_duration_sec=5.0)
+            return
+        if was_stale:
+            self.get_logger().info(
+                f'sensor data back after {bridge.recovered_at - bridge.stale_since:.3f} s '
+                f'stale; resuming at step {bridge.step}')
+            self._publish_health()
+        out = self._out
+        out.header.stamp = msg.header.stamp    # when the driver sampled it
+        out.step = bridge.step
+        out.y = [value]
+        out.u_applied = [bridge.last_sent]
+        out.command_step = bridge.command_step
+        out.deadline_misses = bridge.counters.deadline_misses
+        out.late_ticks = bridge.counters.late_samples
+        self.output_pub.publish(out)
+
+    def on_command(self, msg: ControlCommand) -> None:
+        u = msg.u[0] if len(msg.u) else math.nan
+        self._send(self.bridge.command(u, time.monotonic(), msg.step))
+
+    def on_timer(self) -> None:
+        bridge = self.bridge
+        was_stale = bridge.stale
+        if bridge.check_stale(time.monotonic()):
+            self._send(bridge.safe())
+            if not was_stale:
+                self.get_logger().error(
+                    f'sensor data stale: no valid {bridge.config.joint} sample for '
+                    f'{bridge.config.stale_periods} periods; sending the safe command '
+                    f'({bridge.config.safe_command}, {bridge.last_sent:g} V)')
+                self._publish_health()
+
+    def _send(self, volts: float) -> None:
+        self._cmd.data = [volts]
+        self.driver_pub.publish(self._cmd)
+
+    def _health(self) -> tuple:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        b = self.bridge
+        c = b.counters
+        speed = 'no sample' if b.value is None else f'{b.value:.1f} {b.config.units}'
+        if b.stale:
+            level = DiagnosticStatus.ERROR
+            message = f'sensor data stale, safe command {b.last_sent:g} V'
+        else:
+            counts = (('deadline misses', c.deadline_misses),
+                      ('ignored joint states', c.missing_joint + c.nonfinite_velocity),
+                      ('non-finite commands', c.nonfinite_commands),
+                      ('stale alarms', c.stale_events))
+            problems = [f'{n} {name}' for name, n in counts if n]
+            level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+            message = f'step {b.step}, {speed} at {b.last_sent:.1f} V' + ''.join(
+                f', {p}' for p in problems)
+        values = {k: v for k, v in vars(c).items() if k != 'reasons'}
+        values.update(step=b.step, voltage=f'{b.last_sent:.3f}', stale=b.stale)
+        return level, message, values
+
+
+def main(args=None) -> None:
+    sys.exit(run_node(BridgeNode, args))
+
+
+if __name__ == '__main__':
+    main()

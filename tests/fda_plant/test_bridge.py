@@ -1,0 +1,204 @@
+"""The motor bridge of chapter V (fda_plant.bridge) and its node, against the driver node."""
+import math
+import time
+
+import numpy as np
+import pytest
+from fda_plant.bridge import BridgeConfig, MotorBridge
+from fda_plant.motor import RPM, DcMotorParams
+
+JOINT = 'motor_joint'
+
+
+def bridge(**kwargs):
+    return MotorBridge(BridgeConfig(**kwargs), start_s=0.0)
+
+
+def test_commands_are_clamped_to_the_limits():
+    b = bridge(v_min=-10.0, v_max=20.0, rate_limit=0.0)
+    assert b.last_sent == 0.0
+    assert b.command(50.0, 0.0) == 20.0
+    assert b.command(-50.0, 0.0) == -10.0
+    assert b.command(5.0, 0.0) == 5.0
+    assert b.counters.clamped == 2 and b.counters.commands == 3
+    # the initial and the safe 'zero' command are clamped too
+    assert bridge(v_min=2.0, v_max=20.0).last_sent == 2.0
+
+
+def test_slew_rate_limits_each_command_to_rate_times_period():
+    b = bridge(rate_limit=1000.0, period=0.01)          # 10 V per command
+    assert [b.command(35.0, 0.0) for _ in range(5)] == pytest.approx([10, 20, 30, 35, 35])
+    assert b.command(-100.0, 0.0) == pytest.approx(25.0)
+    assert b.counters.rate_limited == 4
+    # clamp first, then slew: at the limit there is nothing left to limit
+    b = bridge(v_max=12.0, rate_limit=1000.0)
+    assert [b.command(90.0, 0.0) for _ in range(3)] == pytest.approx([10, 12, 12])
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_non_finite_command_sends_the_safe_command(bad):
+    zero = bridge(rate_limit=0.0)
+    zero.command(30.0, 0.0)
+    assert zero.command(bad, 0.0) == 0.0                # at once, not slewed
+    assert zero.counters.nonfinite_commands == 1 and zero.counters.safe_commands == 1
+    assert 'nonfinite_commands' in zero.counters.reasons
+    hold = bridge(rate_limit=0.0, safe_command='hold')
+    hold.command(30.0, 0.0)
+    assert hold.command(bad, 0.0) == 30.0
+
+
+def test_stale_after_n_periods_sends_the_safe_command_and_recovers():
+    b = bridge(period=0.01, stale_periods=5, rate_limit=1000.0)
+    assert not b.check_stale(0.049)                     # before any sample: from start_s
+    assert b.check_stale(0.051) and b.counters.stale_events == 1
+    assert b.on_joint_state([JOINT], [1.0], 0.06) == pytest.approx(1.0 / RPM)
+    assert not b.stale and b.counters.recoveries == 1 and b.recovered_at == 0.06
+    for k in range(3):
+        b.command(30.0, 0.06 + 0.01 * k)
+    assert b.last_sent == pytest.approx(30.0)
+    assert not b.check_stale(0.109)
+    assert b.check_stale(0.1101) and b.stale_since == 0.1101
+    assert b.counters.stale_events == 2
+    assert b.check_stale(1.0) and b.counters.stale_events == 2     # one alarm, counted once
+    assert b.command(30.0, 1.0) == 0.0                  # stale: only the safe command
+    assert b.safe() == 0.0
+    # data returns: commands resume, slewing up from the safe command
+    b.on_joint_state([JOINT], [2.0], 1.01)
+    assert not b.check_stale(1.02) and b.counters.recoveries == 2
+    assert b.command(30.0, 1.02) == pytest.approx(10.0)
+    # 'hold' keeps the last voltage while stale
+    h = bridge(safe_command='hold', rate_limit=0.0)
+    h.command(42.0, 0.0)
+    assert h.check_stale(1.0) and h.command(10.0, 1.0) == 42.0 and h.safe() == 42.0
+
+
+def test_missing_joint_and_non_finite_velocity_are_counted_and_not_data():
+    b = bridge(units='rad_s', stale_periods=5, period=0.01)
+    assert b.on_joint_state(['other'], [1.0], 0.01) is None
+    assert b.on_joint_state(['other', JOINT], [1.0, math.nan], 0.02) is None
+    assert b.on_joint_state([JOINT], [], 0.03) is None            # no velocity field
+    c = b.counters
+    assert c.missing_joint == 1 and c.nonfinite_velocity == 2 and c.samples == 0
+    assert "'motor_joint' not in ['other']" in c.reasons['missing_joint']
+    assert b.step == -1 and b.check_stale(0.051)                  # none refreshed the clock
+    assert b.on_joint_state(['other', JOINT], [1.0, 2.5], 0.06) == 2.5   # rad/s as it is
+    assert b.step == 0 and b.value == 2.5
+    assert bridge().on_joint_state([JOINT], [10 * RPM], 0.0) == pytest.approx(10.0)   # rpm
+
+
+def test_deadline_misses_duplicates_and_late_commands():
+    b = bridge(rate_limit=0.0)
+    b.on_joint_state([JOINT], [0.0], 0.00)              # step 0
+    b.on_joint_state([JOINT], [0.0], 0.01)              # step 1: no command yet, not a miss
+    b.command(5.0, 0.015, step=1)
+    assert b.command_step == 1
+    b.on_joint_state([JOINT], [0.0], 0.02)              # step 2: step 1 was answered
+    assert b.counters.deadline_misses == 0
+    b.on_joint_state([JOINT], [0.0], 0.03)              # step 3: step 2's command missing
+    assert b.counters.deadline_misses == 1
+    assert b.command(9.0, 0.031, step=1) == 5.0         # a re-sent step-1 command: ignored
+    assert b.counters.duplicate_commands == 1
+    assert b.command(7.0, 0.032, step=2) == 7.0         # late, still applied
+    assert b.counters.late_commands == 1
+    b.on_joint_state([JOINT], [0.0], 0.05)              # 2 periods after: a late sample
+    assert b.counters.late_samples == 1 and b.counters.deadline_misses == 2
+
+
+@pytest.mark.parametrize('kwargs', [dict(v_min=10.0, v_max=10.0), dict(units='deg_s'),
+                                    dict(safe_command='coast'), dict(period=0.0),
+                                    dict(stale_periods=0), dict(rate_limit=-1.0),
+                                    dict(joint='')])
+def test_bad_config_is_refused(kwargs):
+    with pytest.raises(ValueError):
+        BridgeConfig(**kwargs)
+
+
+def test_bridge_node_drives_the_driver_node_and_goes_stale_without_it():
+    rclpy = pytest.importorskip('rclpy')
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from fda_msgs.msg import ControlCommand, PlantOutput
+    from fda_plant.bridge_node import BridgeNode
+    from fda_plant.executor import make_executor
+    from fda_plant.motor_driver_node import DRIVER_QOS, MotorDriverNode
+    from fda_plant.ros_common import RELIABLE
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    # 20 Hz rather than the DSP's 100 Hz: the stale margin of 2 periods (100 ms) then outlasts
+    # the scheduling stalls of a loaded test machine (50 ms seen); 200 V/s x 0.05 s = 10 V/step.
+    rclpy.init(args=['--ros-args', '-p', 'motor_driver:noise_std_rpm:=0.0',
+                     '-p', 'motor_driver:rate:=20.0', '-p', 'motor_bridge:period:=0.05',
+                     '-p', 'motor_bridge:rate_limit:=200.0',
+                     '-p', 'motor_bridge:v_min:=0.0', '-p', 'motor_bridge:v_max:=30.0'])
+    nodes = []
+    try:
+        driver = MotorDriverNode()
+        node = BridgeNode()
+        probe = Node('probe')
+        nodes = [driver, node, probe]
+        b = node.bridge
+        assert (b.config.v_min, b.config.v_max, driver.motor.v_max) == (0.0, 30.0, 90.0)
+        outputs, sent, diagnostics = [], [], []
+        volts = [30.0]
+        regulator = probe.create_publisher(ControlCommand, 'regulator/command', RELIABLE)
+
+        def answer(msg):          # the regulator: answer every sample at once
+            outputs.append(msg)
+            regulator.publish(ControlCommand(step=msg.step, u=[volts[0]]))
+        probe.create_subscription(PlantOutput, 'plant/output', answer, RELIABLE)
+        probe.create_subscription(Float64MultiArray, 'voltage_controller/commands',
+                                  sent.append, DRIVER_QOS)
+        probe.create_subscription(DiagnosticArray, 'diagnostics', diagnostics.append, RELIABLE)
+        executor = make_executor()
+        for n in nodes:
+            executor.add_node(n)
+
+        def spin_until(done, timeout, what):
+            start = time.monotonic()
+            while not done():
+                executor.spin_once(timeout_sec=0.02)
+                assert time.monotonic() - start < timeout, what
+        # the first sample produced by a command of the graph (safe commands may come before)
+        spin_until(lambda: any(m.command_step >= 0 for m in outputs), 5.0, 'no command through')
+        first = next(i for i, m in enumerate(outputs) if m.command_step >= 0) - 1
+        spin_until(lambda: len(outputs) >= first + 20, 3.0, f'{len(outputs)} outputs')
+        received = outputs[first:]
+        assert [m.step for m in received] == list(range(received[0].step,
+                                                        received[0].step + len(received)))
+        assert all(m.dt == 0.05 and len(m.y) == len(m.u_applied) == 1 for m in received)
+        target = DcMotorParams().steady_speed(30.0) / RPM       # rpm
+        y = np.array([m.y[0] for m in received])
+        quantum = 2 * math.pi / (1024 * 0.05) / RPM             # one encoder count per sample
+        assert y[0] < 0.5 * target and abs(y[-1] - target) < 2 * quantum
+        assert received[-1].u_applied[0] == 30.0
+        volts_sent = np.array([m.data[0] for m in sent])
+        assert np.all(np.abs(np.diff(volts_sent)) <= 10.0 + 1e-9)   # 200 V/s x 0.05 s
+        assert [m.u_applied[0] for m in received[:4]] == [0.0, 10.0, 20.0, 30.0]
+        # above v_max: clamped, the driver keeps 30 V
+        volts[0] = 45.0
+        clamped = b.counters.clamped
+        mark = len(outputs)
+        spin_until(lambda: len(outputs) >= mark + 4, 2.0, 'no outputs at 45 V')
+        assert b.counters.clamped > clamped
+        assert all(m.u_applied[0] == 30.0 for m in outputs[mark:])
+        assert driver.command == 30.0
+        # the driver stops: the bridge goes stale, then sends the safe command (the exact
+        # N-period bound is the core's, tested with a synthetic clock above; wall-clock bounds
+        # are not asserted on this shared machine)
+        executor.remove_node(driver)
+        driver.destroy_node()
+        nodes.remove(driver)
+        last = b._last_data
+        spin_until(lambda: b.stale, 2.0, 'never went stale')
+        assert b.stale_since - last >= b.config.stale_periods * b.config.period
+        mark = len(sent)
+        spin_until(lambda: len(sent) >= mark + 2, 2.0, 'no safe command')
+        assert all(m.data.tolist() == [0.0] for m in sent[mark:])
+        spin_until(lambda: any(s.level == DiagnosticStatus.ERROR for d in diagnostics
+                               for s in d.status if s.name.endswith('motor_bridge')), 2.0,
+                   'no ERROR on /diagnostics')
+        assert b.counters.stale_events == 1 and b.counters.safe_commands >= 2
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
