@@ -1,0 +1,432 @@
+"""Off-line identification of the DC motor's nominal model (chapter V, (5.3)-(5.5)).
+
+The excitation (5.4), V(k) = 0.015 sin(k pi / 2000) + 0.015 (D/A units, here times
+:data:`fda_plant.motor.DSP_VOLTS` V per unit), is sent for ``steps`` samples through the motor
+bridge; the bag of ``plant/output`` and ``regulator/command`` is fitted by batch least squares
+(5.5) to the first-order model (5.3), w(k+1) = f_linear w(k) + g_linear V(k) (w in rpm, V in
+V), and the detection threshold is suggested from the nominal residuals: the mean of
+|w(k+1) - f w(k) - g V(k)| over a time-shifting window of 5 samples, (3.57) with the square
+replaced by the absolute value, as chapter V does.
+
+Usage::
+
+    python -m fda_bringup.identify [--steps 20000] [--rate 100] [--out DIR] [--seed N]
+                                   [--noise-rpm X] [--no-driver] [--from-bag BAG]
+
+The run is real time: the text's 20,000 steps at 100 Hz take 200 s. It starts, in one process
+and one executor, the simulated motor driver (:mod:`fda_plant.motor_driver_node`), the bridge
+(:mod:`fda_plant.bridge_node`), an excitation node that answers every sample k with V(k), and
+the recorder. With real hardware, run your ros2_control driver (``joint_states``,
+``voltage_controller/commands``) and pass ``--no-driver``: only the bridge, the excitation and
+the recorder start. ``--from-bag`` fits an existing bag and runs nothing. The pure functions
+(:func:`excitation`, :func:`fit_first_order`, :func:`residual_threshold`,
+:func:`write_params`) import no rclpy.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import math
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+import yaml
+from fda_plant.motor import DSP_VOLTS, excitation_voltage
+
+WINDOW = 5          # samples of the time-shifting evaluation window (chapter V)
+MARGIN = 1.5        # suggested threshold = MARGIN x the largest nominal windowed residual
+PARAMS_FILE = 'nominal_motor.yaml'
+LAW = 'excitation'
+
+
+def excitation(k: int, *, scale: float = DSP_VOLTS) -> float:
+    """The identification input (5.4) at step ``k``, in volts.
+
+    Parameters
+    ----------
+    k : int
+        Step index.
+    scale : float
+        Volts per D/A unit of the text's 0.015 (V); default 2000 V, so V(k) spans 0-60 V.
+
+    Returns
+    -------
+    float
+        (0.015 sin(k pi / 2000) + 0.015) x ``scale`` (V).
+    """
+    return excitation_voltage(k, scale)
+
+
+def fit_first_order(w, v) -> tuple:
+    """Batch least squares (5.5) of w(k+1) = f w(k) + g V(k).
+
+    Z = w[1:], H = [w[:-1], v[:-1]], theta = lstsq(H, Z). Rows with a non-finite entry (a
+    missing sample in a recorded run) are left out.
+
+    Parameters
+    ----------
+    w : array_like, shape (n,)
+        Measured speed w(k) (rpm, or any unit: f is dimensionless, g is in w-units per V).
+    v : array_like, shape (n,)
+        Input V(k) applied over [k, k+1) (V); the last entry is not used.
+
+    Returns
+    -------
+    (float, float)
+        f_linear (dimensionless) and g_linear (w-units per V).
+
+    Raises
+    ------
+    ValueError
+        If the arrays differ in length or fewer than 2 usable rows remain.
+    """
+    w = np.asarray(w, dtype=float)
+    v = np.asarray(v, dtype=float)
+    if w.shape != v.shape or w.ndim != 1:
+        raise ValueError(f'w and v must be 1-D of one length, got {w.shape} and {v.shape}')
+    z = w[1:]
+    h = np.column_stack([w[:-1], v[:-1]])
+    ok = np.isfinite(z) & np.all(np.isfinite(h), axis=1)
+    if ok.sum() < 2:
+        raise ValueError(f'need at least 2 usable samples, got {int(ok.sum())}')
+    theta, *_ = np.linalg.lstsq(h[ok], z[ok], rcond=None)
+    return float(theta[0]), float(theta[1])
+
+
+def residual_threshold(w, v, f: float, g: float, *, window: int = WINDOW,
+                       margin: float = MARGIN) -> dict:
+    """Nominal residual figures and the suggested detection threshold.
+
+    The residual is e(k) = |w(k+1) - f w(k) - g V(k)|; the detection index is its mean over
+    the last ``window`` samples ((3.57) with the absolute value instead of the square, as in
+    chapter V). The suggested threshold is ``margin`` x the index's maximum over the record.
+
+    Parameters
+    ----------
+    w, v : array_like, shape (n,)
+        Speed w(k) (rpm) and input V(k) (V), as for :func:`fit_first_order`.
+    f, g : float
+        Fitted f_linear (dimensionless) and g_linear (rpm/V).
+    window : int
+        Samples of the evaluation window.
+    margin : float
+        Factor over the largest windowed residual (> 0).
+
+    Returns
+    -------
+    dict
+        ``residual_mean``, ``residual_max`` and ``residual_rms`` of e (rpm); ``windowed_mean``
+        and ``windowed_max`` of the index (rpm); ``threshold`` = margin x windowed_max (rpm);
+        ``window``, ``margin`` and ``samples`` (residuals used).
+    """
+    if window < 1 or not margin > 0:
+        raise ValueError(f'need window >= 1 and margin > 0, got {window!r}, {margin!r}')
+    w = np.asarray(w, dtype=float)
+    v = np.asarray(v, dtype=float)
+    e = np.abs(w[1:] - f * w[:-1] - g * v[:-1])
+    e = e[np.isfinite(e)]
+    if len(e) < window:
+        raise ValueError(f'need at least {window} residuals, got {len(e)}')
+    index = np.convolve(e, np.ones(window) / window, mode='valid')
+    peak = float(index.max())
+    return {'residual_mean': float(e.mean()), 'residual_max': float(e.max()),
+            'residual_rms': float(np.sqrt(np.mean(e ** 2))),
+            'windowed_mean': float(index.mean()), 'windowed_max': peak,
+            'threshold': margin * peak, 'window': int(window), 'margin': float(margin),
+            'samples': int(len(e))}
+
+
+def dc_gain(f: float, g: float) -> float:
+    """Steady-state gain g / (1 - f) of (5.3) (w-units per V; rpm/V for w in rpm)."""
+    return g / (1.0 - f) if f != 1.0 else math.inf
+
+
+def write_params(path, *, f: float, g: float, dt: float, residuals: dict,
+                 provenance: dict) -> pathlib.Path:
+    """Write the nominal model params file (YAML).
+
+    Parameters
+    ----------
+    path : str or path
+        File to write.
+    f, g : float
+        f_linear (dimensionless) and g_linear (rpm/V).
+    dt : float
+        Sampling period (s).
+    residuals : dict
+        Result of :func:`residual_threshold`.
+    provenance : dict
+        Where the numbers come from (samples, excitation, bag, date, ...).
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+    """
+    path = pathlib.Path(path)
+    doc = {
+        'model': 'w(k+1) = f_linear w(k) + g_linear V(k)  (5.3); w in rpm, V in V',
+        'f_linear': float(f),
+        'g_linear': float(g),
+        'dt': float(dt),
+        'dc_gain_rpm_per_v': float(dc_gain(f, g)),
+        'detection': {
+            'threshold': float(residuals['threshold']),
+            'window': residuals['window'],
+            'criterion': 'mean of |w(k+1) - f w(k) - g V(k)| over the window ((3.57) with '
+                         'the absolute value, chapter V)',
+            'margin': residuals['margin'],
+        },
+        'residuals_rpm': {k: residuals[k] for k in ('residual_mean', 'residual_max',
+                                                    'residual_rms', 'windowed_mean',
+                                                    'windowed_max', 'samples')},
+        'provenance': dict(provenance),
+    }
+    path.write_text('# Nominal DC motor model, identified by python -m fda_bringup.identify\n'
+                    + yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+# -- the bag -----------------------------------------------------------------------------------
+def bag_arrays(bag) -> tuple:
+    """The identification record of a bag: (w, v, dt).
+
+    ``w[i]`` is y[0] of ``plant/output`` at its i-th step (rpm); ``v[i]`` the voltage applied
+    over [k_i, k_i + 1) (V), the next sample's ``u_applied`` (NaN where that sample is
+    missing, and for the last one); ``dt`` the sampling period (s).
+
+    Raises
+    ------
+    fda_bringup.bag.BagReadError
+        If the bag cannot be read or holds no plant output.
+    """
+    from .bag import BagReadError, read_bag
+    path = pathlib.Path(bag)
+    if (path / 'bag').is_dir():
+        path = path / 'bag'
+    try:
+        topics = read_bag(path)
+    except Exception as err:  # noqa: BLE001 - any rosbags failure is one error line
+        raise BagReadError(f'{path}: not a readable bag ({type(err).__name__}: {err})') from err
+    outputs = {}
+    for _, msg in topics.get('plant/output', []):
+        if len(msg.y) and len(msg.u_applied):
+            outputs[int(msg.step)] = (float(msg.y[0]), float(msg.u_applied[0]), float(msg.dt))
+    if len(outputs) < WINDOW + 2:
+        raise BagReadError(f'{path}: {len(outputs)} plant/output samples, too few to fit')
+    steps = sorted(outputs)
+    w = np.array([outputs[k][0] for k in steps])
+    v = np.array([outputs[k + 1][1] if k + 1 in outputs else math.nan for k in steps])
+    return w, v, outputs[steps[0]][2]
+
+
+def identify_bag(bag, *, margin: float = MARGIN, provenance: dict | None = None) -> dict:
+    """Fit a bag: f, g, dc gain, residual figures and the provenance (see :func:`bag_arrays`)."""
+    w, v, dt = bag_arrays(bag)
+    f, g = fit_first_order(w, v)
+    res = residual_threshold(w, v, f, g, margin=margin)
+    prov = {'bag': str(pathlib.Path(bag).resolve()), 'samples': int(len(w)),
+            'excitation': 'V(k) = (0.015 sin(k pi/2000) + 0.015) x volts_per_unit (5.4)',
+            'fit': 'batch least squares (5.5), Z = w[1:], H = [w[:-1], V[:-1]]',
+            'date': datetime.datetime.now().isoformat(timespec='seconds')}
+    prov.update(provenance or {})
+    return {'f': f, 'g': g, 'dt': dt, 'dc_gain': dc_gain(f, g), 'residuals': res,
+            'provenance': prov}
+
+
+# -- the ROS run -------------------------------------------------------------------------------
+def _excitation_node(scale: float):
+    from fda_msgs.msg import ControlCommand, PlantOutput
+    from fda_plant.ros_common import publisher, subscription
+    from fda_plant.topics import COMMAND, PLANT_OUTPUT
+    from rclpy.node import Node
+
+    class ExcitationNode(Node):
+        """Answers every plant/output sample k with a ControlCommand of V(k) (5.4)."""
+
+        def __init__(self) -> None:
+            super().__init__('excitation', start_parameter_services=False)
+            self.pub = publisher(self, ControlCommand, COMMAND)
+            self.sub = subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
+            self.last_step = -1
+            self._msg = ControlCommand(source=ControlCommand.NOMINAL, law=LAW)
+
+        def on_output(self, out: PlantOutput) -> None:
+            msg = self._msg
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.step = out.step
+            msg.u = [excitation(int(out.step), scale=scale)]
+            self.pub.publish(msg)
+            self.last_step = max(self.last_step, int(out.step))
+
+    return ExcitationNode()
+
+
+def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed: int = 0,
+                       noise_std_rpm: float | None = None, driver: bool = True,
+                       scale: float = DSP_VOLTS, timeout: float | None = None) -> pathlib.Path:
+    """Excite the motor through the bridge for ``steps`` samples and record ``out_dir/bag``.
+
+    One process, one executor (:func:`fda_plant.executor.make_executor`): the motor driver
+    (unless ``driver`` is false: the real driver runs elsewhere), the bridge, the excitation
+    node and the recorder (``plant/output``, ``regulator/command``).
+
+    Parameters
+    ----------
+    out_dir : str or path
+        Folder of the run; ``bag`` must not exist in it.
+    steps : int
+        Samples to record (the run stops after step ``steps``).
+    rate : float
+        Sampling rate of the driver and the bridge (Hz).
+    seed : int
+        Seed of the simulated measurement noise.
+    noise_std_rpm : float or None
+        Standard deviation of the simulated noise (rpm); ``None``: the driver's default.
+    driver : bool
+        Start the simulated motor driver.
+    scale : float
+        Volts per D/A unit of (5.4) (V).
+    timeout : float or None
+        Give up after this many seconds (s); default 30 s + 3 x the run's nominal length.
+
+    Returns
+    -------
+    pathlib.Path
+        The bag folder.
+    """
+    import rclpy
+    from fda_plant.bridge_node import BridgeNode
+    from fda_plant.errors import FdaError
+    from fda_plant.executor import make_executor
+    from fda_plant.motor_driver_node import MotorDriverNode
+
+    from .recorder_node import RecorderNode
+
+    out = pathlib.Path(out_dir)
+    bag = out / 'bag'
+    if bag.exists():
+        raise FdaError(f'{bag} exists already: choose another --out')
+    out.mkdir(parents=True, exist_ok=True)
+    period = 1.0 / rate
+    # this VM pauses 50-60 ms at times: keep the stale alarm well above that
+    stale = max(5, math.ceil(0.3 * rate))
+    args = ['--ros-args',
+            '-p', f'recorder:bag:={bag.resolve()}', '-p', f'recorder:steps:={int(steps)}',
+            '-p', "recorder:topics:=['plant/output', 'regulator/command']",
+            '-p', f'motor_bridge:period:={period!r}',
+            '-p', f'motor_bridge:stale_periods:={stale}',
+            '-p', f'motor_driver:rate:={float(rate)!r}', '-p', f'motor_driver:seed:={int(seed)}']
+    if noise_std_rpm is not None:
+        args += ['-p', f'motor_driver:noise_std_rpm:={float(noise_std_rpm)!r}']
+    timeout = timeout or 30.0 + 3.0 * steps * period
+    rclpy.init(args=args)
+    nodes = []
+    try:
+        recorder = RecorderNode()
+        nodes.append(recorder)
+        nodes.append(_excitation_node(scale))
+        nodes.append(BridgeNode())
+        if driver:
+            nodes.append(MotorDriverNode())
+        executor = make_executor()
+        for node in nodes:
+            executor.add_node(node)
+        deadline = time.monotonic() + timeout
+        while rclpy.ok() and not recorder.finished:
+            executor.spin_once(timeout_sec=0.1)
+            if time.monotonic() > deadline:
+                raise FdaError(f'identification run timed out after {timeout:.0f} s; '
+                               f'missing: {recorder.completion.missing()}')
+    finally:
+        for node in reversed(nodes):
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return bag
+
+
+def report(result: dict, params_file) -> str:
+    """Human-readable figures of an identification."""
+    r = result['residuals']
+    return '\n'.join([
+        f'[identify] f_linear = {result["f"]:.6f}, g_linear = {result["g"]:.6f} rpm/V '
+        f'(dt {result["dt"]:g} s, {result["provenance"]["samples"]} samples)',
+        f'[identify] DC gain g/(1-f) = {result["dc_gain"]:.3f} rpm/V',
+        f'[identify] nominal residual |w(k+1) - f w(k) - g V(k)|: mean {r["residual_mean"]:.3f}'
+        f', rms {r["residual_rms"]:.3f}, max {r["residual_max"]:.3f} rpm',
+        f'[identify] window-{r["window"]} mean of the absolute residual ((3.57) with the '
+        f'absolute value, chapter V): mean {r["windowed_mean"]:.3f}, max '
+        f'{r["windowed_max"]:.3f} rpm',
+        f'[identify] suggested detection threshold = {r["margin"]:g} x max = '
+        f'{r["threshold"]:.3f} rpm',
+        f'[identify] wrote {params_file}'])
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog='identify.sh', description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--steps', type=int, default=20000,
+                    help='samples of the excitation (default: %(default)s, the text\'s)')
+    ap.add_argument('--rate', type=float, default=100.0,
+                    help='sampling rate (Hz) (default: %(default)s, the DSP\'s)')
+    ap.add_argument('--out', default=None,
+                    help='run folder (default: runs/identify-<time>; with --from-bag: the '
+                    'folder of the bag)')
+    ap.add_argument('--seed', type=int, default=0, help='seed of the simulated noise')
+    ap.add_argument('--noise-rpm', type=float, default=None,
+                    help='simulated measurement noise (rpm; default: the driver\'s)')
+    ap.add_argument('--margin', type=float, default=MARGIN,
+                    help='threshold = margin x max windowed residual (default: %(default)s)')
+    ap.add_argument('--no-driver', action='store_true',
+                    help='do not start the simulated motor driver (real hardware: the bridge '
+                    'talks to your driver on joint_states / voltage_controller/commands)')
+    ap.add_argument('--from-bag', default=None, metavar='BAG',
+                    help='fit an existing bag (run or bag folder); runs nothing')
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    from fda_plant.errors import FdaError
+
+    from .bag import BagReadError
+    args = parse_args(argv)
+    try:
+        if args.steps < WINDOW + 2 or not args.rate > 0:
+            raise FdaError(f'need --steps >= {WINDOW + 2} and --rate > 0')
+        if args.from_bag:
+            bag = pathlib.Path(args.from_bag)
+            out = pathlib.Path(args.out) if args.out else (
+                bag if (bag / 'bag').is_dir() else bag.parent)
+            prov = {'source': 'existing bag (--from-bag)'}
+        else:
+            stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
+            root = pathlib.Path(os.environ.get('FDA_ROOT', '.'))
+            out = pathlib.Path(args.out) if args.out else root / 'runs' / f'identify-{stamp}'
+            print(f'[identify] {args.steps} steps at {args.rate:g} Hz '
+                  f'({args.steps / args.rate:.0f} s real time) -> {out}', flush=True)
+            bag = run_identification(out, steps=args.steps, rate=args.rate, seed=args.seed,
+                                     noise_std_rpm=args.noise_rpm, driver=not args.no_driver)
+            prov = {'source': 'simulated motor driver' if not args.no_driver
+                    else 'external driver (--no-driver)', 'steps': args.steps,
+                    'rate_hz': args.rate, 'seed': args.seed, 'noise_std_rpm': args.noise_rpm,
+                    'volts_per_unit': DSP_VOLTS}
+        result = identify_bag(bag, margin=args.margin, provenance=prov)
+        out.mkdir(parents=True, exist_ok=True)
+        params = write_params(out / PARAMS_FILE, f=result['f'], g=result['g'],
+                              dt=result['dt'], residuals=result['residuals'],
+                              provenance=result['provenance'])
+    except (FdaError, BagReadError, ValueError, OSError) as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    print(report(result, params), flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,115 @@
+"""Off-line identification of the motor's nominal model (fda_bringup.identify, chapter V)."""
+import math
+
+import numpy as np
+import pytest
+import yaml
+from fda_bringup.identify import (excitation, fit_first_order, main, residual_threshold,
+                                  write_params)
+from fda_plant.motor import RPM, DcMotor, DcMotorParams
+
+
+def simulate(f, g, n=2000, noise=0.0, seed=0):
+    """(5.3) driven by (5.4), with white equation noise v of (5.5) of std ``noise`` (rpm)."""
+    rng = np.random.default_rng(seed)
+    v = np.array([excitation(k) for k in range(n)])
+    w = np.zeros(n)
+    for k in range(n - 1):
+        w[k + 1] = f * w[k] + g * v[k] + noise * rng.standard_normal()
+    return w, v
+
+
+def test_excitation_is_5_4_in_volts():
+    assert excitation(0) == pytest.approx(30.0)
+    assert excitation(1000) == pytest.approx(60.0)
+    assert excitation(3000) == pytest.approx(0.0, abs=1e-9)
+    assert excitation(1000, scale=1.0) == pytest.approx(0.03)
+
+
+def test_fit_recovers_f_and_g_exactly_without_noise_and_closely_with_it():
+    w, v = simulate(0.7, 6.5)
+    np.testing.assert_allclose(fit_first_order(w, v), (0.7, 6.5), rtol=1e-9)
+    w, v = simulate(0.7, 6.5, n=20000, noise=2.0)
+    f, g = fit_first_order(w, v)
+    assert f == pytest.approx(0.7, abs=0.01) and g == pytest.approx(6.5, rel=0.03)
+    assert g / (1 - f) == pytest.approx(6.5 / 0.3, rel=0.01)
+    # a missing sample (NaN) drops its rows only
+    w, v = simulate(0.7, 6.5)
+    w[100] = math.nan
+    np.testing.assert_allclose(fit_first_order(w, v), (0.7, 6.5), rtol=1e-9)
+    with pytest.raises(ValueError):
+        fit_first_order(w[:5], v[:4])
+
+
+def test_residual_threshold_is_window_5_mean_of_absolute_residuals():
+    f, g = 0.5, 2.0
+    v = np.zeros(12)
+    w = np.zeros(12)
+    w[6] = -10.0                  # residuals e(5) = 10, e(6) = |0 - 0.5 x (-10)| = 5
+    r = residual_threshold(w, v, f, g, window=5, margin=1.5)
+    assert r['residual_max'] == 10.0 and r['samples'] == 11
+    assert r['windowed_max'] == pytest.approx(3.0)        # (10 + 5) / 5
+    assert r['threshold'] == pytest.approx(4.5)
+    assert r['windowed_mean'] == pytest.approx(np.mean(np.convolve(
+        [0] * 5 + [10, 5] + [0] * 4, np.ones(5) / 5, 'valid')))
+    with pytest.raises(ValueError):
+        residual_threshold(w[:4], v[:4], f, g)
+
+
+def test_motor_core_fit_matches_its_dc_gain():
+    p = DcMotorParams()
+    motor = DcMotor(p, seed=1)
+    v = np.array([excitation(k) for k in range(20000)])
+    w = motor.run(v) / RPM                      # rpm after each sample
+    w = np.concatenate([[0.0], w])[:-1]         # w(k) before V(k)
+    f, g = fit_first_order(w, v)
+    assert 0 < f < 1 and g > 0
+    gain = p.steady_speed(1.0) / RPM            # rpm/V
+    assert g / (1 - f) == pytest.approx(gain, rel=0.02)
+    r = residual_threshold(w, v, f, g)
+    assert r['threshold'] > r['windowed_max'] > 0
+
+
+def test_write_params(tmp_path):
+    r = residual_threshold(*simulate(0.7, 6.5, n=50, noise=1.0), 0.7, 6.5)
+    path = write_params(tmp_path / 'm.yaml', f=0.7, g=6.5, dt=0.01, residuals=r,
+                        provenance={'samples': 50})
+    doc = yaml.safe_load(path.read_text())
+    assert doc['f_linear'] == 0.7 and doc['g_linear'] == 6.5 and doc['dt'] == 0.01
+    assert doc['dc_gain_rpm_per_v'] == pytest.approx(6.5 / 0.3)
+    assert doc['detection']['threshold'] == r['threshold'] and doc['detection']['window'] == 5
+    assert doc['provenance'] == {'samples': 50}
+
+
+def test_short_ros_run_and_refit_from_the_bag(tmp_path, capsys):
+    pytest.importorskip('rclpy')
+    from fda_bringup.identify import identify_bag, run_identification
+    bag = run_identification(tmp_path / 'run', steps=300, rate=50)
+    assert (bag / 'metadata.yaml').exists()
+    first = identify_bag(bag)
+    assert 0 < first['f'] < 1 and first['g'] > 0 and first['dt'] == pytest.approx(0.02)
+    assert first['provenance']['samples'] >= 301
+    assert main(['--from-bag', str(bag), '--out', str(tmp_path / 'refit')]) == 0
+    doc = yaml.safe_load((tmp_path / 'refit' / 'nominal_motor.yaml').read_text())
+    assert doc['f_linear'] == pytest.approx(first['f'], rel=1e-12)
+    assert doc['g_linear'] == pytest.approx(first['g'], rel=1e-12)
+    assert doc['detection']['threshold'] == pytest.approx(first['residuals']['threshold'])
+    assert 'suggested detection threshold' in capsys.readouterr().out
+
+
+def test_cli_run_writes_the_params_file(tmp_path, capsys):
+    pytest.importorskip('rclpy')
+    assert main(['--steps', '100', '--rate', '50', '--out', str(tmp_path)]) == 0
+    doc = yaml.safe_load((tmp_path / 'nominal_motor.yaml').read_text())
+    assert 0 < doc['f_linear'] < 1 and doc['g_linear'] > 0
+    assert doc['provenance']['steps'] == 100
+    assert (tmp_path / 'bag' / 'metadata.yaml').exists()
+
+
+def test_unreadable_bag_is_one_error_line_exit_2(tmp_path, capsys):
+    junk = tmp_path / 'junk'
+    junk.mkdir()
+    (junk / 'metadata.yaml').write_text('not: a bag\n')
+    assert main(['--from-bag', str(junk)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('error: ') and err.count('\n') == 1
