@@ -113,3 +113,12 @@ def test_unreadable_bag_is_one_error_line_exit_2(tmp_path, capsys):
     assert main(['--from-bag', str(junk)]) == 2
     err = capsys.readouterr().err
     assert err.startswith('error: ') and err.count('\n') == 1
+
+
+def test_the_start_up_transient_is_left_out_of_the_threshold():
+    w, v = simulate(0.7, 6.5, n=200, noise=0.0)
+    w = np.array(w, dtype=float)
+    w[3] += 50.0                          # a start-up jump
+    full = residual_threshold(w, v, 0.7, 6.5)
+    later = residual_threshold(w, v, 0.7, 6.5, skip=10)
+    assert full['threshold'] > 10 and later['threshold'] < 1e-6 and later['skipped'] == 10

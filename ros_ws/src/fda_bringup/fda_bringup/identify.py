@@ -97,7 +97,7 @@ def fit_first_order(w, v) -> tuple:
 
 
 def residual_threshold(w, v, f: float, g: float, *, window: int = WINDOW,
-                       margin: float = MARGIN) -> dict:
+                       margin: float = MARGIN, skip: int = 0) -> dict:
     """Nominal residual figures and the suggested detection threshold.
 
     The residual is e(k) = |w(k+1) - f w(k) - g V(k)|; the detection index is its mean over
@@ -114,6 +114,9 @@ def residual_threshold(w, v, f: float, g: float, *, window: int = WINDOW,
         Samples of the evaluation window.
     margin : float
         Factor over the largest windowed residual (> 0).
+    skip : int
+        Leading residuals left out: the start-up transient (the bridge slew-limits the first
+        command) is not the nominal behaviour the threshold is for.
 
     Returns
     -------
@@ -126,7 +129,7 @@ def residual_threshold(w, v, f: float, g: float, *, window: int = WINDOW,
         raise ValueError(f'need window >= 1 and margin > 0, got {window!r}, {margin!r}')
     w = np.asarray(w, dtype=float)
     v = np.asarray(v, dtype=float)
-    e = np.abs(w[1:] - f * w[:-1] - g * v[:-1])
+    e = np.abs(w[1:] - f * w[:-1] - g * v[:-1])[max(0, int(skip)):]
     e = e[np.isfinite(e)]
     if len(e) < window:
         raise ValueError(f'need at least {window} residuals, got {len(e)}')
@@ -136,7 +139,7 @@ def residual_threshold(w, v, f: float, g: float, *, window: int = WINDOW,
             'residual_rms': float(np.sqrt(np.mean(e ** 2))),
             'windowed_mean': float(index.mean()), 'windowed_max': peak,
             'threshold': margin * peak, 'window': int(window), 'margin': float(margin),
-            'samples': int(len(e))}
+            'samples': int(len(e)), 'skipped': max(0, int(skip))}
 
 
 def dc_gain(f: float, g: float) -> float:
@@ -227,7 +230,9 @@ def identify_bag(bag, *, margin: float = MARGIN, provenance: dict | None = None)
     """Fit a bag: f, g, dc gain, residual figures and the provenance (see :func:`bag_arrays`)."""
     w, v, dt = bag_arrays(bag)
     f, g = fit_first_order(w, v)
-    res = residual_threshold(w, v, f, g, margin=margin)
+    # the first second (at least 10 samples) is the start-up transient, not the nominal noise
+    skip = min(max(10, int(round(1.0 / dt))) if dt > 0 else 10, max(0, len(w) - 2 * WINDOW))
+    res = residual_threshold(w, v, f, g, margin=margin, skip=skip)
     prov = {'bag': str(pathlib.Path(bag).resolve()), 'samples': int(len(w)),
             'excitation': 'V(k) = (0.015 sin(k pi/2000) + 0.015) x volts_per_unit (5.4)',
             'fit': 'batch least squares (5.5), Z = w[1:], H = [w[:-1], V[:-1]]',
