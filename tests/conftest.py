@@ -1,10 +1,8 @@
 """Test environment: loopback-only DDS and a ROS domain no other run on this machine holds."""
 from __future__ import annotations
 
-import fcntl
 import os
 import pathlib
-import random
 import sys
 
 import pytest
@@ -15,20 +13,9 @@ _DOMAIN_LOCK = None
 
 def _claim_domain() -> int:
     global _DOMAIN_LOCK
-    folder = pathlib.Path(os.environ.get('TMPDIR', '/tmp')) / 'fda-domains'
-    folder.mkdir(parents=True, exist_ok=True)
-    ids = list(range(1, 101))
-    random.shuffle(ids)
-    for domain in ids:
-        handle = open(folder / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        _DOMAIN_LOCK = handle  # held until the test session ends
-        return domain
-    raise RuntimeError(f'no free ROS_DOMAIN_ID in 1..100 (locks in {folder})')
+    from fda_plant.domain import claim_ros_domain
+    domain, _DOMAIN_LOCK = claim_ros_domain()  # held until the test session ends
+    return domain
 
 
 def pytest_configure(config) -> None:

@@ -4,7 +4,8 @@ import pathlib
 import numpy as np
 import pytest
 from fda_bringup.simulate import compute_saving, simulate
-from fda_diagnosis.diagnosis import ANTICIPATED, FALSE_ALARM, NOMINAL, UNANTICIPATED
+from fda_diagnosis.diagnosis import (ANTICIPATED, FALSE_ALARM, NOMINAL, UNANTICIPATED,
+                                     status_changes)
 from fda_plant.scenario import load_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -16,12 +17,7 @@ def run(name, **overrides):
 
 
 def timeline(out):
-    status, matched = out['status'], out['matched']
-    changes = [(0, int(status[0]), matched[0])]
-    for k in range(1, len(status)):
-        if status[k] != status[k - 1] or matched[k] != matched[k - 1]:
-            changes.append((k, int(status[k]), matched[k]))
-    return changes
+    return status_changes(out['status'], out['matched'])
 
 
 def test_6_2_1_1_unanticipated_then_post_failure_1_then_unanticipated_after_430():

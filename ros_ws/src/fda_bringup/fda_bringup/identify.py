@@ -30,7 +30,6 @@ import math
 import os
 import pathlib
 import sys
-import time
 
 import numpy as np
 import yaml
@@ -306,10 +305,10 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     import rclpy
     from fda_plant.bridge_node import BridgeNode
     from fda_plant.errors import FdaError
-    from fda_plant.executor import make_executor
     from fda_plant.motor_driver_node import MotorDriverNode
 
     from .recorder_node import RecorderNode
+    from .run import close_nodes, spin_until_recorded
 
     out = pathlib.Path(out_dir)
     bag = out / 'bag'
@@ -337,21 +336,11 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
         nodes.append(BridgeNode())
         if driver:
             nodes.append(MotorDriverNode())
-        executor = make_executor()
-        for node in nodes:
-            executor.add_node(node)
-        deadline = time.monotonic() + timeout
-        while rclpy.ok() and not recorder.finished:
-            executor.spin_once(timeout_sec=0.1)
-            if time.monotonic() > deadline:
-                raise FdaError(f'identification run timed out after {timeout:.0f} s; '
-                               f'missing: {recorder.completion.missing()}')
+        if not spin_until_recorded(nodes, recorder, timeout):
+            raise FdaError(f'identification run timed out after {timeout:.0f} s; '
+                           f'missing: {recorder.completion.missing()}')
     finally:
-        for node in reversed(nodes):
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-            node.destroy_node()
+        close_nodes(nodes)
         rclpy.try_shutdown()
     return bag
 

@@ -26,14 +26,12 @@ import concurrent.futures
 import contextlib
 import dataclasses
 import datetime
-import fcntl
 import fnmatch
 import io
 import math
 import multiprocessing
 import os
 import pathlib
-import random
 import shutil
 import subprocess
 import sys
@@ -246,21 +244,9 @@ _DOMAIN_LOCK = None
 def _claim_domain() -> None:
     """Worker initializer of ``--graph --jobs N``: a ROS_DOMAIN_ID of this process's own."""
     global _DOMAIN_LOCK
-    folder = pathlib.Path(os.environ.get('TMPDIR', '/tmp')) / 'fda-domains'
-    folder.mkdir(parents=True, exist_ok=True)
-    ids = list(range(1, 101))
-    random.shuffle(ids)
-    for domain in ids:
-        handle = open(folder / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            handle.close()
-            continue
-        _DOMAIN_LOCK = handle  # held for the life of the worker
-        os.environ['ROS_DOMAIN_ID'] = str(domain)
-        return
-    raise RuntimeError(f'no free ROS_DOMAIN_ID in 1..100 (locks in {folder})')
+    from fda_plant.domain import claim_ros_domain
+    domain, _DOMAIN_LOCK = claim_ros_domain()   # held for the life of the worker
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
 
 
 # -- figures -----------------------------------------------------------------------------------
@@ -400,12 +386,8 @@ def _seeds(ctx: Context) -> str:
 
 def _timeline(out: dict) -> list[tuple[int, int, str]]:
     """(step, status, matched model) at every change of the diagnosed status."""
-    status, matched = out['status'], out['matched']
-    changes = [(0, int(status[0]), matched[0])]
-    for k in range(1, len(status)):
-        if status[k] != status[k - 1] or matched[k] != matched[k - 1]:
-            changes.append((k, int(status[k]), matched[k]))
-    return changes
+    from fda_diagnosis.diagnosis import status_changes
+    return status_changes(out['status'], out['matched'])
 
 
 def _describe(changes) -> str:

@@ -160,7 +160,6 @@ def run_in_process(params_file: pathlib.Path, timeout: float, *, diagnosis: bool
 
     from fda_diagnosis.detector_node import DetectorNode
     from fda_diagnosis.diagnosis_node import DiagnosisNode
-    from fda_plant.executor import make_executor
     from fda_plant.plant_node import PlantNode
     from fda_regulator.regulator_node import RegulatorNode
 
@@ -174,27 +173,42 @@ def run_in_process(params_file: pathlib.Path, timeout: float, *, diagnosis: bool
         for factory in factories:
             nodes.append(factory())
         recorder = nodes[0]
-        executor = make_executor()
-        for node in nodes:
-            executor.add_node(node)
-        deadline = time.monotonic() + timeout
-        while rclpy.ok() and not recorder.finished:
-            executor.spin_once(timeout_sec=0.1)
-            if time.monotonic() > deadline:
-                print(f'error: run timed out after {timeout:.0f} s; missing: '
-                      f'{recorder.completion.missing()}', file=sys.stderr)
-                return 1
+        if not spin_until_recorded(nodes, recorder, timeout):
+            print(f'error: run timed out after {timeout:.0f} s; missing: '
+                  f'{recorder.completion.missing()}', file=sys.stderr)
+            return 1
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         print('[run] interrupted: finalizing the bag', file=sys.stderr)
         return 130
     finally:
-        for node in reversed(nodes):
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-            node.destroy_node()
+        close_nodes(nodes)
         rclpy.try_shutdown()
+
+
+def spin_until_recorded(nodes, recorder, timeout: float) -> bool:
+    """Spin ``nodes`` in one executor until ``recorder`` has every step; False on timeout."""
+    import rclpy
+    from fda_plant.executor import make_executor
+    executor = make_executor()
+    for node in nodes:
+        executor.add_node(node)
+    deadline = time.monotonic() + timeout
+    while rclpy.ok() and not recorder.finished:
+        executor.spin_once(timeout_sec=0.1)
+        if time.monotonic() > deadline:
+            return False
+    return True
+
+
+def close_nodes(nodes) -> None:
+    """Destroy ``nodes`` in reverse order, closing first those that own a file (the recorder
+    finalizes its bag)."""
+    for node in reversed(nodes):
+        close = getattr(node, 'close', None)
+        if close is not None:
+            close()
+        node.destroy_node()
 
 
 def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: float, *,

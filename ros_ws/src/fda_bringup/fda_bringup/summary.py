@@ -195,10 +195,8 @@ def _regulator_figures(arrays: dict) -> dict:
 def _diagnosis_figures(scenario: Scenario, arrays: dict, baseline: dict | None) -> dict:
     """The multiple-model FDA's figures: status over time and what it saved (section 6.2)."""
     status, matched = arrays['status'], arrays['matched']
-    timeline = [[0, STATUS_NAMES[status[0]], matched[0]]]
-    for k in range(1, len(status)):
-        if status[k] != status[k - 1] or matched[k] != matched[k - 1]:
-            timeline.append([k, STATUS_NAMES[status[k]], matched[k]])
+    from fda_diagnosis.diagnosis import status_changes
+    timeline = [[k, STATUS_NAMES[s], m] for k, s, m in status_changes(status, matched)]
     fractions = {name: round(float(np.mean(status == i)), 4) for i, name in
                  enumerate(STATUS_NAMES)}
     recognition = {}

@@ -12,6 +12,16 @@ STATUS_NAMES = {NOMINAL: 'NOMINAL', ANTICIPATED: 'ANTICIPATED', UNANTICIPATED: '
                 FALSE_ALARM: 'FALSE_ALARM'}
 
 
+def status_changes(status, matched) -> list:
+    """(step, status, matched model) at step 0 and at every change of a recorded status
+    sequence (``status`` and ``matched`` per step)."""
+    changes = [(0, int(status[0]), matched[0])]
+    for k in range(1, len(status)):
+        if status[k] != status[k - 1] or matched[k] != matched[k - 1]:
+            changes.append((k, int(status[k]), matched[k]))
+    return changes
+
+
 def evaluation_due(step: int, *, window: int, every: int) -> bool:
     """True at the steps a windowed detector evaluates: the first full window (k = omega - 1),
     then every ``every`` steps (chapter VI's (6.1): every omega steps)."""

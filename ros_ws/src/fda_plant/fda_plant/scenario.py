@@ -317,20 +317,23 @@ def load_scenario(path: str | pathlib.Path, *, overrides: Mapping[str, Any] | No
                   ) -> Scenario:
     """Read and validate the scenario file ``path``; ``overrides`` maps dotted fields to values."""
     path = pathlib.Path(path)
+    return parse_scenario(_read_text(path), path=str(path), overrides=overrides)
+
+
+def _read_text(path: pathlib.Path, what: str = '') -> str:
+    """The UTF-8 text of a scenario or bank file; errors name the file."""
     try:
         data = path.read_bytes()
     except OSError as err:
-        raise ScenarioError(f'cannot read: {err.strerror}', path=str(path)) from err
+        raise ScenarioError(f'cannot read{what}: {err.strerror}', path=str(path)) from err
     try:
-        text = data.decode('utf-8')
+        return data.decode('utf-8')
     except UnicodeDecodeError as err:
         raise ScenarioError('not a UTF-8 text file', path=str(path)) from err
-    return parse_scenario(text, path=str(path), overrides=overrides)
 
 
-def parse_scenario(text: str, *, path: str = '<scenario>',
-                   overrides: Mapping[str, Any] | None = None) -> Scenario:
-    """Validate scenario YAML ``text``; see :func:`load_scenario`."""
+def _parse_yaml(text: str, path: str):
+    """YAML ``text`` by the strict safe loader: a non-empty document, or a ScenarioError."""
     try:
         raw = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.YAMLError as err:
@@ -342,6 +345,13 @@ def parse_scenario(text: str, *, path: str = '<scenario>',
         raise ScenarioError(f'not a usable YAML file: {err}', path=path) from err
     if raw is None:
         raise ScenarioError('empty file', path=path)
+    return raw
+
+
+def parse_scenario(text: str, *, path: str = '<scenario>',
+                   overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Validate scenario YAML ``text``; see :func:`load_scenario`."""
+    raw = _parse_yaml(text, path)
     f = _Fields(path)
     raw = f.mapping(raw, '', DEFAULTS)
     for dotted, value in (overrides or {}).items():
@@ -697,23 +707,7 @@ def load_bank(path: str | pathlib.Path, *, n_outputs: int = 1, n_inputs: int = 1
     """Read and validate the post-failure bank file ``path`` (YAML: ``bank: [entries]``);
     errors name the bank file and the field."""
     path = pathlib.Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as err:
-        raise ScenarioError(f'cannot read the bank file: {err.strerror}', path=str(path)) from err
-    try:
-        text = data.decode('utf-8')
-    except UnicodeDecodeError as err:
-        raise ScenarioError('not a UTF-8 text file', path=str(path)) from err
-    try:
-        raw = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader subclass)
-    except yaml.YAMLError as err:
-        raise ScenarioError(f'not valid YAML: {getattr(err, "problem", err)}',
-                            path=str(path)) from err
-    except (ValueError, RecursionError) as err:
-        raise ScenarioError(f'not a usable YAML file: {err}', path=str(path)) from err
-    if raw is None:
-        raise ScenarioError('empty file', path=str(path))
+    raw = _parse_yaml(_read_text(path, ' the bank file'), str(path))
     f = _Fields(str(path))
     raw = f.mapping(raw, '', {'bank': None, 'description': ''})
     items = raw['bank']

@@ -199,14 +199,20 @@ class Regulator:
         """Take y(step) without deciding (real time: its fault status came too late). The
         plant holds the last command over this step, and the histories say so."""
         self._take_applied(step, u_applied)
+        self._observe(y)
+        held = self.history.u[0].copy()
+        self._predicted = self._predict_nominal(step, held)
+        self.history.u.appendleft(held)
+
+    def _observe(self, y) -> np.ndarray:
+        """Take y(k) into every history: the nominal controller's, the post-failure
+        controllers' and the regulator's own. Returns y as an array."""
         y = np.asarray(y, dtype=float)
         self.nominal.observe(y)
         for controller in self._action_controllers:
             controller.observe(y)
         self.history.y.appendleft(y.copy())
-        held = self.history.u[0].copy()
-        self._predicted = self._predict_nominal(step, held)
-        self.history.u.appendleft(held)
+        return y
 
     def _predict_nominal(self, k: int, u: np.ndarray) -> np.ndarray:
         """N^y(k+1) at u(k) (all outputs); call with y(k) in the history, u(k) not yet."""
@@ -222,11 +228,7 @@ class Regulator:
         deadline), so the estimator never trains on a command that did not act."""
         start = time.perf_counter()
         self._take_applied(step, u_applied)
-        y = np.asarray(y, dtype=float)
-        self.nominal.observe(y)
-        for controller in self._action_controllers:
-            controller.observe(y)
-        self.history.y.appendleft(y.copy())
+        y = self._observe(y)
         k = self._step = step
         yd = self.y_desired[k]
         yd_prev = self.y_desired[k - 1] if k > 0 else self.y_desired[0]
