@@ -5,11 +5,11 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from fda_msgs.msg import DiagnosisStatus, FaultStatus, PlantOutput
-from fda_plant.ros_common import (SCENARIO, declare, node_scenario, publisher, run_node, stamp,
-                                  subscription)
-from fda_plant.topics import DIAGNOSIS_STATUS, DIAGNOSTICS, FAULT_STATUS, PLANT_OUTPUT
+from fda_plant.ros_common import (SCENARIO, declare, health_reporter, node_scenario, publisher,
+                                  run_node, stamp, subscription)
+from fda_plant.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
 from .diagnosis import (ANTICIPATED, FALSE_ALARM, NOMINAL, STATUS_NAMES, UNANTICIPATED,
@@ -37,8 +37,8 @@ class DiagnosisNode(Node):
         self._msg = DiagnosisStatus()
         self._msg.model_names = list(self.core.names)
         self.status_pub = publisher(self, DiagnosisStatus, DIAGNOSIS_STATUS)
-        self.diagnostics_pub = publisher(self, DiagnosticArray, DIAGNOSTICS)
-        self.create_timer(1.0, self.publish_diagnostics)
+        self.publish_diagnostics = health_reporter(self, self._health, name='FDA status',
+                                                   hardware_id=self.scenario.name)
         subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
         subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
 
@@ -90,20 +90,13 @@ class DiagnosisNode(Node):
                                        + (f' ({d.matched})' if d.matched else ''))
                 self.publish_diagnostics()
 
-    def publish_diagnostics(self) -> None:
+    def _health(self) -> tuple:
         """/diagnostics: the FDA status with the standard levels, for standard ROS tools."""
-        status = self._msg.status
-        entry = DiagnosticStatus(
-            name=f'{self.get_fully_qualified_name()}: FDA status',
-            hardware_id=self.scenario.name, level=LEVELS.get(status, DiagnosticStatus.OK),
-            message=STATUS_NAMES.get(status, '?') + (f': {self._msg.matched_model}'
-                                                     if self._msg.matched_model else ''))
-        entry.values = [KeyValue(key='step', value=str(self._msg.step)),
-                        KeyValue(key='matched_model', value=self._msg.matched_model),
-                        KeyValue(key='skipped_steps', value=str(self.skipped))]
-        array = DiagnosticArray(status=[entry])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.diagnostics_pub.publish(array)
+        m = self._msg
+        message = STATUS_NAMES.get(m.status, '?') + (f': {m.matched_model}'
+                                                     if m.matched_model else '')
+        return LEVELS.get(m.status, DiagnosticStatus.OK), message, {
+            'step': m.step, 'matched_model': m.matched_model, 'skipped_steps': self.skipped}
 
 
 def main(args=None) -> None:

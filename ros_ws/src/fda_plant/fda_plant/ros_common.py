@@ -122,10 +122,12 @@ def subscription(node: Node, msg_type, topic: str, callback, qos: QoSProfile = R
         event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
 
 
-def health_reporter(node: Node, report: Callable[[], tuple], *, period: float = 1.0):
+def health_reporter(node: Node, report: Callable[[], tuple], *, period: float = 1.0,
+                    name: str = '', hardware_id: str = ''):
     """Publish the node's health on /diagnostics (diagnostic_msgs/DiagnosticArray) every
     ``period`` s, the way standard ROS tools (rqt_robot_monitor, Foxglove) show it.
     ``report()`` returns (level, message, {key: value}); level is a DiagnosticStatus constant.
+    The entry is named after the node, with ``name`` appended ('node: name') if given.
     Returns a function that publishes at once (call it on a change)."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
@@ -134,8 +136,9 @@ def health_reporter(node: Node, report: Callable[[], tuple], *, period: float = 
 
     def publish() -> None:
         level, message, values = report()
-        status = DiagnosticStatus(name=f'{node.get_fully_qualified_name()}', level=level,
-                                  message=message,
+        full = node.get_fully_qualified_name() + (f': {name}' if name else '')
+        status = DiagnosticStatus(name=full, level=level, message=message,
+                                  hardware_id=hardware_id,
                                   values=[KeyValue(key=k, value=str(v)) for k, v in
                                           values.items()])
         array = DiagnosticArray(status=[status])
