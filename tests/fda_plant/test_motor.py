@@ -1,4 +1,5 @@
 """The simulated DC motor of chapter V (fda_plant.motor) and its driver node."""
+import dataclasses
 import math
 import time
 
@@ -50,21 +51,52 @@ def test_brake_stops_but_never_reverses_the_shaft():
     assert settle(motor, 10.0, 0.5 * stall) == pytest.approx(p.steady_speed(10.0, 0.5 * stall))
 
 
-def test_ten_and_fifty_substeps_agree():
+def test_automatic_and_finer_substeps_agree():
     runs = []
-    for substeps in (10, 50):
+    for substeps in (0, 600):
         motor = DcMotor(DcMotorParams(noise_std_rpm=0.0, substeps=substeps))
         w = []
         for k in range(600):
             motor.step(excitation_voltage(10 * k), experiment_load(4, k) * 2.0)
             w.append(motor.speed)
         runs.append(np.array(w))
-    # RK4 at h = 1 ms vs 0.2 ms: the largest gap is the first sample's voltage step (7e-6)
+    # RK4 at h = 67 us vs 17 us: the largest gap is the first sample's voltage step
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-4, atol=1e-6)
 
 
-def test_encoder_quantization_bounds_the_measurement_error():
+def test_unstable_substeps_are_refused():
+    with pytest.raises(ValueError, match='RK4 step'):
+        DcMotorParams(substeps=10)                # h = 1 ms, La/Ra = 0.13 ms
+
+
+def test_instant_velocity_is_the_speed_at_the_sample_rounded():
     p = QUIET
+    motor = DcMotor(p)
+    step = p.velocity_resolution_rpm * RPM
+    for k in range(200):
+        motor.step(80.0 * math.sin(k / 50.0))
+        measured = motor.measure()
+        assert abs(measured - motor.speed) <= step / 2 + 1e-12
+        assert measured / step == pytest.approx(round(measured / step), abs=1e-6)
+
+
+def test_true_discrete_model_is_the_zoh_of_5_1():
+    p = QUIET
+    f, g = p.discrete_model()
+    assert f == pytest.approx(math.exp(-p.dt / p.mechanical_time_constant))
+    assert g / (1 - f) == pytest.approx(p.dc_gain / RPM)
+    motor = DcMotor(p)
+    w = 0.0
+    for k in range(50):                            # (5.3) holds sample to sample
+        v = 40.0 + 20.0 * math.sin(k / 7.0)
+        motor.step(v)
+        # the 0.13 ms armature lag is the rest
+        assert motor.speed_rpm == pytest.approx(f * w + g * v, rel=1e-2)
+        w = motor.speed_rpm
+
+
+def test_encoder_quantization_bounds_the_measurement_error():
+    p = dataclasses.replace(QUIET, velocity='count_difference')
     motor = DcMotor(p)
     quantum = 2 * math.pi / (p.encoder_counts * p.dt)     # rad/s per count per sample
     angle = 0.0
@@ -80,7 +112,7 @@ def test_encoder_quantization_bounds_the_measurement_error():
 
 
 def test_encoder_decodes_the_24_bit_counter_across_its_wrap():
-    p = QUIET
+    p = dataclasses.replace(QUIET, velocity='count_difference')
     motor = DcMotor(p)
     settle(motor, 90.0)
     # 2^24 counts of 1024 per rev: 16384 revs, 8.6 min at 1900 rpm; jump the shaft near the wrap
@@ -100,9 +132,9 @@ def test_noise_is_deterministic_with_a_seed():
         return motor.run(np.full(200, 50.0))
     np.testing.assert_array_equal(run(3), run(3))
     assert not np.array_equal(run(3), run(4))
-    # noise of the stated size around the encoder reading
+    # noise of the stated size (2 rpm) around the noise-free reading
     noise = run(3)[100:] - DcMotor(QUIET).run(np.full(200, 50.0))[100:]
-    assert 3.0 < np.std(noise) / RPM < 7.5
+    assert 1.5 < np.std(noise) / RPM < 2.5
 
 
 def test_voltage_is_clamped():

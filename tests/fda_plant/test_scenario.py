@@ -31,7 +31,7 @@ def test_resolved_scenario_has_every_default_filled_in():
     assert s.raw['plant']['params'] == {'dt': 0.01, 'c': 5.0, 'k1': 100.0, 'm': 1.0}
     assert s.raw['failures'][0] == {'name': 'f1', 'T': 3, 'profile': 'abrupt', 'alpha': 0.05,
                                     'origin': None, 'expression': '1', 'channel': 0,
-                                    'bank_model': None}
+                                    'bank_model': None, 'load': None}
     assert s.raw['period'] == 0.01 and s.raw['noise'] == {'std': 0.0, 'variance': None,
                                                           'bursts': []}
 

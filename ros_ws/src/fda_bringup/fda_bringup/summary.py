@@ -71,7 +71,7 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
     last_state = states[max(states)] if states else None
     reference = column(statuses, n_out, 'y_desired', ny)
     nominal_prediction = np.full((n_out, ny), np.nan)
-    if first_status is not None and first_status.detector == 'residual_mse':
+    if first_status is not None and first_status.detector.startswith('residual'):
         # (6.1) compares y with ny(k): the status carries ny, the commands carry y_d(k+1)
         nominal_prediction = reference
         reference = np.full((n_out, ny), np.nan)

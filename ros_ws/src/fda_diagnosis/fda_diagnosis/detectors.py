@@ -41,8 +41,10 @@ class TrackingMseDetector:
     name = 'tracking_mse'
 
     def __init__(self, *, window: int, threshold: float, evaluate_every: int = 1,
-                 forced_alarm_step: int = -1, name: str = 'tracking_mse') -> None:
+                 forced_alarm_step: int = -1, name: str = 'tracking_mse',
+                 absolute: bool = False) -> None:
         self.name = name
+        self.absolute = absolute  # chapter V: |e| instead of e^2
         if window < 1 or evaluate_every < 1 or not threshold > 0:
             raise ValueError('window and evaluate_every must be >= 1 and threshold > 0')
         self.window = window
@@ -57,7 +59,7 @@ class TrackingMseDetector:
     def update(self, step: int, y, y_desired) -> Detection:
         """Take y(k) and y_d(k) (arrays of shape (n_outputs,)) and decide for step k."""
         err = np.asarray(y_desired, dtype=float) - np.asarray(y, dtype=float)
-        sq = float(np.dot(err, err))
+        sq = float(np.abs(err).sum()) if self.absolute else float(np.dot(err, err))
         if not np.isfinite(sq):
             sq = float('inf')
         # Recomputing the window sum from the deque keeps it exact (no drift of a running sum).
@@ -86,10 +88,12 @@ class TrackingMseDetector:
 def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: int,
                   forced_alarm_step: int = -1):
     """Detector named ``kind`` (see fda_plant.scenario.DETECTORS)."""
-    if kind in ('tracking_mse', 'residual_mse'):
+    if kind in ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs'):
         # (6.1) is the same windowed mean square, of ny(k) - y(k) instead of y_d(k) - y(k): the
-        # caller passes the nominal model's prediction ny(k) in place of y_d(k)
+        # caller passes the nominal model's prediction ny(k) in place of y_d(k). Chapter V
+        # replaces the square of (3.57) by the absolute value (the _abs kinds).
         return TrackingMseDetector(window=window, threshold=threshold,
                                    evaluate_every=evaluate_every,
-                                   forced_alarm_step=forced_alarm_step, name=kind)
+                                   forced_alarm_step=forced_alarm_step, name=kind,
+                                   absolute=kind.endswith('_abs'))
     raise ValueError(f'unknown detector {kind!r}')

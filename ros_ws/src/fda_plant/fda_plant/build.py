@@ -8,9 +8,19 @@ from .reference import filtered_reference
 from .scenario import Scenario
 
 
-def make_plant(scenario: Scenario) -> SimulatedPlant:
-    """The simulated plant of ``scenario``: nominal model, failures (4.5), noise, limits."""
+def make_plant(scenario: Scenario):
+    """The simulated plant of ``scenario``: nominal model, failures (4.5), noise, limits; for
+    a 'dc_motor' plant the motor of chapter V with its dynamometer loads
+    (:class:`fda_plant.motor.MotorPlant`)."""
     model = scenario.model()
+    if scenario.plant_model == 'dc_motor':
+        from .motor import BrakeLoad, DcMotorParams, MotorPlant
+        params = DcMotorParams(dt=scenario.dt, **scenario.motor)
+        loads = [BrakeLoad(name=f.name, profile=f.time_profile(), fraction=f.expression)
+                 for f in scenario.failures]
+        return MotorPlant(model=model, params=params, loads=loads,
+                          noise_std=scenario.noise_std, u_limits=scenario.u_limits,
+                          seed=scenario.seed)
     failures = [Failure(name=f.name, profile=f.time_profile(), dynamics=f.expression,
                         channel=f.channel) for f in scenario.failures]
     return SimulatedPlant(model=model, failures=failures, y_initial=scenario.y_initial,

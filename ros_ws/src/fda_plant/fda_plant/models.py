@@ -141,8 +141,46 @@ class ExpressionModel:
         return np.array([e(k, sample) for e in self.equations])
 
 
-MODELS = {'narma': NarmaPlant, 'three_tank': ThreeTank, 'expression': ExpressionModel}
-LINEAR_IN_CONTROL = ('narma', 'three_tank')  # models with F, G: the case-1 laws invert them
+@dataclass(frozen=True)
+class DcMotorModel:
+    """The identified nominal model (5.3) of the DC motor of chapter V:
+    w(k+1) = f_linear w(k) + g_linear V(k), w in rpm, V in V. The plant itself is the simulated
+    motor (:class:`fda_plant.motor.MotorPlant`) or the real one behind the motor bridge; this
+    is what the regulator knows of it.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling period (s), the DSP's 0.01.
+    f_linear : float
+        Pole of (5.3) (dimensionless); the default is the simulated motor's true value
+        (:meth:`fda_plant.motor.DcMotorParams.discrete_model`), which identification recovers.
+    g_linear : float
+        Input gain of (5.3) (rpm/V).
+    """
+
+    dt: float = 0.01
+    f_linear: float = 0.7126606
+    g_linear: float = 6.0750315
+    n_outputs: int = field(default=1, init=False)
+    n_inputs: int = field(default=1, init=False)
+    output_lags: int = field(default=1, init=False)
+    controlled_outputs: tuple = field(default=(0,), init=False)
+    state_bounds: tuple = field(default=(-np.inf, np.inf), init=False)
+
+    def free_response(self, y_hist: Sequence[float]) -> np.ndarray:
+        """F = f_linear w(k) (rpm). Shape (1,)."""
+        return np.array([self.f_linear * y_hist[0]])
+
+    def input_gain(self, y_hist: Sequence[float]) -> np.ndarray:
+        """G = g_linear (rpm/V). Shape (1, 1)."""
+        return np.array([[self.g_linear]])
+
+
+MODELS = {'narma': NarmaPlant, 'three_tank': ThreeTank, 'expression': ExpressionModel,
+          'dc_motor': DcMotorModel}
+# models with F, G: the case-1 laws invert them
+LINEAR_IN_CONTROL = ('narma', 'three_tank', 'dc_motor')
 
 
 def history_rows(values, n_outputs: int) -> np.ndarray:

@@ -11,7 +11,9 @@ simulates the full armature-controlled motor with the armature inductance,
 
 so that (5.1) is its limit for a negligible electrical time constant. The motor constants of
 :class:`DcMotorParams` are assumptions (typical of a 90 V, 1750 rpm, 1/2 hp permanent-magnet
-motor), not values from the text. No rclpy here: the driver node is a thin wrapper.
+motor), not values from the text. :class:`MotorPlant` wraps the motor, its dynamometer loads and
+the identified nominal model (5.3) into the simulated plant of the chapter V scenarios. No rclpy
+here: the driver node is a thin wrapper.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ import numpy as np
 RPM = 2.0 * math.pi / 60.0   # rad/s per rpm
 COUNTER_BITS = 24            # DS1102 encoder interface counter
 DSP_VOLTS = 2000.0           # V per D/A unit of the excitation (5.4): its peak 0.03 -> 60 V
+VELOCITY_SOURCES = ('instant', 'count_difference')
 
 
 @dataclass(frozen=True)
@@ -40,7 +43,8 @@ class DcMotorParams:
     ra : float
         Armature resistance Ra (ohm); assumed 1.5.
     la : float
-        Armature inductance La (H); assumed 5e-3.
+        Armature inductance La (H); assumed 2e-4, an electrical time constant far below the
+        sample, the "negligible time constant of the armature" of (5.1).
     km : float
         Torque constant Km (N*m/A); assumed 0.45.
     kb : float
@@ -52,39 +56,68 @@ class DcMotorParams:
     rated_voltage : float
         Rated armature voltage (V); the default voltage limit.
     rated_torque : float
-        Rated load torque (N*m), the 100 % of the brake's "% of the rated load"; 2.0 N*m, the
-        motor's rated torque (1/2 hp at 1750 rpm).
+        The motor's rated torque (N*m); 2.0 N*m (1/2 hp at 1750 rpm).
+    rated_load : float
+        The dynamometer's 100 % (N*m): the text gives loads as "% of the rated load" of the
+        MAGTROL brake. 0.8 N*m is calibrated, not read: with it the nominal controller (5.6)
+        loses about 300-370 rpm at 18-22 % in experiment 2 and nearly stops at 30 % in
+        experiment 3, as the text reports.
     encoder_counts : int
         Encoder counts per revolution, as decoded by the 24-bit counter; assumed 1024.
     noise_std_rpm : float
         Standard deviation of the Gaussian measurement noise added to the speed (rpm).
+    velocity : {'instant', 'count_difference'}
+        What :meth:`DcMotor.measure` reports: 'instant', the driver's speed estimate at the
+        sampling instant (the speed plus noise, rounded to ``velocity_resolution_rpm``), or
+        'count_difference', the encoder counts over the last sample / dt (the DS1102 way; a
+        mean over the sample, which adds a V(k-1) term to (5.3) and biases its fit).
+    velocity_resolution_rpm : float
+        Resolution of the 'instant' speed estimate (rpm); 0: none.
     substeps : int
-        Integration (RK4) steps per sample.
+        Integration (RK4) steps per sample; 0 (default): enough for h = dt / substeps to stay
+        at half the electrical time constant La/Ra or below (RK4 is unstable past 2.78 La/Ra).
     dt : float
         Sampling period (s); 0.01 s, the DSP's.
     """
 
     ra: float = 1.5
-    la: float = 5e-3
+    la: float = 2e-4
     km: float = 0.45
     kb: float = 0.45
     j: float = 4e-3
     f: float = 5e-4
     rated_voltage: float = 90.0
     rated_torque: float = 2.0
+    rated_load: float = 0.8
     encoder_counts: int = 1024
-    noise_std_rpm: float = 5.0
-    substeps: int = 10
+    noise_std_rpm: float = 2.0
+    velocity: str = 'instant'
+    velocity_resolution_rpm: float = 0.1
+    substeps: int = 0
     dt: float = 0.01
 
     def __post_init__(self) -> None:
-        for name in ('ra', 'la', 'km', 'kb', 'j', 'dt', 'rated_voltage', 'rated_torque'):
+        for name in ('ra', 'la', 'km', 'kb', 'j', 'dt', 'rated_voltage', 'rated_torque',
+                     'rated_load'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'{name} must be > 0, got {getattr(self, name)!r}')
-        if self.f < 0 or self.noise_std_rpm < 0:
-            raise ValueError('f and noise_std_rpm must be >= 0')
-        if self.substeps < 1 or self.encoder_counts < 1:
-            raise ValueError('substeps and encoder_counts must be >= 1')
+        if self.f < 0 or self.noise_std_rpm < 0 or self.velocity_resolution_rpm < 0:
+            raise ValueError('f, noise_std_rpm and velocity_resolution_rpm must be >= 0')
+        if self.velocity not in VELOCITY_SOURCES:
+            raise ValueError(f'velocity must be one of {", ".join(VELOCITY_SOURCES)}, got '
+                             f'{self.velocity!r}')
+        if self.substeps < 0 or self.encoder_counts < 1:
+            raise ValueError('substeps must be >= 0 and encoder_counts >= 1')
+        if self.dt / self.integration_substeps > 2.5 * self.la / self.ra:
+            raise ValueError(f'substeps {self.substeps}: the RK4 step dt/substeps must stay '
+                             f'below 2.5 La/Ra = {2.5 * self.la / self.ra:.3g} s')
+
+    @property
+    def integration_substeps(self) -> int:
+        """RK4 steps per sample (``substeps``, or the automatic choice for 0)."""
+        if self.substeps:
+            return self.substeps
+        return max(10, math.ceil(self.dt * 2.0 * self.ra / self.la))
 
     @property
     def dc_gain(self) -> float:
@@ -99,6 +132,20 @@ class DcMotorParams:
     def steady_speed(self, voltage: float, torque: float = 0.0) -> float:
         """Analytic steady-state speed (rad/s) at ``voltage`` (V) against ``torque`` (N*m)."""
         return self.dc_gain * voltage - self.load_gain * torque
+
+    @property
+    def mechanical_time_constant(self) -> float:
+        """tau = J Ra / (Ra f + Kb Km) of (5.1) (s)."""
+        return self.j * self.ra / (self.ra * self.f + self.kb * self.km)
+
+    def discrete_model(self, dt: float | None = None) -> tuple:
+        """The true (f_linear, g_linear) of (5.3) for w in rpm and V in V: the exact
+        zero-order-hold discretization of (5.1), f = exp(-dt / tau), g = K (1 - f) with K the
+        DC gain in rpm/V. (The text's forward Euler, 1 - dt / tau, is its approximation.) This
+        is what the identification of chapter V should recover."""
+        dt = self.dt if dt is None else float(dt)
+        f = math.exp(-dt / self.mechanical_time_constant)
+        return f, self.dc_gain / RPM * (1.0 - f)
 
 
 def _rk4_map(a: np.ndarray, b: np.ndarray, h: float, n: int) -> tuple:
@@ -149,19 +196,21 @@ class DcMotor:
         if not self.v_max > 0:
             raise ValueError(f'v_max must be > 0, got {v_max!r}')
         self._rng = np.random.default_rng(seed)
-        h = p.dt / p.substeps
+        h = p.dt / p.integration_substeps
         # state x = (i [A], w [rad/s], theta [rad]); input u = (V [V], T [N*m], signed)
         a = np.array([[-p.ra / p.la, -p.kb / p.la, 0.0],
                       [p.km / p.j, -p.f / p.j, 0.0],
                       [0.0, 1.0, 0.0]])
         b = np.array([[1.0 / p.la, 0.0], [0.0, -1.0 / p.j], [0.0, 0.0]])
-        self._sample = _rk4_map(a, b, h, p.substeps)
+        self._sample = _rk4_map(a, b, h, p.integration_substeps)
         self._sub = _rk4_map(a, b, h, 1)
         # shaft held by the brake: only the armature current moves (w = 0)
         a_held = np.array([[-p.ra / p.la, 0.0, 0.0], [0.0] * 3, [0.0] * 3])
         self._held = _rk4_map(a_held, b * [[1.0, 0.0]], h, 1)
         self._counts_per_rad = p.encoder_counts / (2.0 * math.pi)
         self._noise = p.noise_std_rpm * RPM
+        self._instant = p.velocity == 'instant'
+        self._resolution = p.velocity_resolution_rpm * RPM
         self.x = [0.0, 0.0, 0.0]
         self.k = 0
         self.voltage = 0.0           # last applied (clamped) voltage (V)
@@ -226,7 +275,7 @@ class DcMotor:
             if t == 0.0 or new[1] * s > 0.0:
                 self._finish(new)
                 return
-        for _ in range(self.params.substeps):
+        for _ in range(self.params.integration_substeps):
             x = self._substep(x, v, t)
         self._finish(x)
 
@@ -254,9 +303,24 @@ class DcMotor:
         self._counter = counter
         self._counts += self._delta
 
+    def free_speed(self, voltage: float) -> float:
+        """The speed (rad/s) one sample on from the present state at ``voltage`` (V, clamped)
+        without any brake: what the nominal motor would do. The state is not changed."""
+        v = min(max(float(voltage), -self.v_max), self.v_max)
+        return _apply(self._sample, self.x, v, 0.0)[1]
+
     def measure(self) -> float:
-        """Measured speed (rad/s): the encoder's count difference over the last sample / dt
-        (quantized to 2 pi / (counts per rev x dt)) plus Gaussian noise of ``noise_std_rpm``."""
+        """Measured speed (rad/s) plus Gaussian noise of ``noise_std_rpm``: the speed at the
+        sampling instant rounded to ``velocity_resolution_rpm`` ('instant'), or the encoder's
+        count difference over the last sample / dt, quantized to 2 pi / (counts per rev x dt)
+        ('count_difference')."""
+        if self._instant:
+            w = self.x[1]
+            if self._noise:
+                w += self._noise * self._rng.standard_normal()
+            if self._resolution:
+                w = round(w / self._resolution) * self._resolution
+            return w
         w = self._delta / (self._counts_per_rad * self.params.dt)
         if self._noise:
             w += self._noise * self._rng.standard_normal()
@@ -342,3 +406,103 @@ def excitation_voltage(k: int, volts_per_unit: float = DSP_VOLTS) -> float:
     2000 V per unit maps its peak 0.03 to 60 V (0-1270 rpm with the default motor), the speed
     range of experiments 1-4."""
     return (0.015 * math.sin(k * math.pi / 2000.0) + 0.015) * volts_per_unit
+
+
+@dataclass(frozen=True)
+class BrakeLoad:
+    """One dynamometer load of a scenario: ``profile(k) * fraction(k)`` of the rated load.
+
+    ``fraction`` is an :class:`fda_plant.expr.Expression` of k (the dial setting, a fraction of
+    ``DcMotorParams.rated_load``); ``profile`` the failure time profile (abrupt U(k - T) or
+    incipient) that switches it on.
+    """
+
+    name: str
+    profile: object
+    fraction: object
+
+
+class MotorPlant:
+    """The simulated plant of the chapter V scenarios: the DC motor, its dynamometer loads, and
+    the identified nominal model (5.3) as ``model`` (what the regulator inverts).
+
+    Same interface as :class:`fda_plant.plant.SimulatedPlant`: :meth:`step` applies V(k) (V),
+    :meth:`measure` gives the speed (rpm). ``last_failure_output`` is the true failure effect
+    F(Torque(k)) of (5.7) on the last sample: the loaded speed minus the speed the motor would
+    have reached from the same state without the brake (rpm).
+
+    Parameters
+    ----------
+    model : nominal model with ``n_inputs`` = ``n_outputs`` = 1 (the identified (5.3))
+    params : DcMotorParams
+        Motor constants; ``noise_std_rpm`` is replaced by ``noise_std``.
+    loads : sequence of BrakeLoad
+    noise_std : float
+        Speed measurement noise (rpm).
+    u_limits : (float, float)
+        Voltage limits (V).
+    seed : int
+        Seed of the measurement noise.
+    """
+
+    def __init__(self, *, model, params: DcMotorParams = DcMotorParams(), loads=(),
+                 noise_std: float = 0.0, u_limits=(-90.0, 90.0), seed: int = 0) -> None:
+        import dataclasses
+
+        import numpy as np
+        self._np = np
+        self.model = model
+        self.params = dataclasses.replace(params, noise_std_rpm=float(noise_std))
+        self.u_limits = (float(u_limits[0]), float(u_limits[1]))
+        # the motor's own clamp stays wider than the scenario's limits, which bind first
+        self.motor = DcMotor(self.params, seed=seed,
+                             v_max=max(abs(self.u_limits[0]), abs(self.u_limits[1]), 1e-9))
+        self.loads = tuple(loads)
+        self.state_clipped = 0
+        self.k = 0
+        self.brake_fraction = 0.0
+        self.last_failure_output = np.zeros(1)
+        self.last_active_failures: tuple = ()
+
+    @property
+    def y(self):
+        """True speed (rpm), shape (1,)."""
+        return self._np.array([self.motor.speed_rpm])
+
+    def measure(self):
+        """Measured speed (rpm), shape (1,)."""
+        return self._np.array([self.motor.measure() / RPM])
+
+    def clip(self, u):
+        """Voltage limits; a non-finite command is replaced by 0 V before limiting."""
+        np = self._np
+        u = np.asarray(u, dtype=float).reshape(1)
+        u = np.where(np.isfinite(u), u, 0.0)
+        return np.clip(u, *self.u_limits)
+
+    def load_fraction(self, k: int) -> tuple:
+        """(fraction of the rated load, names of the acting loads) at step ``k``."""
+        total, active = 0.0, []
+        for load in self.loads:
+            beta = load.profile(k)
+            if beta != 0.0:
+                total += beta * load.fraction(k, _no_signals)
+                active.append(load.name)
+        return max(total, 0.0), tuple(active)
+
+    def step(self, u):
+        """Apply V(k) over one sample; return the true speed at k+1 (rpm), shape (1,)."""
+        v = float(self.clip(u)[0])
+        fraction, active = self.load_fraction(self.k)
+        free = self.motor.free_speed(v)
+        self.motor.step(v, fraction * self.params.rated_load)
+        self.brake_fraction = fraction
+        self.last_active_failures = active
+        self.last_failure_output = self._np.array([(self.motor.speed - free) / RPM])
+        self.k += 1
+        return self.y
+
+
+def _no_signals(kind, channel, lag):
+    from .errors import ExpressionError
+    raise ExpressionError('a brake load is a function of k only')

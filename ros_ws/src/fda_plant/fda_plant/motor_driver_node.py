@@ -78,7 +78,7 @@ class MotorDriverNode(Node):
     def on_tick(self) -> None:
         motor = self.motor
         self.brake_fraction = experiment_load(self.experiment, motor.k, motor.params.dt)
-        motor.step(self.command, self.brake_fraction * motor.params.rated_torque)
+        motor.step(self.command, self.brake_fraction * motor.params.rated_load)
         self.velocity = motor.measure()
         msg = self._msg
         stamp(self, msg.header)

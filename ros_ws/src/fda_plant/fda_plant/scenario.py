@@ -28,7 +28,7 @@ ACTIVATIONS = ('tanh', 'sigmoid')
 D_ESTIMATES = ('finite_difference', 'analytic')
 NOMINAL_LAWS = ('deadbeat', 'sliding', 'nn')
 SEARCH_STARTS = ('compensated', 'nominal', 'previous')
-DETECTORS = ('tracking_mse', 'residual_mse')
+DETECTORS = ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs')
 ACTIONS = ('compensate', 'controller')
 MAX_STEPS = 10_000_000
 
@@ -43,6 +43,8 @@ class FailureSpec:
     channel: int           # output index the failure adds to
     origin: int | None = None  # incipient exponential counted from here (None: T)
     bank_model: str = ''   # the post-failure bank model this failure is (ground truth), or ''
+    kind: str = 'output'   # 'output': f_i added to y (4.5); 'brake': a dynamometer load whose
+    #                        fraction of the rated load is ``expression`` (a dc_motor plant)
 
     def time_profile(self) -> FailureProfile:
         return FailureProfile(self.profile, self.onset, self.alpha, self.origin)
@@ -63,6 +65,7 @@ class EstimatorSpec:
     min_gradient: float = 1e-7    # LM stops when |dF/dw| falls below this (lmbr)
     objective_tolerance: float = 0.0  # LM stops when F decreases by less than this fraction
     damping: str = 'matlab'       # LM damping schedule: 'matlab' (trainbr's) or 'gain_ratio'
+    target_average: int = 1  # fy target = mean over blocks of this many samples (chapter V: 10)
 
     @property
     def shared(self) -> bool:
@@ -163,6 +166,7 @@ class Scenario:
     reference_r_per_output: tuple = ()  # one r(k) per output, when the file gives a list
     diagnosis: DiagnosisSpec = DiagnosisSpec()
     noise_bursts: tuple = ()  # (from, to, amplitude): uniform noise on y(from) ... y(to)
+    motor: dict = field(default_factory=dict)  # DcMotorParams overrides of a dc_motor plant
     raw: dict = field(repr=False, default_factory=dict)
 
     @property
@@ -185,7 +189,7 @@ DEFAULTS: dict[str, Any] = {
     'period': None,
     'plant': {'model': 'narma', 'params': {}, 'equations': None, 'inputs': None, 'y_initial': [],
               'u_limits': [-1e6, 1e6], 'output_limit': 10.0, 'state_limit': 1e6,
-              'uncertainty': []},
+              'uncertainty': [], 'motor': None},
     'failures': [],
     'noise': {'std': 0.0},
     'reference': {'r': '0.2*sin(k*pi/100)', 'a': [0.6, 0.2], 'y_initial': []},
@@ -196,7 +200,7 @@ DEFAULTS: dict[str, Any] = {
                       'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh',
                       'window': 20, 'max_iterations': 5, 'regularization': True,
                       'warmup': None, 'min_gradient': 1e-7, 'objective_tolerance': 0.0,
-                      'damping': 'matlab'},
+                      'damping': 'matlab', 'target_average': 1},
         'search': {'learning_rate': 1.0, 'rate_min': 1e-6, 'rate_max': 1e6, 'increase': 1.5,
                    'decrease': 0.5, 'max_iterations': 20, 'u_tolerance': 1e-6,
                    'start': 'compensated'},
@@ -421,16 +425,25 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     failures = []
     failure_defaults = {'name': None, 'T': None, 'profile': 'abrupt', 'alpha': 0.05,
                         'origin': None, 'expression': None, 'channel': 0,
-                        'bank_model': None}
+                        'bank_model': None, 'load': None}
+    motor = _motor_params(plant, model, f)
     for i, item in enumerate(raw['failures']):
         where = f'failures[{i}]'
         item = raw['failures'][i] = f.mapping(item, where, failure_defaults)
         if item['name'] is None:
             item['name'] = f'f{i + 1}'
-        for required in ('T', 'expression'):
+        # a motor fails by its load (the dynamometer of chapter V), the other plants by f_i
+        dynamics = 'load' if model == 'dc_motor' else 'expression'
+        other = 'expression' if dynamics == 'load' else 'load'
+        if item[other] is not None:
+            raise f.error(f'{where}.{other}', f'a {model!r} plant takes {dynamics!r} failures'
+                          + (' (the brake load, a fraction of the rated load over k)'
+                             if dynamics == 'load' else ' (loads are for dc_motor plants)'))
+        for required in ('T', dynamics):
             if item[required] is None:
                 raise f.error(f'{where}.{required}', 'required')
-        expression = f.expression(item['expression'], f'{where}.expression')
+        expression = f.expression(item[dynamics], f'{where}.{dynamics}',
+                                  allow_signals=dynamics == 'expression')
         channel = f.integer(item['channel'], f'{where}.channel', low=0,
                             high=nominal.n_outputs - 1)
         for kind, width in (('y', nominal.n_outputs), ('u', nominal.n_inputs)):
@@ -451,7 +464,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
             onset=f.integer(item['T'], f'{where}.T', low=0),
             profile=profile, alpha=alpha, expression=expression, channel=channel,
             origin=origin, bank_model='' if item['bank_model'] is None else f.string(
-                item['bank_model'], f'{where}.bank_model')))
+                item['bank_model'], f'{where}.bank_model'),
+            kind='brake' if dynamics == 'load' else 'output'))
 
     noise = raw['noise'] = f.mapping(raw['noise'], 'noise',
                                      {'std': None, 'variance': None, 'bursts': []})
@@ -591,7 +605,13 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
                                      'regulator.estimator.objective_tolerance',
                                      nonnegative=True),
         damping=f.choice(est['damping'], 'regulator.estimator.damping',
-                         ('matlab', 'gain_ratio')))
+                         ('matlab', 'gain_ratio')),
+        target_average=f.integer(est['target_average'], 'regulator.estimator.target_average',
+                                 low=1, high=100_000))
+    if estimator.target_average > 1 and estimator_type != 'backprop':
+        raise f.error('regulator.estimator.target_average', 'block-averaged targets are for '
+                      "the back-propagation estimator (chapter V); the LM window averages "
+                      'already')
     if est['warmup'] is None:
         est['warmup'] = warmup
     sea = regulator['search'] = f.mapping(regulator['search'], 'regulator.search',
@@ -653,6 +673,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         if failure.bank_model and diagnosis.bank and failure.bank_model not in known:
             raise f.error(f'failures[{i}].bank_model', f'{failure.bank_model!r} is not in the '
                           f'bank ({", ".join(sorted(known))})')
+    if detector_type.endswith('_abs') and nominal.n_outputs != 1:
+        raise f.error('detector.type', 'the absolute-value detectors (chapter V) are SISO')
     if diagnosis.enabled and detector_type != 'residual_mse':
         raise f.error('detector.type', "the diagnosis compares y - ny: it needs the "
                       "'residual_mse' detector (6.1)")
@@ -675,7 +697,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         emergency_surface_bound=surface_bound, emergency_saturation_steps=saturation_steps,
         estimator=estimator, corrective=corrective, detector_type=detector_type,
         detector_window=window, detector_threshold=threshold, detector_every=every,
-        forced_alarm_step=forced, diagnosis=diagnosis, raw=raw)
+        forced_alarm_step=forced, diagnosis=diagnosis, motor=motor, raw=raw)
 
 
 def _diagnosis(raw: dict, f: _Fields, path: str, nominal) -> DiagnosisSpec:
@@ -755,6 +777,38 @@ def load_bank(path: str | pathlib.Path, *, n_outputs: int = 1, n_inputs: int = 1
         entries.append(BankEntry(name=name, signature=signature, signature_model=model,
                                  threshold=threshold, action=action, action_controller=controller))
     return tuple(entries)
+
+
+def _motor_params(plant: dict, model: str, f: _Fields) -> dict:
+    """The DcMotorParams overrides of ``plant.motor`` (a dc_motor plant only), validated."""
+    import dataclasses
+
+    from .motor import VELOCITY_SOURCES, DcMotorParams
+    if model != 'dc_motor':
+        if plant['motor'] is not None:
+            raise f.error('plant.motor', "only a 'dc_motor' plant takes motor constants")
+        return {}
+    # the sampling period is plant.params.dt and the noise noise.std: one place each
+    allowed = {fl.name: fl.default for fl in dataclasses.fields(DcMotorParams)
+               if fl.name not in ('dt', 'noise_std_rpm')}
+    values = plant['motor'] = f.mapping(plant['motor'], 'plant.motor', allowed)
+    out = {}
+    for key, value in values.items():
+        name = f'plant.motor.{key}'
+        if key in ('encoder_counts', 'substeps'):
+            out[key] = f.integer(value, name, low=0 if key == 'substeps' else 1,
+                                 high=1_000_000)
+        elif key == 'velocity':
+            out[key] = f.choice(value, name, VELOCITY_SOURCES)
+        elif key in ('f', 'velocity_resolution_rpm'):
+            out[key] = f.number(value, name, nonnegative=True)
+        else:
+            out[key] = f.number(value, name, positive=True)
+    try:
+        DcMotorParams(**out)
+    except ValueError as err:
+        raise f.error('plant.motor', str(err)) from err
+    return out
 
 
 def _model_defaults(model: str) -> dict:

@@ -86,6 +86,8 @@ class Regulator:
         self.first_estimator_step = -1     # the first start
         self.estimator_diverged_step = -1
         self.samples_seen = 0
+        self._target_block: list = []   # fy samples of the current target_average block
+        self._block_target = None       # the last block's mean fy, the training target
         self._zero_jacobian = np.zeros((len(self.controlled), nu))
         self.u_limits = scenario.u_limits
         self.surface_bound = scenario.emergency_surface_bound
@@ -178,6 +180,7 @@ class Regulator:
                                           d_low=c.d_range[0], d_high=c.d_range[1])
                 self.corrective.append(CorrectiveLaw(params, a=self.a, dt=self.dt))
         self.estimator_start_step = step
+        self._target_block, self._block_target = [], None
         if self.first_estimator_step < 0:
             self.first_estimator_step = step
         self.samples_seen = 0
@@ -306,6 +309,8 @@ class Regulator:
         if self._predicted is None:
             return []
         fy = (y - self._predicted)[self.controlled]
+        if self.estimator_spec.target_average > 1:
+            fy = self._averaged_target(fy)
         sampler = self.history.sampler(1)
         errors = []
         for i, net in enumerate(self.estimators):
@@ -322,6 +327,17 @@ class Regulator:
                 errors.extend(net.train(x, target).tolist())
         self.samples_seen += 1
         return errors
+
+    def _averaged_target(self, fy: np.ndarray) -> np.ndarray:
+        """Chapter V: the target is the mean of fy over every ``target_average`` steps, which
+        quiets the measurement noise; until the first block is full, the mean so far."""
+        block = self._target_block
+        block.append(fy)
+        if self._block_target is None or len(block) == self.estimator_spec.target_average:
+            self._block_target = np.mean(block, axis=0)
+            if len(block) == self.estimator_spec.target_average:
+                self._target_block = []
+        return self._block_target
 
     def _estimate(self, k: int, u: np.ndarray, *, jacobian: bool = False):
         """nfy(k+1) at the candidate u(k) for the controlled outputs, shape (n_c,), and its

@@ -1,0 +1,49 @@
+# Section 5.1, experiment 1: track the sinusoid of (5.8) (0-2000 rpm) while the dynamometer
+# brake loads the motor with 15-17 % of its rated load from step 500. Nominal control (5.6) alone
+# degrades; the first and the corrective law keep tracking. Real time at 100 Hz (mode realtime);
+# --mode lockstep runs it as fast as possible, bit for bit reproducible.
+name: s5_1_sinusoid
+section: '5.1'
+description: DC motor tracking the sinusoid of (5.8) under a 15-17 % brake load from step 500.
+steps: 5000
+seed: 0
+mode: realtime
+period: 0.01                   # the DSP's sampling period (s)
+plant:
+  model: dc_motor              # simulated motor + dynamometer (fda_plant.motor); y in rpm, u in V
+  params: {dt: 0.01, f_linear: 0.7126606, g_linear: 6.0750315}   # identified (5.3)
+  u_limits: [-120.0, 120.0]    # amplifier output (V); the motor is rated 90 V
+  output_limit: 4000.0         # rpm
+failures:
+  - name: brake                # the "unknown and unanticipated workload" of the brake dial
+    T: 500
+    load: '0.15 + 0.02*(1 - cos(2*pi*(k - 500)/2000))/2'   # 15-17 % of the rated load
+noise:
+  std: 2.0                     # speed measurement noise (rpm)
+reference:                     # ref(k) and the linear reference model of (5.8): 0-2000 rpm
+  r: '200*sin(k*pi/1000) + 200'
+  a: [0.6, 0.2]
+regulator:
+  law: nominal                 # nominal | first | corrective; --law overrides
+  nominal: sliding             # (5.6): (3.30) without the estimator, with a = 1
+  a: 1.0
+  estimator:                   # 1-5-5-1 MLP, static back-propagation (chapter V)
+    layers: [1, 5, 5, 1]
+    inputs: ['y(k)/1000']      # the speed, scaled to the network's range
+    activation: tanh
+    learning_rate: 0.05
+    steps_per_sample: 1
+    target_average: 10         # the target: the mean residual over every 10 steps (chapter V)
+  corrective:                  # (3.51)-(3.56) with l = 20, delta = 10 (chapter V)
+    eta0: 300.0
+    epsilon: 100.0
+    delta: 10.0
+    window: 20
+    d_estimate: analytic
+  emergency:
+    surface_bound: 1.0e6
+    saturation_steps: 200
+detector:
+  type: tracking_abs           # (3.57) with the absolute value (chapter V), window 5
+  window: 5
+  threshold: 100.0             # rpm, as identified (text: 100)
