@@ -89,18 +89,22 @@ def test_missing_joint_and_non_finite_velocity_are_counted_and_not_data():
 def test_deadline_misses_duplicates_and_late_commands():
     b = bridge(rate_limit=0.0)
     b.on_joint_state([JOINT], [0.0], 0.00)              # step 0
-    b.on_joint_state([JOINT], [0.0], 0.01)              # step 1: no command yet, not a miss
-    b.command(5.0, 0.015, step=1)
+    b.on_joint_state([JOINT], [0.0], 0.01)              # no command yet: step 0 again
+    assert b.step == 0 and b.counters.resent_first == 1
+    b.command(4.0, 0.012, step=0)
+    b.on_joint_state([JOINT], [0.0], 0.02)              # step 1: step 0 was answered
+    assert b.step == 1
+    b.command(5.0, 0.025, step=1)
     assert b.command_step == 1
-    b.on_joint_state([JOINT], [0.0], 0.02)              # step 2: step 1 was answered
+    b.on_joint_state([JOINT], [0.0], 0.03)              # step 2: step 1 was answered
     assert b.counters.deadline_misses == 0
-    b.on_joint_state([JOINT], [0.0], 0.03)              # step 3: step 2's command missing
+    b.on_joint_state([JOINT], [0.0], 0.04)              # step 3: step 2's command missing
     assert b.counters.deadline_misses == 1
-    assert b.command(9.0, 0.031, step=1) == 5.0         # a re-sent step-1 command: ignored
+    assert b.command(9.0, 0.041, step=1) == 5.0         # a re-sent step-1 command: ignored
     assert b.counters.duplicate_commands == 1
-    assert b.command(7.0, 0.032, step=2) == 7.0         # late, still applied
+    assert b.command(7.0, 0.042, step=2) == 7.0         # late, still applied
     assert b.counters.late_commands == 1
-    b.on_joint_state([JOINT], [0.0], 0.05)              # 2 periods after: a late sample
+    b.on_joint_state([JOINT], [0.0], 0.06)              # 2 periods after: a late sample
     assert b.counters.late_samples == 1 and b.counters.deadline_misses == 2
 
 

@@ -27,15 +27,49 @@ NODES = (
 )
 
 
-def graph_nodes(*, diagnosis: bool) -> tuple:
-    """The nodes of a run: the diagnosis node only with the multiple-model FDA (chapter VI)."""
-    return tuple(n for n in NODES if diagnosis or n.name != 'diagnosis')
+# Hardware mode (chapter V): the motor bridge stands where the plant stands, in front of a motor
+# driver (the simulated one here, or a real ros2_control driver started by the user).
+BRIDGE = NodeSpec('fda_plant', 'motor_bridge', 'motor_bridge')
+DRIVER = NodeSpec('fda_plant', 'motor_driver', 'motor_driver')
+
+
+def graph_nodes(*, diagnosis: bool, hardware: bool = False, driver: bool = True) -> tuple:
+    """The nodes of a run: the diagnosis node only with the multiple-model FDA (chapter VI);
+    in hardware mode the motor bridge (and, with ``driver``, the simulated motor driver)
+    instead of the plant."""
+    nodes = tuple(n for n in NODES if diagnosis or n.name != 'diagnosis')
+    if hardware:
+        nodes = tuple(n for n in nodes if n.name != 'plant') + (BRIDGE,) + (
+            (DRIVER,) if driver else ())
+    return nodes
+
+
+def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
+    """ROS params of the motor bridge (and the simulated driver) for a dc_motor ``scenario``:
+    the scenario's period and voltage limits; a slew limit of 5000 V/s (50 V a sample at 100
+    Hz: the nominal controller's first step to speed must pass, or the start-up lag trips the
+    detector); the stale alarm after max(5, 0.3 s) periods, since this kind of VM pauses for
+    50-60 ms at times."""
+    import math
+    from fda_plant.motor_driver_node import COMMANDS, JOINT_STATES
+    rate = 1.0 / scenario.period
+    params = {'motor_bridge': {'ros__parameters': {
+        'period': float(scenario.period), 'units': 'rpm', 'rate_limit': 5000.0,
+        'v_min': float(scenario.u_limits[0]), 'v_max': float(scenario.u_limits[1]),
+        'stale_periods': max(5, math.ceil(0.3 * rate)),
+        'joint_states_topic': JOINT_STATES, 'command_topic': COMMANDS}}}
+    if driver:
+        params['motor_driver'] = {'ros__parameters': {'scenario': scenario_file,
+                                                      'rate': float(rate)}}
+    return params
 
 
 def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
-                diagnosis: bool = False) -> dict:
-    """ROS params YAML content (``--ros-args --params-file``) for every node of a run."""
-    from fda_plant.topics import DIAGNOSIS_STATUS, TYPES
+                diagnosis: bool = False, hardware=None) -> dict:
+    """ROS params YAML content (``--ros-args --params-file``) for every node of a run;
+    ``hardware``: the params of :func:`hardware_params` (the bridge replaces the plant)."""
+    from fda_plant.motor_driver_node import COMMANDS, JOINT_STATES
+    from fda_plant.topics import DIAGNOSIS_STATUS, PLANT_TRUTH, TYPES
     # detector, regulator (+ diagnosis) (+ recorder) listen to plant/output
     plant_subscribers = 2 + (1 if diagnosis else 0) + (1 if bag else 0)
     params = {
@@ -46,10 +80,17 @@ def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
     }
     if diagnosis:
         params['diagnosis'] = {'ros__parameters': {'scenario': scenario_file}}
+    if hardware is not None:
+        del params['plant']
+        params.update(hardware)
     if bag:
-        topics = [t for t in TYPES if diagnosis or t != DIAGNOSIS_STATUS]
-        params['recorder'] = {'ros__parameters': {'bag': bag, 'steps': steps, 'topics': topics,
-                                                  'scenario': scenario_file}}
+        topics = [t for t in TYPES if (diagnosis or t != DIAGNOSIS_STATUS)
+                  and (hardware is None or t != PLANT_TRUTH)]   # no truth from hardware
+        recorder = {'bag': bag, 'steps': steps, 'topics': topics, 'scenario': scenario_file}
+        if hardware is not None:
+            recorder['extra_topics'] = [f'{JOINT_STATES}=sensor_msgs/msg/JointState',
+                                        f'{COMMANDS}=std_msgs/msg/Float64MultiArray']
+        params['recorder'] = {'ros__parameters': recorder}
     return params
 
 

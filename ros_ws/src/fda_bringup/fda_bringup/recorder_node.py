@@ -10,18 +10,24 @@ import sys
 from fda_plant.errors import FdaError
 from fda_plant.ros_common import Param, declare, health_reporter, run_node, subscription
 from fda_plant.scenario import load_scenario
-from fda_plant.topics import GROUND_TRUTH, GROUND_TRUTH_TYPE, TYPES
+from fda_plant.topics import GROUND_TRUTH, GROUND_TRUTH_TYPE, QUEUE_DEPTH, TYPES
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag import BagRecorder, RunCompletion, message_class, step_of
 
 BATCH_PERIOD = 0.002  # s
+EXTRA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 
 PARAMS = (
     Param('bag', '', 'folder of the bag to write (must not exist)'),
     Param('steps', 0, 'stop after the last step of an N-step run; 0: record until stopped',
           low=0, high=10_000_000),
     Param('topics', list(TYPES), 'topics to record (relative names)'),
+    Param('extra_topics', [''], 'other topics to record, as topic=package/msg/Type (e.g. a '
+          "motor driver's joint_states=sensor_msgs/msg/JointState); not step-counted"),
     Param('scenario', '', 'scenario file of a simulated run: its failure schedule is written '
           'into the bag as ground truth (topic ground_truth); empty: none'),
 )
@@ -51,9 +57,10 @@ class RecorderNode(Node):
         if unknown:
             raise FdaError(f'parameter topics: unknown topic {unknown[0]!r}')
         topics = {t: TYPES[t] for t in p['topics']}
+        extra = parse_extra_topics([t for t in p['extra_topics'] if t])
         schedule = failure_schedule(load_scenario(p['scenario'])) if p['scenario'] else None
         try:
-            self.recorder = BagRecorder(p['bag'], {**topics, **(
+            self.recorder = BagRecorder(p['bag'], {**topics, **extra, **(
                 {GROUND_TRUTH: GROUND_TRUTH_TYPE} if schedule is not None else {})})
         except Exception as err:  # rosbags raises its own errors for an existing folder etc.
             raise FdaError(f'parameter bag: cannot write {p["bag"]}: {err}') from err
@@ -67,6 +74,11 @@ class RecorderNode(Node):
                                 serialize_message(schedule))
         for topic, msgtype in topics.items():
             subscription(self, message_class(msgtype), topic, self._callback(topic), raw=True)
+        for topic, msgtype in extra.items():
+            # volatile: a transient-local subscription would not match the volatile
+            # publishers drivers use (the system default QoS)
+            subscription(self, message_class(msgtype), topic, self._extra_callback(topic),
+                         EXTRA_QOS, raw=True)
         health_reporter(self, self._health)
 
     def _health(self) -> tuple:
@@ -86,8 +98,29 @@ class RecorderNode(Node):
                     self.finished = True
         return on_message
 
+    def _extra_callback(self, topic: str):
+        def on_message(raw: bytes) -> None:
+            self.recorder.write(topic, self._clock.now().nanoseconds, raw)
+        return on_message
+
     def close(self) -> None:
         self.recorder.close()
+
+
+def parse_extra_topics(items) -> dict:
+    """``['topic=pkg/msg/Type', ...]`` as {topic: type}; FdaError naming the bad item."""
+    extra = {}
+    for item in items:
+        topic, sep, msgtype = item.partition('=')
+        if not sep or not topic or msgtype.count('/') != 2 or topic in TYPES:
+            raise FdaError(f'parameter extra_topics: expected topic=package/msg/Type (not an fda '
+                           f'topic), got {item!r}')
+        try:
+            message_class(msgtype)
+        except Exception as err:  # an unknown package or type
+            raise FdaError(f'parameter extra_topics: unknown message type {msgtype!r}') from err
+        extra[topic] = msgtype
+    return extra
 
 
 def main(args=None) -> None:

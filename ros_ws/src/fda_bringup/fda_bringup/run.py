@@ -17,7 +17,7 @@ import time
 from fda_plant.errors import FdaError, ScenarioError
 from fda_plant.scenario import LAWS, MODES, dump_scenario, load_scenario
 
-from .graph import graph_nodes, node_command, node_params, write_params
+from .graph import graph_nodes, hardware_params, node_command, node_params, write_params
 from .summary import plot_run, run_arrays, summarize, table, write_summary
 
 
@@ -68,6 +68,13 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help='diagnosis without the post-failure bank: every alarm unanticipated')
     ap.add_argument('--timeout', type=float, default=None,
                     help='give up after this many seconds (default: generous, from the steps)')
+    ap.add_argument('--hardware', action='store_true',
+                    help='chapter V hardware mode (dc_motor scenarios): the motor bridge instead '
+                    'of the plant, in front of a motor driver on joint_states / '
+                    'voltage_controller/commands; real time')
+    ap.add_argument('--no-driver', action='store_true',
+                    help='with --hardware: do not start the simulated motor driver (your '
+                    'ros2_control driver serves those topics)')
     ap.add_argument('--params', default=None, metavar='FILE',
                     help='YAML mapping of dotted scenario fields to values (e.g. the params.yaml '
                     'of scripts/tune.sh), applied over the scenario; the flags above win')
@@ -102,7 +109,18 @@ def execute(args: argparse.Namespace) -> int:
         from .tune import read_params
         overrides = {**read_params(args.params), **overrides}
     source = resolve_scenario(args.scenario)
+    if args.hardware:
+        if args.mode == 'lockstep':
+            raise FdaError('--hardware runs in real time: the driver samples the motor on its '
+                           'own clock (drop --mode lockstep)')
+        overrides['mode'] = 'realtime'
+    elif args.no_driver:
+        raise FdaError('--no-driver goes with --hardware')
     scenario = load_scenario(source, overrides=overrides)
+    if args.hardware and scenario.plant_model != 'dc_motor':
+        raise ScenarioError(f'--hardware drives a motor: plant.model is '
+                            f'{scenario.plant_model!r}, not dc_motor', path=str(source),
+                            field='plant.model')
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
     root = pathlib.Path(os.environ.get('FDA_ROOT', '.'))
     run_dir = pathlib.Path(args.out) if args.out else root / 'runs' / f'{scenario.name}-{stamp}'
@@ -113,19 +131,29 @@ def execute(args: argparse.Namespace) -> int:
     scenario_file.write_text(f'# resolved from {source}\n' + dump_scenario(scenario))
     bag = run_dir / 'bag'
     diagnosis = scenario.diagnosis.enabled
+    hardware = None
+    if args.hardware:
+        hardware = hardware_params(scenario, scenario_file=str(scenario_file.resolve()),
+                                   driver=not args.no_driver)
     params = node_params(scenario_file=str(scenario_file.resolve()), bag=str(bag.resolve()),
-                         steps=scenario.steps, mode=scenario.mode, diagnosis=diagnosis)
+                         steps=scenario.steps, mode=scenario.mode, diagnosis=diagnosis,
+                         hardware=hardware)
     params_file = run_dir / 'params.yaml'
     write_params(params_file, params)
     timeout = args.timeout or 60.0 + scenario.steps * max(scenario.period, 0.005) * 4
     how = 'processes' if args.processes else 'in-process'
+    if args.hardware:
+        how += ', hardware mode (motor bridge' + (')' if args.no_driver else
+                                                 ' + simulated driver)')
+    nodes = graph_nodes(diagnosis=diagnosis, hardware=args.hardware,
+                        driver=not args.no_driver)
     print(f'[run] {scenario.name}: {scenario.steps} steps, {scenario.mode}, {how}, '
           f'law {scenario.law}, seed {scenario.seed} -> {run_dir}', flush=True)
     start = time.monotonic()
     if args.processes:
-        code = run_processes(params_file, run_dir, timeout, diagnosis=diagnosis)
+        code = run_processes(params_file, run_dir, timeout, nodes=nodes)
     else:
-        code = run_in_process(params_file, timeout, diagnosis=diagnosis)
+        code = run_in_process(params_file, timeout, nodes=nodes)
     wall = time.monotonic() - start
     if not (bag / 'metadata.yaml').exists():
         print(f'error: the run left no finalized bag in {bag}', file=sys.stderr)
@@ -153,25 +181,44 @@ def execute(args: argparse.Namespace) -> int:
     return code
 
 
-def run_in_process(params_file: pathlib.Path, timeout: float, *, diagnosis: bool = False) -> int:
-    """All nodes in this process, one executor (see fda_plant.executor)."""
+def _node_class(name: str):
+    """The Node class of graph node ``name`` (see :data:`fda_bringup.graph.NODES`)."""
+    if name == 'recorder':
+        from .recorder_node import RecorderNode
+        return RecorderNode
+    if name == 'detector':
+        from fda_diagnosis.detector_node import DetectorNode
+        return DetectorNode
+    if name == 'diagnosis':
+        from fda_diagnosis.diagnosis_node import DiagnosisNode
+        return DiagnosisNode
+    if name == 'regulator':
+        from fda_regulator.regulator_node import RegulatorNode
+        return RegulatorNode
+    if name == 'plant':
+        from fda_plant.plant_node import PlantNode
+        return PlantNode
+    if name == 'motor_bridge':
+        from fda_plant.bridge_node import BridgeNode
+        return BridgeNode
+    if name == 'motor_driver':
+        from fda_plant.motor_driver_node import MotorDriverNode
+        return MotorDriverNode
+    raise ValueError(f'unknown node {name!r}')
+
+
+def run_in_process(params_file: pathlib.Path, timeout: float, *, nodes=None) -> int:
+    """All ``nodes`` (NodeSpecs; default: the simulated graph without the diagnosis) in this
+    process, one executor (see fda_plant.executor)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from fda_diagnosis.detector_node import DetectorNode
-    from fda_diagnosis.diagnosis_node import DiagnosisNode
-    from fda_plant.plant_node import PlantNode
-    from fda_regulator.regulator_node import RegulatorNode
-
-    from .recorder_node import RecorderNode
-
+    specs = graph_nodes(diagnosis=False) if nodes is None else nodes
     rclpy.init(args=['--ros-args', '--params-file', str(params_file)])
     nodes = []
     try:
-        factories = (RecorderNode, DetectorNode) + ((DiagnosisNode,) if diagnosis else ()) + (
-            RegulatorNode, PlantNode)
-        for factory in factories:
-            nodes.append(factory())
+        for spec in specs:
+            nodes.append(_node_class(spec.name)())
         recorder = nodes[0]
         if not spin_until_recorded(nodes, recorder, timeout):
             print(f'error: run timed out after {timeout:.0f} s; missing: '
@@ -212,14 +259,14 @@ def close_nodes(nodes) -> None:
 
 
 def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: float, *,
-                  diagnosis: bool = False) -> int:
+                  nodes=None) -> int:
     """Each node in its own process; the recorder ends the run when it has every step."""
     logs = run_dir / 'logs'
     logs.mkdir(exist_ok=True)
     procs = {}
     interrupted = False
     try:
-        for spec in graph_nodes(diagnosis=diagnosis):
+        for spec in (graph_nodes(diagnosis=False) if nodes is None else nodes):
             cmd = node_command(spec, str(params_file))
             with open(logs / f'{spec.name}.log', 'wb') as log:
                 procs[spec.name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)

@@ -10,8 +10,10 @@ raises a stale alarm during which only the safe command goes out. No rclpy here:
 
 Step accounting follows the real-time mode of the simulated plant
 (:class:`fda_plant.loop.PlantLoop`): every valid sensor sample is a step k; a sample that comes
-before the command answering the previous step is a deadline miss (counted from the first
-command on, so a graph still connecting at start-up is not counted).
+before the command answering the previous step is a deadline miss. Until the first command
+arrives, every sample is sent again as step 0 (with its fresh value), as the plant re-sends y(0)
+while the graph connects: step 1 is the first sample after the regulator has answered, so
+start-up latency is neither a tracking error nor a deadline miss.
 """
 from __future__ import annotations
 
@@ -102,6 +104,7 @@ class BridgeCounters:
     safe_commands: int = 0        # safe commands sent (stale data, non-finite command)
     deadline_misses: int = 0      # samples that came before the previous step's command
     late_samples: int = 0         # samples more than 1.5 periods after the previous one
+    resent_first: int = 0         # samples sent again as step 0 before the first command
     stale_events: int = 0         # times the sensor data went stale
     recoveries: int = 0           # times it came back
     reasons: dict = field(default_factory=dict)   # last rejection reason per counter
@@ -178,7 +181,10 @@ class MotorBridge:
             c.recoveries += 1
         self._last_data = stamp_s
         self._answered = False
-        self.step += 1
+        if self.step == 0 and not self._commanded:
+            c.resent_first += 1       # the graph has not answered y(0) yet: y(0) again
+        else:
+            self.step += 1
         c.samples += 1
         self.value = w / RPM if self.config.units == 'rpm' else float(w)
         return self.value

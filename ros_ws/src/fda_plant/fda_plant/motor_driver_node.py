@@ -5,7 +5,11 @@ joint_state_broadcaster does: name [joint], position [rad] and velocity [rad/s] 
 encoder) at ``rate`` Hz, and takes the armature voltage from ``std_msgs/Float64MultiArray`` on
 ``voltage_controller/commands`` (a forward_command_controller's topic), data[0] in volts, held
 until the next command. The brake follows experiment ``experiment``'s load profile
-(:func:`fda_plant.motor.experiment_load`).
+(:func:`fda_plant.motor.experiment_load`), or, given a ``scenario`` file with a dc_motor plant,
+that scenario's motor constants, measurement noise, seed and brake loads (the simulated plant
+of :func:`fda_plant.build.make_plant`, so a hardware-mode run meets the same motor as a
+simulated one). The scenario's load clock k starts with the first command (the motor rests
+until then), so its onsets count from when the graph took over.
 """
 from __future__ import annotations
 
@@ -41,6 +45,8 @@ PARAMS = (
           'standard deviation of the speed measurement noise (rpm)', low=0.0, high=1000.0),
     Param('v_max', _DEFAULTS.rated_voltage, 'armature voltage limit, symmetric (V)',
           low=0.1, high=1000.0),
+    Param('scenario', '', 'scenario file of a dc_motor plant: its motor, noise, seed and '
+          'brake loads replace experiment, noise_std_rpm and seed; empty: none'),
 )
 
 
@@ -52,8 +58,13 @@ class MotorDriverNode(Node):
         p = declare(self, PARAMS)
         self.joint = p['joint']
         self.experiment = p['experiment']
-        params = DcMotorParams(noise_std_rpm=p['noise_std_rpm'], dt=1.0 / p['rate'])
-        self.motor = DcMotor(params, seed=p['seed'], v_max=p['v_max'])
+        self.plant = None        # the scenario's MotorPlant, if a scenario is given
+        if p['scenario']:
+            self.plant = scenario_motor(p['scenario'], rate=p['rate'])
+            self.motor = self.plant.motor
+        else:
+            params = DcMotorParams(noise_std_rpm=p['noise_std_rpm'], dt=1.0 / p['rate'])
+            self.motor = DcMotor(params, seed=p['seed'], v_max=p['v_max'])
         self.command = 0.0       # held armature voltage (V)
         self.commands = 0
         self.ignored = 0         # non-finite or empty commands
@@ -63,7 +74,7 @@ class MotorDriverNode(Node):
         self.state_pub = publisher(self, JointState, JOINT_STATES, DRIVER_QOS)
         self.command_sub = subscription(self, Float64MultiArray, COMMANDS, self.on_command,
                                         DRIVER_QOS)
-        self._timer = self.create_timer(params.dt, self.on_tick)
+        self._timer = self.create_timer(self.motor.params.dt, self.on_tick)
         health_reporter(self, self._health)
         self.get_logger().info(f'{self.joint} at {p["rate"]:g} Hz, experiment '
                                f'{self.experiment}, v_max {self.motor.v_max:g} V')
@@ -76,6 +87,9 @@ class MotorDriverNode(Node):
         self.commands += 1
 
     def on_tick(self) -> None:
+        if self.plant is not None:
+            self._scenario_tick()
+            return
         motor = self.motor
         self.brake_fraction = experiment_load(self.experiment, motor.k, motor.params.dt)
         motor.step(self.command, self.brake_fraction * motor.params.rated_load)
@@ -83,6 +97,18 @@ class MotorDriverNode(Node):
         msg = self._msg
         stamp(self, msg.header)
         msg.position = [motor.position]
+        msg.velocity = [self.velocity]
+        self.state_pub.publish(msg)
+
+    def _scenario_tick(self) -> None:
+        plant = self.plant
+        if self.commands:            # the load clock runs from the first command on
+            plant.step([self.command])
+            self.brake_fraction = plant.brake_fraction
+        self.velocity = plant.motor.measure()
+        msg = self._msg
+        stamp(self, msg.header)
+        msg.position = [plant.motor.position]
         msg.velocity = [self.velocity]
         self.state_pub.publish(msg)
 
@@ -98,6 +124,22 @@ class MotorDriverNode(Node):
                                 'brake_percent': f'{100 * self.brake_fraction:.2f}',
                                 'commands': self.commands, 'ignored_commands': self.ignored,
                                 'clamped_samples': motor.clamped}
+
+
+def scenario_motor(path: str, *, rate: float):
+    """The simulated motor plant of the scenario file ``path`` (a dc_motor plant), sampled at
+    ``rate`` Hz. Raises FdaError naming the file when it is not one."""
+    from .build import make_plant
+    from .errors import FdaError
+    from .scenario import load_scenario
+    scenario = load_scenario(path)
+    if scenario.plant_model != 'dc_motor':
+        raise FdaError(f'{path}: plant.model is {scenario.plant_model!r}; the motor driver '
+                       'simulates dc_motor plants only')
+    if abs(scenario.dt * rate - 1.0) > 1e-9:
+        raise FdaError(f'{path}: plant.params.dt {scenario.dt:g} s does not match the driver '
+                       f'rate {rate:g} Hz')
+    return make_plant(scenario)
 
 
 def main(args=None) -> None:
