@@ -7,6 +7,8 @@
 #        growth [--skip-case1] [--case4-steps N] [--case4-runs R] [--case4-windows W]
 #        [--case4-repeats R] [--memory-steps N (default 100000, ~1-2 min)]
 #   scripts/bench.sh tune      [--steps N] [--points P]   tune.sh scorer: steps x points/s per core
+#   scripts/bench.sh motor     [--scenario S] [--law L] [--steps N]  chapter V hardware mode at 100 Hz
+#        (bridge, driver, regulator as processes): deadline misses vs bare timer late ticks
 #   scripts/bench.sh all       graph and realtime
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)

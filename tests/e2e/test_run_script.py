@@ -169,3 +169,50 @@ def test_default_run_is_6_2_1_1_with_every_node_its_own_process(tmp_path):
         'NOMINAL', 'UNANTICIPATED', 'ANTICIPATED', 'UNANTICIPATED']
     assert (out / 'logs' / 'diagnosis.log').exists()
     assert (out / 'plots' / 'status.png').exists()
+
+
+CHAPTER_5 = sorted(p.stem for p in (ROOT / 'scenarios').glob('s5_*.yaml'))
+
+
+@pytest.mark.parametrize('name', CHAPTER_5)
+def test_each_chapter_5_scenario_runs_briefly_lockstep(tmp_path, name):
+    out = tmp_path / 'run'
+    run_sh('--scenario', name, '--law', 'corrective', '--steps', '150', '--mode', 'lockstep',
+           '--out', str(out), '--no-plots')
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['steps'] == 150 and summary['bounded'] is True
+    assert summary['stopped_steps'] == 0 and summary['first_alarm_step'] is None
+
+
+def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
+    # Chapter V's test bed: the bridge, the simulated driver and the regulator (with the
+    # detector and the recorder) as separate processes in real time at 100 Hz, the load from
+    # step 100 on so the short run sees the alarm and the accommodation
+    from fda_bringup.bag import read_bag
+    out = tmp_path / 'run'
+    scenario = tmp_path / 'exp2.yaml'
+    text = (ROOT / 'scenarios' / 's5_2_constant_1200rpm.yaml').read_text()
+    scenario.write_text(text.replace('T: 500', 'T: 100').replace('(k - 500)', '(k - 100)'))
+    run_sh('--scenario', str(scenario), '--hardware', '--processes', '--law', 'first',
+           '--steps', '400', '--out', str(out), '--no-plots')
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['steps'] == 400 and summary['mode'] == 'realtime'
+    assert summary['first_alarm_step'] is not None and summary['first_alarm_step'] > 100
+    assert summary['estimator_start_step'] is not None
+    logs = {p.name for p in (out / 'logs').iterdir()}
+    assert logs >= {'motor_bridge.log', 'motor_driver.log', 'regulator.log'}
+    topics = read_bag(out / 'bag')
+    for topic in ('plant/output', 'regulator/command', 'diagnosis/fault_status',
+                  'joint_states', 'voltage_controller/commands'):
+        assert len(topics.get(topic, [])) > 300, topic
+    volts = np.array([m.data[0] for _, m in topics['voltage_controller/commands']])
+    assert np.all(np.isfinite(volts)) and np.all(np.abs(volts) <= 120.0)
+    speeds = [m.velocity[0] for _, m in topics['joint_states']]
+    assert max(speeds) * 60 / (2 * np.pi) > 1000     # it got up to speed (rpm)
+
+
+def test_hardware_mode_refuses_a_plant_that_is_no_motor(tmp_path):
+    proc = run_sh('--scenario', 's4_1_1_1_abrupt', '--hardware', '--out', str(tmp_path / 'r'),
+                  check=False)
+    assert proc.returncode == 2
+    assert 'plant.model' in proc.stderr and 'Traceback' not in proc.stderr

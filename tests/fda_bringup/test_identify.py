@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 import yaml
-from fda_bringup.identify import (excitation, fit_first_order, main, residual_threshold,
-                                  write_params)
+from fda_bringup.identify import (excitation, fit_first_order, main, noise_std_estimate,
+                                  residual_threshold, write_params)
 from fda_plant.motor import RPM, DcMotor, DcMotorParams
 
 
@@ -56,18 +56,35 @@ def test_residual_threshold_is_window_5_mean_of_absolute_residuals():
         residual_threshold(w[:4], v[:4], f, g)
 
 
-def test_motor_core_fit_matches_its_dc_gain():
+def test_identification_recovers_the_true_discrete_model_within_2_percent():
+    # the acceptance of chapter V's identification: 20,000 samples of (5.4) from the simulated
+    # motor with its default 2 rpm of noise, fitted as identify_bag does
     p = DcMotorParams()
-    motor = DcMotor(p, seed=1)
+    f_true, g_true = p.discrete_model()
     v = np.array([excitation(k) for k in range(20000)])
-    w = motor.run(v) / RPM                      # rpm after each sample
-    w = np.concatenate([[0.0], w])[:-1]         # w(k) before V(k)
-    f, g = fit_first_order(w, v)
-    assert 0 < f < 1 and g > 0
-    gain = p.steady_speed(1.0) / RPM            # rpm/V
-    assert g / (1 - f) == pytest.approx(gain, rel=0.02)
-    r = residual_threshold(w, v, f, g)
-    assert r['threshold'] > r['windowed_max'] > 0
+    for seed in (1, 2, 3):
+        w = DcMotor(p, seed=seed).run(v) / RPM      # rpm after each sample
+        w = np.concatenate([[0.0], w])[:-1]         # w(k) before V(k)
+        noise = noise_std_estimate(w)
+        assert noise == pytest.approx(p.noise_std_rpm, rel=0.1)
+        f, g = fit_first_order(w, v, noise_std=noise)
+        assert f == pytest.approx(f_true, rel=0.02) and g == pytest.approx(g_true, rel=0.02)
+        # plain (5.5) is far off on the same data: the noisy regressor's bias
+        f_ls, g_ls = fit_first_order(w, v)
+        assert abs(g_ls / g_true - 1) > 0.05
+        assert g_ls / (1 - f_ls) == pytest.approx(p.dc_gain / RPM, rel=0.02)  # the DC gain is
+        r = residual_threshold(w, v, f, g)
+        assert r['threshold'] > r['windowed_max'] > 0
+
+
+def test_noise_estimate_ignores_a_smooth_response():
+    k = np.arange(5000)
+    smooth = 600 + 500 * np.sin(k / 300)
+    assert noise_std_estimate(smooth) < 1e-2
+    noisy = smooth + 3.0 * np.random.default_rng(0).standard_normal(len(k))
+    assert noise_std_estimate(noisy) == pytest.approx(3.0, rel=0.05)
+    with pytest.raises(ValueError):
+        fit_first_order(noisy, np.ones(len(k)), noise_std=-1.0)
 
 
 def test_write_params(tmp_path):

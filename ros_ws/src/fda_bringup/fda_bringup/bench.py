@@ -11,6 +11,10 @@
                   regulator's RSS growth over a long run
   bench tune      the replay scorer of scripts/tune.sh: steps x grid points per second on one
                   core (detector (6.1) + diagnoser of Fig. 6.2 on the 4-model bank of 6.2.1)
+  bench motor     chapter V's test bed in real time at 100 Hz: the motor bridge, the simulated
+                  driver and the regulator (with detector and recorder) as separate processes
+                  (run.sh --hardware --processes), its deadline-miss rate against the late-tick
+                  rate of a bare rclpy timer at the same rate, measured in the same run
 """
 from __future__ import annotations
 
@@ -162,6 +166,39 @@ def bench_realtime(args) -> None:
                        f'{100 * miss:6.2f} % ({ratio:.2f}x), plant late ticks '
                        f'{100 * own_late:5.2f} %')
         print(' | '.join(row), flush=True)
+    print('target: deadline-miss rate <= 1.5x the bare timer late-tick rate')
+
+
+def bench_motor(args) -> None:
+    from .run import resolve_scenario
+    print(f'hardware mode (bridge + simulated driver + regulator + detector + recorder, one '
+          f'process each), {args.scenario}, law {args.law}, {args.steps} steps at 100 Hz; late '
+          'tick = more than half a period late; deadline miss = a driver sample before the '
+          'command answering the previous one')
+    for i in range(args.repeats):
+        late = bare_timer_late_fraction(100.0, args.steps)
+        with tempfile.TemporaryDirectory(prefix='fda-bench-') as tmp:
+            out = pathlib.Path(tmp) / 'run'
+            cmd = [sys.executable, '-m', 'fda_bringup.run', '--scenario',
+                   str(resolve_scenario(args.scenario)), '--hardware', '--processes',
+                   '--law', args.law, '--steps', str(args.steps), '--out', str(out),
+                   '--no-plots']
+            if subprocess.call(cmd, stdout=subprocess.DEVNULL) != 0:
+                raise RuntimeError('bench motor run failed')
+            summary = json.loads((out / 'summary.json').read_text())
+            from .bag import read_bag
+            driver = read_bag(out / 'bag').get('joint_states', [])
+        miss = summary['deadline_misses'] / summary['steps']
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in driver]
+        gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+        driver_late = sum(g > 0.015 for g in gaps) / max(len(gaps), 1)
+        ratio = miss / late if late > 0 else float('inf') if miss > 0 else 0.0
+        print(f'  [{i + 1}] bare timer late ticks {100 * late:5.2f} % | deadline misses '
+              f'{100 * miss:5.2f} % ({ratio:.2f}x) | driver late samples '
+              f'{100 * driver_late:5.2f} % | bridge late samples '
+              f'{100 * summary["late_ticks"] / summary["steps"]:5.2f} % | rms after the load '
+              f'{summary["rms_error_after_first_fault"]:.1f} rpm, stopped steps '
+              f'{summary["stopped_steps"]}', flush=True)
     print('target: deadline-miss rate <= 1.5x the bare timer late-tick rate')
 
 
@@ -602,8 +639,13 @@ def main(argv=None) -> int:
     t.add_argument('--steps', type=int, default=20000)
     t.add_argument('--points', type=int, default=64)
     t.add_argument('--repeats', type=int, default=3)
+    m = sub.add_parser('motor', help='hardware mode at 100 Hz: deadline misses vs bare timer')
+    m.add_argument('--scenario', default='s5_2_constant_1200rpm')
+    m.add_argument('--law', default='first', choices=('nominal', 'first', 'corrective'))
+    m.add_argument('--steps', type=int, default=5000)
+    m.add_argument('--repeats', type=int, default=1)
     args = ap.parse_args(argv)
-    {'graph': bench_graph, 'realtime': bench_realtime,
+    {'graph': bench_graph, 'realtime': bench_realtime, 'motor': bench_motor,
      'regulator': bench_regulator, 'tune': bench_tune}[args.what](args)
     return 0
 

@@ -4,7 +4,9 @@ The excitation (5.4), V(k) = 0.015 sin(k pi / 2000) + 0.015 (D/A units, here tim
 :data:`fda_plant.motor.DSP_VOLTS` V per unit), is sent for ``steps`` samples through the motor
 bridge; the bag of ``plant/output`` and ``regulator/command`` is fitted by batch least squares
 (5.5) to the first-order model (5.3), w(k+1) = f_linear w(k) + g_linear V(k) (w in rpm, V in
-V), and the detection threshold is suggested from the nominal residuals: the mean of
+V), with the bias of the noisy regressor w(k) compensated (see :func:`fit_first_order`: the slow
+excitation (5.4) leaves (5.5) alone badly biased by a few rpm of noise), and the detection
+threshold is suggested from the nominal residuals: the mean of
 |w(k+1) - f w(k) - g V(k)| over a time-shifting window of 5 samples, (3.57) with the square
 replaced by the absolute value, as chapter V does.
 
@@ -38,6 +40,7 @@ from fda_plant.motor import DSP_VOLTS, excitation_voltage
 WINDOW = 5          # samples of the time-shifting evaluation window (chapter V)
 MARGIN = 1.5        # suggested threshold = MARGIN x the largest nominal windowed residual
 PARAMS_FILE = 'nominal_motor.yaml'
+RUN_PARAMS_FILE = 'params.yaml'   # the same model as dotted fields for scripts/run.sh --params
 LAW = 'excitation'
 
 
@@ -59,11 +62,16 @@ def excitation(k: int, *, scale: float = DSP_VOLTS) -> float:
     return excitation_voltage(k, scale)
 
 
-def fit_first_order(w, v) -> tuple:
-    """Batch least squares (5.5) of w(k+1) = f w(k) + g V(k).
+def fit_first_order(w, v, *, noise_std: float = 0.0) -> tuple:
+    """Batch least squares (5.5) of w(k+1) = f w(k) + g V(k), bias-compensated.
 
-    Z = w[1:], H = [w[:-1], v[:-1]], theta = lstsq(H, Z). Rows with a non-finite entry (a
-    missing sample in a recorded run) are left out.
+    Z = w[1:], H = [w[:-1], v[:-1]], theta = (H'H - n s^2 e1 e1')^-1 H'Z. With ``noise_std``
+    s = 0 this is (5.5) itself. White measurement noise of variance s^2 on w(k) inflates the
+    (1, 1) entry of H'H by n s^2, and since the excitation (5.4) is so slow that w(k) ~ K V(k)
+    nearly everywhere, that alone drags f towards 0 (at 2 rpm of noise f is 8 % low and g 19 %
+    high); subtracting it is the bias-compensated least squares estimate (Soderstrom &
+    Stoica, System Identification, sec. 7.6), consistent for white noise. Rows with a
+    non-finite entry (a missing sample in a recorded run) are left out.
 
     Parameters
     ----------
@@ -71,6 +79,9 @@ def fit_first_order(w, v) -> tuple:
         Measured speed w(k) (rpm, or any unit: f is dimensionless, g is in w-units per V).
     v : array_like, shape (n,)
         Input V(k) applied over [k, k+1) (V); the last entry is not used.
+    noise_std : float
+        Standard deviation of the measurement noise on w (w-units, >= 0), e.g. from
+        :func:`noise_std_estimate`; 0: plain (5.5).
 
     Returns
     -------
@@ -80,7 +91,8 @@ def fit_first_order(w, v) -> tuple:
     Raises
     ------
     ValueError
-        If the arrays differ in length or fewer than 2 usable rows remain.
+        If the arrays differ in length, fewer than 2 usable rows remain, or ``noise_std`` is
+        negative or leaves the corrected normal equations singular.
     """
     w = np.asarray(w, dtype=float)
     v = np.asarray(v, dtype=float)
@@ -91,8 +103,32 @@ def fit_first_order(w, v) -> tuple:
     ok = np.isfinite(z) & np.all(np.isfinite(h), axis=1)
     if ok.sum() < 2:
         raise ValueError(f'need at least 2 usable samples, got {int(ok.sum())}')
-    theta, *_ = np.linalg.lstsq(h[ok], z[ok], rcond=None)
+    if not noise_std >= 0:
+        raise ValueError(f'noise_std must be >= 0, got {noise_std!r}')
+    h, z = h[ok], z[ok]
+    if noise_std == 0:
+        theta, *_ = np.linalg.lstsq(h, z, rcond=None)
+        return float(theta[0]), float(theta[1])
+    normal = h.T @ h
+    normal[0, 0] -= len(z) * noise_std ** 2
+    if not np.linalg.det(normal) > 0:
+        raise ValueError(f'noise_std {noise_std:g} exceeds what the data can hold')
+    theta = np.linalg.solve(normal, h.T @ z)
     return float(theta[0]), float(theta[1])
+
+
+def noise_std_estimate(w) -> float:
+    """Standard deviation of white measurement noise on ``w`` (w-units), from its second
+    differences: w(k+1) - 2 w(k) + w(k-1) has variance 6 s^2 for white noise, and a smooth
+    response adds next to nothing; the median absolute deviation keeps the rare transient
+    (a voltage step) out. Non-finite samples are left out."""
+    w = np.asarray(w, dtype=float)
+    d2 = w[2:] - 2.0 * w[1:-1] + w[:-2]
+    d2 = d2[np.isfinite(d2)]
+    if len(d2) < 10:
+        raise ValueError(f'need at least 12 samples to estimate the noise, got {len(w)}')
+    mad = float(np.median(np.abs(d2 - np.median(d2))))
+    return 1.4826 * mad / math.sqrt(6.0)
 
 
 def residual_threshold(w, v, f: float, g: float, *, window: int = WINDOW,
@@ -192,6 +228,17 @@ def write_params(path, *, f: float, g: float, dt: float, residuals: dict,
     return path
 
 
+def write_run_params(path, *, f: float, g: float, dt: float) -> pathlib.Path:
+    """The identified model as a ``scripts/run.sh --params`` file: the dc_motor plant's
+    ``plant.params.f_linear``, ``g_linear`` and ``dt``."""
+    path = pathlib.Path(path)
+    doc = {'plant.params.f_linear': float(f), 'plant.params.g_linear': float(g),
+           'plant.params.dt': float(dt)}
+    path.write_text('# Identified (5.3), for scripts/run.sh --scenario s5_* --params FILE\n'
+                    + yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
 # -- the bag -----------------------------------------------------------------------------------
 def bag_arrays(bag) -> tuple:
     """The identification record of a bag: (w, v, dt).
@@ -228,13 +275,18 @@ def bag_arrays(bag) -> tuple:
 def identify_bag(bag, *, margin: float = MARGIN, provenance: dict | None = None) -> dict:
     """Fit a bag: f, g, dc gain, residual figures and the provenance (see :func:`bag_arrays`)."""
     w, v, dt = bag_arrays(bag)
-    f, g = fit_first_order(w, v)
+    f_ls, g_ls = fit_first_order(w, v)
+    noise = noise_std_estimate(w)
+    f, g = fit_first_order(w, v, noise_std=noise)
     # the first second (at least 10 samples) is the start-up transient, not the nominal noise
     skip = min(max(10, int(round(1.0 / dt))) if dt > 0 else 10, max(0, len(w) - 2 * WINDOW))
     res = residual_threshold(w, v, f, g, margin=margin, skip=skip)
     prov = {'bag': str(pathlib.Path(bag).resolve()), 'samples': int(len(w)),
             'excitation': 'V(k) = (0.015 sin(k pi/2000) + 0.015) x volts_per_unit (5.4)',
-            'fit': 'batch least squares (5.5), Z = w[1:], H = [w[:-1], V[:-1]]',
+            'fit': 'batch least squares (5.5), Z = w[1:], H = [w[:-1], V[:-1]], '
+                   'bias-compensated for the noise on w(k)',
+            'noise_std_estimate_rpm': noise,
+            'least_squares': {'f_linear': f_ls, 'g_linear': g_ls},
             'date': datetime.datetime.now().isoformat(timespec='seconds')}
     prov.update(provenance or {})
     return {'f': f, 'g': g, 'dt': dt, 'dc_gain': dc_gain(f, g), 'residuals': res,
@@ -351,6 +403,11 @@ def report(result: dict, params_file) -> str:
     return '\n'.join([
         f'[identify] f_linear = {result["f"]:.6f}, g_linear = {result["g"]:.6f} rpm/V '
         f'(dt {result["dt"]:g} s, {result["provenance"]["samples"]} samples)',
+        f'[identify] noise on w estimated '
+        f'{result["provenance"]["noise_std_estimate_rpm"]:.3f} rpm; '
+        f'plain (5.5) without its compensation: f_linear = '
+        f'{result["provenance"]["least_squares"]["f_linear"]:.6f}, g_linear = '
+        f'{result["provenance"]["least_squares"]["g_linear"]:.6f}',
         f'[identify] DC gain g/(1-f) = {result["dc_gain"]:.3f} rpm/V',
         f'[identify] nominal residual |w(k+1) - f w(k) - g V(k)|: mean {r["residual_mean"]:.3f}'
         f', rms {r["residual_rms"]:.3f}, max {r["residual_max"]:.3f} rpm',
@@ -412,6 +469,8 @@ def main(argv=None) -> int:
                     'volts_per_unit': DSP_VOLTS}
         result = identify_bag(bag, margin=args.margin, provenance=prov)
         out.mkdir(parents=True, exist_ok=True)
+        write_run_params(out / RUN_PARAMS_FILE, f=result['f'], g=result['g'],
+                         dt=result['dt'])
         params = write_params(out / PARAMS_FILE, f=result['f'], g=result['g'],
                               dt=result['dt'], residuals=result['residuals'],
                               provenance=result['provenance'])

@@ -143,8 +143,8 @@ def execute(args: argparse.Namespace) -> int:
     timeout = args.timeout or 60.0 + scenario.steps * max(scenario.period, 0.005) * 4
     how = 'processes' if args.processes else 'in-process'
     if args.hardware:
-        how += ', hardware mode (motor bridge' + (')' if args.no_driver else
-                                                 ' + simulated driver)')
+        driven = 'motor bridge' if args.no_driver else 'motor bridge + simulated driver'
+        how += f', hardware mode ({driven})'
     nodes = graph_nodes(diagnosis=diagnosis, hardware=args.hardware,
                         driver=not args.no_driver)
     print(f'[run] {scenario.name}: {scenario.steps} steps, {scenario.mode}, {how}, '

@@ -29,7 +29,8 @@ def simulate(scenario: Scenario) -> dict:
     regulator = Regulator(scenario)
     # chapter VI: the detector compares y with the nominal model's ny(k) (6.1), and the
     # diagnosis picks the source of every step (Fig. 6.2)
-    predictor = NominalPredictor(scenario) if scenario.detector_type.startswith('residual') else None
+    residual = scenario.detector_type.startswith('residual')
+    predictor = NominalPredictor(scenario) if residual else None
     diagnosis = DiagnosisCore(scenario) if scenario.diagnosis.enabled else None
     channels = regulator.controlled
     n = scenario.steps

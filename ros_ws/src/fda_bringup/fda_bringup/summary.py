@@ -156,12 +156,24 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
         'late_ticks': arrays['late_ticks'],
         'recording_gaps': arrays['recording_gaps'],
         'window': scenario.estimator.window if scenario.estimator.type == 'lmbr' else None,
+        **(_motor_figures(y, yd, first_fault) if scenario.plant_model == 'dc_motor' else {}),
         **_regulator_figures(arrays),
         **(_diagnosis_figures(scenario, arrays, baseline) if arrays['diagnosed'] else {}),
         'wall_s': round(wall_s, 3),
         'steps_per_s': round(steps_done / span, 1) if span > 0 else None,
         'bag': bag,
     }
+
+
+def _motor_figures(y, yd, first_fault) -> dict:
+    """Chapter V: steps from the first load on where the motor stood while it should turn
+    (:func:`fda_plant.motor.stopped`), and the first of them."""
+    from fda_plant.motor import stopped
+    start = 0 if first_fault is None else first_fault + 1
+    mask = stopped(y[start:, 0], yd[start:, 0])
+    first = _first(mask)
+    return {'stopped_steps': int(np.count_nonzero(mask)),
+            'first_stopped_step': None if first is None else start + first}
 
 
 def _regulator_figures(arrays: dict) -> dict:

@@ -31,8 +31,8 @@ class DetectorNode(Node):
                                       forced_alarm_step=scenario.forced_alarm_step)
         self.y_desired = make_reference(scenario)
         # (6.1) compares y(k) with the nominal model's ny(k) instead of y_d(k)
-        self.predictor = NominalPredictor(scenario) if scenario.detector_type.startswith('residual') \
-            else None
+        residual = scenario.detector_type.startswith('residual')
+        self.predictor = NominalPredictor(scenario) if residual else None
         # (3.57) over the controlled outputs (tanks 1 and 2 of the three-tank benchmark)
         self.channels = list(scenario.model().controlled_outputs)
         self.next_step = 0

@@ -506,3 +506,17 @@ class MotorPlant:
 def _no_signals(kind, channel, lag):
     from .errors import ExpressionError
     raise ExpressionError('a brake load is a function of k only')
+
+
+STOPPED_RPM = 20.0    # below this the motor counts as stopped ...
+MOVING_RPM = 100.0    # ... where the desired speed is above this
+
+
+def stopped(speed_rpm, desired_rpm):
+    """Mask of the samples where the motor stands while it should turn: speed below
+    :data:`STOPPED_RPM` with the desired speed above :data:`MOVING_RPM` (chapter V: "the
+    rotation actually stops"). Arrays of one shape, rpm."""
+    import numpy as np
+    speed = np.asarray(speed_rpm, dtype=float)
+    desired = np.asarray(desired_rpm, dtype=float)
+    return (np.abs(speed) < STOPPED_RPM) & (desired > MOVING_RPM)

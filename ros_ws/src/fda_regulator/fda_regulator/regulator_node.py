@@ -29,6 +29,7 @@ class RegulatorNode(Node):
         p = declare(self, PARAMS)
         scenario = node_scenario(p)
         self.regulator = Regulator(scenario)
+        self.steps = scenario.steps
         self.wait_for_status = p['wait_for_fault_status']
         self.next_step = 0
         self._outputs: dict[int, PlantOutput] = {}
@@ -51,7 +52,8 @@ class RegulatorNode(Node):
             subscription(self, DiagnosisStatus, DIAGNOSIS_STATUS, self.on_diagnosis)
 
     def on_output(self, msg: PlantOutput) -> None:
-        if msg.final:
+        # y(N) needs no command; a motor bridge goes on sampling past the run's N steps
+        if msg.final or msg.step >= self.steps:
             return
         if msg.step < self.next_step:
             if msg.step == self.next_step - 1:
