@@ -11,7 +11,9 @@ mode: realtime
 period: 0.01                   # the DSP's sampling period (s)
 plant:
   model: dc_motor              # simulated motor + dynamometer (fda_plant.motor); y in rpm, u in V
-  params: {dt: 0.01, f_linear: 0.7126606, g_linear: 6.0750315}   # identified (5.3)
+  # (5.3) as scripts/identify.sh identified it (20,000 steps of (5.4), seed 0; the true
+  # zero-order-hold values are 0.7126606 and 6.0750315)
+  params: {dt: 0.01, f_linear: 0.7130661, g_linear: 6.0665281}
   u_limits: [-120.0, 120.0]    # amplifier output (V); the motor is rated 90 V
   output_limit: 4000.0         # rpm
 failures:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import yaml
 from fda_bringup.identify import (excitation, fit_first_order, main, noise_std_estimate,
-                                  residual_threshold, write_params)
+                                  residual_threshold, tracking_threshold, write_params)
 from fda_plant.motor import RPM, DcMotor, DcMotorParams
 
 
@@ -111,16 +111,35 @@ def test_short_ros_run_and_refit_from_the_bag(tmp_path, capsys):
     assert doc['f_linear'] == pytest.approx(first['f'], rel=1e-12)
     assert doc['g_linear'] == pytest.approx(first['g'], rel=1e-12)
     assert doc['detection']['threshold'] == pytest.approx(first['residuals']['threshold'])
+    assert 'threshold on the model residual' in capsys.readouterr().out
+
+
+def test_cli_run_writes_the_params_file_after_the_nominal_check(tmp_path, capsys):
+    pytest.importorskip('rclpy')
+    assert main(['--steps', '300', '--rate', '50', '--check-steps', '150',
+                 '--out', str(tmp_path)]) == 0
+    doc = yaml.safe_load((tmp_path / 'nominal_motor.yaml').read_text())
+    assert 0 < doc['f_linear'] < 1 and doc['g_linear'] > 0
+    assert doc['provenance']['steps'] == 300
+    assert (tmp_path / 'bag' / 'metadata.yaml').exists()
+    # the nominal check: (5.6) with the fit, through the bridge, as scripts/run.sh --hardware
+    check = doc['tracking_detection']
+    assert check['threshold'] == pytest.approx(1.5 * check['windowed_max'])
+    assert check['window'] == 5
+    assert (tmp_path / 'nominal_check' / 'summary.json').exists()
+    run_params = yaml.safe_load((tmp_path / 'params.yaml').read_text())
+    assert run_params['detector.threshold'] == check['threshold']
+    assert run_params['plant.params.f_linear'] == doc['f_linear']
     assert 'suggested detection threshold' in capsys.readouterr().out
 
 
-def test_cli_run_writes_the_params_file(tmp_path, capsys):
-    pytest.importorskip('rclpy')
-    assert main(['--steps', '100', '--rate', '50', '--out', str(tmp_path)]) == 0
-    doc = yaml.safe_load((tmp_path / 'nominal_motor.yaml').read_text())
-    assert 0 < doc['f_linear'] < 1 and doc['g_linear'] > 0
-    assert doc['provenance']['steps'] == 100
-    assert (tmp_path / 'bag' / 'metadata.yaml').exists()
+def test_tracking_threshold_is_the_window_5_mean_absolute_tracking_error():
+    yd = np.full(20, 100.0)
+    y = yd.copy()
+    y[10:15] -= 8.0                                    # one window of |e| = 8
+    r = tracking_threshold(y, yd, margin=2.0)
+    assert r['windowed_max'] == pytest.approx(8.0) and r['threshold'] == pytest.approx(16.0)
+    assert tracking_threshold(y, yd, skip=15)['windowed_max'] == 0.0
 
 
 def test_unreadable_bag_is_one_error_line_exit_2(tmp_path, capsys):

@@ -183,7 +183,7 @@ def dc_gain(f: float, g: float) -> float:
 
 
 def write_params(path, *, f: float, g: float, dt: float, residuals: dict,
-                 provenance: dict) -> pathlib.Path:
+                 provenance: dict, check: dict | None = None) -> pathlib.Path:
     """Write the nominal model params file (YAML).
 
     Parameters
@@ -198,6 +198,8 @@ def write_params(path, *, f: float, g: float, dt: float, residuals: dict,
         Result of :func:`residual_threshold`.
     provenance : dict
         Where the numbers come from (samples, excitation, bag, date, ...).
+    check : dict or None
+        Result of :func:`run_nominal_check`: the tracking threshold (``tracking_detection``).
 
     Returns
     -------
@@ -223,17 +225,28 @@ def write_params(path, *, f: float, g: float, dt: float, residuals: dict,
                                                     'windowed_max', 'samples')},
         'provenance': dict(provenance),
     }
+    if check is not None:
+        doc['tracking_detection'] = {
+            'threshold': float(check['threshold']), 'window': check['window'],
+            'criterion': 'mean of |w_d(k) - w(k)| over the window under the nominal controller '
+                         '(5.6), fault-free ((3.57) with the absolute value, chapter V)',
+            'margin': check['margin'], 'windowed_max': check['windowed_max'],
+            'samples': check['samples'], 'run': check['run']}
     path.write_text('# Nominal DC motor model, identified by python -m fda_bringup.identify\n'
                     + yaml.safe_dump(doc, sort_keys=False))
     return path
 
 
-def write_run_params(path, *, f: float, g: float, dt: float) -> pathlib.Path:
+def write_run_params(path, *, f: float, g: float, dt: float,
+                     threshold: float | None = None) -> pathlib.Path:
     """The identified model as a ``scripts/run.sh --params`` file: the dc_motor plant's
-    ``plant.params.f_linear``, ``g_linear`` and ``dt``."""
+    ``plant.params.f_linear``, ``g_linear`` and ``dt``, and with ``threshold`` (rpm, from the
+    nominal check) ``detector.threshold``."""
     path = pathlib.Path(path)
     doc = {'plant.params.f_linear': float(f), 'plant.params.g_linear': float(g),
            'plant.params.dt': float(dt)}
+    if threshold is not None:
+        doc['detector.threshold'] = float(threshold)
     path.write_text('# Identified (5.3), for scripts/run.sh --scenario s5_* --params FILE\n'
                     + yaml.safe_dump(doc, sort_keys=False))
     return path
@@ -397,6 +410,63 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     return bag
 
 
+CHECK_SCENARIO = 's5_0_nominal_check'
+
+
+def tracking_threshold(y, y_desired, *, window: int = WINDOW, margin: float = MARGIN,
+                       skip: int = 0) -> dict:
+    """The detection threshold of (3.57) with the absolute value, from a fault-free run under
+    the nominal controller: ``margin`` x the largest mean of |w_d(k) - w(k)| over a
+    time-shifting ``window`` (chapter V's "tested using this criterion with the presence of
+    measurement noises"). Arrays in rpm, shape (n,); ``skip`` leading samples left out."""
+    e = np.abs(np.asarray(y_desired, dtype=float) - np.asarray(y, dtype=float))[skip:]
+    e = e[np.isfinite(e)]
+    if len(e) < window:
+        raise ValueError(f'need at least {window} tracking errors, got {len(e)}')
+    index = np.convolve(e, np.ones(window) / window, mode='valid')
+    peak = float(index.max())
+    return {'tracking_mean': float(e.mean()), 'windowed_max': peak,
+            'threshold': margin * peak, 'window': int(window), 'margin': float(margin),
+            'samples': int(len(e)), 'skipped': int(skip)}
+
+
+def run_nominal_check(out_dir, run_params, *, steps: int, driver: bool = True,
+                      noise_std_rpm: float | None = None, seed: int = 0,
+                      margin: float = MARGIN) -> dict:
+    """The last off-line step of chapter V: the nominal controller (5.6) with the identified
+    model on the fault-free motor, through the bridge (``run.sh --hardware``: with ``driver``
+    the simulated one, else the user's), for ``steps`` samples in real time. Returns
+    :func:`tracking_threshold` of the run, with ``run`` its folder."""
+    import subprocess
+    from fda_plant.errors import FdaError
+
+    from .summary import run_arrays
+    out = pathlib.Path(out_dir)
+    params = yaml.safe_load(pathlib.Path(run_params).read_text())
+    params['seed'] = int(seed)
+    params['period'] = float(params.get('plant.params.dt', 0.01))   # the identified rate
+    if noise_std_rpm is not None:
+        params['noise.std'] = float(noise_std_rpm)
+    check_params = out.parent / f'{out.name}-params.yaml'
+    check_params.write_text(yaml.safe_dump(params, sort_keys=False))
+    cmd = [sys.executable, '-m', 'fda_bringup.run', '--scenario', CHECK_SCENARIO, '--hardware',
+           '--params', str(check_params), '--steps', str(int(steps)), '--out', str(out)]
+    if not driver:
+        cmd.append('--no-driver')
+    # a child process: a fresh rclpy context after the identification's
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        tail = ' '.join(proc.stderr.strip().splitlines()[-2:])
+        raise FdaError(f'the nominal check run failed (exit {proc.returncode}): {tail}')
+    arrays = run_arrays(out / 'bag')
+    dt = float(params.get('plant.params.dt', 0.01))
+    skip = max(10, int(round(1.0 / dt)))   # the first second: start-up, as for the residuals
+    result = tracking_threshold(arrays['y'][:, 0], arrays['y_desired'][:, 0], margin=margin,
+                                skip=skip)
+    result['run'] = str(out)
+    return result
+
+
 def report(result: dict, params_file) -> str:
     """Human-readable figures of an identification."""
     r = result['residuals']
@@ -414,9 +484,20 @@ def report(result: dict, params_file) -> str:
         f'[identify] window-{r["window"]} mean of the absolute residual ((3.57) with the '
         f'absolute value, chapter V): mean {r["windowed_mean"]:.3f}, max '
         f'{r["windowed_max"]:.3f} rpm',
-        f'[identify] suggested detection threshold = {r["margin"]:g} x max = '
-        f'{r["threshold"]:.3f} rpm',
+        f'[identify] threshold on the model residual = {r["margin"]:g} x max = '
+        f'{r["threshold"]:.3f} rpm'] + _check_lines(result.get('nominal_check')) + [
         f'[identify] wrote {params_file}'])
+
+
+def _check_lines(check) -> list:
+    if not check:
+        return ['[identify] no nominal check run (--check-steps 0 or --from-bag): the threshold '
+                'of the tracking criterion (3.57) is not suggested']
+    return [f'[identify] nominal check ({check["samples"] + check["skipped"]} samples under '
+            f'(5.6), {check["run"]}): window-{check["window"]} mean |w_d - w| max '
+            f'{check["windowed_max"]:.3f} rpm',
+            f'[identify] suggested detection threshold ((3.57) with |.|, the scenarios\' '
+            f'detector) = {check["margin"]:g} x max = {check["threshold"]:.3f} rpm (text: 100)']
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -439,6 +520,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                     'talks to your driver on joint_states / voltage_controller/commands)')
     ap.add_argument('--from-bag', default=None, metavar='BAG',
                     help='fit an existing bag (run or bag folder); runs nothing')
+    ap.add_argument('--check-steps', type=int, default=3000,
+                    help='samples of the nominal check after the fit (scenario '
+                    f'{CHECK_SCENARIO}: (5.6) on the fault-free motor, which suggests the '
+                    'tracking threshold); 0: none (default: %(default)s)')
     return ap.parse_args(argv)
 
 
@@ -469,11 +554,23 @@ def main(argv=None) -> int:
                     'volts_per_unit': DSP_VOLTS}
         result = identify_bag(bag, margin=args.margin, provenance=prov)
         out.mkdir(parents=True, exist_ok=True)
-        write_run_params(out / RUN_PARAMS_FILE, f=result['f'], g=result['g'],
-                         dt=result['dt'])
+        run_params = write_run_params(out / RUN_PARAMS_FILE, f=result['f'], g=result['g'],
+                                      dt=result['dt'])
+        check = None
+        if not args.from_bag and args.check_steps > 0:
+            print(f'[identify] nominal check: {args.check_steps} steps under (5.6) with the '
+                  f'identified model ({args.check_steps / args.rate:.0f} s real time)',
+                  flush=True)
+            check = run_nominal_check(out / 'nominal_check', run_params,
+                                      steps=args.check_steps, driver=not args.no_driver,
+                                      noise_std_rpm=args.noise_rpm, seed=args.seed,
+                                      margin=args.margin)
+            result['nominal_check'] = check
+            write_run_params(run_params, f=result['f'], g=result['g'], dt=result['dt'],
+                             threshold=check['threshold'])
         params = write_params(out / PARAMS_FILE, f=result['f'], g=result['g'],
                               dt=result['dt'], residuals=result['residuals'],
-                              provenance=result['provenance'])
+                              provenance=result['provenance'], check=check)
     except (FdaError, BagReadError, ValueError, OSError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 2

@@ -1,10 +1,11 @@
-"""Reproduction report: every experiment of chapters IV and VI, checked against the text.
+"""Reproduction report: every experiment of chapters IV, V and VI, checked against the text.
 
-``scripts/reproduce.sh`` runs the experiment scenarios of chapters IV and VI under each law the
-text shows, measures the marker the text states (detection step, divergence step, recognition
-delay, cost saving, "bounded", ...), judges it, regenerates the run's figures with the plotting
-of ``scripts/run.sh`` and writes a Markdown report with one row per check. Chapter V (the
-DC-motor experiments on hardware) is not reproduced yet and is skipped.
+``scripts/reproduce.sh`` runs the experiment scenarios of chapters IV, V and VI under each law
+the text shows, measures the marker the text states (detection step, divergence step,
+recognition delay, cost saving, "bounded", ...), judges it, regenerates the run's figures with
+the plotting of ``scripts/run.sh`` and writes a Markdown report with one row per check. Chapter
+V runs on the simulated motor and dynamometer, lock-step (its real-time hardware-mode graph is
+``scripts/run.sh --hardware``, timed by ``scripts/bench.sh motor``).
 
     scripts/reproduce.sh                  # full: docs/reproduction.md, docs/reproduction/<id>/
     scripts/reproduce.sh --quick          # one experiment per section, seed 0 (CI, < 2 min);
@@ -154,6 +155,7 @@ class Context:
             overrides['seed'] = seed
         if self.steps is not None:
             overrides['steps'] = self.steps
+        overrides['mode'] = 'lockstep'   # chapter V's files run in real time by default
         return load_scenario(resolve_scenario(name), overrides=overrides)
 
     def run(self, name: str, *, law: str | None = None,
@@ -1109,8 +1111,90 @@ def _chapter_6() -> list[Experiment]:
     ]
 
 
+def motor_nominal(*, stops: bool | None, periods: tuple = ()):
+    """Chapter V, nominal control (5.6) only: the load costs speed (RMS after it >= 150 rpm).
+    ``stops`` True: the motor stands (|w| < STOPPED_RPM) over at least half of each of the
+    text's ``periods``; False: it never stands while it should turn; None: not judged."""
+    from fda_plant.motor import STOPPED_RPM, stopped
+
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        s, out = ctx.run(exp.scenario, law=exp.law)
+        first = _first_fault(s)
+        y, yd = out['y'][:, 0], out['y_desired'][:, 0]
+        rms, drop = _rms(out, s), float(np.max((yd - y)[first + 1:]))
+        standing = np.abs(y) < STOPPED_RPM
+        standing[:first + 1] = False
+        idx = np.flatnonzero(standing)
+        spans = [(int(r[0]), int(r[-1])) for r in
+                 np.split(idx, np.flatnonzero(np.diff(idx) > 20) + 1) if len(r) > 20]
+        text = (f'RMS error under the load {rms:.0f} rpm, largest drop {drop:.0f} rpm; stands '
+                + (', '.join(f'{a}{DASH}{b}' for a, b in spans) if spans else 'never'))
+        ok = rms >= 150
+        if stops is False:
+            moving = int(np.count_nonzero(stopped(y[first + 1:], yd[first + 1:])))
+            return Verdict(text + ' (needs RMS >= 150, no stop)', _result(ok and not moving))
+        if stops:
+            cover = [float(np.mean(standing[a:b + 1])) for a, b in periods]
+            ok &= all(c >= 0.5 for c in cover)
+            text += ('; the text\'s ' + ', '.join(f'{a}{DASH}{b}' for a, b in periods)
+                     + ' covered ' + ', '.join(f'{100 * c:.0f} %' for c in cover)
+                     + ' (needs >= 50 % each)')
+        return Verdict(text + ('' if stops else ' (needs RMS >= 150)'), _result(ok))
+    return check
+
+
+def motor_accommodated(factor: float):
+    """Chapter V, first or corrective law, over the seeds: RMS after the load <= ``factor`` x
+    nominal control's, and the motor never stands while it should turn."""
+    from fda_plant.motor import stopped
+    base = beats_nominal(factor)
+
+    def check(ctx: Context, exp: Experiment) -> Verdict:
+        verdict = base(ctx, exp)
+        stops = []
+        for seed in ctx.seeds:
+            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+            first = _first_fault(s)
+            stops.append(int(np.count_nonzero(stopped(out['y'][first + 1:, 0],
+                                                      out['y_desired'][first + 1:, 0]))))
+        ok = verdict.status == PASS and not any(stops)
+        return Verdict(f'{verdict.measured}; stopped steps {max(stops)}', _result(ok))
+    return check
+
+
+def _chapter_5() -> list[Experiment]:
+    e = []
+    rows = (('5.1', 's5_1_sinusoid', 'Fig. 5.4', 'Figs. 5.5-5.6', 'sinusoid (5.8), 15-17 %',
+             Q('Performance degradation is observed once the unknown workload occurs'),
+             dict(stops=None)),
+            ('5.2', 's5_2_constant_1200rpm', 'Fig. 5.7', 'Figs. 5.8-5.9', '1200 rpm, 18-22 %',
+             Q('the nominal control law results in drop of rotational speed up to 300 rpm'),
+             dict(stops=False)),
+            ('5.3', 's5_3_constant_500rpm', 'Fig. 5.10', 'Figs. 5.11-5.12', '500 rpm, 18-30 %',
+             Q('the motor rotational speed almost reaches zero from time step 2500 to 3850'),
+             dict(stops=True, periods=((2500, 3850),))),
+            ('5.4', 's5_4_sinusoid_low_speed', 'Fig. 5.13', 'Figs. 5.14-5.15',
+             'sinusoid (5.9), 15-28 %',
+             Q('the rotation actually stops during the time periods, from time step 1300 to '
+               '1700 and 3200 to 4000'), dict(stops=True, periods=((1300, 1700), (3200, 4000)))))
+    for section, s, fig_nominal, fig_laws, what, claim, kwargs in rows:
+        e += [
+            Experiment(f'{section}-nominal', f'DC motor, {what}: nominal control', section,
+                       fig_nominal, s, 'nominal', claim, motor_nominal(**kwargs),
+                       quick=section == '5.3', quick_steps=3500),
+            Experiment(f'{section}-first', f'DC motor, {what}: first law', section, fig_laws,
+                       s, 'first', Q('better control performances') + ' (at least 3x lower '
+                       'RMS error under the load, no stop)', motor_accommodated(1 / 3)),
+            Experiment(f'{section}-corrective', f'DC motor, {what}: corrective law', section,
+                       fig_laws, s, 'corrective', Q('successful fault tolerant mission') +
+                       ' (at least 3x lower RMS error under the load, no stop)',
+                       motor_accommodated(1 / 3), quick=section == '5.2', quick_steps=1500),
+        ]
+    return e
+
+
 EXPERIMENTS: tuple[Experiment, ...] = tuple(_section_4_1() + _sections_4_2_to_4_4()
-                                            + _chapter_6())
+                                            + _chapter_5() + _chapter_6())
 
 
 # -- running -----------------------------------------------------------------------------------
@@ -1268,7 +1352,7 @@ def write_report(path: pathlib.Path, results: list[dict], *, wall_s: float, opti
     n_seeds = options['seeds']
     seeds = 'seed 0' if n_seeds == 1 else f'seeds 0{DASH}{n_seeds - 1}'
     lines = [
-        '# Reproduction report: chapters IV and VI',
+        '# Reproduction report: chapters IV, V and VI',
         '',
         f'Generated by `{command}` ({scope}) on {stamp}, commit {commit}, on {_cores()} with '
         f'{jobs} worker process{"es" if jobs != 1 else ""}: {wall_s:.0f} s wall time.',
@@ -1278,8 +1362,9 @@ def write_report(path: pathlib.Path, results: list[dict], *, wall_s: float, opti
         'the figures show the scenario\'s own run (seed 0).',
         '- Figures: `fda_bringup.summary.plot_run`, as `scripts/run.sh` plots a run, re-encoded '
         'with a 64-colour palette to keep the committed folder small.',
-        '- Chapter V (the DC-motor experiments on hardware) is skipped: its motor plant has '
-        'not landed yet.',
+        '- Chapter V runs on the simulated DC motor and dynamometer (`fda_plant.motor`: its '
+        'constants and the rated load are assumptions, listed in docs/scenarios.md), '
+        'lock-step; the text ran real hardware.',
         '- Text quotes are from `../shared/seed/dissertation.txt`; choices where the text is '
         f'ambiguous are in {scenarios_doc}.',
         '',
