@@ -206,3 +206,60 @@ def test_bridge_node_drives_the_driver_node_and_goes_stale_without_it():
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_a_flood_of_absurd_commands_never_reaches_the_driver_outside_the_limits():
+    # Issue acceptance: out-of-range, NaN and infinite commands flooded into the bridge; every
+    # voltage on the driver's topic stays finite and inside [v_min, v_max]
+    rclpy = pytest.importorskip('rclpy')
+    from fda_msgs.msg import ControlCommand, PlantOutput
+    from fda_plant.bridge_node import BridgeNode
+    from fda_plant.executor import make_executor
+    from fda_plant.motor_driver_node import DRIVER_QOS
+    from fda_plant.ros_common import RELIABLE
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    rclpy.init(args=['--ros-args', '-p', 'motor_bridge:period:=0.05',
+                     '-p', 'motor_bridge:rate_limit:=0.0',
+                     '-p', 'motor_bridge:stale_periods:=1000',
+                     '-p', 'motor_bridge:v_min:=-24.0', '-p', 'motor_bridge:v_max:=48.0'])
+    nodes = []
+    try:
+        node = BridgeNode()
+        flooder = Node('regulator')          # the flood comes under the regulator's own name
+        sensor = Node('motor_driver')
+        nodes = [node, flooder, sensor]
+        sent, outputs = [], []
+        commands = flooder.create_publisher(ControlCommand, 'regulator/command', RELIABLE)
+        states = sensor.create_publisher(JointState, 'joint_states', DRIVER_QOS)
+        sensor.create_subscription(Float64MultiArray, 'voltage_controller/commands',
+                                   sent.append, DRIVER_QOS)
+        flooder.create_subscription(PlantOutput, 'plant/output', outputs.append, RELIABLE)
+        executor = make_executor()
+        for n in nodes:
+            executor.add_node(n)
+        rng = np.random.default_rng(7)
+        absurd = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e6, -1e6, 49.0, -25.0]
+        values = [float(v) for v in rng.choice(absurd + list(rng.uniform(-24, 48, 9)), 3000)]
+        deadline = time.monotonic() + 20.0
+        for i, v in enumerate(values):
+            if i % 100 == 0:                 # samples keep coming, so the data is never stale
+                states.publish(JointState(name=[JOINT], velocity=[10.0]))
+            u = [v] if i % 50 else []        # and now and then an empty command
+            commands.publish(ControlCommand(step=i, u=u))
+            executor.spin_once(timeout_sec=0.0)
+        while len(sent) < len(values) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        c = node.bridge.counters
+        assert len(sent) >= 0.9 * len(values)        # the flood arrived (reliable, depth 1000)
+        volts = np.array([m.data[0] for m in sent])
+        assert np.all(np.isfinite(volts))
+        assert volts.min() >= -24.0 and volts.max() <= 48.0
+        assert c.nonfinite_commands > 0 and c.clamped > 0
+        assert c.safe_commands >= c.nonfinite_commands
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
