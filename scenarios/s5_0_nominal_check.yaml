@@ -14,7 +14,7 @@ period: 0.01
 plant:
   model: dc_motor
   # (5.3) as scripts/identify.sh identified it; identify.sh passes its own fit with --params
-  params: {dt: 0.01, f_linear: 0.7130661, g_linear: 6.0665281}
+  params: {dt: 0.01, f_linear: 0.7130970, g_linear: 6.0658650}
   u_limits: [-120.0, 120.0]
   output_limit: 4000.0
 failures: []

@@ -13,7 +13,7 @@ plant:
   model: dc_motor              # simulated motor + dynamometer (fda_plant.motor); y in rpm, u in V
   # (5.3) as scripts/identify.sh identified it (20,000 steps of (5.4), seed 0; the true
   # zero-order-hold values are 0.7126606 and 6.0750315)
-  params: {dt: 0.01, f_linear: 0.7130661, g_linear: 6.0665281}
+  params: {dt: 0.01, f_linear: 0.7130970, g_linear: 6.0658650}
   u_limits: [-120.0, 120.0]    # amplifier output (V); the motor is rated 90 V
   output_limit: 4000.0         # rpm
 failures:
@@ -48,4 +48,4 @@ regulator:
 detector:
   type: tracking_abs           # (3.57) with the absolute value (chapter V), window 5
   window: 5
-  threshold: 100.0             # rpm, as identified (text: 100)
+  threshold: 23.0              # rpm: as scripts/identify.sh suggests (22.9; the text: 100)
