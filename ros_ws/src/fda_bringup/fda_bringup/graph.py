@@ -61,6 +61,9 @@ def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
     if driver:
         params['motor_driver'] = {'ros__parameters': {'scenario': scenario_file,
                                                       'rate': float(rate)}}
+    # the regulator answers y(k) at once, with the newest fault status it has: a sample's
+    # command then crosses two hops (bridge, regulator) instead of three within the period
+    params['regulator'] = {'ros__parameters': {'wait_for_fault_status': False}}
     return params
 
 
@@ -82,7 +85,9 @@ def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
         params['diagnosis'] = {'ros__parameters': {'scenario': scenario_file}}
     if hardware is not None:
         del params['plant']
-        params.update(hardware)
+        for name, node in hardware.items():
+            params.setdefault(name, {'ros__parameters': {}})['ros__parameters'].update(
+                node['ros__parameters'])
     if bag:
         topics = [t for t in TYPES if (diagnosis or t != DIAGNOSIS_STATUS)
                   and (hardware is None or t != PLANT_TRUTH)]   # no truth from hardware

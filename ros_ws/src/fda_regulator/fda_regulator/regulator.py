@@ -98,6 +98,26 @@ class Regulator:
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
         self._action_controllers = []
         self.post_failure_actions = self._post_failure_actions(scenario)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Exercise the estimator's code once at start-up on a throwaway network (its own
+        seed, nothing kept): the first use in a process costs about 10 ms (lazy imports, first
+        calls), which in real time would land on the step of the alarm, when it matters most."""
+        if self.law == 'nominal':
+            return
+        spec = self.estimator_spec
+        x = np.zeros(spec.layers[0])
+        target = np.zeros(spec.layers[-1])
+        if spec.type == 'lmbr':
+            net = WindowEstimator(layers=spec.layers, window=2, seed=0, min_samples=1)
+            net.add(x, target)
+            net.fit()
+        else:
+            net = OnlineMlp(layers=spec.layers, learning_rate=spec.learning_rate,
+                            steps_per_sample=1, seed=0, activation=spec.activation)
+            net.train(x, target)
+        net.predict(x)
 
     def _nominal_parts(self, scenario: Scenario):
         return make_nominal(scenario, self.model)

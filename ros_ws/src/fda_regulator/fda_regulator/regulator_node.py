@@ -17,7 +17,9 @@ from .regulator import Decision, Regulator
 PARAMS = (
     SCENARIO,
     Param('wait_for_fault_status', True,
-          'act on step k only once the fault status of step k is in (lock-step contract)'),
+          'act on step k only once the fault status of step k is in (lock-step contract); '
+          'false: act on y(k) at once with the newest fault status in (real-time hardware: '
+          'one hop less between sample and command, the alarm a step later)'),
 )
 
 
@@ -34,6 +36,7 @@ class RegulatorNode(Node):
         self.next_step = 0
         self._outputs: dict[int, PlantOutput] = {}
         self._alarms: dict[int, bool] = {}
+        self._newest_alarm = (-1, False)    # (step, alarm) of the newest fault status
         # chapter VI: the diagnosis of step k picks the source (it implies the fault status)
         self.diagnosed = scenario.diagnosis.enabled
         self._diagnoses: dict[int, tuple] = {}
@@ -63,6 +66,8 @@ class RegulatorNode(Node):
         self.try_step()
 
     def on_status(self, msg: FaultStatus) -> None:
+        if msg.step > self._newest_alarm[0]:
+            self._newest_alarm = (msg.step, msg.first_alarm_step >= 0)
         if msg.step >= self.next_step:
             self._alarms[msg.step] = msg.first_alarm_step >= 0
             self.try_step()
@@ -89,7 +94,8 @@ class RegulatorNode(Node):
             msg = self._outputs[skipped]
             self.regulator.skip(skipped, msg.y, msg.u_applied)  # keep the history right
         output = self._outputs[k]
-        alarm = self._alarms.get(k, False)
+        # a status not in yet (real time without waiting): the newest one still holds
+        alarm = self._alarms.get(k, self._newest_alarm[1])
         self._outputs = {s: m for s, m in self._outputs.items() if s > k}
         self._alarms = {s: a for s, a in self._alarms.items() if s > k}
         if self.diagnosed:
