@@ -79,7 +79,10 @@ def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
         'plant': {'ros__parameters': {'scenario': scenario_file, 'mode': mode,
                                       'expected_subscribers': plant_subscribers}},
         'detector': {'ros__parameters': {'scenario': scenario_file}},
-        'regulator': {'ros__parameters': {'scenario': scenario_file}},
+        # real time: the regulator answers y(k) at once with the newest fault status, so the
+        # detector is off the sample-to-command path (lock-step keeps the strict contract)
+        'regulator': {'ros__parameters': {'scenario': scenario_file,
+                                          'wait_for_fault_status': mode != 'realtime'}},
     }
     if diagnosis:
         params['diagnosis'] = {'ros__parameters': {'scenario': scenario_file}}
