@@ -193,12 +193,18 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     scenario = tmp_path / 'exp2.yaml'
     text = (ROOT / 'scenarios' / 's5_2_constant_1200rpm.yaml').read_text()
     scenario.write_text(text.replace('T: 500', 'T: 100').replace('(k - 500)', '(k - 100)'))
+    # a driver of another name, as a user's real one would be: --ros-params reaches both ends
+    ros_params = tmp_path / 'rig.yaml'
+    ros_params.write_text('motor_driver: {ros__parameters: {joint: spindle}}\n'
+                          'motor_bridge: {ros__parameters: {joint: spindle}}\n')
     run_sh('--scenario', str(scenario), '--hardware', '--processes', '--law', 'first',
-           '--steps', '400', '--out', str(out), '--no-plots')
+           '--steps', '400', '--ros-params', str(ros_params), '--out', str(out), '--no-plots')
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['steps'] == 400 and summary['mode'] == 'realtime'
     assert summary['first_alarm_step'] is not None and summary['first_alarm_step'] > 100
     assert summary['estimator_start_step'] is not None
+    # accommodated in real time: nominal control loses about 300 rpm under this load
+    assert summary['rms_error_after_first_fault'] < 60 and summary['stopped_steps'] == 0
     logs = {p.name for p in (out / 'logs').iterdir()}
     assert logs >= {'motor_bridge.log', 'motor_driver.log', 'regulator.log'}
     topics = read_bag(out / 'bag')
@@ -209,6 +215,7 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     assert np.all(np.isfinite(volts)) and np.all(np.abs(volts) <= 120.0)
     speeds = [m.velocity[0] for _, m in topics['joint_states']]
     assert max(speeds) * 60 / (2 * np.pi) > 1000     # it got up to speed (rpm)
+    assert {tuple(m.name) for _, m in topics['joint_states']} == {('spindle',)}
 
 
 def test_hardware_mode_refuses_a_plant_that_is_no_motor(tmp_path):

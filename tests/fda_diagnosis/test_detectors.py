@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 import pytest
-from fda_diagnosis.detectors import TrackingMseDetector
+from fda_diagnosis.detectors import TrackingMseDetector, make_detector
 
 
 def test_psi_of_3_57_over_a_sliding_window():
@@ -49,3 +49,13 @@ def test_forced_false_alarm_of_4_1_4():
     out = [det.update(k, [0.0], [0.0]) for k in range(6)]
     assert [d.alarm for d in out] == [False, False, False, True, False, False]
     assert out[-1].first_alarm_step == 3
+
+
+@pytest.mark.parametrize('kind', ['tracking_abs', 'residual_abs'])
+def test_chapter_5_absolute_value_instead_of_the_square(kind):
+    det = make_detector(kind=kind, window=5, threshold=100.0, evaluate_every=1)
+    errors = [0.0, 30.0, -60.0, 90.0, -120.0, 500.0]     # rpm
+    metrics = [det.update(k, [1200.0 - e], [1200.0]).metric for k, e in enumerate(errors)]
+    assert np.isnan(metrics[3])
+    np.testing.assert_allclose(metrics[4:], [60.0, 160.0], rtol=1e-12)   # mean |e|, not e^2
+    assert det.update(6, [1200.0], [1200.0]).first_alarm_step == 5

@@ -32,7 +32,7 @@ def run(repo_root, name: str, law: str, seed: int) -> dict:
 @pytest.mark.parametrize('name', EXPERIMENTS)
 def test_both_laws_keep_the_speed_at_least_3x_better_than_nominal(repo_root, name):
     nominal = run(repo_root, name, 'nominal', 0)
-    # the load is detected: (3.57) with |.|, window 5, threshold 100 rpm, soon after it comes
+    # the load is detected: (3.57) with |.|, window 5, the identified 23 rpm, soon after it comes
     assert nominal['onset'] < nominal['first_alarm'] < nominal['onset'] + 100
     for law in ('first', 'corrective'):
         for seed in SEEDS:
@@ -61,3 +61,17 @@ def test_experiment_3_stops_around_the_load_peak(repo_root):
     steps = np.flatnonzero(stopped(out['y'][:, 0], out['y_desired'][:, 0]))
     # text: "almost reaches zero from time step 2500 to 3850"; the load peaks at step 3175
     assert 2400 < steps.min() < 3175 < steps.max() < 3950
+
+
+def test_chapter_5_target_is_the_mean_of_every_10_residuals(repo_root):
+    from fda_regulator.regulator import Regulator
+    scenario = load_scenario(repo_root / 'scenarios' / 's5_2_constant_1200rpm.yaml',
+                             overrides={'regulator.law': 'first', 'mode': 'lockstep'})
+    assert scenario.estimator.target_average == 10
+    reg = Regulator(scenario)
+    fy = np.arange(1.0, 26.0)              # fy(k) = 1, 2, ..., 25 (rpm)
+    targets = [float(reg._averaged_target(np.array([v]))[0]) for v in fy]
+    # the first block: the mean so far; then each full block's mean, held for the next ten
+    np.testing.assert_allclose(targets[:10], np.cumsum(fy[:10]) / np.arange(1, 11))
+    np.testing.assert_allclose(targets[10:19], [5.5] * 9)
+    np.testing.assert_allclose(targets[19:25], [15.5] * 6)

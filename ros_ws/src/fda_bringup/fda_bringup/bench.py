@@ -172,11 +172,14 @@ def bench_realtime(args) -> None:
 def bench_motor(args) -> None:
     from .run import resolve_scenario
     print(f'hardware mode (bridge + simulated driver + regulator + detector + recorder, one '
-          f'process each), {args.scenario}, law {args.law}, {args.steps} steps at 100 Hz; late '
-          'tick = more than half a period late; deadline miss = a driver sample before the '
-          'command answering the previous one')
+          f'process each), {args.scenario}, law {args.law}, {args.steps} steps at 100 Hz, with a '
+          'bare rclpy timer at 100 Hz in a process of its own at the same time; late tick = '
+          'more than half a period late; deadline miss = a driver sample before the command '
+          'answering the previous one')
     for i in range(args.repeats):
-        late = bare_timer_late_fraction(100.0, args.steps)
+        # the bare timer runs in its own process during the graph run: same machine, same time
+        timer = subprocess.Popen([sys.executable, '-m', 'fda_bringup.bench', '_timer', '100',
+                                  str(args.steps)], stdout=subprocess.PIPE, text=True)
         with tempfile.TemporaryDirectory(prefix='fda-bench-') as tmp:
             out = pathlib.Path(tmp) / 'run'
             cmd = [sys.executable, '-m', 'fda_bringup.run', '--scenario',
@@ -188,6 +191,7 @@ def bench_motor(args) -> None:
             summary = json.loads((out / 'summary.json').read_text())
             from .bag import read_bag
             driver = read_bag(out / 'bag').get('joint_states', [])
+        late = float(timer.communicate()[0].split()[-1])
         miss = summary['deadline_misses'] / summary['steps']
         stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in driver]
         gaps = [b - a for a, b in zip(stamps, stamps[1:])]
@@ -608,6 +612,9 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ['_pong']:
         return pong()
+    if argv[:1] == ['_timer']:     # bench motor's concurrent bare timer: prints its late fraction
+        print(bare_timer_late_fraction(float(argv[1]), int(argv[2])))
+        return 0
     ap = argparse.ArgumentParser(prog='bench.sh', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest='what', required=True)

@@ -102,6 +102,31 @@ def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
     return params
 
 
+def merge_ros_params(params: dict, path) -> dict:
+    """``params`` (node -> ros__parameters) with a user's ROS params YAML ``path`` over it,
+    node by node and parameter by parameter: e.g. a real driver's joint name and topics for
+    ``motor_bridge``. Raises FdaError naming the file on anything but that layout."""
+    from fda_plant.errors import FdaError
+    path = pathlib.Path(path)
+    try:
+        user = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError) as err:
+        raise FdaError(f'{path}: cannot read the ROS params file: '
+                       f'{getattr(err, "strerror", None) or err}') from err
+    except yaml.YAMLError as err:
+        raise FdaError(f'{path}: not valid YAML: {getattr(err, "problem", err)}') from err
+    if not isinstance(user, dict):
+        raise FdaError(f'{path}: expected node names mapping to {{ros__parameters: ...}}')
+    merged = {name: {'ros__parameters': dict(node['ros__parameters'])}
+              for name, node in params.items()}
+    for name, node in user.items():
+        values = node.get('ros__parameters') if isinstance(node, dict) else None
+        if not isinstance(name, str) or not isinstance(values, dict) or len(node) != 1:
+            raise FdaError(f'{path}: {name}: expected {{ros__parameters: {{name: value}}}}')
+        merged.setdefault(name, {'ros__parameters': {}})['ros__parameters'].update(values)
+    return merged
+
+
 def write_params(path: pathlib.Path, params: dict) -> None:
     path.write_text(yaml.safe_dump(params, sort_keys=False))
 

@@ -336,7 +336,8 @@ def _excitation_node(scale: float):
 
 def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed: int = 0,
                        noise_std_rpm: float | None = None, driver: bool = True,
-                       scale: float = DSP_VOLTS, timeout: float | None = None) -> pathlib.Path:
+                       scale: float = DSP_VOLTS, timeout: float | None = None,
+                       ros_params=None) -> pathlib.Path:
     """Excite the motor through the bridge for ``steps`` samples and record ``out_dir/bag``.
 
     One process, one executor (:func:`fda_plant.executor.make_executor`): the motor driver
@@ -361,6 +362,9 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
         Volts per D/A unit of (5.4) (V).
     timeout : float or None
         Give up after this many seconds (s); default 30 s + 3 x the run's nominal length.
+    ros_params : str or path or None
+        A ROS params YAML merged over the generated ``identify_params.yaml`` (e.g. the bridge's
+        joint, topics and voltage limits for a real driver).
 
     Returns
     -------
@@ -383,14 +387,19 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     period = 1.0 / rate
     # this VM pauses 50-60 ms at times: keep the stale alarm well above that
     stale = max(5, math.ceil(0.3 * rate))
-    args = ['--ros-args',
-            '-p', f'recorder:bag:={bag.resolve()}', '-p', f'recorder:steps:={int(steps)}',
-            '-p', "recorder:topics:=['plant/output', 'regulator/command']",
-            '-p', f'motor_bridge:period:={period!r}',
-            '-p', f'motor_bridge:stale_periods:={stale}',
-            '-p', f'motor_driver:rate:={float(rate)!r}', '-p', f'motor_driver:seed:={int(seed)}']
+    from .graph import merge_ros_params, write_params as write_ros_params
+    params = {
+        'recorder': {'ros__parameters': {'bag': str(bag.resolve()), 'steps': int(steps),
+                                         'topics': ['plant/output', 'regulator/command']}},
+        'motor_bridge': {'ros__parameters': {'period': period, 'stale_periods': stale}},
+        'motor_driver': {'ros__parameters': {'rate': float(rate), 'seed': int(seed)}}}
     if noise_std_rpm is not None:
-        args += ['-p', f'motor_driver:noise_std_rpm:={float(noise_std_rpm)!r}']
+        params['motor_driver']['ros__parameters']['noise_std_rpm'] = float(noise_std_rpm)
+    if ros_params:
+        params = merge_ros_params(params, ros_params)
+    params_file = out / 'identify_params.yaml'
+    write_ros_params(params_file, params)
+    args = ['--ros-args', '--params-file', str(params_file)]
     timeout = timeout or 30.0 + 3.0 * steps * period
     rclpy.init(args=args)
     nodes = []
@@ -432,7 +441,7 @@ def tracking_threshold(y, y_desired, *, window: int = WINDOW, margin: float = MA
 
 def run_nominal_check(out_dir, run_params, *, steps: int, driver: bool = True,
                       noise_std_rpm: float | None = None, seed: int = 0,
-                      margin: float = MARGIN) -> dict:
+                      margin: float = MARGIN, ros_params=None) -> dict:
     """The last off-line step of chapter V: the nominal controller (5.6) with the identified
     model on the fault-free motor, through the bridge (``run.sh --hardware``: with ``driver``
     the simulated one, else the user's), for ``steps`` samples in real time. Returns
@@ -453,6 +462,8 @@ def run_nominal_check(out_dir, run_params, *, steps: int, driver: bool = True,
            '--params', str(check_params), '--steps', str(int(steps)), '--out', str(out)]
     if not driver:
         cmd.append('--no-driver')
+    if ros_params:
+        cmd += ['--ros-params', str(ros_params)]
     # a child process: a fresh rclpy context after the identification's
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -520,6 +531,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                     'talks to your driver on joint_states / voltage_controller/commands)')
     ap.add_argument('--from-bag', default=None, metavar='BAG',
                     help='fit an existing bag (run or bag folder); runs nothing')
+    ap.add_argument('--ros-params', default=None, metavar='FILE',
+                    help='ROS params YAML merged over the generated one (e.g. motor_bridge: '
+                    'joint, joint_states_topic, command_topic, v_min, v_max for your driver); '
+                    'the nominal check gets it too')
     ap.add_argument('--check-steps', type=int, default=3000,
                     help='samples of the nominal check after the fit (scenario '
                     f'{CHECK_SCENARIO}: (5.6) on the fault-free motor, which suggests the '
@@ -547,7 +562,8 @@ def main(argv=None) -> int:
             print(f'[identify] {args.steps} steps at {args.rate:g} Hz '
                   f'({args.steps / args.rate:.0f} s real time) -> {out}', flush=True)
             bag = run_identification(out, steps=args.steps, rate=args.rate, seed=args.seed,
-                                     noise_std_rpm=args.noise_rpm, driver=not args.no_driver)
+                                     noise_std_rpm=args.noise_rpm, driver=not args.no_driver,
+                                     ros_params=args.ros_params)
             prov = {'source': 'simulated motor driver' if not args.no_driver
                     else 'external driver (--no-driver)', 'steps': args.steps,
                     'rate_hz': args.rate, 'seed': args.seed, 'noise_std_rpm': args.noise_rpm,
@@ -564,7 +580,7 @@ def main(argv=None) -> int:
             check = run_nominal_check(out / 'nominal_check', run_params,
                                       steps=args.check_steps, driver=not args.no_driver,
                                       noise_std_rpm=args.noise_rpm, seed=args.seed,
-                                      margin=args.margin)
+                                      margin=args.margin, ros_params=args.ros_params)
             result['nominal_check'] = check
             write_run_params(run_params, f=result['f'], g=result['g'], dt=result['dt'],
                              threshold=check['threshold'])

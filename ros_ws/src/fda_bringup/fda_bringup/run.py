@@ -17,7 +17,8 @@ import time
 from fda_plant.errors import FdaError, ScenarioError
 from fda_plant.scenario import LAWS, MODES, dump_scenario, load_scenario
 
-from .graph import graph_nodes, hardware_params, node_command, node_params, write_params
+from .graph import (graph_nodes, hardware_params, merge_ros_params, node_command, node_params,
+                    write_params)
 from .summary import plot_run, run_arrays, summarize, table, write_summary
 
 
@@ -75,6 +76,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument('--no-driver', action='store_true',
                     help='with --hardware: do not start the simulated motor driver (your '
                     'ros2_control driver serves those topics)')
+    ap.add_argument('--ros-params', default=None, metavar='FILE',
+                    help='ROS params YAML (node: {ros__parameters: ...}) merged over the ones '
+                    'the run generates, e.g. motor_bridge joint, joint_states_topic, '
+                    'command_topic, v_min, v_max for your motor driver')
     ap.add_argument('--params', default=None, metavar='FILE',
                     help='YAML mapping of dotted scenario fields to values (e.g. the params.yaml '
                     'of scripts/tune.sh), applied over the scenario; the flags above win')
@@ -138,6 +143,8 @@ def execute(args: argparse.Namespace) -> int:
     params = node_params(scenario_file=str(scenario_file.resolve()), bag=str(bag.resolve()),
                          steps=scenario.steps, mode=scenario.mode, diagnosis=diagnosis,
                          hardware=hardware)
+    if args.ros_params:
+        params = merge_ros_params(params, args.ros_params)
     params_file = run_dir / 'params.yaml'
     write_params(params_file, params)
     timeout = args.timeout or 60.0 + scenario.steps * max(scenario.period, 0.005) * 4

@@ -348,7 +348,8 @@ def _apply(m: tuple, x: list, v: float, t: float) -> list:
 
 @dataclass(frozen=True)
 class BrakeProfile:
-    """Load of the dynamometer as a fraction of the rated torque, over time.
+    """Load of the dynamometer as a fraction of its rated load (``DcMotorParams.rated_load``),
+    over time.
 
     The text gives only the range of each experiment's load, set "on line" by hand with the
     brake dial during the 5,000-step run. The stand-in chosen here: no load before ``onset``;
@@ -358,7 +359,7 @@ class BrakeProfile:
     Parameters
     ----------
     low, high : float
-        Range of the load (fraction of the rated torque).
+        Range of the load (fraction of the rated load).
     onset : float
         Time of the first load (s).
     period : float
@@ -371,7 +372,7 @@ class BrakeProfile:
     period: float = 20.0
 
     def fraction(self, t: float) -> float:
-        """Load at time ``t`` (s), as a fraction of the rated torque."""
+        """Load at time ``t`` (s), as a fraction of the rated load."""
         if t < self.onset:
             return 0.0
         phase = 2.0 * math.pi * (t - self.onset) / self.period
@@ -390,9 +391,8 @@ EXPERIMENTS = {
 
 
 def experiment_load(n: int, k: int, dt: float = 0.01) -> float:
-    """Load of experiment ``n`` (1-4; 0: none) at step ``k``, as a fraction of the rated
-    torque (see :class:`BrakeProfile` and :data:`EXPERIMENTS`); ``dt`` is the sampling period
-    (s)."""
+    """Load of experiment ``n`` (1-4; 0: none) at step ``k``, as a fraction of the rated load
+    (see :class:`BrakeProfile` and :data:`EXPERIMENTS`); ``dt`` is the sampling period (s)."""
     if n == 0:
         return 0.0
     if n not in EXPERIMENTS:

@@ -88,6 +88,7 @@ class Regulator:
         self.samples_seen = 0
         self._target_block: list = []   # fy samples of the current target_average block
         self._block_target = None       # the last block's mean fy, the training target
+        self._first_block = True        # the first block is not full yet: the mean so far
         self._zero_jacobian = np.zeros((len(self.controlled), nu))
         self.u_limits = scenario.u_limits
         self.surface_bound = scenario.emergency_surface_bound
@@ -200,7 +201,7 @@ class Regulator:
                                           d_low=c.d_range[0], d_high=c.d_range[1])
                 self.corrective.append(CorrectiveLaw(params, a=self.a, dt=self.dt))
         self.estimator_start_step = step
-        self._target_block, self._block_target = [], None
+        self._target_block, self._block_target, self._first_block = [], None, True
         if self.first_estimator_step < 0:
             self.first_estimator_step = step
         self.samples_seen = 0
@@ -350,13 +351,17 @@ class Regulator:
 
     def _averaged_target(self, fy: np.ndarray) -> np.ndarray:
         """Chapter V: the target is the mean of fy over every ``target_average`` steps, which
-        quiets the measurement noise; until the first block is full, the mean so far."""
+        quiets the measurement noise. A block's mean is the target until the next block is
+        full ("computed ... every 10 time steps"); before the first block is full, the mean
+        of the samples so far."""
         block = self._target_block
         block.append(fy)
-        if self._block_target is None or len(block) == self.estimator_spec.target_average:
+        full = len(block) == self.estimator_spec.target_average
+        if self._first_block or full:
             self._block_target = np.mean(block, axis=0)
-            if len(block) == self.estimator_spec.target_average:
-                self._target_block = []
+        if full:
+            self._target_block = []
+            self._first_block = False
         return self._block_target
 
     def _estimate(self, k: int, u: np.ndarray, *, jacobian: bool = False):
