@@ -51,6 +51,8 @@ def test_stale_after_n_periods_sends_the_safe_command_and_recovers():
     b = bridge(period=0.01, stale_periods=5, rate_limit=1000.0)
     assert not b.check_stale(0.049)                     # before any sample: from start_s
     assert b.check_stale(0.051) and b.counters.stale_events == 1
+    # the alarm stands, but before the first sample there is nothing to make safe
+    assert b.stale_command(0.052) is None and b.counters.safe_commands == 0
     assert b.on_joint_state([JOINT], [1.0], 0.06) == pytest.approx(1.0 / RPM)
     assert not b.stale and b.counters.recoveries == 1 and b.recovered_at == 0.06
     for k in range(3):
@@ -60,6 +62,7 @@ def test_stale_after_n_periods_sends_the_safe_command_and_recovers():
     assert b.check_stale(0.1101) and b.stale_since == 0.1101
     assert b.counters.stale_events == 2
     assert b.check_stale(1.0) and b.counters.stale_events == 2     # one alarm, counted once
+    assert b.stale_command(1.0) == 0.0                  # after samples: the safe command
     assert b.command(30.0, 1.0) == 0.0                  # stale: only the safe command
     assert b.safe() == 0.0
     # data returns: commands resume, slewing up from the safe command

@@ -199,6 +199,15 @@ class MotorBridge:
             self.counters.stale_events += 1
         return self.stale
 
+    def stale_command(self, now_s: float) -> float | None:
+        """The safe command (V) to send at ``now_s`` (s) while the data is stale
+        (:meth:`check_stale`), or None: the data is fresh, or no sample has come yet. Before
+        the first sample the bridge has sent nothing there is to make safe (the alarm still
+        stands), and a command then would start the driver ahead of the graph."""
+        if not self.check_stale(now_s) or self.counters.samples == 0:
+            return None
+        return self.safe()
+
     # -- command side --------------------------------------------------------------------------
     def command(self, u_volts: float, now_s: float, step: int | None = None) -> float:
         """The voltage (V) to send for the graph's command ``u_volts`` (V) at ``now_s`` (s).

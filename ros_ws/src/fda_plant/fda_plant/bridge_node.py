@@ -110,14 +110,16 @@ class BridgeNode(Node):
     def on_timer(self) -> None:
         bridge = self.bridge
         was_stale = bridge.stale
-        if bridge.check_stale(time.monotonic()):
-            self._send(bridge.safe())
-            if not was_stale:
-                self.get_logger().error(
-                    f'sensor data stale: no valid {bridge.config.joint} sample for '
-                    f'{bridge.config.stale_periods} periods; sending the safe command '
-                    f'({bridge.config.safe_command}, {bridge.last_sent:g} V)')
-                self._publish_health()
+        volts = bridge.stale_command(time.monotonic())
+        if volts is not None:
+            self._send(volts)
+        if bridge.stale and not was_stale:
+            action = (f'sending the safe command ({bridge.config.safe_command}, {volts:g} V)'
+                      if volts is not None else 'no sample yet, nothing sent')
+            self.get_logger().error(
+                f'sensor data stale: no valid {bridge.config.joint} sample for '
+                f'{bridge.config.stale_periods} periods; {action}')
+            self._publish_health()
 
     def _send(self, volts: float) -> None:
         self._cmd.data = [volts]
