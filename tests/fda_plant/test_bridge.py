@@ -266,3 +266,18 @@ def test_a_flood_of_absurd_commands_never_reaches_the_driver_outside_the_limits(
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+
+
+def test_commands_that_stop_give_the_safe_command_until_they_return():
+    b = bridge(period=0.01, rate_limit=0.0, command_timeout_periods=5)
+    b.on_joint_state([JOINT], [0.0], 0.0)
+    assert b.lost_command(1.0) is None                  # no command yet: nothing to watch
+    b.command(24.0, 0.010, step=0)
+    assert b.lost_command(0.059) is None and not b.command_lost
+    assert b.lost_command(0.061) == 0.0 and b.command_lost   # the end of a run, say
+    assert b.lost_command(0.071) == 0.0 and b.counters.command_losses == 1
+    b.on_joint_state([JOINT], [0.0], 0.075)             # (fresh data, so not stale)
+    assert b.command(24.0, 0.08, step=1) == 24.0        # commands return: applied again
+    assert not b.command_lost and b.counters.command_recoveries == 1
+    with pytest.raises(ValueError):
+        BridgeConfig(command_timeout_periods=0)

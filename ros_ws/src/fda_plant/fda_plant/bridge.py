@@ -48,6 +48,10 @@ class BridgeConfig:
     safe_command : str
         What goes out while stale or instead of a non-finite command: ``'zero'`` (0 V, clamped
         to the limits) or ``'hold'`` (the last voltage sent).
+    command_timeout_periods : int
+        Once commands have come, this many periods without one is a command loss: the safe
+        command goes out every period until commands return (the end of a run, a regulator
+        that died: a driver would otherwise hold the last voltage for ever).
     """
 
     joint: str = 'motor_joint'
@@ -58,6 +62,7 @@ class BridgeConfig:
     period: float = 0.01
     stale_periods: int = 5
     safe_command: str = 'zero'
+    command_timeout_periods: int = 5
 
     def __post_init__(self) -> None:
         if not self.joint:
@@ -76,6 +81,9 @@ class BridgeConfig:
             raise ValueError(f'period must be > 0, got {self.period!r}')
         if self.stale_periods < 1:
             raise ValueError(f'stale_periods must be >= 1, got {self.stale_periods!r}')
+        if self.command_timeout_periods < 1:
+            raise ValueError(f'command_timeout_periods must be >= 1, got '
+                             f'{self.command_timeout_periods!r}')
 
     @property
     def max_step(self) -> float:
@@ -107,6 +115,8 @@ class BridgeCounters:
     resent_first: int = 0         # samples sent again as step 0 before the first command
     stale_events: int = 0         # times the sensor data went stale
     recoveries: int = 0           # times it came back
+    command_losses: int = 0       # times the commands stopped for command_timeout_periods
+    command_recoveries: int = 0   # times they came back
     reasons: dict = field(default_factory=dict)   # last rejection reason per counter
 
 
@@ -137,6 +147,8 @@ class MotorBridge:
         self._last_data = float(start_s)
         self._answered = False         # the command for the latest step has arrived
         self._commanded = False        # any command has arrived (deadline misses count after)
+        self._last_command: float | None = None   # time of the latest command (s)
+        self.command_lost = False      # commands stopped (see command_timeout_periods)
 
     # -- sensor side ---------------------------------------------------------------------------
     def on_joint_state(self, names, velocities, stamp_s: float) -> float | None:
@@ -208,6 +220,19 @@ class MotorBridge:
             return None
         return self.safe()
 
+    def lost_command(self, now_s: float) -> float | None:
+        """The safe command (V) to send at ``now_s`` (s) when the commands have stopped for
+        more than ``command_timeout_periods`` periods (counted once in ``command_losses``
+        per loss), or None: no command yet, or they are coming. The next command ends it."""
+        if self._last_command is None:
+            return None
+        if now_s - self._last_command <= self.config.command_timeout_periods * self.config.period:
+            return None
+        if not self.command_lost:
+            self.command_lost = True
+            self.counters.command_losses += 1
+        return self.safe()
+
     # -- command side --------------------------------------------------------------------------
     def command(self, u_volts: float, now_s: float, step: int | None = None) -> float:
         """The voltage (V) to send for the graph's command ``u_volts`` (V) at ``now_s`` (s).
@@ -221,6 +246,10 @@ class MotorBridge:
         c = self.counters
         c.commands += 1
         self._commanded = True
+        self._last_command = now_s
+        if self.command_lost:
+            self.command_lost = False
+            c.command_recoveries += 1
         if step is not None:
             if step == self.command_step:
                 c.duplicate_commands += 1
