@@ -98,14 +98,18 @@ def test_write_params(tmp_path):
     assert doc['provenance'] == {'samples': 50}
 
 
-def test_short_ros_run_and_refit_from_the_bag(tmp_path, capsys):
+def test_ros_run_through_the_bridge_recovers_the_model_within_2_percent(tmp_path, capsys):
+    # the acceptance end to end: (5.4) through the bridge to the simulated driver in real time
+    # at 100 Hz, recorded, fitted from the bag (20 s: the first 2,000 of the text's 20,000)
     pytest.importorskip('rclpy')
     from fda_bringup.identify import identify_bag, run_identification
-    bag = run_identification(tmp_path / 'run', steps=300, rate=50)
+    bag = run_identification(tmp_path / 'run', steps=2000, rate=100)
     assert (bag / 'metadata.yaml').exists()
     first = identify_bag(bag)
-    assert 0 < first['f'] < 1 and first['g'] > 0 and first['dt'] == pytest.approx(0.02)
-    assert first['provenance']['samples'] >= 301
+    f_true, g_true = DcMotorParams().discrete_model()
+    assert first['dt'] == pytest.approx(0.01) and first['provenance']['samples'] >= 2001
+    assert first['f'] == pytest.approx(f_true, rel=0.02)
+    assert first['g'] == pytest.approx(g_true, rel=0.02)
     assert main(['--from-bag', str(bag), '--out', str(tmp_path / 'refit')]) == 0
     doc = yaml.safe_load((tmp_path / 'refit' / 'nominal_motor.yaml').read_text())
     assert doc['f_linear'] == pytest.approx(first['f'], rel=1e-12)
