@@ -69,9 +69,22 @@ def test_rejects_non_strings(value):
 
 
 def test_huge_power_is_an_error_not_a_hang():
-    expr = compile_expression('9**9**9')
+    # a constant power is computed (and refused) when the file is loaded
     with pytest.raises(ExpressionError, match='exponent'):
-        expr(0, sampler([0.0], [0.0]))
+        compile_expression('9**9**9')
+    # one over a signal when it is evaluated
+    expr = compile_expression('y(k)**9**9')
+    with pytest.raises(ExpressionError, match='exponent'):
+        expr(0, sampler([2.0], [0.0]))
+
+
+@pytest.mark.parametrize('source, why', [
+    ('1/0', 'division by zero'), ('log(-1)', 'math domain error'),
+    ('sin(k) + 1e308*10', 'not finite'), ('10**10**10', 'exponent larger than 1000'),
+])
+def test_constant_parts_are_computed_when_loaded(source, why):
+    with pytest.raises(ExpressionError, match=why):
+        compile_expression(source)
 
 
 def test_domain_error_is_reported_with_step():

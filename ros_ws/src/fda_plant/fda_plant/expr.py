@@ -97,8 +97,24 @@ def compile_expression(source: object, *, allow_signals: bool = True) -> Express
         raise fail(node, 'a signal sample takes k or k-<integer>, e.g. y(k-1)')
 
     def build(node: ast.AST) -> Callable[[int, Sample], float]:
+        return fold(node, build_node(node))
+
+    def fold(node: ast.AST, fn: Callable[[int, Sample], float]) -> Callable[[int, Sample], float]:
+        # A part without k or signals has one value: compute it now, so that 1/0, log(-1) or
+        # 10**10**10 is an error of the file when it is loaded, not a failure of the run.
+        if _uses_signals_or_k(node):
+            return fn
+        try:
+            value = float(fn(0, _no_sample))
+        except (ArithmeticError, ValueError, TypeError) as err:
+            raise fail(node, f'{ast.unparse(node)} cannot be computed: {err}') from err
+        if not math.isfinite(value):
+            raise fail(node, f'{ast.unparse(node)} is not finite ({value})')
+        return lambda k, s: value
+
+    def build_node(node: ast.AST) -> Callable[[int, Sample], float]:
         if isinstance(node, ast.Expression):
-            return build(node.body)
+            return build_node(node.body)
         if isinstance(node, ast.Constant):
             if type(node.value) not in (int, float):
                 raise fail(node, f'constant {node.value!r} is not a number')
@@ -165,6 +181,18 @@ def compile_expression(source: object, *, allow_signals: bool = True) -> Express
 
     fn = build(tree)
     return Expression(source=text, max_lag=max_lag, min_lag=min_lag, channels=channels, _fn=fn)
+
+
+def _uses_signals_or_k(node: ast.AST) -> bool:
+    """Whether the value of ``node`` depends on the step index or on a signal sample."""
+    for sub in ast.walk(node):
+        if isinstance(sub, ast.Name) and (sub.id == 'k' or _SIGNAL.match(sub.id)):
+            return True
+    return False
+
+
+def _no_sample(kind: str, channel: int, lag: int) -> float:
+    raise ExpressionError('a constant part has no signals')
 
 
 def _safe_pow(base: float, exponent: float) -> float:
