@@ -13,6 +13,8 @@ import pathlib
 import sys
 import time
 
+from fda_plant.errors import FdaError
+
 from .bag import BagReadError, read_raw, step_of
 
 DEFAULT_TOPICS = ('plant/output',)
@@ -243,8 +245,8 @@ def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
         return run(args)
-    except BagReadError as err:
-        print(f'error: {err}', file=sys.stderr)
+    except (BagReadError, FdaError) as err:  # a damaged bag, a bad --scenario: one line
+        print(f'error: {" ".join(str(err).split())}', file=sys.stderr)
         return 2
 
 

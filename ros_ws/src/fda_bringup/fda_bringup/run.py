@@ -110,9 +110,13 @@ def execute(args: argparse.Namespace) -> int:
                                    ('steps', args.steps), ('mode', args.mode)) if v is not None}
     if args.no_bank:
         overrides['diagnosis.use_bank'] = False
+    sources = {}
     if args.params:
         from .tune import read_params
-        overrides = {**read_params(args.params), **overrides}
+        from_file = read_params(args.params)
+        # an error in a field the params file set names the params file
+        sources = {k: str(args.params) for k in from_file if k not in overrides}
+        overrides = {**from_file, **overrides}
     source = resolve_scenario(args.scenario)
     if args.hardware:
         if args.mode == 'lockstep':
@@ -121,11 +125,12 @@ def execute(args: argparse.Namespace) -> int:
         overrides['mode'] = 'realtime'
     elif args.no_driver:
         raise FdaError('--no-driver goes with --hardware')
-    scenario = load_scenario(source, overrides=overrides)
+    scenario = load_scenario(source, overrides=overrides, override_sources=sources)
     if args.hardware and scenario.plant_model != 'dc_motor':
         raise ScenarioError(f'--hardware drives a motor: plant.model is '
                             f'{scenario.plant_model!r}, not dc_motor', path=str(source),
                             field='plant.model')
+    preflight(scenario)
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
     root = pathlib.Path(os.environ.get('FDA_ROOT', '.'))
     run_dir = pathlib.Path(args.out) if args.out else root / 'runs' / f'{scenario.name}-{stamp}'
@@ -186,6 +191,23 @@ def execute(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return code or 1
     return code
+
+
+def preflight(scenario) -> None:
+    """Build every node's core once, before the run folder exists: what the scenario file only
+    names (NN model files, bank controllers) is read here, so a bad one is an error of the
+    user's scenario file (exit code 2) rather than of a node started from the run folder."""
+    from fda_diagnosis.detectors import make_detector
+    from fda_plant.build import make_plant
+    from fda_regulator.regulator import Regulator
+    make_plant(scenario)
+    make_detector(kind=scenario.detector_type, window=scenario.detector_window,
+                  threshold=scenario.detector_threshold, evaluate_every=scenario.detector_every,
+                  forced_alarm_step=scenario.forced_alarm_step)
+    Regulator(scenario)
+    if scenario.diagnosis.enabled:
+        from fda_diagnosis.diagnosis import DiagnosisCore
+        DiagnosisCore(scenario)
 
 
 def _node_class(name: str):

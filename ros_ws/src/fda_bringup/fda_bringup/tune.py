@@ -213,6 +213,9 @@ def read_params(path) -> dict:
     except (yaml.YAMLError, ValueError, RecursionError) as err:
         raise FdaError(f'{path}: not valid YAML: '
                        f'{" ".join(str(getattr(err, "problem", err)).split())}') from err
+    if data is None:
+        raise FdaError(f'{path}: empty file; a params file is a mapping of dotted scenario '
+                       'fields to values, e.g. "detector.threshold: 7.0e-05"')
     if not isinstance(data, dict):
         raise FdaError(f'{path}: a params file is a mapping of dotted scenario fields to '
                        f'values, e.g. "detector.threshold: 7.0e-05"')

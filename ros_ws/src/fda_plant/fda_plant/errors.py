@@ -16,5 +16,14 @@ class ScenarioError(FdaError):
     def __init__(self, message: str, *, path: str = '<scenario>', field: str = '') -> None:
         self.path = path
         self.field = field
+        self.reason = message
         where = f'{path}: {field}: ' if field else f'{path}: '
         super().__init__(where + message)
+
+
+class ParameterError(FdaError):
+    """A ROS parameter of a node is missing, of the wrong type or out of range; names it."""
+
+    def __init__(self, message: str, *, name: str) -> None:
+        self.name = name
+        super().__init__(f'parameter {name}: {message}')

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import pathlib
 import signal
 import sys
 from dataclasses import dataclass
@@ -13,10 +14,11 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .errors import FdaError
+from .errors import FdaError, ParameterError
 from .executor import make_executor
 from .scenario import load_scenario
 from .topics import QUEUE_DEPTH
@@ -61,12 +63,13 @@ def declare(node: Node, params: Sequence[Param]) -> dict:
         try:
             node.declare_parameter(p.name, p.default, descriptor)
         except ParameterException as err:  # wrong type, out of range: one line, exit code 2
-            raise FdaError(f'parameter {p.name}: {err}') from err
+            raise ParameterError(' '.join(str(err).split()), name=p.name) from err
     values = {p.name: node.get_parameter(p.name).value for p in params}
     for name, value in values.items():
         reason = _check(by_name[name], value)
         if reason:
-            raise FdaError(f'parameter {name}: {reason}')
+            raise ParameterError(reason, name=name)
+    node.fda_parameters = tuple(by_name)  # what the node takes (run_node checks the files)
 
     def on_set(updates) -> SetParametersResult:
         for update in updates:
@@ -91,7 +94,7 @@ SCENARIO = Param('scenario', '', 'path of the scenario YAML file of the run')
 def node_scenario(values: dict):
     """The scenario named by a node's ``scenario`` parameter (see :data:`SCENARIO`)."""
     if not values['scenario']:
-        raise FdaError('parameter scenario: required (path of a scenario file)')
+        raise ParameterError('required (path of a scenario file)', name='scenario')
     return load_scenario(values['scenario'])
 
 
@@ -161,6 +164,101 @@ def check_dds_profile() -> None:
                        'DDS on its default (all-interface) transports')
 
 
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths of a node's command line (those after ``--ros-args``)."""
+    argv = list(argv)
+    return [argv[i + 1] for i, a in enumerate(argv[:-1])
+            if a == '--params-file' and '--ros-args' in argv[:i]]
+
+
+def read_params_file(path: str) -> dict:
+    """The content of ROS params file ``path``, checked the way rcl reads it (node names
+    mapping to ``ros__parameters`` mappings, possibly under namespaces), so that a broken file
+    is one error naming the file and the field before rcl is started.
+
+    Raises
+    ------
+    FdaError
+        Unreadable, not UTF-8, not YAML, or not such a mapping.
+    """
+    import yaml
+    try:
+        data = pathlib.Path(path).read_bytes()
+    except OSError as err:
+        raise FdaError(f'{path}: cannot read the params file: {err.strerror}') from err
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise FdaError(f'{path}: not a UTF-8 text file (byte {err.start})') from err
+    try:
+        content = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, 'problem_mark', None)
+        where = f' (line {mark.line + 1})' if mark else ''
+        raise FdaError(f'{path}: not valid YAML{where}: '
+                       f'{" ".join(str(getattr(err, "problem", err)).split())}') from err
+    except (ValueError, RecursionError) as err:
+        raise FdaError(f'{path}: not a usable YAML file: {err}') from err
+    if content is None:
+        raise FdaError(f'{path}: empty params file')
+
+    def walk(node, where: str) -> None:
+        if not isinstance(node, dict) or not node:
+            raise FdaError(f'{path}: {where or "(top level)"}: expected a mapping of node names '
+                           'to {ros__parameters: {...}}')
+        for key, value in node.items():
+            field_name = f'{where}.{key}' if where else str(key)
+            if key == 'ros__parameters':
+                if not isinstance(value, dict):
+                    raise FdaError(f'{path}: {field_name}: expected a mapping of parameter '
+                                   f'names to values, got {type(value).__name__}')
+            else:
+                walk(value, field_name)
+    walk(content, '')
+    return content
+
+
+def _sections(path: str) -> dict:
+    """Node name -> ``ros__parameters`` of params file ``path``; empty if unreadable (rcl has
+    read the file already and said so)."""
+    import yaml
+    try:
+        with open(path, encoding='utf-8') as handle:
+            data = yaml.safe_load(handle)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, ValueError, RecursionError):
+        return {}
+    if not isinstance(data, dict):
+        return {}
+    return {str(name): section['ros__parameters'] for name, section in data.items()
+            if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict)}
+
+
+def check_params_files(argv: Sequence[str], node: Node) -> None:
+    """Refuse a parameter that a params file gives this node by name (``plant:`` or
+    ``/plant:``; wildcard sections are shared by every node) and the node does not take: a
+    misspelled parameter would otherwise be silently ignored."""
+    name = node.get_name()
+    known = set(getattr(node, 'fda_parameters', ())) | {'use_sim_time'}
+    for path in params_files(argv):
+        for section, values in _sections(path).items():
+            if section.lstrip('/') != name:
+                continue
+            for key in values:
+                if str(key) not in known and not str(key).startswith('qos_overrides'):
+                    raise FdaError(f'{path}: {section}.ros__parameters.{key}: unknown '
+                                   f'parameter; {name} takes: {", ".join(sorted(known))}')
+
+
+def _params_file_of(argv: Sequence[str], err: FdaError) -> str:
+    """'FILE: ' of the params file that sets the parameter ``err`` is about, else ''."""
+    if not isinstance(err, ParameterError):
+        return ''
+    for path in reversed(params_files(argv)):  # the last file given wins in rcl
+        if any(err.name in values for values in _sections(path).values()):
+            return f'{path}: '
+    return ''
+
+
 def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.0) -> int:
     """The standard main(): spin until done or interrupted, then clean up.
 
@@ -171,11 +269,23 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
     except FdaError as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
-    rclpy.init(args=args)
+    argv = sys.argv if args is None else list(args)
+    try:
+        for path in params_files(argv):
+            read_params_file(path)
+    except FdaError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=args)
+    except _rclpy.RCLError as err:  # e.g. a --params-file rcl cannot parse: it names the file
+        print(f'error: {" ".join(str(err).split())}', file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:
         node = factory()
+        check_params_files(argv, node)
         # One executor for the node's life: rclpy.spin_once(node) adds and removes the node on
         # every call, which costs more than the callbacks of a lock-step step.
         executor = make_executor(batch_period=batch_period)
@@ -185,7 +295,8 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except FdaError as err:
-        print(f'error: {err}', file=sys.stderr)
+        where = _params_file_of(argv, err)
+        print(f'error: {where}{err}', file=sys.stderr)
         code = 2
     finally:
         # A second Ctrl-C (the terminal's, then the launcher's) must not cut the cleanup short:

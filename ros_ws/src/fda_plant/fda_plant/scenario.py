@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 
 from .errors import ExpressionError, ScenarioError
-from .expr import Expression, compile_expression
+from .expr import Expression, compile_expression, evaluate_series
 from .models import LINEAR_IN_CONTROL, MODELS, history_rows, make_model
 from .profiles import PROFILES, FailureProfile
 
@@ -317,11 +317,15 @@ class _Fields:
             raise self.error(name, str(err)) from err
 
 
-def load_scenario(path: str | pathlib.Path, *, overrides: Mapping[str, Any] | None = None
-                  ) -> Scenario:
-    """Read and validate the scenario file ``path``; ``overrides`` maps dotted fields to values."""
+def load_scenario(path: str | pathlib.Path, *, overrides: Mapping[str, Any] | None = None,
+                  override_sources: Mapping[str, str] | None = None) -> Scenario:
+    """Read and validate the scenario file ``path``; ``overrides`` maps dotted fields to values.
+
+    ``override_sources`` maps some of the dotted fields to where their value came from (e.g. a
+    params file): an error in such a field names that source instead of the scenario file."""
     path = pathlib.Path(path)
-    return parse_scenario(_read_text(path), path=str(path), overrides=overrides)
+    return parse_scenario(_read_text(path), path=str(path), overrides=overrides,
+                          override_sources=override_sources)
 
 
 def _read_text(path: pathlib.Path, what: str = '') -> str:
@@ -353,14 +357,30 @@ def _parse_yaml(text: str, path: str):
 
 
 def parse_scenario(text: str, *, path: str = '<scenario>',
-                   overrides: Mapping[str, Any] | None = None) -> Scenario:
+                   overrides: Mapping[str, Any] | None = None,
+                   override_sources: Mapping[str, str] | None = None) -> Scenario:
     """Validate scenario YAML ``text``; see :func:`load_scenario`."""
     raw = _parse_yaml(text, path)
     f = _Fields(path)
     raw = f.mapping(raw, '', DEFAULTS)
     for dotted, value in (overrides or {}).items():
         _set_dotted(raw, dotted, value, f)
-    return _build(raw, f, path)
+    try:
+        return _build(raw, f, path)
+    except ScenarioError as err:
+        source = _override_source(err.field, override_sources or {})
+        if source is None:
+            raise
+        raise ScenarioError(err.reason, path=source, field=err.field) from err
+
+
+def _override_source(field_name: str, sources: Mapping[str, str]) -> str | None:
+    """The source (e.g. a params file) of the override that set ``field_name`` or a field it
+    lies in, or None when the scenario file itself gave it."""
+    for dotted, source in sources.items():
+        if field_name == dotted or field_name.startswith((dotted + '.', dotted + '[')):
+            return source
+    return None
 
 
 def _set_dotted(raw: dict, dotted: str, value: Any, f: _Fields) -> None:
@@ -504,6 +524,17 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         reference_r = f.expression(ref['r'], 'reference.r', allow_signals=False)
     reference_a = tuple(f.numbers(ref['a'], 'reference.a'))
     reference_y_initial = f.numbers(ref['y_initial'], 'reference.y_initial')
+    for i, r in enumerate(r_per_output or (reference_r,)):
+        # r(k) is computed for the whole run by every node: a value it cannot take at some k
+        # is an error of the file, found here rather than by each node at start-up.
+        where = f'reference.r[{i}]' if r_per_output else 'reference.r'
+        try:
+            values = evaluate_series(r, range(steps + 1))
+        except ExpressionError as err:
+            raise f.error(where, str(err)) from err
+        bad = next((k for k, v in enumerate(values) if not math.isfinite(v)), None)
+        if bad is not None:
+            raise f.error(where, f'r({bad}) = {values[bad]} is not finite')
 
     regulator = f.mapping(raw['regulator'], 'regulator', DEFAULTS['regulator'])
     raw['regulator'] = regulator
@@ -715,6 +746,8 @@ def _diagnosis(raw: dict, f: _Fields, path: str, nominal) -> DiagnosisSpec:
             bank_file = pathlib.Path(path).resolve().parent / bank_file
         bank_path = str(bank_file)
         diag['bank'] = bank_path  # the dumped scenario must find it from the run folder too
+        if not bank_file.is_file():
+            raise f.error('diagnosis.bank', f'no bank file {bank_path}')
         bank = load_bank(bank_file, n_outputs=nominal.n_outputs,
                          n_inputs=nominal.n_inputs, default_threshold=threshold)
     if enabled and diag['bank'] is None and use_bank:
