@@ -9,6 +9,7 @@ from fda_diagnosis.diagnosis import DiagnosisCore
 from fda_plant.build import make_plant, make_reference
 from fda_plant.loop import PlantLoop
 from fda_plant.scenario import Scenario
+from fda_plant.sensors import MEASUREMENT_OK, measurement_status
 from fda_regulator.nominal import NominalPredictor
 from fda_regulator.regulator import Regulator
 
@@ -24,7 +25,8 @@ def simulate(scenario: Scenario) -> dict:
     detector = make_detector(kind=scenario.detector_type, window=scenario.detector_window,
                              threshold=scenario.detector_threshold,
                              evaluate_every=scenario.detector_every,
-                             forced_alarm_step=scenario.forced_alarm_step)
+                             forced_alarm_step=scenario.forced_alarm_step,
+                             output_range=scenario.output_range)
     y_desired = make_reference(scenario)
     regulator = Regulator(scenario)
     # chapter VI: the detector compares y with the nominal model's ny(k) (6.1), and the
@@ -48,6 +50,9 @@ def simulate(scenario: Scenario) -> dict:
     out['searched'] = np.zeros(n, dtype=bool)
     out['source'] = np.zeros(n, dtype=int)
     out['status'] = np.zeros(n + 1, dtype=int)
+    out['sensor_fault'] = np.zeros(n + 1, dtype=bool)
+    out['held'] = np.zeros(n, dtype=bool)
+    out['estimator_fallback'] = np.zeros(n, dtype=bool)
     out['matched'] = [''] * (n + 1)
     out['residual'] = np.full(n + 1, np.nan)
     n_bank = len(diagnosis.names) if diagnosis else 0
@@ -61,15 +66,18 @@ def simulate(scenario: Scenario) -> dict:
         out['failure_output'][k] = sample.failure_output
         out['y_desired'][k] = y_desired[k]
         reference = y_desired[k]
-        if predictor is not None:
-            reference = predictor.update(sample.y, sample.u_applied)
+        if predictor is not None:  # as the detector node does
+            usable = measurement_status(sample.y, scenario.output_range) == MEASUREMENT_OK
+            reference = predictor.update(sample.y, sample.u_applied, usable=usable)
         detection = detector.update(k, sample.y[channels], reference[channels])
+        out['sensor_fault'][k] = detection.sensor_fault
         out['alarm'][k] = detection.alarm
         out['metric'][k] = detection.metric
         status = None
         if diagnosis is not None:
             d = diagnosis.step(k, y=sample.y, u_previous=sample.u_applied,
-                               nominal_prediction=reference, alarm=detection.alarm)
+                               nominal_prediction=reference, alarm=detection.alarm,
+                               usable=not detection.sensor_fault)
             status, matched = d.status, d.matched
             out['status'][k], out['matched'][k] = status, matched
             out['model_scores'][k] = d.scores
@@ -88,6 +96,8 @@ def simulate(scenario: Scenario) -> dict:
         out['inequality_held'][k] = decision.inequality_held
         out['searched'][k] = decision.law == 'search'
         out['source'][k] = decision.source
+        out['held'][k] = decision.sensor_fault
+        out['estimator_fallback'][k] = decision.estimator_fallback
         for key in ('estimator_output', 'estimator_error', 'sliding_surface', 'boundary_layer'):
             values = getattr(decision, key)
             if values:

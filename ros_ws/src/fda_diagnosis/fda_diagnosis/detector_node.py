@@ -12,7 +12,7 @@ from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
 from fda_regulator.nominal import NominalPredictor
 from rclpy.node import Node
 
-from .detectors import make_detector
+from .detectors import MEASUREMENT_OK, make_detector, measurement_status
 
 PARAMS = (SCENARIO,)
 
@@ -28,13 +28,18 @@ class DetectorNode(Node):
                                       window=scenario.detector_window,
                                       threshold=scenario.detector_threshold,
                                       evaluate_every=scenario.detector_every,
-                                      forced_alarm_step=scenario.forced_alarm_step)
+                                      forced_alarm_step=scenario.forced_alarm_step,
+                                      output_range=scenario.output_range)
         self.y_desired = make_reference(scenario)
         # (6.1) compares y(k) with the nominal model's ny(k) instead of y_d(k)
         residual = scenario.detector_type.startswith('residual')
         self.predictor = NominalPredictor(scenario) if residual else None
         # (3.57) over the controlled outputs (tanks 1 and 2 of the three-tank benchmark)
-        self.channels = list(scenario.model().controlled_outputs)
+        model = scenario.model()
+        self.channels = list(model.controlled_outputs)
+        self.shape = (model.n_outputs, model.n_inputs)
+        self.output_range = scenario.output_range
+        self.malformed = 0  # samples of the wrong shape, or with a non-finite u(k-1): dropped
         self.next_step = 0
         self._msg = FaultStatus()
         self._msg.threshold = scenario.detector_threshold
@@ -47,10 +52,14 @@ class DetectorNode(Node):
     def _health(self) -> tuple:
         from diagnostic_msgs.msg import DiagnosticStatus
         m = self._msg
-        level = DiagnosticStatus.WARN if m.alarm else DiagnosticStatus.OK
-        return level, ('alarm' if m.alarm else 'healthy') + f' at step {m.step}', {
+        level = DiagnosticStatus.WARN if m.alarm or m.sensor_fault else DiagnosticStatus.OK
+        what = 'alarm' if m.alarm else 'healthy'
+        if m.sensor_fault:
+            what = 'sensor fault (y unusable; decision held), ' + what
+        return level, what + f' at step {m.step}', {
             'step': m.step, 'metric': m.metric, 'threshold': m.threshold,
-            'first_alarm_step': m.first_alarm_step}
+            'first_alarm_step': m.first_alarm_step, 'sensor_fault_steps': m.sensor_fault_steps,
+            'malformed_samples': self.malformed}
 
     def on_output(self, msg: PlantOutput) -> None:
         if msg.step < self.next_step:
@@ -58,22 +67,37 @@ class DetectorNode(Node):
             if msg.step == self.next_step - 1:
                 self.status_pub.publish(self._msg)
             return
-        k = msg.step
-        n_y = len(msg.y)
-        y_desired = self.y_desired[k] if k < len(self.y_desired) else np.full(n_y, np.nan)
-        y = np.asarray(msg.y)
-        if self.predictor is not None:
-            y_desired = self.predictor.update(y, np.asarray(msg.u_applied))
-        detection = self.detector.update(k, y[self.channels], y_desired[self.channels])
-        self.next_step = k + 1
+        detection, y_desired = self.evaluate(msg.step, msg.y, msg.u_applied)
+        if detection is None:
+            return
+        self.next_step = msg.step + 1
         out = self._msg
         stamp(self, out.header)
-        out.step = k
+        out.step = detection.step
         out.alarm = detection.alarm
         out.first_alarm_step = detection.first_alarm_step
         out.metric = detection.metric
         out.y_desired = y_desired.tolist()
+        out.measurement = detection.measurement
+        out.sensor_fault = detection.sensor_fault
+        out.sensor_fault_steps = detection.sensor_fault_steps
         self.status_pub.publish(out)
+
+    def evaluate(self, k: int, y, u_applied):
+        """The detection of step k from the sample's y(k) and u(k-1), and the y_d(k) (or ny(k))
+        it compared with; (None, None) for a malformed sample, which is dropped and counted
+        (only a broken publisher sends one: the plant's samples have the plant's shape)."""
+        y = np.asarray(y, dtype=float)
+        u_applied = np.asarray(u_applied, dtype=float)
+        if (y.shape != (self.shape[0],) or u_applied.shape != (self.shape[1],)
+                or not np.all(np.isfinite(u_applied)) or k >= len(self.y_desired)):
+            self.malformed += 1
+            return None, None
+        y_desired = self.y_desired[k]
+        if self.predictor is not None:
+            usable = measurement_status(y, self.output_range) == MEASUREMENT_OK
+            y_desired = self.predictor.update(y, u_applied, usable=usable)
+        return self.detector.update(k, y[self.channels], y_desired[self.channels]), y_desired
 
 
 def main(args=None) -> None:

@@ -2,10 +2,13 @@
 range: the tracking error y_d - y of (3.57), or the residual ny - y of (6.1)."""
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from fda_plant.sensors import (MEASUREMENT_NON_FINITE, MEASUREMENT_OK,  # noqa: F401 (re-export)
+                               MEASUREMENT_OUT_OF_RANGE, measurement_status)
 
 
 @dataclass(frozen=True)
@@ -16,6 +19,13 @@ class Detection:
     alarm: bool             # metric > threshold at this evaluation
     metric: float           # Psi of (3.57) (plant units^2); nan until the window is full
     first_alarm_step: int   # -1 while no alarm has fired
+    measurement: int = MEASUREMENT_OK  # class of y(k) (fda_plant.sensors MEASUREMENT_*)
+    sensor_fault_steps: int = 0        # bad measurements so far (count)
+
+    @property
+    def sensor_fault(self) -> bool:
+        """y(k) was unusable: a fault of the sensor; alarm and metric are held from before."""
+        return self.measurement != MEASUREMENT_OK
 
 
 class TrackingMseDetector:
@@ -36,15 +46,22 @@ class TrackingMseDetector:
         evaluation period (samples); the first evaluation is at the first full window.
     forced_alarm_step : int
         A false alarm injected at this step whatever the metric (section 4.1.4); -1: none.
+    output_range : (float, float), optional
+        The sensor's range of y (plant units). Given, a y(k) that is NaN, infinite or outside
+        it is a sensor fault: it is left out of the window and the last decision is held, so
+        a broken sensor is never read as a plant failure. None: every sample counts, and a
+        non-finite one raises the alarm.
     """
 
     name = 'tracking_mse'
 
     def __init__(self, *, window: int, threshold: float, evaluate_every: int = 1,
                  forced_alarm_step: int = -1, name: str = 'tracking_mse',
-                 absolute: bool = False) -> None:
+                 absolute: bool = False, output_range: tuple | None = None) -> None:
         self.name = name
         self.absolute = absolute  # chapter V: |e| instead of e^2
+        self.output_range = output_range
+        self.sensor_fault_steps = 0
         if window < 1 or evaluate_every < 1 or not threshold > 0:
             raise ValueError('window and evaluate_every must be >= 1 and threshold > 0')
         self.window = window
@@ -58,6 +75,15 @@ class TrackingMseDetector:
 
     def update(self, step: int, y, y_desired) -> Detection:
         """Take y(k) and y_d(k) (arrays of shape (n_outputs,)) and decide for step k."""
+        if self.output_range is not None:
+            measurement = measurement_status(y, self.output_range)
+            if measurement == MEASUREMENT_OK and len(y) != len(y_desired):
+                measurement = MEASUREMENT_NON_FINITE  # not a sample of these outputs
+            if measurement != MEASUREMENT_OK:
+                return self._hold(step, measurement)
+            if not np.all(np.isfinite(np.asarray(y_desired, dtype=float))):
+                # no usable comparison (a nominal prediction still made from a bad sample)
+                return self._hold(step, MEASUREMENT_OK)
         err = np.asarray(y_desired, dtype=float) - np.asarray(y, dtype=float)
         sq = float(np.abs(err).sum()) if self.absolute else float(np.dot(err, err))
         if not np.isfinite(sq):
@@ -74,20 +100,36 @@ class TrackingMseDetector:
             first = last.first_alarm_step
             if alarm and first < 0:
                 first = step
-            self._last = Detection(step=step, alarm=alarm, metric=metric, first_alarm_step=first)
+            self._last = Detection(step=step, alarm=alarm, metric=metric, first_alarm_step=first,
+                                   sensor_fault_steps=self.sensor_fault_steps)
         else:
             self._last = Detection(step=step, alarm=last.alarm, metric=last.metric,
-                                   first_alarm_step=last.first_alarm_step)
+                                   first_alarm_step=last.first_alarm_step,
+                                   sensor_fault_steps=self.sensor_fault_steps)
+        return self._forced(step)
+
+    def _forced(self, step: int) -> Detection:
         if step == self.forced_alarm_step:
-            first = self._last.first_alarm_step
-            self._last = Detection(step=step, alarm=True, metric=self._last.metric,
-                                   first_alarm_step=step if first < 0 else first)
+            last = self._last
+            first = last.first_alarm_step
+            self._last = dataclasses.replace(last, alarm=True,
+                                             first_alarm_step=step if first < 0 else first)
         return self._last
+
+    def _hold(self, step: int, measurement: int) -> Detection:
+        """Step k without a usable sample: the last decision holds; the window keeps only
+        good samples."""
+        if measurement != MEASUREMENT_OK:
+            self.sensor_fault_steps += 1
+        self._last = dataclasses.replace(self._last, step=step, measurement=measurement,
+                                         sensor_fault_steps=self.sensor_fault_steps)
+        return self._forced(step)
 
 
 def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: int,
-                  forced_alarm_step: int = -1):
-    """Detector named ``kind`` (see fda_plant.scenario.DETECTORS)."""
+                  forced_alarm_step: int = -1, output_range: tuple | None = None):
+    """Detector named ``kind`` (see fda_plant.scenario.DETECTORS); ``output_range`` (plant
+    units): the sensor's range, beyond which a sample is a sensor fault."""
     if kind in ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs'):
         # (6.1) is the same windowed mean square, of ny(k) - y(k) instead of y_d(k) - y(k): the
         # caller passes the nominal model's prediction ny(k) in place of y_d(k). Chapter V
@@ -95,5 +137,5 @@ def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: i
         return TrackingMseDetector(window=window, threshold=threshold,
                                    evaluate_every=evaluate_every,
                                    forced_alarm_step=forced_alarm_step, name=kind,
-                                   absolute=kind.endswith('_abs'))
+                                   absolute=kind.endswith('_abs'), output_range=output_range)
     raise ValueError(f'unknown detector {kind!r}')

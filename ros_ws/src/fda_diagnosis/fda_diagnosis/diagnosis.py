@@ -147,6 +147,13 @@ class Diagnoser:
         return Diagnosis(step=step, status=self.status, matched=self.matched,
                          scores=scores.tolist(), evaluated=evaluate)
 
+    def hold(self, step: int) -> Diagnosis:
+        """Step k without a usable sample (a sensor fault): the status holds, the window is
+        not touched."""
+        scores = np.sum(self._sq, axis=0) if self._sq else np.zeros(len(self.names))
+        return Diagnosis(step=step, status=self.status, matched=self.matched,
+                         scores=scores.tolist(), evaluated=False)
+
     def _explains(self, name: str, scores: np.ndarray) -> bool:
         i = self.names.index(name)
         return bool(scores[i] < self.thresholds[i])
@@ -215,8 +222,25 @@ class DiagnosisCore:
     def names(self) -> list:
         return self.signatures.names
 
-    def step(self, k: int, *, y, u_previous, nominal_prediction, alarm: bool) -> Diagnosis:
-        """Take y(k), the applied u(k-1), ny(k) and the detector's alarm of step k."""
+    def step(self, k: int, *, y, u_previous, nominal_prediction, alarm: bool,
+             usable: bool = True) -> Diagnosis:
+        """Take y(k), the applied u(k-1), ny(k) and the detector's alarm of step k.
+        ``usable`` False (the detector's sensor fault), or a sample of the wrong shape or not
+        finite: the status holds, and the history keeps y(k-1) in y(k)'s place, so no
+        signature is computed from it."""
+        y = np.asarray(y, dtype=float)
+        u_previous = np.asarray(u_previous, dtype=float)
+        nominal_prediction = np.asarray(nominal_prediction, dtype=float)
+        last_y, last_u = self.history.y[0], self.history.u[0]
+        if not (usable and y.shape == last_y.shape and nominal_prediction.shape == last_y.shape
+                and u_previous.shape == last_u.shape and np.all(np.isfinite(y))
+                and np.all(np.isfinite(u_previous))
+                and np.all(np.isfinite(nominal_prediction))):
+            self.history.push_input(u_previous if u_previous.shape == last_u.shape
+                                    and np.all(np.isfinite(u_previous)) else last_u.copy())
+            self.history.push_output(last_y.copy())
+            self._k = k
+            return self.diagnoser.hold(k)
         self.history.push_input(u_previous)
         self.history.push_output(y)
         residual = float(y[self.channel]) - float(nominal_prediction[self.channel])

@@ -76,7 +76,8 @@ class DiagnosisNode(Node):
             previous = self._msg.status
             d = self.core.step(k, y=np.asarray(output.y), u_previous=np.asarray(output.u_applied),
                                nominal_prediction=np.asarray(status.y_desired),
-                               alarm=status.alarm)
+                               alarm=status.alarm,
+                               usable=status.measurement == FaultStatus.MEASUREMENT_OK)
             self.next_step = k + 1
             out = self._msg
             stamp(self, out.header)

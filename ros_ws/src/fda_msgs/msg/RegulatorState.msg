@@ -15,3 +15,8 @@ bool inequality_held        # (3.8)/(3.9) held at the searched u(k) (false if no
 float64 compute_time        # wall time spent computing u(k) (s)
 bool emergency              # the plant has left the controllable region (latched)
 string emergency_reason     # why: surface bound exceeded, actuator saturated, estimator diverged
+bool sensor_fault           # y(k) unusable (NaN, inf, outside plant.output_range): the last
+                            # command is held and the estimator is not trained on it
+bool estimator_fallback     # the on-line estimator diverged (non-finite weights or output, or
+                            # its u(k) beyond the actuator limits too long): nominal control
+string fallback_reason      # why and at which step the fallback happened; empty while none

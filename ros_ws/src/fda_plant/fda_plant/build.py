@@ -27,7 +27,8 @@ def make_plant(scenario: Scenario):
                           noise_std=scenario.noise_std, noise_bursts=scenario.noise_bursts,
                           u_limits=scenario.u_limits,
                           seed=scenario.seed, state_limit=scenario.state_limit,
-                          uncertainty=scenario.uncertainty)
+                          uncertainty=scenario.uncertainty,
+                          sensor_faults=scenario.sensor_faults)
 
 
 def make_reference(scenario: Scenario) -> np.ndarray:

@@ -11,6 +11,7 @@ from .errors import ExpressionError
 from .expr import Expression
 from .models import history_rows
 from .profiles import FailureProfile
+from .sensors import apply_sensor_faults
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ class SimulatedPlant:
     def __init__(self, *, model, failures: Sequence[Failure] = (), y_initial=(),
                  noise_std: float = 0.0, noise_bursts=(), u_limits=(-np.inf, np.inf),
                  seed: int = 0,
-                 state_limit: float = 1e6, uncertainty=()) -> None:
+                 state_limit: float = 1e6, uncertainty=(), sensor_faults=()) -> None:
         self.model = model
         self.failures = tuple(failures)
         self.noise_std = float(noise_std)
@@ -63,6 +64,7 @@ class SimulatedPlant:
         self.u_limits = (float(u_limits[0]), float(u_limits[1]))
         self.state_limit = float(state_limit)
         self.uncertainty = np.asarray(uncertainty, dtype=float)
+        self.sensor_faults = tuple(sensor_faults)
         self.state_clipped = 0
         ny, nu = model.n_outputs, model.n_inputs
         y_lags = max([model.output_lags - 1] + [f.dynamics.max_lag['y'] for f in failures])
@@ -90,7 +92,7 @@ class SimulatedPlant:
         for start, end, amplitude in self.noise_bursts:
             if start <= self.k <= end:
                 y = y + self._rng.uniform(-amplitude, amplitude, y.shape)
-        return y.copy()
+        return apply_sensor_faults(y, self.k, self.sensor_faults).copy()
 
     def clip(self, u) -> np.ndarray:
         """Actuator limits; a non-finite command is replaced by 0 before limiting."""

@@ -20,6 +20,8 @@ from .errors import ExpressionError, ScenarioError
 from .expr import Expression, compile_expression, evaluate_series
 from .models import LINEAR_IN_CONTROL, MODELS, history_rows, make_model
 from .profiles import PROFILES, FailureProfile
+from .sensors import KINDS as SENSOR_FAULT_KINDS
+from .sensors import SensorFault
 
 MODES = ('lockstep', 'realtime')
 LAWS = ('nominal', 'first', 'corrective', 'search')
@@ -66,6 +68,8 @@ class EstimatorSpec:
     objective_tolerance: float = 0.0  # LM stops when F decreases by less than this fraction
     damping: str = 'matlab'       # LM damping schedule: 'matlab' (trainbr's) or 'gain_ratio'
     target_average: int = 1  # fy target = mean over blocks of this many samples (chapter V: 10)
+    divergence_steps: int = 0  # the regulated u beyond the actuator limits this many steps in
+    #                            a row: the estimator has diverged (0: only non-finite counts)
 
     @property
     def shared(self) -> bool:
@@ -167,6 +171,8 @@ class Scenario:
     diagnosis: DiagnosisSpec = DiagnosisSpec()
     noise_bursts: tuple = ()  # (from, to, amplitude): uniform noise on y(from) ... y(to)
     motor: dict = field(default_factory=dict)  # DcMotorParams overrides of a dc_motor plant
+    output_range: tuple = (-math.inf, math.inf)  # a healthy sensor's range of y (plant units)
+    sensor_faults: tuple = ()  # fda_plant.sensors.SensorFault: injected bad measurements
     raw: dict = field(repr=False, default_factory=dict)
 
     @property
@@ -189,8 +195,9 @@ DEFAULTS: dict[str, Any] = {
     'period': None,
     'plant': {'model': 'narma', 'params': {}, 'equations': None, 'inputs': None, 'y_initial': [],
               'u_limits': [-1e6, 1e6], 'output_limit': 10.0, 'state_limit': 1e6,
-              'uncertainty': [], 'motor': None},
+              'output_range': None, 'uncertainty': [], 'motor': None},
     'failures': [],
+    'sensor_faults': [],
     'noise': {'std': 0.0},
     'reference': {'r': '0.2*sin(k*pi/100)', 'a': [0.6, 0.2], 'y_initial': []},
     'regulator': {
@@ -200,7 +207,7 @@ DEFAULTS: dict[str, Any] = {
                       'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh',
                       'window': 20, 'max_iterations': 5, 'regularization': True,
                       'warmup': None, 'min_gradient': 1e-7, 'objective_tolerance': 0.0,
-                      'damping': 'matlab', 'target_average': 1},
+                      'damping': 'matlab', 'target_average': 1, 'divergence_steps': None},
         'search': {'learning_rate': 1.0, 'rate_min': 1e-6, 'rate_max': 1e6, 'increase': 1.5,
                    'decrease': 0.5, 'max_iterations': 20, 'u_tolerance': 1e-6,
                    'start': 'compensated'},
@@ -433,6 +440,14 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         raise f.error('plant.u_limits', f'lower limit must be below upper, got {list(u_limits)}')
     output_limit = f.number(plant['output_limit'], 'plant.output_limit', positive=True)
     state_limit = f.number(plant['state_limit'], 'plant.state_limit', positive=True)
+    if plant['output_range'] is None:
+        # The simulated plant is held at |y| <= state_limit; noise may carry a measurement a
+        # little past it, so a sensor reads nonsense only an order of magnitude beyond.
+        output_range = (-10.0 * state_limit, 10.0 * state_limit)
+    else:
+        output_range = tuple(f.numbers(plant['output_range'], 'plant.output_range', length=2))
+        if not output_range[0] < output_range[1]:
+            raise f.error('plant.output_range', f'need low < high, got {list(output_range)}')
     uncertainty = tuple(f.numbers(plant['uncertainty'], 'plant.uncertainty'))
     if uncertainty and len(uncertainty) != nominal.n_outputs:
         raise f.error('plant.uncertainty', f'expected {nominal.n_outputs} bounds, one per output, '
@@ -487,6 +502,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
                 item['bank_model'], f'{where}.bank_model'),
             kind='brake' if dynamics == 'load' else 'output'))
 
+    sensor_faults = _sensor_faults(raw, f, nominal.n_outputs)
     noise = raw['noise'] = f.mapping(raw['noise'], 'noise',
                                      {'std': None, 'variance': None, 'bursts': []})
     if not isinstance(noise['bursts'], list):
@@ -638,7 +654,10 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         damping=f.choice(est['damping'], 'regulator.estimator.damping',
                          ('matlab', 'gain_ratio')),
         target_average=f.integer(est['target_average'], 'regulator.estimator.target_average',
-                                 low=1, high=100_000))
+                                 low=1, high=100_000),
+        divergence_steps=0 if est['divergence_steps'] is None else f.integer(
+            est['divergence_steps'], 'regulator.estimator.divergence_steps', low=1,
+            high=10_000_000))
     if estimator.target_average > 1 and estimator_type != 'backprop':
         raise f.error('regulator.estimator.target_average', 'block-averaged targets are for '
                       "the back-propagation estimator (chapter V); the LM window averages "
@@ -728,7 +747,36 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         emergency_surface_bound=surface_bound, emergency_saturation_steps=saturation_steps,
         estimator=estimator, corrective=corrective, detector_type=detector_type,
         detector_window=window, detector_threshold=threshold, detector_every=every,
-        forced_alarm_step=forced, diagnosis=diagnosis, motor=motor, raw=raw)
+        forced_alarm_step=forced, diagnosis=diagnosis, motor=motor,
+        output_range=output_range,
+        sensor_faults=sensor_faults, raw=raw)
+
+
+def _sensor_faults(raw: dict, f: _Fields, n_outputs: int) -> tuple:
+    """The injected bad measurements of ``sensor_faults:`` (see :mod:`fda_plant.sensors`)."""
+    if not isinstance(raw['sensor_faults'], list):
+        raise f.error('sensor_faults', 'expected a list of {step, duration, kind, value, '
+                      'channel}')
+    faults = []
+    for i, item in enumerate(raw['sensor_faults']):
+        where = f'sensor_faults[{i}]'
+        item = raw['sensor_faults'][i] = f.mapping(
+            item, where, {'step': None, 'duration': 1, 'kind': None, 'value': None,
+                          'channel': None})
+        for key in ('step', 'kind'):
+            if item[key] is None:
+                raise f.error(f'{where}.{key}', 'required')
+        kind = f.choice(item['kind'], f'{where}.kind', SENSOR_FAULT_KINDS)
+        if (kind == 'value') != (item['value'] is not None):
+            raise f.error(f'{where}.value', "required with kind 'value', and only with it")
+        channel = -1 if item['channel'] is None else f.integer(
+            item['channel'], f'{where}.channel', low=0, high=n_outputs - 1)
+        faults.append(SensorFault.make(
+            step=f.integer(item['step'], f'{where}.step', low=0),
+            duration=f.integer(item['duration'], f'{where}.duration', low=1),
+            kind=kind, channel=channel,
+            value=None if item['value'] is None else f.number(item['value'], f'{where}.value')))
+    return tuple(faults)
 
 
 def _diagnosis(raw: dict, f: _Fields, path: str, nominal) -> DiagnosisSpec:

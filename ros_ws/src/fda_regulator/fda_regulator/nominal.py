@@ -298,9 +298,11 @@ class NominalPredictor:
                                      model.n_inputs, scenario.y_initial)
         self._started = False
 
-    def update(self, y, u_previous) -> np.ndarray:
+    def update(self, y, u_previous, *, usable: bool = True) -> np.ndarray:
         """Take y(k) and the u(k-1) the plant applied; return ny(k), shape (n_outputs,)
-        (y(0) itself at k = 0: no prediction exists)."""
+        (y(0) itself at k = 0: no prediction exists). ``usable`` False: y(k) is a sensor
+        fault; the history takes ny(k) in its place (or keeps y(k-1)), so that later
+        predictions are not made from it."""
         y = np.asarray(y, dtype=float)
         if self._started:
             u_previous = np.asarray(u_previous, dtype=float)
@@ -309,6 +311,9 @@ class NominalPredictor:
             self.history.push_input(u_previous)
         else:
             predicted = y.copy()
+        if not usable:
+            y = predicted if np.all(np.isfinite(predicted)) else self.history.y[0].copy()
+            predicted = np.full_like(predicted, np.nan)  # nothing to compare y(k) with
         self.controller.observe(y)
         self.history.push_output(y)
         self._started = True

@@ -17,6 +17,7 @@ import numpy as np
 from fda_plant.build import make_reference
 from fda_plant.history import SignalHistory
 from fda_plant.scenario import Scenario
+from fda_plant.sensors import MEASUREMENT_OK, measurement_status
 
 from .estimator import OnlineMlp
 from .laws import CorrectiveLaw, CorrectiveParams, first_law_target, sliding_surface
@@ -51,6 +52,9 @@ class Decision:
     inequality_held: bool = False   # (3.8)/(3.9) held at the searched u(k)
     emergency: bool = False
     emergency_reason: str = ''
+    sensor_fault: bool = False       # y(k) unusable: the last command held, nothing trained
+    estimator_fallback: bool = False  # the estimator diverged: the nominal controller drives
+    fallback_reason: str = ''
 
 
 class Regulator:
@@ -78,6 +82,20 @@ class Regulator:
         lags += [max(e.max_lag['y'], e.max_lag['u']) for e in self._model_inputs()]
         depth = 2 + max([0] + lags)
         self.history = SignalHistory(depth, ny, nu, scenario.y_initial)
+        self.depth = depth
+        # sensor faults: a bad y(k) never enters the histories, and the estimator trains again
+        # only once every sample of its training pattern is a real measurement
+        self.output_range = scenario.output_range
+        self.sensor_fault_steps = 0
+        self._clean_steps = depth
+        self._last_source = NOMINAL
+        # estimator divergence: non-finite weights or output, or its u(k) beyond the actuator
+        # limits divergence_steps steps in a row (0: that test off) -> the nominal controller
+        self.divergence_steps = spec.divergence_steps
+        self.fallback_reason = ''
+        self.fallback_step = -1
+        self._beyond_run = 0
+        self.blocked_commands = 0   # non-finite commands replaced before leaving the regulator
         # estimator inputs: at offset 0 for nfy(k+1) (u(k) the candidate), offset 1 to train
         self.estimator_inputs = [InputMap(group, nu) for group in spec.inputs]
         self.estimators: list | None = None
@@ -202,6 +220,7 @@ class Regulator:
                 self.corrective.append(CorrectiveLaw(params, a=self.a, dt=self.dt))
         self.estimator_start_step = step
         self._target_block, self._block_target, self._first_block = [], None, True
+        self.fallback_reason, self._beyond_run = '', 0   # a fresh estimator
         if self.first_estimator_step < 0:
             self.first_estimator_step = step
         self.samples_seen = 0
@@ -210,6 +229,8 @@ class Regulator:
         if u_applied is None or self._predicted is None:
             return
         applied = np.asarray(u_applied, dtype=float)
+        if applied.shape != self.history.u[0].shape or not np.all(np.isfinite(applied)):
+            return  # not what a plant applies: keep the command the regulator sent
         if np.array_equal(applied, self.history.u[0]):
             return
         # y(k-1) is still the newest sample: redo N^y(k) with what the plant really applied, as
@@ -223,10 +244,61 @@ class Regulator:
         """Take y(step) without deciding (real time: its fault status came too late). The
         plant holds the last command over this step, and the histories say so."""
         self._take_applied(step, u_applied)
+        if self._measurement(y) != MEASUREMENT_OK:
+            y = self._substitute()
+            self._clean_steps = 0
+        else:
+            self._clean_steps += 1
         self._observe(y)
         held = self.history.u[0].copy()
         self._predicted = self._predict_nominal(step, held)
         self.history.u.appendleft(held)
+
+    def _measurement(self, y) -> int:
+        return measurement_status(y, self.output_range, n_outputs=self.model.n_outputs)
+
+    def _substitute(self) -> np.ndarray:
+        """What stands in the histories for an unusable y(k): the nominal model's prediction
+        of it, else y(k-1). It keeps the histories one row per step; the estimator is not
+        trained on any pattern holding it (see :attr:`depth`)."""
+        predicted = self._predicted
+        if predicted is not None and np.all(np.isfinite(predicted)):
+            return np.array(predicted, dtype=float)
+        return self.history.y[0].copy()
+
+    def _hold(self, step: int, u_applied, start: float) -> Decision:
+        """y(k) is a sensor fault (NaN, infinite, out of the sensor's range): hold the last
+        command, train nothing, and keep the bad sample out of every history."""
+        self._take_applied(step, u_applied)
+        self._observe(self._substitute())
+        self._step = step
+        self._clean_steps = 0
+        self.sensor_fault_steps += 1
+        held = self.history.u[0].copy()
+        if not np.all(np.isfinite(held)):
+            held = np.zeros_like(held)
+        held = np.minimum(np.maximum(held, self.u_limits[0]), self.u_limits[1])
+        self._predicted = self._predict_nominal(step, held)
+        self.history.u.appendleft(held.copy())
+        decision = Decision(step=step, u=held, y_desired_next=self._reference(step + 1),
+                            source=self._last_source, law='hold', compute_time=0.0,
+                            sensor_fault=True, estimator_fallback=bool(self.fallback_reason),
+                            fallback_reason=self.fallback_reason,
+                            emergency=bool(self.emergency_reason),
+                            emergency_reason=self.emergency_reason)
+        decision.compute_time = time.perf_counter() - start
+        return decision
+
+    def _reference(self, k: int) -> np.ndarray:
+        return self.y_desired[min(max(k, 0), len(self.y_desired) - 1)]
+
+    def _diverge(self, k: int, why: str) -> None:
+        """The estimator diverged: the nominal controller takes over (latched until a fresh
+        estimator starts), and the emergency says so."""
+        if not self.fallback_reason:
+            self.fallback_reason, self.fallback_step = f'{why} at step {k}', k
+        if self.estimator_diverged_step < 0:
+            self.estimator_diverged_step = k
 
     def _observe(self, y) -> np.ndarray:
         """Take y(k) into every history: the nominal controller's, the post-failure
@@ -251,12 +323,15 @@ class Regulator:
         the plant reports it applied (in real time it holds the last command over a missed
         deadline), so the estimator never trains on a command that did not act."""
         start = time.perf_counter()
+        if self._measurement(y) != MEASUREMENT_OK:
+            return self._hold(step, u_applied, start)
+        self._clean_steps += 1
         self._take_applied(step, u_applied)
         y = self._observe(y)
         k = self._step = step
-        yd = self.y_desired[k]
-        yd_prev = self.y_desired[k - 1] if k > 0 else self.y_desired[0]
-        yd_next = self.y_desired[k + 1]
+        yd = self._reference(k)
+        yd_prev = self._reference(k - 1)
+        yd_next = self._reference(k + 1)
         y_prev = self.history.y[1]  # y(k-1): the history's y(0), y(-1), ... rows
         surface = [sliding_surface(y_desired=yd[c], y_desired_prev=yd_prev[c], y=y[c],
                                    y_prev=y_prev[c], a=self.a, dt=self.dt)
@@ -283,20 +358,42 @@ class Regulator:
         if action is not None:
             u = action(yd_next, yd)
             decision.source, decision.law = POST_FAILURE, f'post_failure:{matched}'
-        elif self.estimators is None:
+        elif self.estimators is None or self.fallback_reason:
             u = self.nominal.command(yd_next, yd, free_gain=self._free_gain())
         else:
             u = self._accommodate(k, y, yd, yd_next, surface, decision)
+        u = np.asarray(u, dtype=float)
+        if decision.source == REGULATOR:
+            self._watch_divergence(k, u)
+        if not np.all(np.isfinite(u)):
+            # No NaN or inf ever leaves the regulator: the nominal law, else the last command.
+            self.blocked_commands += 1
+            u = np.asarray(self.nominal.command(yd_next, yd, free_gain=self._free_gain()),
+                           dtype=float)
+            if not np.all(np.isfinite(u)):
+                u = self.history.u[0].copy()
+            decision.source, decision.law = NOMINAL, 'nominal'
+        decision.estimator_fallback = bool(self.fallback_reason)
+        decision.fallback_reason = self.fallback_reason
         # The actuator limits bind the command here already: the plant would clip it anyway, and
         # the nominal prediction behind fy(k+1) must use the u the plant really applies, or the
         # estimator learns the clipping as a failure.
-        u = np.asarray(u, dtype=float)
         decision.u = np.minimum(np.maximum(u, self.u_limits[0]), self.u_limits[1])
+        self._last_source = decision.source
         self._watch_controllability(k, surface, decision, raw=u)
         self._predicted = self.nominal_model.predict(decision.u)[0]
         self.history.u.appendleft(decision.u.copy())
         decision.compute_time = time.perf_counter() - start
         return decision
+
+    def _watch_divergence(self, k: int, u: np.ndarray) -> None:
+        """The regulator's u(k) beyond the actuator limits ``divergence_steps`` steps in a row
+        (or not finite): its estimator has diverged."""
+        low, high = self.u_limits
+        beyond = any(not low <= v <= high for v in u.tolist())   # NaN counts as beyond
+        self._beyond_run = self._beyond_run + 1 if beyond else 0
+        if self.divergence_steps and self._beyond_run >= self.divergence_steps:
+            self._diverge(k, f'|u| beyond the actuator limits for {self._beyond_run} steps')
 
     def _free_gain(self):
         return getattr(self.nominal_model, 'free_gain', None)
@@ -389,7 +486,8 @@ class Regulator:
         return np.concatenate(values), np.vstack(jacs) if jacobian else None
 
     def _accommodate(self, k, y, yd, yd_next, surface, decision) -> np.ndarray:
-        errors = self._train(y, k)
+        # after a sensor fault, train only on patterns made of real measurements
+        errors = self._train(y, k) if self._clean_steps >= self.depth else []
         sampler = self.history.sampler(0)
         for inputs in self.estimator_inputs:
             inputs.begin(k, sampler)
@@ -400,10 +498,11 @@ class Regulator:
             return u_nominal
         estimates, _ = self._estimate(k, self._held_u())
         estimates = estimates.tolist()
-        if not all(map(math.isfinite, estimates + errors)):
+        if not all(map(math.isfinite, estimates + errors)) or not all(
+                _finite(net) for net in self.estimators):
             # A diverged estimator must not reach the actuator: the nominal law takes over.
-            self.estimator_diverged_step = k if self.estimator_diverged_step < 0 else \
-                self.estimator_diverged_step
+            self._diverge(k, 'estimator weights or output not finite')
+            decision.estimator_fallback = True
             return u_nominal
         decision.estimator_error = errors
         decision.source = REGULATOR
@@ -468,3 +567,9 @@ class Regulator:
         decision.search_iterations = result.iterations
         decision.inequality_held = result.held
         return result.u
+
+
+def _finite(net) -> bool:
+    """All weights of an on-line estimator (back-propagation MLP or LM window) finite."""
+    finite = getattr(net, 'finite', None) or net.network.finite
+    return bool(finite())

@@ -3,13 +3,13 @@ from __future__ import annotations
 
 import sys
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fda_msgs.msg import (ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput,
                           RegulatorState)
-from fda_plant.ros_common import (SCENARIO, Param, declare, node_scenario, publisher, run_node,
-                                  stamp, subscription)
-from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, DIAGNOSTICS, EMERGENCY, FAULT_STATUS,
-                              PLANT_OUTPUT, REGULATOR_STATE)
+from fda_plant.ros_common import (SCENARIO, Param, declare, health_reporter, node_scenario,
+                                  publisher, run_node, stamp, subscription)
+from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
+                              REGULATOR_STATE)
 from rclpy.node import Node
 
 from .regulator import Decision, Regulator
@@ -46,9 +46,14 @@ class RegulatorNode(Node):
         self.command_pub = publisher(self, ControlCommand, COMMAND)
         self.state_pub = publisher(self, RegulatorState, REGULATOR_STATE)
         self.emergency_pub = publisher(self, DiagnosticStatus, EMERGENCY)
-        self.diagnostics_pub = publisher(self, DiagnosticArray, DIAGNOSTICS)
         self._emergency_sent = ''
-        self.create_timer(1.0, self.publish_diagnostics)
+        self._fallback_sent = ''
+        self._held = False
+        self.malformed = 0  # samples not of the plant's shape, or past the run: dropped
+        self._shape = (self.regulator.model.n_outputs, self.regulator.model.n_inputs)
+        self._steps = scenario.steps
+        self.publish_diagnostics = health_reporter(self, self._health, name='regulator',
+                                                   hardware_id=scenario.name)
         subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
         subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
         if self.diagnosed:
@@ -57,6 +62,12 @@ class RegulatorNode(Node):
     def on_output(self, msg: PlantOutput) -> None:
         # y(N) needs no command; a motor bridge goes on sampling past the run's N steps
         if msg.final or msg.step >= self.steps:
+            return
+        if (len(msg.y) != self._shape[0] or len(msg.u_applied) != self._shape[1]
+                or msg.step >= self._steps):
+            # Only a broken publisher sends this; a NaN or far-off y(k) of the right shape is
+            # a sensor fault the core handles (it holds the last command).
+            self.malformed += 1
             return
         if msg.step < self.next_step:
             if msg.step == self.next_step - 1:
@@ -135,33 +146,59 @@ class RegulatorNode(Node):
         st.compute_time = d.compute_time
         st.emergency = d.emergency
         st.emergency_reason = d.emergency_reason
+        st.sensor_fault = d.sensor_fault
+        st.estimator_fallback = d.estimator_fallback
+        st.fallback_reason = d.fallback_reason
         self.state_pub.publish(st)
+        changed = d.sensor_fault != self._held or d.fallback_reason != self._fallback_sent
+        if d.sensor_fault != self._held:
+            self._held = d.sensor_fault
+            log = self.get_logger().warning if d.sensor_fault else self.get_logger().info
+            log(f'step {d.step}: ' + ('sensor fault: holding the last command'
+                                      if d.sensor_fault else 'measurements usable again'))
+        if d.fallback_reason != self._fallback_sent:
+            self._fallback_sent = d.fallback_reason
+            if d.fallback_reason:
+                self.get_logger().error(f'estimator fallback to the nominal controller: '
+                                        f'{d.fallback_reason}')
         if d.emergency_reason != self._emergency_sent:
             self._emergency_sent = d.emergency_reason
             self.get_logger().error(f'emergency: {d.emergency_reason}')
             self.emergency_pub.publish(self._status())
+            changed = True
+        if changed:
             self.publish_diagnostics()
 
-    def _status(self) -> DiagnosticStatus:
+    def _health(self) -> tuple:
+        """/diagnostics (through ros_common.health_reporter): ERROR in an emergency (an
+        estimator divergence is one), WARN while a sensor fault holds the command, else OK."""
         reg = self.regulator
         reason = reg.emergency_reason
-        status = DiagnosticStatus(
-            name=f'{self.get_fully_qualified_name()}: regulator',
-            hardware_id=reg.scenario.name,
-            level=DiagnosticStatus.ERROR if reason else DiagnosticStatus.OK,
-            message=f'plant out of the controllable region: {reason}' if reason else
-            f'law {reg.law}, step {self.next_step}')
-        status.values = [KeyValue(key='law', value=reg.law),
-                         KeyValue(key='step', value=str(self.next_step)),
-                         KeyValue(key='estimator_start_step', value=str(reg.estimator_start_step)),
-                         KeyValue(key='emergency_step', value=str(reg.emergency_step))]
-        return status
+        if reason:
+            level = DiagnosticStatus.ERROR
+            message = f'plant out of the controllable region: {reason}'
+            if reg.fallback_reason:
+                message += f'; nominal controller since {reg.fallback_reason}'
+        elif self._held:
+            level, message = DiagnosticStatus.WARN, (
+                f'sensor fault at step {self.next_step - 1}: holding the last command')
+        else:
+            level, message = DiagnosticStatus.OK, f'law {reg.law}, step {self.next_step}'
+        return level, message, {
+            'law': reg.law, 'step': self.next_step,
+            'estimator_start_step': reg.estimator_start_step,
+            'emergency_step': reg.emergency_step,
+            'estimator_fallback_step': reg.fallback_step,
+            'sensor_fault_steps': reg.sensor_fault_steps,
+            'blocked_commands': reg.blocked_commands, 'malformed_samples': self.malformed}
 
-    def publish_diagnostics(self) -> None:
-        """/diagnostics, the standard way ROS tools (rqt_robot_monitor, Foxglove) show health."""
-        array = DiagnosticArray(status=[self._status()])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.diagnostics_pub.publish(array)
+    def _status(self) -> DiagnosticStatus:
+        """The regulator's health as one DiagnosticStatus (the regulator/emergency topic)."""
+        level, message, values = self._health()
+        return DiagnosticStatus(
+            name=f'{self.get_fully_qualified_name()}: regulator',
+            hardware_id=self.regulator.scenario.name, level=level, message=message,
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
 
 def main(args=None) -> None:
