@@ -153,9 +153,11 @@ class RegulatorNode(Node):
         changed = d.sensor_fault != self._held or d.fallback_reason != self._fallback_sent
         if d.sensor_fault != self._held:
             self._held = d.sensor_fault
-            log = self.get_logger().warning if d.sensor_fault else self.get_logger().info
-            log(f'step {d.step}: ' + ('sensor fault: holding the last command'
-                                      if d.sensor_fault else 'measurements usable again'))
+            if d.sensor_fault:   # (rclpy wants one severity per call site)
+                self.get_logger().warning(f'step {d.step}: sensor fault: holding the last '
+                                          'command')
+            else:
+                self.get_logger().info(f'step {d.step}: measurements usable again')
         if d.fallback_reason != self._fallback_sent:
             self._fallback_sent = d.fallback_reason
             if d.fallback_reason:
