@@ -39,6 +39,7 @@ class DetectorNode(Node):
         self.channels = list(model.controlled_outputs)
         self.shape = (model.n_outputs, model.n_inputs)
         self.output_range = scenario.output_range
+        self.steps = scenario.steps
         self.malformed = 0  # samples of the wrong shape, or with a non-finite u(k-1): dropped
         self.next_step = 0
         self._msg = FaultStatus()
@@ -90,7 +91,7 @@ class DetectorNode(Node):
         y = np.asarray(y, dtype=float)
         u_applied = np.asarray(u_applied, dtype=float)
         if (y.shape != (self.shape[0],) or u_applied.shape != (self.shape[1],)
-                or not np.all(np.isfinite(u_applied)) or k >= len(self.y_desired)):
+                or not np.all(np.isfinite(u_applied)) or k > self.steps):
             self.malformed += 1
             return None, None
         y_desired = self.y_desired[k]

@@ -32,6 +32,7 @@ class DiagnosisNode(Node):
         self.core = DiagnosisCore(self.scenario)
         self.next_step = 0
         self.skipped = 0
+        self.malformed = 0
         self._outputs: dict[int, PlantOutput] = {}
         self._statuses: dict[int, FaultStatus] = {}
         self._msg = DiagnosisStatus()
@@ -43,6 +44,9 @@ class DiagnosisNode(Node):
         subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
 
     def on_output(self, msg: PlantOutput) -> None:
+        if msg.step > self.scenario.steps:
+            self.malformed += 1   # not a step of this run: only a broken publisher sends it
+            return
         if msg.step < self.next_step:
             if msg.step == self.next_step - 1:
                 self.status_pub.publish(self._msg)  # a re-sent sample: the same answer
@@ -51,6 +55,9 @@ class DiagnosisNode(Node):
         self.try_step()
 
     def on_status(self, msg: FaultStatus) -> None:
+        if msg.step > self.scenario.steps:
+            self.malformed += 1
+            return
         if msg.step >= self.next_step:
             self._statuses[msg.step] = msg
             self.try_step()
@@ -97,7 +104,8 @@ class DiagnosisNode(Node):
         message = STATUS_NAMES.get(m.status, '?') + (f': {m.matched_model}'
                                                      if m.matched_model else '')
         return LEVELS.get(m.status, DiagnosticStatus.OK), message, {
-            'step': m.step, 'matched_model': m.matched_model, 'skipped_steps': self.skipped}
+            'step': m.step, 'matched_model': m.matched_model, 'skipped_steps': self.skipped,
+            'malformed_samples': self.malformed}
 
 
 def main(args=None) -> None:

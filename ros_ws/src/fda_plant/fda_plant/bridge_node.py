@@ -27,6 +27,7 @@ from .ros_common import Param, declare, health_reporter, publisher, run_node, su
 from .topics import COMMAND, PLANT_OUTPUT
 
 _DEFAULTS = BridgeConfig()
+_INT64_MAX = 2 ** 63 - 1
 PARAMS = (
     Param('joint', _DEFAULTS.joint, 'name of the motor joint in the joint states'),
     Param('joint_states_topic', JOINT_STATES, 'driver topic of sensor_msgs/JointState'),
@@ -105,7 +106,10 @@ class BridgeNode(Node):
 
     def on_command(self, msg: ControlCommand) -> None:
         u = msg.u[0] if len(msg.u) else math.nan
-        self._send(self.bridge.command(u, time.monotonic(), msg.step))
+        # a uint64 step past int64 is no step of a run (and would not fit the int64
+        # command_step of PlantOutput): the command counts, without a step
+        step = msg.step if msg.step <= _INT64_MAX else None
+        self._send(self.bridge.command(u, time.monotonic(), step))
 
     def on_timer(self) -> None:
         bridge = self.bridge

@@ -45,6 +45,7 @@ class PlantLoop:
         self.late_ticks = 0
         self._last_tick: float | None = None
         self.stale_commands = 0
+        self.malformed_commands = 0
         self._pending: tuple[int, np.ndarray] | None = None
         self._held = plant.clip(np.zeros(plant.model.n_inputs))
         self._last = self._sample(np.zeros(plant.model.n_inputs), -1)
@@ -68,9 +69,14 @@ class PlantLoop:
         return self._last
 
     def on_command(self, step: int, u) -> Sample | None:
-        """A command for ``step`` arrived; in lock-step return the new sample if it advanced."""
+        """A command for ``step`` arrived; in lock-step return the new sample if it advanced.
+        A command that is not one number per input is refused and counted
+        (``malformed_commands``); a non-finite or out-of-limit one is limited by the plant."""
         if self.done or step != self.plant.k:
             self.stale_commands += 1
+            return None
+        if np.shape(u) != (self.plant.model.n_inputs,):
+            self.malformed_commands += 1
             return None
         if self.realtime and self._pending is not None and self._pending[0] == step:
             return None  # a re-sent duplicate

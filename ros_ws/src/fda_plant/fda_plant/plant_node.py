@@ -94,6 +94,10 @@ class PlantNode(Node):
             self.publish(self.loop.last_sample)
 
     def on_command(self, msg: ControlCommand) -> None:
+        if not self._started:
+            # no y(0) is out yet, so no regulator has answered one: not a command of this run
+            self.loop.stale_commands += 1
+            return
         sample = self.loop.on_command(msg.step, msg.u)
         if self.loop.realtime and self._tick is None and self.loop.has_pending:
             # The whole chain answered step 0: from here on the plant keeps its own time.
@@ -110,7 +114,8 @@ class PlantNode(Node):
             self._tick.cancel()
 
     def report(self) -> None:
-        wall = (self.get_clock().now() - self._t0).nanoseconds * 1e-9
+        t0 = self._t0 if self._t0 is not None else self.get_clock().now()
+        wall = max((self.get_clock().now() - t0).nanoseconds * 1e-9, 1e-9)
         self.get_logger().info(
             f'done: {self.loop.step} steps in {wall:.3f} s ({self.loop.step / wall:.1f} steps/s), '
             f'deadline misses {self.loop.deadline_misses}, late ticks {self.loop.late_ticks}, '

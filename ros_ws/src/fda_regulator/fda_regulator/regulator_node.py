@@ -77,6 +77,8 @@ class RegulatorNode(Node):
         self.try_step()
 
     def on_status(self, msg: FaultStatus) -> None:
+        if msg.step >= self._steps:
+            return   # no step of this run left to act on: only a broken publisher sends it
         if msg.step > self._newest_alarm[0]:
             self._newest_alarm = (msg.step, msg.first_alarm_step >= 0)
         if msg.step >= self.next_step:
@@ -84,7 +86,7 @@ class RegulatorNode(Node):
             self.try_step()
 
     def on_diagnosis(self, msg: DiagnosisStatus) -> None:
-        if msg.step >= self.next_step:
+        if self.next_step <= msg.step < self._steps:
             self._diagnoses[msg.step] = (int(msg.status), msg.matched_model)
             self.try_step()
 
