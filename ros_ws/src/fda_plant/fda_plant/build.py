@@ -20,7 +20,7 @@ def make_plant(scenario: Scenario):
                  for f in scenario.failures]
         return MotorPlant(model=model, params=params, loads=loads,
                           noise_std=scenario.noise_std, u_limits=scenario.u_limits,
-                          seed=scenario.seed)
+                          seed=scenario.seed, sensor_faults=scenario.sensor_faults)
     failures = [Failure(name=f.name, profile=f.time_profile(), dynamics=f.expression,
                         channel=f.channel) for f in scenario.failures]
     return SimulatedPlant(model=model, failures=failures, y_initial=scenario.y_initial,

@@ -443,10 +443,13 @@ class MotorPlant:
         Voltage limits (V).
     seed : int
         Seed of the measurement noise.
+    sensor_faults : sequence of :class:`fda_plant.sensors.SensorFault`
+        Injected bad speed measurements (the motor itself is not affected).
     """
 
     def __init__(self, *, model, params: DcMotorParams = DcMotorParams(), loads=(),
-                 noise_std: float = 0.0, u_limits=(-90.0, 90.0), seed: int = 0) -> None:
+                 noise_std: float = 0.0, u_limits=(-90.0, 90.0), seed: int = 0,
+                 sensor_faults=()) -> None:
         import dataclasses
 
         import numpy as np
@@ -458,6 +461,7 @@ class MotorPlant:
         self.motor = DcMotor(self.params, seed=seed,
                              v_max=max(abs(self.u_limits[0]), abs(self.u_limits[1]), 1e-9))
         self.loads = tuple(loads)
+        self.sensor_faults = tuple(sensor_faults)
         self.state_clipped = 0
         self.k = 0
         self.brake_fraction = 0.0
@@ -470,8 +474,11 @@ class MotorPlant:
         return self._np.array([self.motor.speed_rpm])
 
     def measure(self):
-        """Measured speed (rpm), shape (1,)."""
-        return self._np.array([self.motor.measure() / RPM])
+        """Measured speed (rpm), shape (1,); what a faulty sensor reports during an injected
+        sensor fault (:mod:`fda_plant.sensors`)."""
+        from .sensors import apply_sensor_faults
+        return apply_sensor_faults(self._np.array([self.motor.measure() / RPM]), self.k,
+                                   self.sensor_faults)
 
     def clip(self, u):
         """Voltage limits; a non-finite command is replaced by 0 V before limiting."""
