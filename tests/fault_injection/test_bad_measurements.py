@@ -9,6 +9,7 @@ estimator hands the plant back to the nominal controller and says so.
 from __future__ import annotations
 
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -316,3 +317,28 @@ def test_graph_reports_the_estimator_fallback_as_error(tmp_path, fault_ledger):
     assert 'not finite' in states[119].fallback_reason
     assert errors and 'nominal controller since' in errors[-1].message
     assert values['estimator_fallback_step'] == str(fallback[0])
+
+
+def test_motor_speed_sensor_fault_chapter_v(fault_ledger):
+    # the dc_motor plant of chapter V under the corrective law: a dead speed sensor (NaN for
+    # 50 samples after the brake load) is held over, not read as a bigger load
+    import yaml
+    raw = yaml.safe_load((pathlib.Path(__file__).resolve().parents[2] / 'scenarios'
+                          / 's5_1_sinusoid.yaml').read_text())
+    raw.update(steps=1500, mode='lockstep')
+    raw['regulator']['law'] = 'corrective'
+    raw['plant']['output_range'] = [-5000.0, 5000.0]
+    clean = simulate(parse_scenario(yaml.safe_dump(raw)))
+    raw['sensor_faults'] = [{'step': 800, 'duration': 50, 'kind': 'nan'}]
+    out = simulate(parse_scenario(yaml.safe_dump(raw)))
+    nan_u = int(np.count_nonzero(~np.isfinite(out['u'])))
+    flagged = np.flatnonzero(out['sensor_fault'])
+    # the motor's loop takes about 4 s (400 samples) to recover from half a second open loop
+    rms, rms_clean = _rms(out, 1300, 1501), _rms(clean, 1300, 1501)
+    ok = nan_u == 0 and list(flagged) == list(range(800, 850)) and rms < 1.5 * rms_clean + 5
+    fault_ledger.record('dc motor: speed sensor NaN for 50 steps', survived=ok,
+                        nan_to_actuator=nan_u,
+                        detail=f'flagged {flagged.size}, rms after {rms:.3g} rpm '
+                        f'(without the fault {rms_clean:.3g})')
+    assert nan_u == 0 and list(flagged) == list(range(800, 850))
+    assert rms < 1.5 * rms_clean + 5
