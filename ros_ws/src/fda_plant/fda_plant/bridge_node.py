@@ -72,6 +72,7 @@ class BridgeNode(Node):
         self.state_sub = subscription(self, JointState, p['joint_states_topic'],
                                       self.on_joint_state, DRIVER_QOS)
         self.command_sub = subscription(self, ControlCommand, COMMAND, self.on_command)
+        self._driver_listens = False
         self._timer = self.create_timer(config.period, self.on_timer)
         self._publish_health = health_reporter(self, self._health)
         self.get_logger().info(
@@ -81,6 +82,13 @@ class BridgeNode(Node):
             f'{config.period:g} s, safe command {config.safe_command}')
 
     def on_joint_state(self, msg: JointState) -> None:
+        if not self._driver_listens:
+            # The graph answers y(0) within milliseconds; until the driver's subscription to
+            # the voltage has matched, those commands would be lost while the graph counts
+            # them applied (the motor would rest through the first steps). Sampling waits.
+            if self.driver_pub.get_subscription_count() < 1:
+                return
+            self._driver_listens = True
         bridge = self.bridge
         was_stale = bridge.stale
         value = bridge.on_joint_state(msg.name, msg.velocity, time.monotonic())
