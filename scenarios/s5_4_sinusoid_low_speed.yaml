@@ -49,3 +49,5 @@ detector:
   type: tracking_abs           # (3.57) with the absolute value (chapter V), window 5
   window: 5
   threshold: 23.0              # rpm: as scripts/identify.sh suggests (22.9; the text: 100)
+  start_step: 100              # the first second, from rest, is no failure (identify.sh
+                               # leaves it out of the threshold too)

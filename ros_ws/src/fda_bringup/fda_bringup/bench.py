@@ -513,7 +513,7 @@ def _case4_memory(path, steps: int, *, steady: bool) -> bool:
     """RSS growth of the core objects stepped ``steps`` times, nothing stored per step; True
     if |y| stayed within the scenario's output limit."""
     import numpy as np
-    from fda_diagnosis.detectors import make_detector
+    from fda_diagnosis.detectors import scenario_detector
     from fda_plant.build import make_plant, make_reference
     from fda_plant.loop import PlantLoop
     from fda_plant.scenario import load_scenario
@@ -523,9 +523,7 @@ def _case4_memory(path, steps: int, *, steady: bool) -> bool:
     s = load_scenario(path, overrides={'steps': steps})
     plant = make_plant(s)
     loop = PlantLoop(plant, steps=s.steps, realtime=False)
-    detector = make_detector(kind=s.detector_type, window=s.detector_window,
-                             threshold=s.detector_threshold, evaluate_every=s.detector_every,
-                             forced_alarm_step=s.forced_alarm_step)
+    detector = scenario_detector(s)
     y_desired = make_reference(s)
     regulator = Regulator(s)
     channels = regulator.controlled

@@ -197,13 +197,11 @@ def preflight(scenario) -> None:
     """Build every node's core once, before the run folder exists: what the scenario file only
     names (NN model files, bank controllers) is read here, so a bad one is an error of the
     user's scenario file (exit code 2) rather than of a node started from the run folder."""
-    from fda_diagnosis.detectors import make_detector
+    from fda_diagnosis.detectors import scenario_detector
     from fda_plant.build import make_plant
     from fda_regulator.regulator import Regulator
     make_plant(scenario)
-    make_detector(kind=scenario.detector_type, window=scenario.detector_window,
-                  threshold=scenario.detector_threshold, evaluate_every=scenario.detector_every,
-                  forced_alarm_step=scenario.forced_alarm_step)
+    scenario_detector(scenario)
     Regulator(scenario)
     if scenario.diagnosis.enabled:
         from fda_diagnosis.diagnosis import DiagnosisCore

@@ -4,7 +4,7 @@ the same y and u bit for bit; use this for tuning, tests and batch studies."""
 from __future__ import annotations
 
 import numpy as np
-from fda_diagnosis.detectors import make_detector
+from fda_diagnosis.detectors import scenario_detector
 from fda_diagnosis.diagnosis import DiagnosisCore
 from fda_plant.build import make_plant, make_reference
 from fda_plant.loop import PlantLoop
@@ -22,11 +22,7 @@ def simulate(scenario: Scenario) -> dict:
     ``estimator_start_step``, ``compute_time`` (N,) s, ``search_iterations``,
     ``inequality_held``, ``searched``, ``source`` (N,)."""
     loop = PlantLoop(make_plant(scenario), steps=scenario.steps, realtime=False)
-    detector = make_detector(kind=scenario.detector_type, window=scenario.detector_window,
-                             threshold=scenario.detector_threshold,
-                             evaluate_every=scenario.detector_every,
-                             forced_alarm_step=scenario.forced_alarm_step,
-                             output_range=scenario.output_range)
+    detector = scenario_detector(scenario)
     y_desired = make_reference(scenario)
     regulator = Regulator(scenario)
     # chapter VI: the detector compares y with the nominal model's ny(k) (6.1), and the

@@ -12,7 +12,7 @@ from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
 from fda_regulator.nominal import NominalPredictor
 from rclpy.node import Node
 
-from .detectors import MEASUREMENT_OK, make_detector, measurement_status
+from .detectors import MEASUREMENT_OK, measurement_status, scenario_detector
 
 PARAMS = (SCENARIO,)
 
@@ -24,12 +24,7 @@ class DetectorNode(Node):
         super().__init__('detector', start_parameter_services=False)
         p = declare(self, PARAMS)
         scenario = node_scenario(p)
-        self.detector = make_detector(kind=scenario.detector_type,
-                                      window=scenario.detector_window,
-                                      threshold=scenario.detector_threshold,
-                                      evaluate_every=scenario.detector_every,
-                                      forced_alarm_step=scenario.forced_alarm_step,
-                                      output_range=scenario.output_range)
+        self.detector = scenario_detector(scenario)
         self.y_desired = make_reference(scenario)
         # (6.1) compares y(k) with the nominal model's ny(k) instead of y_d(k)
         residual = scenario.detector_type.startswith('residual')

@@ -51,14 +51,20 @@ class TrackingMseDetector:
         it is a sensor fault: it is left out of the window and the last decision is held, so
         a broken sensor is never read as a plant failure. None: every sample counts, and a
         non-finite one raises the alarm.
+    start_step : int
+        Samples before this step are not evaluated (the window fills from it): a start-up
+        transient from rest is not a failure (chapter V's motor; the identified threshold
+        leaves out the first second too).
     """
 
     name = 'tracking_mse'
 
     def __init__(self, *, window: int, threshold: float, evaluate_every: int = 1,
                  forced_alarm_step: int = -1, name: str = 'tracking_mse',
-                 absolute: bool = False, output_range: tuple | None = None) -> None:
+                 absolute: bool = False, output_range: tuple | None = None,
+                 start_step: int = 0) -> None:
         self.name = name
+        self.start_step = start_step
         self.absolute = absolute  # chapter V: |e| instead of e^2
         self.output_range = output_range
         self.sensor_fault_steps = 0
@@ -75,6 +81,9 @@ class TrackingMseDetector:
 
     def update(self, step: int, y, y_desired) -> Detection:
         """Take y(k) and y_d(k) (arrays of shape (n_outputs,)) and decide for step k."""
+        if step < self.start_step:
+            self._last = dataclasses.replace(self._last, step=step)
+            return self._forced(step)
         if self.output_range is not None:
             measurement = measurement_status(y, self.output_range)
             if measurement == MEASUREMENT_OK and len(y) != len(y_desired):
@@ -126,10 +135,22 @@ class TrackingMseDetector:
         return self._forced(step)
 
 
+def scenario_detector(scenario):
+    """The detector a scenario describes (its ``detector`` block and ``plant.output_range``)."""
+    return make_detector(kind=scenario.detector_type, window=scenario.detector_window,
+                         threshold=scenario.detector_threshold,
+                         evaluate_every=scenario.detector_every,
+                         forced_alarm_step=scenario.forced_alarm_step,
+                         output_range=scenario.output_range,
+                         start_step=scenario.detector_start_step)
+
+
 def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: int,
-                  forced_alarm_step: int = -1, output_range: tuple | None = None):
+                  forced_alarm_step: int = -1, output_range: tuple | None = None,
+                  start_step: int = 0):
     """Detector named ``kind`` (see fda_plant.scenario.DETECTORS); ``output_range`` (plant
-    units): the sensor's range, beyond which a sample is a sensor fault."""
+    units): the sensor's range, beyond which a sample is a sensor fault; ``start_step``: the
+    first step evaluated."""
     if kind in ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs'):
         # (6.1) is the same windowed mean square, of ny(k) - y(k) instead of y_d(k) - y(k): the
         # caller passes the nominal model's prediction ny(k) in place of y_d(k). Chapter V
@@ -137,5 +158,6 @@ def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: i
         return TrackingMseDetector(window=window, threshold=threshold,
                                    evaluate_every=evaluate_every,
                                    forced_alarm_step=forced_alarm_step, name=kind,
-                                   absolute=kind.endswith('_abs'), output_range=output_range)
+                                   absolute=kind.endswith('_abs'), output_range=output_range,
+                                   start_step=start_step)
     raise ValueError(f'unknown detector {kind!r}')

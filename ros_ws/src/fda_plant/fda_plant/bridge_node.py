@@ -45,6 +45,11 @@ PARAMS = (
           low=1e-4, high=10.0),
     Param('stale_periods', _DEFAULTS.stale_periods,
           'periods without a sensor sample before the stale alarm (count)', low=1, high=10000),
+    Param('start_delay', 0.5,
+          'after the driver subscribes to the voltage, wait this long before the first step '
+          '(s): discovery matches the two ends at different times, and a command sent before '
+          'the driver has matched the bridge is only recovered seconds later', low=0.0,
+          high=60.0),
     Param('safe_command', _DEFAULTS.safe_command,
           'sent while stale or for a non-finite command: zero (0 V) or hold (last voltage)',
           choices=SAFE),
@@ -73,6 +78,8 @@ class BridgeNode(Node):
                                       self.on_joint_state, DRIVER_QOS)
         self.command_sub = subscription(self, ControlCommand, COMMAND, self.on_command)
         self._driver_listens = False
+        self._start_delay = p['start_delay']
+        self._listening_since: float | None = None
         self._timer = self.create_timer(config.period, self.on_timer)
         self._publish_health = health_reporter(self, self._health)
         self.get_logger().info(
@@ -87,6 +94,11 @@ class BridgeNode(Node):
             # the voltage has matched, those commands would be lost while the graph counts
             # them applied (the motor would rest through the first steps). Sampling waits.
             if self.driver_pub.get_subscription_count() < 1:
+                return
+            now = time.monotonic()
+            if self._listening_since is None:
+                self._listening_since = now
+            if now - self._listening_since < self._start_delay:
                 return
             self._driver_listens = True
         bridge = self.bridge

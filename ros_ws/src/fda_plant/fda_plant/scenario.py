@@ -165,6 +165,7 @@ class Scenario:
     detector_threshold: float
     detector_every: int
     forced_alarm_step: int   # injected false alarm (section 4.1.4); -1: none
+    detector_start_step: int = 0  # the first step the detector evaluates (start-up left out)
     plant_equations: tuple = ()   # compiled nominal equations of an 'expression' plant
     plant_inputs: int = 1         # inputs of an 'expression' plant
     reference_r_per_output: tuple = ()  # one r(k) per output, when the file gives a list
@@ -217,7 +218,7 @@ DEFAULTS: dict[str, Any] = {
         'emergency': {'surface_bound': 1.0e4, 'saturation_steps': 20},
     },
     'detector': {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5, 'evaluate_every': 1,
-                 'forced_alarm_step': None},
+                 'forced_alarm_step': None, 'start_step': 0},
     'diagnosis': {'enabled': False, 'bank': None, 'use_bank': True, 'window': 10,
                   'threshold': 5e-6, 'confirm_windows': 2},
 }
@@ -716,6 +717,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
     every = f.integer(det['evaluate_every'], 'detector.evaluate_every', low=1, high=100_000)
     forced = -1 if det['forced_alarm_step'] is None else f.integer(
         det['forced_alarm_step'], 'detector.forced_alarm_step', low=0)
+    detector_start = f.integer(det['start_step'], 'detector.start_step', low=0,
+                               high=MAX_STEPS)
 
     diagnosis = _diagnosis(raw, f, path, nominal)
     known = {e.name for e in diagnosis.bank}
@@ -747,7 +750,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         emergency_surface_bound=surface_bound, emergency_saturation_steps=saturation_steps,
         estimator=estimator, corrective=corrective, detector_type=detector_type,
         detector_window=window, detector_threshold=threshold, detector_every=every,
-        forced_alarm_step=forced, diagnosis=diagnosis, motor=motor,
+        forced_alarm_step=forced, detector_start_step=detector_start, diagnosis=diagnosis,
+        motor=motor,
         output_range=output_range,
         sensor_faults=sensor_faults, raw=raw)
 
