@@ -53,6 +53,10 @@ def test_stale_after_n_periods_sends_the_safe_command_and_recovers():
     assert b.check_stale(0.051) and b.counters.stale_events == 1
     # the alarm stands, but before the first sample there is nothing to make safe
     assert b.stale_command(0.052) is None and b.counters.safe_commands == 0
+    # samples the bridge does not take yet (waiting for the driver) still mean a live sensor
+    w = bridge(period=0.01, stale_periods=5)
+    w.hold_off(0.04)
+    assert not w.check_stale(0.08) and w.step == -1
     assert b.on_joint_state([JOINT], [1.0], 0.06) == pytest.approx(1.0 / RPM)
     assert not b.stale and b.counters.recoveries == 1 and b.recovered_at == 0.06
     for k in range(3):

@@ -201,6 +201,18 @@ class MotorBridge:
         self.value = w / RPM if self.config.units == 'rpm' else float(w)
         return self.value
 
+    def hold_off(self, stamp_s: float) -> None:
+        """A sample arrived at ``stamp_s`` (s) that the bridge does not take yet (it waits for
+        the driver to listen): the sensor is alive, so the staleness clock restarts, but no
+        step begins."""
+        if self.counters.samples:
+            return
+        self._last_data = float(stamp_s)
+        if self.stale:             # the sensor has come (the driver started after the bridge)
+            self.stale = False
+            self.recovered_at = float(stamp_s)
+            self.counters.recoveries += 1
+
     def check_stale(self, now_s: float) -> bool:
         """Whether the sensor data is stale at ``now_s`` (s): no valid sample for more than
         ``stale_periods`` periods. The first detection of an alarm is counted in

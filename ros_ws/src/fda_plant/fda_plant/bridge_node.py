@@ -93,9 +93,10 @@ class BridgeNode(Node):
             # The graph answers y(0) within milliseconds; until the driver's subscription to
             # the voltage has matched, those commands would be lost while the graph counts
             # them applied (the motor would rest through the first steps). Sampling waits.
+            now = time.monotonic()
+            self.bridge.hold_off(now)
             if self.driver_pub.get_subscription_count() < 1:
                 return
-            now = time.monotonic()
             if self._listening_since is None:
                 self._listening_since = now
             if now - self._listening_since < self._start_delay:
