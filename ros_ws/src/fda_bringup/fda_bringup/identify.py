@@ -309,7 +309,7 @@ def identify_bag(bag, *, margin: float = MARGIN, provenance: dict | None = None)
 # -- the ROS run -------------------------------------------------------------------------------
 def _excitation_node(scale: float):
     from fda_msgs.msg import ControlCommand, PlantOutput
-    from fda_plant.ros_common import publisher, subscription
+    from fda_plant.ros_common import command_qos, publisher, subscription
     from fda_plant.topics import COMMAND, PLANT_OUTPUT
     from rclpy.node import Node
 
@@ -318,7 +318,7 @@ def _excitation_node(scale: float):
 
         def __init__(self) -> None:
             super().__init__('excitation', start_parameter_services=False)
-            self.pub = publisher(self, ControlCommand, COMMAND)
+            self.pub = publisher(self, ControlCommand, COMMAND, command_qos())
             self.sub = subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
             self.last_step = -1
             self._msg = ControlCommand(source=ControlCommand.NOMINAL, law=LAW)

@@ -1,18 +1,32 @@
-"""Plant node: publishes y(k) and applies the regulator's u(k), lock-step or in real time."""
+"""Plant node: publishes y(k) and applies the regulator's u(k), lock-step or in real time.
+
+Safety (see docs/scenarios.md, "Plant-side safety"): commands are applied only from the node
+``command_publisher`` (each message's publisher gid is checked against the graph; others are
+rejected and counted in PlantOutput.foreign_commands); every input is made finite and held in
+the scenario's plant.u_limits; after ``command_loss_periods`` periods without a command the
+safe command is applied until commands return (PlantOutput.command_mode SAFE). A watchdog
+(QoS deadline and liveliness events on the commands, plus a start-up timer) reports the
+regulator on /diagnostics as '<plant>: commands from <regulator>': STALE when its commands
+are late or it is not alive, ERROR when the safe command is applied or none ever came.
+"""
 from __future__ import annotations
 
+import math
 import sys
 import time
 
 from fda_msgs.msg import ControlCommand, PlantOutput, PlantTruth
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from .build import make_plant
 from .loop import PlantLoop, Sample
-from .ros_common import (SCENARIO, Param, declare, health_reporter, node_scenario, publisher,
-                         run_node, stamp, subscription)
+from .ros_common import (SCENARIO, Param, command_qos, declare, health_reporter, node_scenario,
+                         publisher, run_node, stamp)
+from .safety import SAFE_COMMANDS, CommandSources
 from .scenario import MODES
 from .topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
+from .verified import VerifiedSubscription, node_of_gid
 
 PARAMS = (
     SCENARIO,
@@ -26,6 +40,18 @@ PARAMS = (
           low=0.01, high=3600.0),
     Param('linger', 2.0, 'after the last sample, keep serving this long, then exit (s)',
           low=0.0, high=3600.0),
+    Param('command_publisher', 'regulator',
+          'node whose commands are applied (relative to the plant\'s namespace, or absolute); '
+          'commands of any other publisher are rejected and counted; empty: no check'),
+    Param('command_loss_periods', 10,
+          'periods without a command after which the safe command is applied (real time: '
+          'ticks; lock-step: resend_timeout periods); 0: never', low=0, high=1_000_000),
+    Param('safe_command', 'zero',
+          'input applied while commands are lost: zero (0 within the actuator limits) or hold '
+          '(the last command from the regulator)', choices=SAFE_COMMANDS),
+    Param('startup_timeout', 10.0,
+          'watchdog: no command within this long after start-up is an ERROR on /diagnostics (s)',
+          low=0.01, high=3600.0),
 )
 
 
@@ -39,7 +65,8 @@ class PlantNode(Node):
         mode = p['mode'] or scenario.mode
         self.period = p['period'] or scenario.period
         self.loop = PlantLoop(make_plant(scenario), steps=scenario.steps,
-                              realtime=mode == 'realtime', period=self.period)
+                              realtime=mode == 'realtime', period=self.period,
+                              loss_periods=p['command_loss_periods'], safe=p['safe_command'])
         self.dt = scenario.dt
         self.expected_subscribers = p['expected_subscribers']
         self.resend_timeout = p['resend_timeout']
@@ -51,11 +78,33 @@ class PlantNode(Node):
         self.output_pub = publisher(self, PlantOutput, PLANT_OUTPUT)
         self.truth_pub = publisher(self, PlantTruth, PLANT_TRUTH)
         self._truth = PlantTruth()
-        self.command_sub = subscription(self, ControlCommand, COMMAND, self.on_command)
+        self.n_inputs = self.loop.plant.model.n_inputs
+        self.nonfinite_commands = 0     # NaN/inf inputs, replaced before the actuator
+        # The watchdog's deadline: the loss period itself (lock-step: the re-send timeout).
+        lock_period = self.period if mode == 'realtime' else self.resend_timeout
+        self.watch_deadline = max(1, p['command_loss_periods']) * lock_period
+        self.command_sub = VerifiedSubscription(
+            self, ControlCommand, COMMAND, self.on_command,
+            command_qos(deadline=self.watch_deadline, lease=2.0),
+            event_callbacks=SubscriptionEventCallbacks(
+                deadline=self.on_deadline_missed, liveliness=self.on_liveliness,
+                use_default_callbacks=False))
+        self.add_waitable(self.command_sub)
+        allowed = p['command_publisher']
+        if allowed and not allowed.startswith('/'):
+            allowed = self.get_namespace().rstrip('/') + '/' + allowed
+        self.sources = CommandSources(allowed, node_of_gid(self, self.command_sub.topic_name))
+        self.watch = {'deadline_missed': 0, 'liveliness_changes': 0, 'alive': 0,
+                      'late': False, 'startup_missed': False}
+        self._startup_timer = self.create_timer(p['startup_timeout'], self.on_startup_timeout)
+        self._reported = (0, 0)          # (losses, resumes) already logged
         self._started = False
         self._last_progress = None
         self._poll = self.create_timer(0.01, self.on_poll)
         health_reporter(self, self._health)
+        self._publish_watch = health_reporter(
+            self, self._watch_health, name=f'commands from {allowed or "any publisher"}',
+            hardware_id=allowed)
         self._tick = None
         self._t0 = None
         self.get_logger().info(f'scenario {scenario.name}: {scenario.steps} steps, {mode}'
@@ -88,17 +137,40 @@ class PlantNode(Node):
         timeout = min(self.resend_timeout, 0.1) if self.loop.step == 0 else self.resend_timeout
         if (self._tick is None and not self.loop.done
                 and (now - self._last_progress).nanoseconds * 1e-9 > timeout):
+            self._last_progress = now
+            # One lock-step period without the command: after command_loss_periods of them
+            # the plant advances on the safe command instead of waiting.
+            sample = self.loop.on_silent_period()
+            if sample is not None:
+                self.publish(sample)
+                return
             # A lost sample would stall the lock-step chain; consumers ignore duplicates.
             self.resends += 1
-            self._last_progress = now
             self.publish(self.loop.last_sample)
 
-    def on_command(self, msg: ControlCommand) -> None:
+    def on_command(self, msg: ControlCommand, gid: bytes | None = None) -> None:
+        # gid None: called directly, not from DDS (tests); every DDS message brings its gid
+        if gid is not None and not self.sources.accept(gid):
+            if self.sources.rejected == 1 or self.sources.rejected % 1000 == 0:
+                self.get_logger().warn(
+                    f'{self.sources.rejected} commands rejected: publisher not '
+                    f'{self.sources.allowed} ({", ".join(sorted(self.sources.foreign_nodes))})')
+                self._publish_watch()
+            return
         if not self._started:
             # no y(0) is out yet, so no regulator has answered one: not a command of this run
             self.loop.stale_commands += 1
             return
+        if not all(math.isfinite(v) for v in msg.u):
+            self.nonfinite_commands += 1  # the core replaces them before the actuator
+        if self.watch['late']:
+            self.watch['late'] = False
+            self._publish_watch()
+        malformed = self.loop.malformed_commands
         sample = self.loop.on_command(msg.step, msg.u)
+        if self.loop.malformed_commands != malformed:
+            self.get_logger().warn(f'command of step {msg.step} rejected: {len(msg.u)} inputs, '
+                                   f'the plant has {self.n_inputs}', throttle_duration_sec=5.0)
         if self.loop.realtime and self._tick is None and self.loop.has_pending:
             # The whole chain answered step 0: from here on the plant keeps its own time.
             self._tick = self.create_timer(self.period, self.on_tick)
@@ -113,6 +185,76 @@ class PlantNode(Node):
         if self.loop.done and self._tick is not None:
             self._tick.cancel()
 
+    # -- watchdog --------------------------------------------------------------------------
+    def on_deadline_missed(self, event) -> None:
+        # Fires only after a first command; the start-up timer covers the time before.
+        self.watch['deadline_missed'] = event.total_count
+        if not self.loop.done and not self.watch['late']:
+            self.watch['late'] = True
+            self._publish_watch()
+
+    def on_liveliness(self, event) -> None:
+        self.watch['liveliness_changes'] += 1
+        self.watch['alive'] = event.alive_count
+        if not self.loop.done:
+            if event.alive_count == 0:
+                self.get_logger().warn('regulator commands: no live publisher (liveliness lost)')
+            self._publish_watch()
+
+    def on_startup_timeout(self) -> None:
+        self._startup_timer.cancel()
+        if not self.loop.commanded:
+            self.watch['startup_missed'] = True
+            self.get_logger().error(f'no command from {self.sources.allowed or "any publisher"} '
+                                    'since start-up')
+            self._publish_watch()
+
+    def _watch_health(self) -> tuple:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        loop, src, w = self.loop, self.sources, self.watch
+        if loop.in_safe:
+            level, message = DiagnosticStatus.ERROR, (
+                f'commands lost: safe command ({loop.safe}) applied on {loop.safe_steps} steps')
+        elif not loop.commanded and w['startup_missed']:
+            level, message = DiagnosticStatus.ERROR, 'no command since start-up'
+        elif w['alive'] == 0 and w['liveliness_changes'] and not loop.done:
+            level, message = DiagnosticStatus.STALE, 'no live command publisher (liveliness)'
+        elif w['late']:
+            level, message = DiagnosticStatus.STALE, (
+                f'no command for more than {self.watch_deadline:g} s (deadline missed)')
+        elif src.rejected or self.loop.malformed_commands:
+            level, message = DiagnosticStatus.WARN, (
+                f'{src.rejected} commands from other publishers rejected, '
+                f'{self.loop.malformed_commands} malformed')
+        else:
+            level, message = DiagnosticStatus.OK, f'commands at step {loop.step}'
+        return level, message, {
+            'step': loop.step, 'safe': loop.in_safe, 'safe_steps': loop.safe_steps,
+            'losses': loop.losses, 'resumes': loop.resumes,
+            'foreign_commands': src.foreign, 'unknown_publisher_commands': src.unknown,
+            'foreign_nodes': ', '.join(sorted(src.foreign_nodes)),
+            'malformed_commands': self.loop.malformed_commands,
+            'nonfinite_commands': self.nonfinite_commands,
+            'deadline_missed': w['deadline_missed'], 'alive_publishers': w['alive']}
+
+    def _log_safety(self, sample: Sample) -> None:
+        loop = self.loop
+        if (loop.losses, loop.resumes) == self._reported:
+            return
+        if loop.losses > self._reported[0]:
+            self.get_logger().error(
+                f'commands lost for more than {loop.loss_periods} periods: safe command '
+                f'({loop.safe}) from step {sample.step - 1}')
+        if loop.resumes > self._reported[1]:
+            self.get_logger().info(f'commands back: step {sample.step - 1} applies the '
+                                   f'regulator\'s command after {loop.safe_steps} safe steps')
+        self._reported = (loop.losses, loop.resumes)
+        self._publish_watch()
+
+    def destroy_node(self) -> None:
+        self.command_sub.destroy()
+        super().destroy_node()
+
     def report(self) -> None:
         t0 = self._t0 if self._t0 is not None else self.get_clock().now()
         wall = max((self.get_clock().now() - t0).nanoseconds * 1e-9, 1e-9)
@@ -120,7 +262,9 @@ class PlantNode(Node):
             f'done: {self.loop.step} steps in {wall:.3f} s ({self.loop.step / wall:.1f} steps/s), '
             f'deadline misses {self.loop.deadline_misses}, late ticks {self.loop.late_ticks}, '
             f'stale commands '
-            f'{self.loop.stale_commands}, re-sent samples {self.resends}')
+            f'{self.loop.stale_commands}, re-sent samples {self.resends}, safe steps '
+            f'{self.loop.safe_steps}, rejected commands {self.sources.rejected} foreign + '
+            f'{self.loop.malformed_commands} malformed')
 
     def publish(self, sample: Sample) -> None:
         msg = self._msg
@@ -132,6 +276,10 @@ class PlantNode(Node):
         msg.deadline_misses = sample.deadline_misses
         msg.late_ticks = sample.late_ticks
         msg.final = sample.final
+        msg.command_mode = sample.command_mode
+        msg.safe_steps = sample.safe_steps
+        msg.foreign_commands = self.sources.rejected
+        msg.rejected_commands = self.loop.malformed_commands
         self.output_pub.publish(msg)
         # Ground truth after the output: off the lock-step chain (only the recorder reads it).
         truth = self._truth
@@ -141,6 +289,7 @@ class PlantNode(Node):
         truth.failure_output = sample.failure_output.tolist()
         truth.active_failures = list(sample.active_failures)
         self.truth_pub.publish(truth)
+        self._log_safety(sample)
         if sample.step == 0 and self._t0 is None:
             self._t0 = self.get_clock().now()
         if sample.final:

@@ -11,12 +11,14 @@ from typing import Any, Callable, Sequence
 import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
 
 from .errors import FdaError, ParameterError
 from .executor import make_executor
@@ -28,6 +30,25 @@ from .topics import QUEUE_DEPTH
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# Commands (regulator/command) also offer a deadline and an automatic liveliness lease, so the
+# plant can watch its regulator with QoS events. A subscriber's requested deadline and lease
+# must be at least the offered ones, or the two do not match: the plant requests longer ones
+# (command_qos(deadline=..., lease=...)); the recorder requests none (infinite), which matches.
+COMMAND_DEADLINE = 0.1   # s, offered by every command publisher
+COMMAND_LEASE = 1.0      # s, offered by every command publisher
+
+
+def command_qos(*, deadline: float = COMMAND_DEADLINE, lease: float = COMMAND_LEASE
+                ) -> QoSProfile:
+    """The QoS of regulator/command: :data:`RELIABLE` plus a deadline and a liveliness lease
+    (s). Publishers use the defaults; a watching subscriber passes values >= them."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                      deadline=Duration(seconds=max(deadline, COMMAND_DEADLINE)),
+                      liveliness=LivelinessPolicy.AUTOMATIC,
+                      liveliness_lease_duration=Duration(seconds=max(lease, COMMAND_LEASE)))
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,8 @@ import sys
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from fda_msgs.msg import (ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput,
                           RegulatorState)
-from fda_plant.ros_common import (SCENARIO, Param, declare, health_reporter, node_scenario,
-                                  publisher, run_node, stamp, subscription)
+from fda_plant.ros_common import (SCENARIO, Param, command_qos, declare, health_reporter,
+                                  node_scenario, publisher, run_node, stamp, subscription)
 from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
                               REGULATOR_STATE)
 from rclpy.node import Node
@@ -43,7 +43,7 @@ class RegulatorNode(Node):
         self._last_diagnosis = (0, '')
         self._command = ControlCommand()
         self._state = RegulatorState()
-        self.command_pub = publisher(self, ControlCommand, COMMAND)
+        self.command_pub = publisher(self, ControlCommand, COMMAND, command_qos())
         self.state_pub = publisher(self, RegulatorState, REGULATOR_STATE)
         self.emergency_pub = publisher(self, DiagnosticStatus, EMERGENCY)
         self._emergency_sent = ''
