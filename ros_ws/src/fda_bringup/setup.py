@@ -28,6 +28,7 @@ setup(
             'recorder = fda_bringup.recorder_node:main',
             'run = fda_bringup.run:main',
             'bench = fda_bringup.bench:main',
+            'relay = fda_bringup.relay_node:main',
         ],
     },
 )

@@ -80,6 +80,7 @@ class BagRecorder:
                              for topic, msgtype in topics.items()}
         self.closed = False
         self.count = 0
+        self.committed = 0      # messages in complete chunks pushed to the file (count)
         self.chunk_messages = chunk_messages
 
     def write(self, topic: str, timestamp_ns: int, raw: bytes | memoryview) -> None:
@@ -88,16 +89,19 @@ class BagRecorder:
         if self.count % self.chunk_messages == 0:
             self.flush()
 
-    def flush(self) -> None:
-        """Close the pending MCAP chunk and push it to the file. rosbags buffers up to 1 MiB
-        per chunk in memory; a recorder killed with SIGKILL loses only the open chunk, and a
-        truncated bag is read up to its last complete chunk (:func:`read_raw`)."""
+    def flush(self) -> bool:
+        """Close the pending MCAP chunk and push it to the file; True if there was one.
+        rosbags buffers up to 1 MiB per chunk in memory; a recorder killed with SIGKILL loses
+        only the open chunk, and a truncated bag is read up to its last complete chunk
+        (:func:`read_raw`). Afterwards :attr:`committed` messages are safe on disk."""
         storage = getattr(self._writer, 'storage', None)
         chunk = getattr(storage, 'chunk', None)
         if chunk is None or not chunk.bio.tell():
-            return
+            return False
         storage.close_chunk()
         storage.bio.flush()
+        self.committed = self.count
+        return True
 
     def close(self) -> None:
         if not self.closed:

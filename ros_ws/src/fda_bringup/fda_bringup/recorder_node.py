@@ -2,6 +2,9 @@
 
 Stops by itself once the run's last step has arrived on every topic (``steps`` > 0), or on
 SIGINT/SIGTERM (rclpy turns both into a shutdown); the bag is finalized on every exit path.
+Killed with SIGKILL, it leaves a bag readable up to its last complete chunk: a chunk is
+closed every 500 messages and every ``flush_period`` s, so at most that much is lost; each
+closed chunk is logged (debug level: 'bag: N messages committed').
 """
 from __future__ import annotations
 
@@ -30,6 +33,8 @@ PARAMS = (
           "motor driver's joint_states=sensor_msgs/msg/JointState); not step-counted"),
     Param('scenario', '', 'scenario file of a simulated run: its failure schedule is written '
           'into the bag as ground truth (topic ground_truth); empty: none'),
+    Param('flush_period', 1.0, 'close the open bag chunk this often, so a recorder killed '
+          'with SIGKILL loses at most this long (s)', low=0.01, high=3600.0),
 )
 
 
@@ -79,7 +84,15 @@ class RecorderNode(Node):
             # publishers drivers use (the system default QoS)
             subscription(self, message_class(msgtype), topic, self._extra_callback(topic),
                          EXTRA_QOS, raw=True)
+        self.create_timer(p['flush_period'], self.flush)
         health_reporter(self, self._health)
+
+    def flush(self) -> None:
+        if self.recorder.flush():
+            self._log_committed()
+
+    def _log_committed(self) -> None:
+        self.get_logger().debug(f'bag: {self.recorder.committed} messages committed')
 
     def _health(self) -> tuple:
         from diagnostic_msgs.msg import DiagnosticStatus
@@ -91,7 +104,10 @@ class RecorderNode(Node):
 
     def _callback(self, topic: str):
         def on_message(raw: bytes) -> None:
+            committed = self.recorder.committed
             self.recorder.write(topic, self._clock.now().nanoseconds, raw)
+            if self.recorder.committed != committed:
+                self._log_committed()
             if self.completion is not None:
                 self.completion.observe(topic, step_of(raw))
                 if self.completion.done:
@@ -100,7 +116,10 @@ class RecorderNode(Node):
 
     def _extra_callback(self, topic: str):
         def on_message(raw: bytes) -> None:
+            committed = self.recorder.committed
             self.recorder.write(topic, self._clock.now().nanoseconds, raw)
+            if self.recorder.committed != committed:
+                self._log_committed()
         return on_message
 
     def close(self) -> None:
