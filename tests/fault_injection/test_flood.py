@@ -1,0 +1,125 @@
+"""Foreign publishers flooding regulator/command with plausible and absurd commands, and a
+regulator that itself sends absurd ones: the plant applies only the configured regulator's
+commands (publisher gid against the graph), rejects and counts the rest, and nothing
+non-finite or beyond the actuator limits reaches the actuator."""
+import math
+import pathlib
+import signal
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+from fi_graph import InProcess, Probe, finite_within, python_script, write_scenario  # noqa: E402
+from fda_msgs.msg import ControlCommand, PlantOutput  # noqa: E402
+
+HERE = pathlib.Path(__file__).resolve().parent
+
+
+@pytest.mark.parametrize('kind,qos', [('both', 'graph'), ('plausible', 'default')])
+def test_a_flooding_foreign_publisher_changes_nothing(tmp_path, kind, qos, fault_ledger):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from fda_bringup.simulate import simulate
+    from fda_diagnosis.detector_node import DetectorNode
+    from fda_plant.plant_node import PlantNode
+    from fda_plant.scenario import load_scenario
+    from fda_regulator.regulator_node import RegulatorNode
+    steps = 150
+    scenario = write_scenario(tmp_path, steps=steps)
+    flooder = python_script(HERE / 'fi_flooder.py', kind, qos)
+    try:
+        with InProcess(['-p', f'scenario:={scenario}', '-p', 'linger:=0.0',
+                        '-p', 'expected_subscribers:=4']) as g:
+            probe = g.add(Probe())
+            g.add(DetectorNode())
+            g.add(RegulatorNode())
+            plant = g.add(PlantNode())
+            # the flooder listens to plant/output too: the plant starts once it is there
+            done = g.spin(lambda: probe.last_step >= steps)
+            rejected = plant.sources.rejected
+            g.spin(lambda: any('/flooder' in s.message or any(
+                kv.key == 'foreign_nodes' and '/flooder' in kv.value for kv in s.values)
+                for s in probe.statuses('commands from /regulator')) or qos == 'default',
+                timeout=5.0)
+            watch = probe.statuses('commands from /regulator')
+    finally:
+        flooder.send_signal(signal.SIGINT)
+        flood_out = flooder.communicate(timeout=30)[0].decode()
+    published = int(flood_out.split('published')[-1]) if 'published' in flood_out else 0
+    out = probe.by_step()
+    offline = simulate(load_scenario(scenario))
+    u = np.array([out[k].u_applied for k in range(1, steps + 1)]) if done else np.zeros(0)
+    accepted = int(np.sum(u != offline['u'])) if done else -1
+    nan = sum(not all(math.isfinite(v) for v in m.u_applied) for m in out.values())
+    fault_ledger.record(f'foreign flood: {kind} commands, {qos} QoS', survived=done and (
+        accepted == 0), nan_to_actuator=nan, foreign_accepted=max(accepted, 0),
+        detail=f'{published} published, {rejected} rejected by the plant, run bit-for-bit '
+        f'{"equal" if accepted == 0 else "DIFFERENT"}')
+    assert done and published > steps, flood_out
+    np.testing.assert_array_equal(u, offline['u'])
+    np.testing.assert_array_equal(np.array([out[k].y for k in range(steps + 1)]), offline['y'])
+    assert nan == 0
+    if qos == 'graph':
+        # it matched the plant: rejected, counted, reported
+        assert 0 < out[steps].foreign_commands <= rejected
+        assert plant.sources.foreign_nodes == {'/flooder'}
+        levels = {s.level for s in watch}
+        assert DiagnosticStatus.WARN in levels
+    else:
+        # rclpy's default QoS offers no deadline/liveliness: it does not even match
+        assert rejected == 0
+
+
+class RogueRegulator:
+    """Named 'regulator' (so the plant accepts it): answers y(k) with absurd commands."""
+
+    VALUES = (math.nan, math.inf, -math.inf, 1e300, -1e300, 7.0, -3.0, 1.0)
+
+    def __init__(self) -> None:
+        from fda_plant.ros_common import RELIABLE, command_qos
+        from rclpy.node import Node
+        self.node = Node('regulator')
+        self.pub = self.node.create_publisher(ControlCommand, 'regulator/command',
+                                              command_qos())
+        self.node.create_subscription(PlantOutput, 'plant/output', self.on_output, RELIABLE)
+        self.sent = {}
+
+    def on_output(self, msg) -> None:
+        if msg.final:
+            return
+        k = msg.step
+        u = [self.VALUES[k % len(self.VALUES)]] if k % 11 != 5 else [1.0, 2.0]  # some wrong
+        self.sent[k] = u
+        self.pub.publish(ControlCommand(step=k, u=u, law='rogue'))
+
+
+def test_absurd_commands_of_the_regulator_never_reach_the_actuator(tmp_path, fault_ledger):
+    from fda_plant.plant_node import PlantNode
+    steps = 120
+    scenario = write_scenario(tmp_path, steps=steps, u_max=2.0)
+    with InProcess(['-p', f'scenario:={scenario}', '-p', 'linger:=0.0',
+                    '-p', 'expected_subscribers:=2', '-p', 'resend_timeout:=0.02',
+                    '-p', 'command_loss_periods:=3']) as g:
+        probe = g.add(Probe())
+        rogue = g.add(RogueRegulator())
+        plant = g.add(PlantNode())
+        done = g.spin(lambda: probe.last_step >= steps)
+        malformed = plant.rejected_commands
+    out = probe.by_step()
+    applied = [v for m in out.values() for v in m.u_applied]
+    nan = sum(not math.isfinite(v) for v in applied)
+    outside = sum(not (-2.0 <= v <= 2.0) for v in applied if math.isfinite(v))
+    fault_ledger.record('regulator sends NaN/inf/1e300/wrong length', survived=done and (
+        nan == outside == 0), nan_to_actuator=nan,
+        detail=f'{len(applied)} inputs applied, all finite within [-2, 2]; {malformed} '
+        'wrong-length commands rejected (safe command instead)')
+    assert done and nan == 0 and outside == 0
+    for k, m in out.items():
+        if k == 0 or m.command_mode != PlantOutput.COMMANDED:
+            continue
+        sent = rogue.sent[k - 1][0]
+        expected = 0.0 if not math.isfinite(sent) else min(max(sent, -2.0), 2.0)
+        assert list(m.u_applied) == [expected]
+    # a wrong-length command is no command: the plant went safe and then resumed
+    assert malformed > 0 and out[steps].rejected_commands == malformed
+    assert finite_within([v for m in out.values() for v in m.y], -1e6, 1e6)
