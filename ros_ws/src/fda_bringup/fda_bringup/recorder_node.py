@@ -123,7 +123,11 @@ class RecorderNode(Node):
         return on_message
 
     def close(self) -> None:
-        self.recorder.close()
+        if not self.recorder.closed:
+            self.recorder.close()
+            # What it received, to compare with what the bag gives back (fault-injection suite).
+            self.get_logger().info(f'bag finalized: {self.recorder.count} messages in '
+                                   f'{self.recorder.path}')
 
 
 def parse_extra_topics(items) -> dict:

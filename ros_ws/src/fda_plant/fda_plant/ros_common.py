@@ -14,6 +14,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -315,6 +316,11 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # SIGTERM/SIGINT shut the context down in the middle of a callback, whose next
+        # publish then fails: that is the shutdown asked for, not an error of the node.
+        if rclpy.ok():
+            raise
     except FdaError as err:
         where = _params_file_of(argv, err)
         print(f'error: {where}{err}', file=sys.stderr)

@@ -1,0 +1,176 @@
+"""A node of the multi-process graph killed mid-run (SIGKILL, SIGTERM), then restarted: the
+plant applies the safe command while the regulator is gone and resumes when it is back, the
+watchdog reports it on /diagnostics, and the recorder keeps everything."""
+import math
+import signal
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+from fi_graph import TIMEOUT, InProcess, Probe, Processes, write_scenario  # noqa: E402
+from fda_msgs.msg import PlantOutput  # noqa: E402
+
+RECORDED = {'plant/output': 'fda_msgs/msg/PlantOutput',
+            'regulator/command': 'fda_msgs/msg/ControlCommand',
+            'regulator/state': 'fda_msgs/msg/RegulatorState',
+            'diagnosis/fault_status': 'fda_msgs/msg/FaultStatus',
+            'plant/truth': 'fda_msgs/msg/PlantTruth'}
+GRAPH = (('recorder', 'fda_bringup', 'recorder'), ('detector', 'fda_diagnosis', 'detector'),
+         ('regulator', 'fda_regulator', 'regulator'), ('plant', 'fda_plant', 'plant'))
+
+
+def graph_params(tmp_path, scenario, steps, *, plant=None, recorder=None, bag='bag'):
+    from fda_bringup.graph import node_params
+    params = node_params(scenario_file=str(scenario), bag=str(tmp_path / bag), steps=steps,
+                         mode='lockstep')
+    p = params['plant']['ros__parameters']
+    p['expected_subscribers'] += 1       # the probe of the test listens too
+    p.update({'resend_timeout': 0.05, 'command_loss_periods': 4, 'linger': 1.0, **(plant or {})})
+    params['recorder']['ros__parameters'].update({'flush_period': 0.2, **(recorder or {})})
+    return params
+
+
+def lost_before(probe, bag_messages, before: float) -> int:
+    """Messages the probe received before ``before`` (monotonic s) that the bag lacks."""
+    in_bag = {}
+    for topic, _, raw in bag_messages:
+        in_bag.setdefault(topic, set()).add(raw)
+    return sum(1 for topic, items in probe.raw.items() for t, raw in items
+               if t < before and raw not in in_bag.get(topic, ()))
+
+
+def wait(procs, name, timeout=TIMEOUT) -> int | None:
+    try:
+        return procs.procs[name].wait(timeout=timeout)
+    except Exception:  # noqa: BLE001 - reported by the caller
+        return None
+
+
+@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGTERM], ids=['SIGKILL', 'SIGTERM'])
+def test_regulator_killed_and_restarted(tmp_path, sig, fault_ledger):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from fda_bringup.bag import read_raw
+    steps, kill_at = 500, 100
+    scenario = write_scenario(tmp_path, steps=steps)
+    procs = Processes(tmp_path, graph_params(tmp_path, scenario, steps))
+    with InProcess([]) as g:
+        probe = g.add(Probe(topics=RECORDED))
+        try:
+            for name, package, executable in GRAPH:
+                procs.start(name, package, executable)
+            assert g.spin(lambda: probe.last_step >= kill_at), procs.log('plant')
+            killed_at = time.monotonic()
+            code = procs.signal('regulator', sig)
+            # gone: the plant goes safe; restart once it has applied the safe command a while
+            went_safe = g.spin(lambda: sum(m.command_mode == PlantOutput.SAFE
+                                           for m in probe.outputs) >= 10, timeout=30.0)
+            restarted_at = time.monotonic()
+            procs.start('regulator', 'fda_regulator', 'regulator')
+            finished = g.spin(lambda: procs.procs['recorder'].poll() is not None)
+            g.spin(lambda: False, timeout=0.5)
+        finally:
+            procs.stop_all()
+    messages, _, note = read_raw(tmp_path / 'bag')
+    out = probe.by_step()
+    modes = [out[k].command_mode for k in sorted(out) if k > 0]
+    first_safe = modes.index(PlantOutput.SAFE) + 1 if PlantOutput.SAFE in modes else None
+    resumed = first_safe is not None and PlantOutput.COMMANDED in modes[first_safe:]
+    # lock-step: every step between the last command before the kill and the first after the
+    # restart is a safe one (the plant never advanced on anything else)
+    gap = [m for m in modes if m != PlantOutput.COMMANDED]
+    safe_zero = all(list(out[k].u_applied) == [0.0] for k in out
+                    if k > 0 and out[k].command_mode == PlantOutput.SAFE)
+    nan = sum(not all(math.isfinite(v) for v in m.u_applied) for m in out.values())
+    lost = lost_before(probe, messages, killed_at)
+    watch = [(t, s) for t, s in probe.diagnostics if 'commands from /regulator' in s.name]
+    outage = {s.level for t, s in watch if killed_at <= t <= restarted_at + 1.0}
+    recorded_steps = sum(1 for topic, _, _ in messages if topic == 'plant/output')
+    levels = sorted(ord(level) for level in outage)   # 0 OK, 1 WARN, 2 ERROR, 3 STALE
+    # SIGTERM is a clean stop even in the middle of a callback
+    clean = sig == signal.SIGKILL or code == 0
+    survived = bool(clean and finished and went_safe and resumed and safe_zero and out.get(steps)
+                    and set(gap) == {PlantOutput.SAFE} and note == ''
+                    and DiagnosticStatus.ERROR in outage)
+    name = 'SIGKILL' if sig == signal.SIGKILL else 'SIGTERM'
+    fault_ledger.record(
+        f'regulator {name} mid-run, restarted', survived=survived, lost_before_fault=lost,
+        nan_to_actuator=nan,
+        detail=f'exit {code}; safe from step {first_safe} on {len(gap)} steps, resumed: '
+        f'{resumed}; /diagnostics during the outage: '
+        f'levels {levels}; '
+        f'{len(messages)} messages in the bag')
+    assert finished and procs.procs['recorder'].returncode == 0, procs.log('recorder')
+    assert clean, procs.log('regulator')
+    assert went_safe and first_safe is not None and first_safe >= kill_at
+    assert set(gap) == {PlantOutput.SAFE} and safe_zero
+    assert resumed and out[steps].command_mode == PlantOutput.COMMANDED
+    assert DiagnosticStatus.ERROR in outage and lost == 0 and nan == 0
+    assert note == '' and recorded_steps
+
+
+@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGTERM], ids=['SIGKILL', 'SIGTERM'])
+def test_recorder_killed_mid_run_loses_nothing_it_committed(tmp_path, sig, fault_ledger):
+    """SIGKILL: the bag is read up to its last complete chunk, which holds at least everything
+    the recorder had logged as committed, byte for byte what the probe received; SIGTERM: the
+    bag is finalized with every message the recorder says it received. The restarted recorder
+    records the rest (transient-local history included) and the two bags cover the run."""
+    import re
+
+    from fda_bringup.bag import read_raw
+    steps, kill_at = 700, 250
+    scenario = write_scenario(tmp_path, steps=steps)
+    procs = Processes(tmp_path, graph_params(tmp_path, scenario, steps,
+                                             plant={'linger': 20.0}))
+    debug = ['--log-level', 'recorder:=debug']
+    with InProcess([]) as g:
+        probe = g.add(Probe(topics=RECORDED))
+        try:
+            for name, package, executable in GRAPH:
+                procs.start(name, package, executable, debug if name == 'recorder' else ())
+            assert g.spin(lambda: probe.last_step >= kill_at), procs.log('plant')
+            killed_at = time.monotonic()
+            code = procs.signal('recorder', sig)
+            procs.start('recorder', 'fda_bringup', 'recorder',
+                        ['-p', f'bag:={tmp_path / "bag2"}'])
+            finished = wait(procs, 'recorder') == 0
+            plant_done = g.spin(lambda: probe.last_step >= steps)
+        finally:
+            procs.stop_all()
+    log = procs.log('recorder')
+    first, types, note = read_raw(tmp_path / 'bag')
+    second, _, note2 = read_raw(tmp_path / 'bag2')
+    if sig == signal.SIGKILL:
+        committed = [int(n) for n in re.findall(r'bag: (\d+) messages committed', log)]
+        claimed = max(committed, default=0)
+    else:
+        received = re.findall(r'bag finalized: (\d+) messages', log)
+        claimed = int(received[-1]) if received else -1
+    # every recovered message is one the probe got too, byte for byte (ground truth aside)
+    seen = {(topic, raw) for topic, items in probe.raw.items() for _, raw in items}
+    foreign = [1 for topic, _, raw in first if topic in RECORDED and (topic, raw) not in seen]
+    lost = max(0, claimed - len(first))
+    # the two bags together hold every step of every topic
+    from fda_bringup.bag import step_of
+    from fda_plant.topics import FINAL_STEP_OFFSET
+    missing = 0
+    for topic in RECORDED:
+        steps_in = {step_of(raw) for t, _, raw in first + second if t == topic}
+        missing += len(set(range(steps + FINAL_STEP_OFFSET[topic] + 1)) - steps_in)
+    name = 'SIGKILL' if sig == signal.SIGKILL else 'SIGTERM'
+    survived = bool(finished and plant_done and claimed > 0 and lost == 0 and not foreign
+                    and missing == 0 and note2 == '')
+    fault_ledger.record(
+        f'recorder {name} mid-run, restarted', survived=survived, lost_before_fault=lost,
+        detail=f'exit {code}; {len(first)} messages back from the killed bag '
+        f'({"truncated" if note else "finalized"}), recorder claimed {claimed}; '
+        f'restarted bag {len(second)}; {missing} steps missing from both')
+    assert claimed > 0, log
+    assert lost == 0 and not foreign
+    if sig == signal.SIGKILL:
+        assert 'recovered' in note
+    else:
+        assert note == '' and (tmp_path / 'bag' / 'metadata.yaml').is_file()
+        assert len(first) == claimed
+    assert finished and plant_done and note2 == '' and missing == 0
+    assert killed_at
