@@ -123,3 +123,37 @@ def test_absurd_commands_of_the_regulator_never_reach_the_actuator(tmp_path, fau
     # a wrong-length command is no command: the plant went safe and then resumed
     assert malformed > 0 and out[steps].rejected_commands == malformed
     assert finite_within([v for m in out.values() for v in m.y], -1e6, 1e6)
+
+
+def test_the_motor_bridge_rejects_a_foreign_publisher_too(fault_ledger):
+    from fda_plant.bridge_node import BridgeNode
+    from fda_plant.motor_driver_node import DRIVER_QOS, MotorDriverNode
+    from fda_plant.ros_common import RELIABLE, command_qos
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+    with InProcess(['-p', 'motor_driver:noise_std_rpm:=0.0', '-p', 'motor_driver:rate:=20.0',
+                    '-p', 'motor_bridge:period:=0.05', '-p', 'motor_bridge:rate_limit:=0.0',
+                    '-p', 'motor_bridge:v_min:=0.0', '-p', 'motor_bridge:v_max:=30.0']) as g:
+        g.add(MotorDriverNode())
+        bridge = g.add(BridgeNode())
+        regulator, intruder = g.add(Node('regulator')), g.add(Node('intruder'))
+        cmd = regulator.create_publisher(ControlCommand, 'regulator/command', command_qos())
+        flood = intruder.create_publisher(ControlCommand, 'regulator/command', command_qos())
+        outputs, sent = [], []
+
+        def answer(msg):
+            outputs.append(msg)
+            cmd.publish(ControlCommand(step=msg.step, u=[5.0]))
+            for u in (25.0, math.nan, 1e300):
+                flood.publish(ControlCommand(step=msg.step, u=[u]))
+        regulator.create_subscription(PlantOutput, 'plant/output', answer, RELIABLE)
+        regulator.create_subscription(Float64MultiArray, 'voltage_controller/commands',
+                                      sent.append, DRIVER_QOS)
+        done = g.spin(lambda: len(outputs) >= 40, timeout=60.0)
+        rejected = bridge.sources.rejected
+    volts = {m.data[0] for m in sent}
+    fault_ledger.record('foreign flood of the motor bridge', survived=done and volts <= {
+        0.0, 5.0} and rejected > 0, foreign_accepted=len(volts - {0.0, 5.0}),
+        detail=f'{len(sent)} voltages sent, all in {sorted(volts)}; {rejected} rejected')
+    assert done and rejected > 0
+    assert volts <= {0.0, 5.0}      # the safe 0 V before the first command, then 5 V only

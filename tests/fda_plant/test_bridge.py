@@ -140,7 +140,8 @@ def test_bridge_node_drives_the_driver_node_and_goes_stale_without_it():
     rclpy.init(args=['--ros-args', '-p', 'motor_driver:noise_std_rpm:=0.0',
                      '-p', 'motor_driver:rate:=20.0', '-p', 'motor_bridge:period:=0.05',
                      '-p', 'motor_bridge:rate_limit:=200.0',
-                     '-p', 'motor_bridge:v_min:=0.0', '-p', 'motor_bridge:v_max:=30.0'])
+                     '-p', 'motor_bridge:v_min:=0.0', '-p', 'motor_bridge:v_max:=30.0',
+                     '-p', 'motor_bridge:command_publisher:=probe'])   # the probe commands
     nodes = []
     try:
         driver = MotorDriverNode()

@@ -391,7 +391,9 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     params = {
         'recorder': {'ros__parameters': {'bag': str(bag.resolve()), 'steps': int(steps),
                                          'topics': ['plant/output', 'regulator/command']}},
-        'motor_bridge': {'ros__parameters': {'period': period, 'stale_periods': stale}},
+        # the excitation node commands the bridge (it accepts only its command_publisher)
+        'motor_bridge': {'ros__parameters': {'period': period, 'stale_periods': stale,
+                                             'command_publisher': 'excitation'}},
         'motor_driver': {'ros__parameters': {'rate': float(rate), 'seed': int(seed)}}}
     if noise_std_rpm is not None:
         params['motor_driver']['ros__parameters']['noise_std_rpm'] = float(noise_std_rpm)

@@ -7,7 +7,9 @@ simulated plant's real-time mode); subscribes ``regulator/command`` (fda_msgs/Co
 and sends u[0], clamped and rate limited, to the driver as ``std_msgs/Float64MultiArray``
 (``command_topic``, data = [V]). A timer at ``period`` checks the sensor data: after
 ``stale_periods`` periods without a sample it sends the safe command every period and reports
-ERROR on /diagnostics until data returns. Thin wrapper of :class:`fda_plant.bridge.MotorBridge`.
+ERROR on /diagnostics until data returns. As the simulated plant, it applies commands only from
+the node ``command_publisher`` (publisher gid against the graph; others rejected and counted).
+Thin wrapper of :class:`fda_plant.bridge.MotorBridge`.
 """
 from __future__ import annotations
 
@@ -23,8 +25,11 @@ from std_msgs.msg import Float64MultiArray
 from .bridge import SAFE, UNITS, BridgeConfig, MotorBridge
 from .errors import FdaError
 from .motor_driver_node import COMMANDS, DRIVER_QOS, JOINT_STATES
-from .ros_common import Param, declare, health_reporter, publisher, run_node, subscription
+from .ros_common import (RELIABLE, Param, declare, health_reporter, publisher, run_node,
+                         subscription)
+from .safety import CommandSources
 from .topics import COMMAND, PLANT_OUTPUT
+from .verified import VerifiedSubscription, node_of_gid
 
 _DEFAULTS = BridgeConfig()
 _INT64_MAX = 2 ** 63 - 1
@@ -53,6 +58,9 @@ PARAMS = (
     Param('safe_command', _DEFAULTS.safe_command,
           'sent while stale or for a non-finite command: zero (0 V) or hold (last voltage)',
           choices=SAFE),
+    Param('command_publisher', 'regulator',
+          'node whose commands are sent to the driver (relative to the bridge\'s namespace, or '
+          'absolute); commands of any other publisher are rejected and counted; empty: no check'),
 )
 
 
@@ -76,7 +84,13 @@ class BridgeNode(Node):
         self.driver_pub = publisher(self, Float64MultiArray, p['command_topic'], DRIVER_QOS)
         self.state_sub = subscription(self, JointState, p['joint_states_topic'],
                                       self.on_joint_state, DRIVER_QOS)
-        self.command_sub = subscription(self, ControlCommand, COMMAND, self.on_command)
+        self.command_sub = VerifiedSubscription(self, ControlCommand, COMMAND, self.on_command,
+                                                RELIABLE)
+        self.add_waitable(self.command_sub)
+        allowed = p['command_publisher']
+        if allowed and not allowed.startswith('/'):
+            allowed = self.get_namespace().rstrip('/') + '/' + allowed
+        self.sources = CommandSources(allowed, node_of_gid(self, self.command_sub.topic_name))
         self._driver_listens = False
         self._start_delay = p['start_delay']
         self._listening_since: float | None = None
@@ -123,9 +137,16 @@ class BridgeNode(Node):
         out.command_step = bridge.command_step
         out.deadline_misses = bridge.counters.deadline_misses
         out.late_ticks = bridge.counters.late_samples
+        out.foreign_commands = self.sources.rejected
         self.output_pub.publish(out)
 
-    def on_command(self, msg: ControlCommand) -> None:
+    def on_command(self, msg: ControlCommand, gid: bytes | None = None) -> None:
+        # gid None: called directly, not from DDS (tests); every DDS message brings its gid
+        if gid is not None and not self.sources.accept(gid):
+            self.get_logger().warn(
+                f'{self.sources.rejected} commands rejected: publisher not '
+                f'{self.sources.allowed}', throttle_duration_sec=5.0)
+            return
         u = msg.u[0] if len(msg.u) else math.nan
         # a uint64 step past int64 is no step of a run (and would not fit the int64
         # command_step of PlantOutput): the command counts, without a step
@@ -167,9 +188,17 @@ class BridgeNode(Node):
             level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
             message = f'step {b.step}, {speed} at {b.last_sent:.1f} V' + ''.join(
                 f', {p}' for p in problems)
+        if self.sources.rejected:
+            level = max(level, DiagnosticStatus.WARN)
+            message += f', {self.sources.rejected} commands from other publishers rejected'
         values = {k: v for k, v in vars(c).items() if k != 'reasons'}
+        values['foreign_commands'] = self.sources.rejected
         values.update(step=b.step, voltage=f'{b.last_sent:.3f}', stale=b.stale)
         return level, message, values
+
+    def destroy_node(self) -> None:
+        self.command_sub.destroy()
+        super().destroy_node()
 
 
 def main(args=None) -> None:
