@@ -24,12 +24,15 @@ def test_real_time_loss_applies_the_safe_command_within_two_periods_and_resumes(
     loop = PlantLoop(_plant(tmp_path), steps=200, realtime=True, period=0.01, loss_periods=n,
                      safe=safe)
     assert loop.last_sample.command_mode == NO_COMMAND
-    modes = []
+    modes, safe_u = [], []
     for k in range(10):                       # commands come
         loop.on_command(k, [0.7])
         modes.append(loop.on_tick().command_mode)
     for _ in range(20):                       # commands stop for 20 periods
-        modes.append(loop.on_tick().command_mode)
+        sample = loop.on_tick()
+        modes.append(sample.command_mode)
+        if sample.command_mode == SAFE:
+            safe_u.append(float(sample.u_applied[0]))
     for k in range(30, 40):                   # and come back
         loop.on_command(k, [0.3])
         modes.append(loop.on_tick().command_mode)
@@ -45,8 +48,7 @@ def test_real_time_loss_applies_the_safe_command_within_two_periods_and_resumes(
                         survived=first_safe <= n + 1 and modes[30] == COMMANDED,
                         detail=f'N={n}: first safe tick {first_safe + 1} after the loss, '
                         f'safe u={expected}')
-    # the safe samples applied the safe command
-    assert loop.last_sample.command_mode == COMMANDED
+    assert safe_u == [expected] * (20 - n)    # the safe samples applied the safe command
 
 
 def test_lockstep_loss_counts_silent_periods_and_never_before_the_first_command(tmp_path):
