@@ -38,7 +38,7 @@ def test_lost_commands_give_the_safe_command_then_resume(tmp_path, mode, safe, f
                     '-p', f'command_loss_periods:={n}', '-p', f'safe_command:={safe}']) as g:
         probe = g.add(Probe())
         g.add(SilentRegulator())
-        g.add(PlantNode())
+        plant = g.add(PlantNode())
         done = g.spin(lambda: probe.last_step >= steps)
         g.spin(lambda: False, timeout=0.3)     # the last /diagnostics
     out = probe.by_step()
@@ -73,9 +73,9 @@ def test_lost_commands_give_the_safe_command_then_resume(tmp_path, mode, safe, f
     # /diagnostics: ERROR while the safe command was applied, OK again once resumed
     assert errors and 'safe command' in errors[0].message
     assert ok_after, [(s.level, s.message) for s in watch]
-    if mode == 'lockstep':
-        # lock-step before the loss: the deadline watchdog had fired (STALE) first
-        assert DiagnosticStatus.STALE in levels
+    if mode == 'realtime':
+        # real time watches with QoS events too: the deadline event came and was serviced
+        assert plant.watch['deadline_missed'] >= 1
 
 
 def test_start_up_timer_reports_a_regulator_that_never_came(tmp_path, fault_ledger):

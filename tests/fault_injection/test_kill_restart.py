@@ -20,10 +20,11 @@ GRAPH = (('recorder', 'fda_bringup', 'recorder'), ('detector', 'fda_diagnosis', 
          ('regulator', 'fda_regulator', 'regulator'), ('plant', 'fda_plant', 'plant'))
 
 
-def graph_params(tmp_path, scenario, steps, *, plant=None, recorder=None, bag='bag'):
+def graph_params(tmp_path, scenario, steps, *, plant=None, recorder=None, bag='bag',
+                 mode='lockstep'):
     from fda_bringup.graph import node_params
     params = node_params(scenario_file=str(scenario), bag=str(tmp_path / bag), steps=steps,
-                         mode='lockstep')
+                         mode=mode)
     p = params['plant']['ros__parameters']
     p['expected_subscribers'] += 1       # the probe of the test listens too
     p.update({'resend_timeout': 0.05, 'command_loss_periods': 4, 'linger': 1.0, **(plant or {})})
@@ -47,13 +48,20 @@ def wait(procs, name, timeout=TIMEOUT) -> int | None:
         return None
 
 
-@pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGTERM], ids=['SIGKILL', 'SIGTERM'])
-def test_regulator_killed_and_restarted(tmp_path, sig, fault_ledger):
+def _alive(status) -> str:
+    return {kv.key: kv.value for kv in status.values}.get('alive_publishers', '')
+
+
+@pytest.mark.parametrize('sig,mode', [(signal.SIGKILL, 'lockstep'), (signal.SIGTERM, 'lockstep'),
+                                      (signal.SIGKILL, 'realtime')],
+                         ids=['SIGKILL-lockstep', 'SIGTERM-lockstep', 'SIGKILL-realtime'])
+def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
     from diagnostic_msgs.msg import DiagnosticStatus
     from fda_bringup.bag import read_raw
-    steps, kill_at = 500, 100
-    scenario = write_scenario(tmp_path, steps=steps)
-    procs = Processes(tmp_path, graph_params(tmp_path, scenario, steps))
+    realtime = mode == 'realtime'
+    steps, kill_at = (1500, 150) if realtime else (500, 100)
+    scenario = write_scenario(tmp_path, steps=steps, mode=mode, period=0.01)
+    procs = Processes(tmp_path, graph_params(tmp_path, scenario, steps, mode=mode))
     with InProcess([]) as g:
         probe = g.add(Probe(topics=RECORDED))
         try:
@@ -65,6 +73,11 @@ def test_regulator_killed_and_restarted(tmp_path, sig, fault_ledger):
             # gone: the plant goes safe; restart once it has applied the safe command a while
             went_safe = g.spin(lambda: sum(m.command_mode == PlantOutput.SAFE
                                            for m in probe.outputs) >= 10, timeout=30.0)
+            if realtime:
+                # real time also watches liveliness: the killed writer's lease runs out
+                g.spin(lambda: any(_alive(s) == '0' for t, s in probe.diagnostics
+                                   if t > killed_at and 'commands from /regulator' in s.name),
+                       timeout=15.0)
             restarted_at = time.monotonic()
             procs.start('regulator', 'fda_regulator', 'regulator')
             finished = g.spin(lambda: procs.procs['recorder'].poll() is not None)
@@ -77,36 +90,43 @@ def test_regulator_killed_and_restarted(tmp_path, sig, fault_ledger):
     first_safe = modes.index(PlantOutput.SAFE) + 1 if PlantOutput.SAFE in modes else None
     resumed = first_safe is not None and PlantOutput.COMMANDED in modes[first_safe:]
     # lock-step: every step between the last command before the kill and the first after the
-    # restart is a safe one (the plant never advanced on anything else)
-    gap = [m for m in modes if m != PlantOutput.COMMANDED]
+    # restart is a safe one (the plant never advanced on anything else); real time: late
+    # commands are held as well, and every sample is there (the plant kept its clock)
+    gap = {m for m in modes if m != PlantOutput.COMMANDED}
+    gap_ok = gap <= {PlantOutput.SAFE, PlantOutput.HELD} if realtime else gap == {
+        PlantOutput.SAFE}
+    complete = sorted(out) == list(range(steps + 1))
     safe_zero = all(list(out[k].u_applied) == [0.0] for k in out
                     if k > 0 and out[k].command_mode == PlantOutput.SAFE)
     nan = sum(not all(math.isfinite(v) for v in m.u_applied) for m in out.values())
     lost = lost_before(probe, messages, killed_at)
     watch = [(t, s) for t, s in probe.diagnostics if 'commands from /regulator' in s.name]
     outage = {s.level for t, s in watch if killed_at <= t <= restarted_at + 1.0}
-    recorded_steps = sum(1 for topic, _, _ in messages if topic == 'plant/output')
+    liveliness = any(_alive(s) == '0' for t, s in watch if killed_at <= t)
     levels = sorted(ord(level) for level in outage)   # 0 OK, 1 WARN, 2 ERROR, 3 STALE
+    recorded = sum(1 for topic, _, _ in messages if topic == 'plant/output')
     # SIGTERM is a clean stop even in the middle of a callback
     clean = sig == signal.SIGKILL or code == 0
-    survived = bool(clean and finished and went_safe and resumed and safe_zero and out.get(steps)
-                    and set(gap) == {PlantOutput.SAFE} and note == ''
-                    and DiagnosticStatus.ERROR in outage)
+    survived = bool(clean and finished and went_safe and resumed and safe_zero and complete
+                    and gap_ok and note == '' and DiagnosticStatus.ERROR in outage
+                    and (liveliness or not realtime))
     name = 'SIGKILL' if sig == signal.SIGKILL else 'SIGTERM'
     fault_ledger.record(
-        f'regulator {name} mid-run, restarted', survived=survived, lost_before_fault=lost,
-        nan_to_actuator=nan,
-        detail=f'exit {code}; safe from step {first_safe} on {len(gap)} steps, resumed: '
-        f'{resumed}; /diagnostics during the outage: '
-        f'levels {levels}; '
-        f'{len(messages)} messages in the bag')
+        f'regulator {name} mid-run ({mode}), restarted', survived=survived,
+        lost_before_fault=lost, nan_to_actuator=nan,
+        detail=f'exit {code}; safe from step {first_safe} on {modes.count(PlantOutput.SAFE)} '
+        f'steps, resumed: {resumed}; /diagnostics during the outage: levels {levels}'
+        + (f', liveliness lost: {liveliness}' if realtime else '')
+        + f'; {len(messages)} messages in the bag')
     assert finished and procs.procs['recorder'].returncode == 0, procs.log('recorder')
     assert clean, procs.log('regulator')
     assert went_safe and first_safe is not None and first_safe >= kill_at
-    assert set(gap) == {PlantOutput.SAFE} and safe_zero
+    assert complete and gap_ok and safe_zero, gap
     assert resumed and out[steps].command_mode == PlantOutput.COMMANDED
     assert DiagnosticStatus.ERROR in outage and lost == 0 and nan == 0
-    assert note == '' and recorded_steps
+    assert note == '' and recorded >= steps + 1
+    if realtime:
+        assert liveliness, [(s.level, s.message, _alive(s)) for _, s in watch]
 
 
 @pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGTERM], ids=['SIGKILL', 'SIGTERM'])

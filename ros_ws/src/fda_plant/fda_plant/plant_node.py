@@ -83,19 +83,22 @@ class PlantNode(Node):
         # The watchdog's deadline: the loss period itself (lock-step: the re-send timeout).
         lock_period = self.period if mode == 'realtime' else self.resend_timeout
         self.watch_deadline = max(1, p['command_loss_periods']) * lock_period
+        # QoS events in real-time runs only, decided by the scenario as the regulator decides
+        # what it offers (see command_qos); lock-step watches with its own period count.
+        self.qos_watch = scenario.mode == 'realtime'
         self.command_sub = VerifiedSubscription(
             self, ControlCommand, COMMAND, self.on_command,
-            command_qos(deadline=self.watch_deadline, lease=2.0),
+            command_qos(watched=self.qos_watch, deadline=self.watch_deadline, lease=2.0),
             event_callbacks=SubscriptionEventCallbacks(
                 deadline=self.on_deadline_missed, liveliness=self.on_liveliness,
-                use_default_callbacks=False))
+                use_default_callbacks=False) if self.qos_watch else None)
         self.add_waitable(self.command_sub)
         allowed = p['command_publisher']
         if allowed and not allowed.startswith('/'):
             allowed = self.get_namespace().rstrip('/') + '/' + allowed
         self.sources = CommandSources(allowed, node_of_gid(self, self.command_sub.topic_name))
         self.watch = {'deadline_missed': 0, 'liveliness_changes': 0, 'alive': 0,
-                      'late': False, 'startup_missed': False}
+                      'late': False, 'startup_missed': False, 'publishers': 0}
         self._startup_timer = self.create_timer(p['startup_timeout'], self.on_startup_timeout)
         self._reported = (0, 0)          # (losses, resumes) already logged
         self._started = False
@@ -123,6 +126,11 @@ class PlantNode(Node):
 
     def on_poll(self) -> None:
         now = self.get_clock().now()
+        publishers = self.command_sub.get_publisher_count()
+        if publishers != self.watch['publishers']:
+            # a regulator that stopped cleanly (or whose participant lease ran out) is unmatched
+            self.watch['publishers'] = publishers
+            self._publish_watch()
         if not self._started:
             # Step 0 goes out only once every consumer listens, so no sample is lost.
             if (self.output_pub.get_subscription_count() >= self.expected_subscribers
@@ -219,6 +227,8 @@ class PlantNode(Node):
             level, message = DiagnosticStatus.ERROR, 'no command since start-up'
         elif w['alive'] == 0 and w['liveliness_changes'] and not loop.done:
             level, message = DiagnosticStatus.STALE, 'no live command publisher (liveliness)'
+        elif w['publishers'] == 0 and loop.commanded and not loop.done:
+            level, message = DiagnosticStatus.STALE, 'no command publisher matched'
         elif w['late']:
             level, message = DiagnosticStatus.STALE, (
                 f'no command for more than {self.watch_deadline:g} s (deadline missed)')
@@ -235,7 +245,8 @@ class PlantNode(Node):
             'foreign_nodes': ', '.join(sorted(src.foreign_nodes)),
             'malformed_commands': self.loop.malformed_commands,
             'nonfinite_commands': self.nonfinite_commands,
-            'deadline_missed': w['deadline_missed'], 'alive_publishers': w['alive']}
+            'deadline_missed': w['deadline_missed'], 'alive_publishers': w['alive'],
+            'matched_publishers': w['publishers']}
 
     def _log_safety(self, sample: Sample) -> None:
         loop = self.loop

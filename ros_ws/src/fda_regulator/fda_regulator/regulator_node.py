@@ -43,7 +43,9 @@ class RegulatorNode(Node):
         self._last_diagnosis = (0, '')
         self._command = ControlCommand()
         self._state = RegulatorState()
-        self.command_pub = publisher(self, ControlCommand, COMMAND, command_qos())
+        # real time: offer the deadline and lease the plant watches (see command_qos)
+        self.command_pub = publisher(self, ControlCommand, COMMAND,
+                                     command_qos(watched=scenario.mode == 'realtime'))
         self.state_pub = publisher(self, RegulatorState, REGULATOR_STATE)
         self.emergency_pub = publisher(self, DiagnosticStatus, EMERGENCY)
         self._emergency_sent = ''
