@@ -55,11 +55,17 @@ _LIBS = None
 def _libs():
     global _LIBS
     if _LIBS is None:
+        # rclpy has loaded both already, so dlopen by name returns them at once; find_library
+        # (which runs ldconfig, tens of ms that a node's start-up would block on) only if not.
         try:
-            rcl = ctypes.CDLL(ctypes.util.find_library('rcl') or 'librcl.so')
-            rcutils = ctypes.CDLL(ctypes.util.find_library('rcutils') or 'librcutils.so')
-        except OSError as err:
-            raise FdaError(f'cannot load librcl/librcutils to verify publishers: {err}') from err
+            rcl, rcutils = ctypes.CDLL('librcl.so'), ctypes.CDLL('librcutils.so')
+        except OSError:
+            try:
+                rcl = ctypes.CDLL(ctypes.util.find_library('rcl'))
+                rcutils = ctypes.CDLL(ctypes.util.find_library('rcutils'))
+            except (OSError, TypeError) as err:
+                raise FdaError('cannot load librcl/librcutils to verify publishers: '
+                               f'{err}') from err
         rcutils.rcutils_get_default_allocator.restype = _Allocator
         rcutils.rcutils_uint8_array_init.argtypes = [
             ctypes.POINTER(_Uint8Array), ctypes.c_size_t, ctypes.POINTER(_Allocator)]
