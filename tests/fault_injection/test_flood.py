@@ -31,9 +31,18 @@ def test_a_flooding_foreign_publisher_changes_nothing(tmp_path, kind, qos, fault
         with InProcess(['-p', f'scenario:={scenario}', '-p', 'linger:=0.0',
                         '-p', 'expected_subscribers:=4']) as g:
             probe = g.add(Probe())
+            plant = g.add(PlantNode())
+            # the flood flows before the graph starts (a lock-step run takes a fraction of a
+            # second): matched to the plant, or for the default QoS heard by a probe
+            if qos == 'graph':
+                assert g.spin(lambda: plant.command_sub.get_publisher_count() >= 1, 30.0)
+            else:
+                heard = []
+                probe.node.create_subscription(ControlCommand, 'regulator/command',
+                                               heard.append, 10)
+                assert g.spin(lambda: heard, 30.0)
             g.add(DetectorNode())
             g.add(RegulatorNode())
-            plant = g.add(PlantNode())
             # the flooder listens to plant/output too: the plant starts once it is there
             done = g.spin(lambda: probe.last_step >= steps)
             rejected = plant.sources.rejected
