@@ -32,13 +32,21 @@ def graph_params(tmp_path, scenario, steps, *, plant=None, recorder=None, bag='b
     return params
 
 
-def lost_before(probe, bag_messages, before: float) -> int:
-    """Messages the probe received before ``before`` (monotonic s) that the bag lacks."""
+def lost_before(probe, bag_messages, before: float) -> tuple:
+    """(lost, in flight): of the messages the probe received before ``before`` (monotonic s),
+    per topic, those missing from the bag before the last one the bag has (lost: a hole in what
+    was recorded), and those after it (in flight: a killed publisher's writer went away before
+    the recorder had them, so they were never recorded)."""
     in_bag = {}
     for topic, _, raw in bag_messages:
         in_bag.setdefault(topic, set()).add(raw)
-    return sum(1 for topic, items in probe.raw.items() for t, raw in items
-               if t < before and raw not in in_bag.get(topic, ()))
+    lost = in_flight = 0
+    for topic, items in probe.raw.items():
+        got = [raw in in_bag.get(topic, ()) for t, raw in items if t < before]
+        last = max((i for i, g in enumerate(got) if g), default=-1)
+        lost += sum(not g for g in got[:last])
+        in_flight += sum(not g for g in got[last + 1:])
+    return lost, in_flight
 
 
 def wait(procs, name, timeout=TIMEOUT) -> int | None:
@@ -46,6 +54,29 @@ def wait(procs, name, timeout=TIMEOUT) -> int | None:
         return procs.procs[name].wait(timeout=timeout)
     except Exception:  # noqa: BLE001 - reported by the caller
         return None
+
+
+def recorder_matched(probe, topics=('regulator/command', 'regulator/state',
+                                    'diagnosis/fault_status')) -> bool:
+    """The recorder's /diagnostics say each of ``topics`` has a matched publisher."""
+    for status in probe.statuses('/recorder'):
+        values = {kv.key: kv.value for kv in status.values}
+        counts = dict(item.split('=') for item in values.get('publishers', '').split(', ')
+                      if '=' in item)
+        if all(int(counts.get(t, 0)) >= 1 for t in topics):
+            return True
+    return False
+
+
+def start_graph(g, probe, procs) -> None:
+    """Recorder, detector and regulator first; the plant once the recorder has matched their
+    writers. The graph starts when plant/output is matched, and a recorder matched to a writer
+    later still gets its transient-local history, but not if the writer has died by then: a
+    lock-step run reaches the kill in a fraction of a second, quicker than discovery at times."""
+    for name, package, executable in GRAPH[:-1]:
+        procs.start(name, package, executable)
+    assert g.spin(lambda: recorder_matched(probe), timeout=60.0), procs.log('recorder')
+    procs.start(*GRAPH[-1])
 
 
 def _alive(status) -> str:
@@ -65,8 +96,7 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
     with InProcess([]) as g:
         probe = g.add(Probe(topics=RECORDED))
         try:
-            for name, package, executable in GRAPH:
-                procs.start(name, package, executable)
+            start_graph(g, probe, procs)
             assert g.spin(lambda: probe.last_step >= kill_at), procs.log('plant')
             killed_at = time.monotonic()
             code = procs.signal('regulator', sig)
@@ -99,7 +129,7 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
     safe_zero = all(list(out[k].u_applied) == [0.0] for k in out
                     if k > 0 and out[k].command_mode == PlantOutput.SAFE)
     nan = sum(not all(math.isfinite(v) for v in m.u_applied) for m in out.values())
-    lost = lost_before(probe, messages, killed_at)
+    lost, in_flight = lost_before(probe, messages, killed_at)
     watch = [(t, s) for t, s in probe.diagnostics if 'commands from /regulator' in s.name]
     outage = {s.level for t, s in watch if killed_at <= t <= restarted_at + 1.0}
     liveliness = any(_alive(s) == '0' for t, s in watch if killed_at <= t)
@@ -117,7 +147,7 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
         detail=f'exit {code}; safe from step {first_safe} on {modes.count(PlantOutput.SAFE)} '
         f'steps, resumed: {resumed}; /diagnostics during the outage: levels {levels}'
         + (f', liveliness lost: {liveliness}' if realtime else '')
-        + f'; {len(messages)} messages in the bag')
+        + f'; {len(messages)} messages in the bag, {in_flight} in flight at the kill')
     assert finished and procs.procs['recorder'].returncode == 0, procs.log('recorder')
     assert clean, procs.log('regulator')
     assert went_safe and first_safe is not None and first_safe >= kill_at

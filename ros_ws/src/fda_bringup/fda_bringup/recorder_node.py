@@ -77,8 +77,9 @@ class RecorderNode(Node):
             schedule.header.stamp = self._clock.now().to_msg()
             self.recorder.write(GROUND_TRUTH, self._clock.now().nanoseconds,
                                 serialize_message(schedule))
-        for topic, msgtype in topics.items():
-            subscription(self, message_class(msgtype), topic, self._callback(topic), raw=True)
+        self._subs = {topic: subscription(self, message_class(msgtype), topic,
+                                          self._callback(topic), raw=True)
+                      for topic, msgtype in topics.items()}
         for topic, msgtype in extra.items():
             # volatile: a transient-local subscription would not match the volatile
             # publishers drivers use (the system default QoS)
@@ -100,7 +101,10 @@ class RecorderNode(Node):
         return DiagnosticStatus.OK, f'{self.recorder.count} messages in {self.recorder.path}', {
             'messages': self.recorder.count,
             'waiting_for': ', '.join(f'{t} ({last + 1}/{n + 1})' for t, (last, n) in
-                                     sorted(missing.items())) or 'nothing'}
+                                     sorted(missing.items())) or 'nothing',
+            # A writer that dies before it is matched never reaches the bag: say who is matched.
+            'publishers': ', '.join(f'{t}={sub.get_publisher_count()}'
+                                    for t, sub in sorted(self._subs.items()))}
 
     def _callback(self, topic: str):
         def on_message(raw: bytes) -> None:
