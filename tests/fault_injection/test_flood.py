@@ -35,7 +35,8 @@ def test_a_flooding_foreign_publisher_changes_nothing(tmp_path, kind, qos, fault
             # the flood flows before the graph starts (a lock-step run takes a fraction of a
             # second): matched to the plant, or for the default QoS heard by a probe
             if qos == 'graph':
-                assert g.spin(lambda: plant.command_sub.get_publisher_count() >= 1, 30.0)
+                # matched is not enough on a loaded machine: the flood has come and been rejected
+                assert g.spin(lambda: plant.sources.rejected > 0, 30.0)
             else:
                 heard = []
                 probe.node.create_subscription(ControlCommand, 'regulator/command',
@@ -60,17 +61,18 @@ def test_a_flooding_foreign_publisher_changes_nothing(tmp_path, kind, qos, fault
     u = np.array([out[k].u_applied for k in range(1, steps + 1)]) if done else np.zeros(0)
     accepted = int(np.sum(u != offline['u'])) if done else -1
     nan = sum(not all(math.isfinite(v) for v in m.u_applied) for m in out.values())
+    during = out[steps].foreign_commands - out[0].foreign_commands if done else 0
     fault_ledger.record(f'foreign flood: {kind} commands, {qos} QoS', survived=done and (
         accepted == 0), nan_to_actuator=nan, foreign_accepted=max(accepted, 0),
-        detail=f'{published} published, {rejected} rejected by the plant, run bit-for-bit '
-        f'{"equal" if accepted == 0 else "DIFFERENT"}')
+        detail=f'{published} published, {rejected} rejected by the plant ({during} during the '
+        f'run), run bit-for-bit {"equal" if accepted == 0 else "DIFFERENT"}')
     assert done and published > steps, flood_out
     np.testing.assert_array_equal(u, offline['u'])
     np.testing.assert_array_equal(np.array([out[k].y for k in range(steps + 1)]), offline['y'])
     assert nan == 0
     if qos == 'graph':
         # it matched the plant: rejected, counted, reported
-        assert 0 < out[steps].foreign_commands <= rejected
+        assert 0 < out[steps].foreign_commands <= rejected     # reported in PlantOutput
         assert plant.sources.foreign_nodes == {'/flooder'}
         levels = {s.level for s in watch}
         assert DiagnosticStatus.WARN in levels
