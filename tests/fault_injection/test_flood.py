@@ -115,7 +115,7 @@ def test_absurd_commands_of_the_regulator_never_reach_the_actuator(tmp_path, fau
         rogue = g.add(RogueRegulator())
         plant = g.add(PlantNode())
         done = g.spin(lambda: probe.last_step >= steps)
-        malformed = plant.rejected_commands
+        malformed = plant.loop.malformed_commands
     out = probe.by_step()
     applied = [v for m in out.values() for v in m.u_applied]
     nan = sum(not math.isfinite(v) for v in applied)
