@@ -111,6 +111,8 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
             restarted_at = time.monotonic()
             procs.start('regulator', 'fda_regulator', 'regulator')
             finished = g.spin(lambda: procs.procs['recorder'].poll() is not None)
+            # the probe may lag behind the recorder: let it have every sample too
+            g.spin(lambda: len(probe.by_step()) == steps + 1, timeout=30.0)
             g.spin(lambda: False, timeout=0.5)
         finally:
             procs.stop_all()
@@ -151,7 +153,8 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
     assert finished and procs.procs['recorder'].returncode == 0, procs.log('recorder')
     assert clean, procs.log('regulator')
     assert went_safe and first_safe is not None and first_safe >= kill_at
-    assert complete and gap_ok and safe_zero, gap
+    assert complete, sorted(set(range(steps + 1)) - set(out))
+    assert gap_ok and safe_zero, gap
     assert resumed and out[steps].command_mode == PlantOutput.COMMANDED
     assert DiagnosticStatus.ERROR in outage and lost == 0 and nan == 0
     assert note == '' and recorded >= steps + 1
