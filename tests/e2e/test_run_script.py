@@ -207,6 +207,8 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     assert summary['rms_error_after_first_fault'] < 60 and summary['stopped_steps'] == 0
     logs = {p.name for p in (out / 'logs').iterdir()}
     assert logs >= {'motor_bridge.log', 'motor_driver.log', 'regulator.log'}
+    # the bridge stopped the motor when it was stopped itself (Ctrl-C at the end of the run)
+    assert 'stopped: 0 V sent to the driver' in (out / 'logs' / 'motor_bridge.log').read_text()
     topics = read_bag(out / 'bag')
     for topic in ('plant/output', 'regulator/command', 'diagnosis/fault_status',
                   'joint_states', 'voltage_controller/commands'):

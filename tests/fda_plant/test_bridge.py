@@ -286,3 +286,57 @@ def test_commands_that_stop_give_the_safe_command_until_they_return():
     assert not b.command_lost and b.counters.command_recoveries == 1
     with pytest.raises(ValueError):
         BridgeConfig(command_timeout_periods=0)
+
+
+def test_bridge_node_stops_the_motor_when_commands_stop_and_when_it_closes():
+    rclpy = pytest.importorskip('rclpy')
+    from fda_msgs.msg import ControlCommand, PlantOutput
+    from fda_plant.bridge_node import BridgeNode
+    from fda_plant.executor import make_executor
+    from fda_plant.motor_driver_node import DRIVER_QOS, MotorDriverNode
+    from fda_plant.ros_common import RELIABLE
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray
+
+    rclpy.init(args=['--ros-args', '-p', 'motor_driver:rate:=20.0',
+                     '-p', 'motor_bridge:period:=0.05', '-p', 'motor_bridge:start_delay:=0.0',
+                     '-p', 'motor_bridge:rate_limit:=0.0', '-p', 'motor_bridge:stale_periods:=20',
+                     '-p', 'motor_bridge:command_timeout_periods:=4'])
+    nodes = []
+    try:
+        driver, node, probe = MotorDriverNode(), BridgeNode(), Node('regulator')
+        nodes = [driver, node, probe]
+        sent, answering = [], [True]
+        regulator = probe.create_publisher(ControlCommand, 'regulator/command', RELIABLE)
+
+        def answer(msg):
+            if answering[0]:
+                regulator.publish(ControlCommand(step=msg.step, u=[20.0]))
+        probe.create_subscription(PlantOutput, 'plant/output', answer, RELIABLE)
+        probe.create_subscription(Float64MultiArray, 'voltage_controller/commands',
+                                  sent.append, DRIVER_QOS)
+        executor = make_executor()
+        for n in nodes:
+            executor.add_node(n)
+
+        def spin_until(done, timeout, what):
+            start = time.monotonic()
+            while not done():
+                executor.spin_once(timeout_sec=0.02)
+                assert time.monotonic() - start < timeout, what
+        spin_until(lambda: driver.command == 20.0, 5.0, 'no command through')
+        answering[0] = False                    # the regulator falls silent (end of a run)
+        spin_until(lambda: node.bridge.command_lost, 3.0, 'no command loss')
+        spin_until(lambda: driver.command == 0.0, 2.0, 'the driver kept its voltage')
+        assert node.bridge.counters.command_losses == 1
+        answering[0] = True                     # it answers again: commands resume
+        spin_until(lambda: driver.command == 20.0, 3.0, 'no resume')
+        assert not node.bridge.command_lost and node.bridge.counters.command_recoveries == 1
+        mark = len(sent)
+        node.close()                            # the bridge stops: 0 V, whatever it held
+        spin_until(lambda: len(sent) > mark and driver.command == 0.0, 2.0, 'no stop command')
+        assert all(m.data.tolist() == [0.0] for m in sent[mark:])
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()

@@ -48,8 +48,8 @@ def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
     """ROS params of the motor bridge (and the simulated driver) for a dc_motor ``scenario``:
     the scenario's period and voltage limits; a slew limit of 5000 V/s (50 V a sample at 100
     Hz: the nominal controller's first step to speed must pass, or the start-up lag trips the
-    detector); the stale alarm after max(5, 0.3 s) periods, since this kind of VM pauses for
-    50-60 ms at times."""
+    detector); the stale alarm and the command watchdog after max(5, 0.3 s) periods, since this
+    kind of VM pauses for 50-60 ms at times."""
     import math
     from fda_plant.motor_driver_node import COMMANDS, JOINT_STATES
     rate = 1.0 / scenario.period
@@ -57,6 +57,7 @@ def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
         'period': float(scenario.period), 'units': 'rpm', 'rate_limit': 5000.0,
         'v_min': float(scenario.u_limits[0]), 'v_max': float(scenario.u_limits[1]),
         'stale_periods': max(5, math.ceil(0.3 * rate)),
+        'command_timeout_periods': max(5, math.ceil(0.3 * rate)),
         'joint_states_topic': JOINT_STATES, 'command_topic': COMMANDS}}}
     if driver:
         params['motor_driver'] = {'ros__parameters': {'scenario': scenario_file,

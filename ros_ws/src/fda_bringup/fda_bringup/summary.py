@@ -131,7 +131,8 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
     half = err[len(err) // 2:]
     half = half[~np.isnan(half).any(axis=1)]
     span = arrays['span_s']
-    steps_done = int(arrays['step'][-1]) if len(arrays['step']) else 0
+    # a motor bridge samples on past the run's N steps until the graph stops: N is the run
+    steps_done = min(int(arrays['step'][-1]), scenario.steps) if len(arrays['step']) else 0
     recorded = y[~np.isnan(y).all(axis=1)]
     out_of_bounds = ~(np.abs(y) < scenario.output_limit).all(axis=1) & ~np.isnan(y).all(axis=1)
     return {

@@ -62,7 +62,7 @@ class BridgeConfig:
     period: float = 0.01
     stale_periods: int = 5
     safe_command: str = 'zero'
-    command_timeout_periods: int = 5
+    command_timeout_periods: int = 30   # 0.3 s at 100 Hz: above this VM's 50-60 ms pauses
 
     def __post_init__(self) -> None:
         if not self.joint:
@@ -285,6 +285,13 @@ class MotorBridge:
         self.last_sent = v
         self.command_step = -1 if step is None else step
         return v
+
+    def shutdown_command(self) -> float:
+        """What goes out when the bridge stops (V): 0 V clamped to the limits, whatever
+        ``safe_command`` says ('hold' would leave the motor running with nobody watching)."""
+        self.last_sent = self._clamp(0.0)[0]
+        self.command_step = -1
+        return self.last_sent
 
     def safe(self) -> float:
         """The safe command to send (V): 0 V (clamped to the limits) or the last voltage sent,

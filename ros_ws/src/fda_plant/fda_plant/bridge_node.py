@@ -58,6 +58,9 @@ PARAMS = (
     Param('safe_command', _DEFAULTS.safe_command,
           'sent while stale or for a non-finite command: zero (0 V) or hold (last voltage)',
           choices=SAFE),
+    Param('command_timeout_periods', _DEFAULTS.command_timeout_periods,
+          'once commands have come, periods without one before the safe command goes out '
+          '(the end of a run, a regulator gone) (count)', low=1, high=100000),
     Param('command_publisher', 'regulator',
           'node whose commands are sent to the driver (relative to the bridge\'s namespace, or '
           'absolute); commands of any other publisher are rejected and counted; empty: no check'),
@@ -73,6 +76,7 @@ class BridgeNode(Node):
         try:
             config = BridgeConfig(joint=p['joint'], units=p['units'], v_min=p['v_min'],
                                   v_max=p['v_max'], rate_limit=p['rate_limit'],
+                                  command_timeout_periods=p['command_timeout_periods'],
                                   period=p['period'], stale_periods=p['stale_periods'],
                                   safe_command=p['safe_command'])
         except ValueError as err:
@@ -147,6 +151,8 @@ class BridgeNode(Node):
                 f'{self.sources.rejected} commands rejected: publisher not '
                 f'{self.sources.allowed}', throttle_duration_sec=5.0)
             return
+        if self.bridge.command_lost:
+            self.get_logger().info(f'commands back at step {msg.step}; resuming')
         u = msg.u[0] if len(msg.u) else math.nan
         # a uint64 step past int64 is no step of a run (and would not fit the int64
         # command_step of PlantOutput): the command counts, without a step
@@ -166,6 +172,26 @@ class BridgeNode(Node):
                 f'sensor data stale: no valid {bridge.config.joint} sample for '
                 f'{bridge.config.stale_periods} periods; {action}')
             self._publish_health()
+        if volts is None:
+            was_lost = bridge.command_lost
+            volts = bridge.lost_command(time.monotonic())
+            if volts is not None:
+                self._send(volts)
+                if not was_lost:
+                    self.get_logger().warn(
+                        f'no command for {bridge.config.command_timeout_periods} periods; '
+                        f'sending the safe command ({bridge.config.safe_command}, {volts:g} V)')
+                    self._publish_health()
+
+    def close(self) -> None:
+        """Stop the motor when the bridge stops: a driver holds its last command for ever."""
+        volts = self.bridge.shutdown_command()
+        try:
+            for _ in range(3):   # reliable, but the driver may be going down too
+                self._send(volts)
+        except Exception:  # noqa: BLE001 - the context may be gone (in-process shutdown)
+            return
+        self.get_logger().info(f'stopped: {volts:g} V sent to the driver')
 
     def _send(self, volts: float) -> None:
         self._cmd.data = [volts]
@@ -202,7 +228,7 @@ class BridgeNode(Node):
 
 
 def main(args=None) -> None:
-    sys.exit(run_node(BridgeNode, args))
+    sys.exit(run_node(BridgeNode, args, last_words=True))
 
 
 if __name__ == '__main__':

@@ -288,10 +288,19 @@ def _params_file_of(argv: Sequence[str], err: FdaError) -> str:
     return ''
 
 
-def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.0) -> int:
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.0,
+             last_words: bool = False) -> int:
     """The standard main(): spin until done or interrupted, then clean up.
 
     A bad scenario or parameter is reported in one line and exits with code 2 (no traceback).
+    ``last_words``: the node's ``close()`` publishes (the motor bridge's final safe command).
+    rclpy's own SIGINT/SIGTERM handlers shut the context down first, after which nothing can
+    be published; so here Python's handlers stop the spin instead, and the context lives until
+    ``close()`` has run.
     """
     try:
         check_dds_profile()
@@ -306,7 +315,13 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
         print(f'error: {err}', file=sys.stderr)
         return 2
     try:
-        rclpy.init(args=args)
+        if last_words:
+            from rclpy.signals import SignalHandlerOptions
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            signal.signal(signal.SIGTERM, _interrupt)
+        else:
+            rclpy.init(args=args)
     except _rclpy.RCLError as err:  # e.g. a --params-file rcl cannot parse: it names the file
         print(f'error: {" ".join(str(err).split())}', file=sys.stderr)
         return 2

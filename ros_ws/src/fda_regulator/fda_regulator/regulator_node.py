@@ -57,9 +57,11 @@ class RegulatorNode(Node):
         self.publish_diagnostics = health_reporter(self, self._health, name='regulator',
                                                    hardware_id=scenario.name)
         subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
-        subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
+        self._health_subs = [subscription(self, FaultStatus, FAULT_STATUS, self.on_status)]
         if self.diagnosed:
-            subscription(self, DiagnosisStatus, DIAGNOSIS_STATUS, self.on_diagnosis)
+            self._health_subs.append(
+                subscription(self, DiagnosisStatus, DIAGNOSIS_STATUS, self.on_diagnosis))
+        self._statuses_heard = self.wait_for_status   # waiting for each status is enough
 
     def on_output(self, msg: PlantOutput) -> None:
         # y(N) needs no command; a motor bridge goes on sampling past the run's N steps
@@ -92,6 +94,16 @@ class RegulatorNode(Node):
             self._diagnoses[msg.step] = (int(msg.status), msg.matched_model)
             self.try_step()
 
+    def _statuses_connected(self) -> bool:
+        """Without waiting for each status (real time), act only once the detector (and the
+        diagnosis) can be heard at all: discovery may match them seconds after the plant, and
+        until then every alarm would go unheard. The plant (or the bridge) re-sends y(0)
+        meanwhile."""
+        if not self._statuses_heard:
+            self._statuses_heard = all(sub.get_publisher_count() > 0
+                                       for sub in self._health_subs)
+        return self._statuses_heard
+
     def _ready(self, k: int) -> bool:
         if self.diagnosed:
             return k in self._diagnoses or not self.wait_for_status
@@ -102,7 +114,7 @@ class RegulatorNode(Node):
         # next_step; in real time a step whose status was lost or late is skipped, not waited
         # for (the plant counts the miss).
         ready = [k for k in self._outputs if self._ready(k)]
-        if not ready:
+        if not ready or not self._statuses_connected():
             return
         k = max(ready)
         for skipped in sorted(s for s in self._outputs if s < k):
