@@ -258,7 +258,9 @@ def bag_arrays(bag) -> tuple:
 
     ``w[i]`` is y[0] of ``plant/output`` at its i-th step (rpm); ``v[i]`` the voltage applied
     over [k_i, k_i + 1) (V), the next sample's ``u_applied`` (NaN where that sample is
-    missing, and for the last one); ``dt`` the sampling period (s).
+    missing, for the last one, and where the command for k_i came late: the next sample's
+    ``command_step`` is not k_i, so the driver may have held another voltage over the
+    sample); ``dt`` the sampling period (s).
 
     Raises
     ------
@@ -276,12 +278,14 @@ def bag_arrays(bag) -> tuple:
     outputs = {}
     for _, msg in topics.get('plant/output', []):
         if len(msg.y) and len(msg.u_applied):
-            outputs[int(msg.step)] = (float(msg.y[0]), float(msg.u_applied[0]), float(msg.dt))
+            outputs[int(msg.step)] = (float(msg.y[0]), float(msg.u_applied[0]), float(msg.dt),
+                                      int(msg.command_step))
     if len(outputs) < WINDOW + 2:
         raise BagReadError(f'{path}: {len(outputs)} plant/output samples, too few to fit')
     steps = sorted(outputs)
     w = np.array([outputs[k][0] for k in steps])
-    v = np.array([outputs[k + 1][1] if k + 1 in outputs else math.nan for k in steps])
+    v = np.array([outputs[k + 1][1] if k + 1 in outputs and outputs[k + 1][3] == k
+                  else math.nan for k in steps])
     return w, v, outputs[steps[0]][2]
 
 
