@@ -37,6 +37,8 @@ def test_run_completion():
         done.observe(PLANT_OUTPUT, k)
         done.observe(COMMAND, k)
     assert not done.done and done.missing() == {PLANT_OUTPUT: (2, 3)}
+    done.observe(PLANT_OUTPUT, 10 ** 9)       # past the run (a foreign or broken publisher)
+    assert not done.done
     done.observe(PLANT_OUTPUT, 3)
     assert done.done
 

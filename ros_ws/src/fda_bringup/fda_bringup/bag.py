@@ -53,7 +53,9 @@ class RunCompletion:
 
     def observe(self, topic: str, step: int) -> None:
         self.counts[topic] = self.counts.get(topic, 0) + 1
-        if step > self.last.get(topic, -1):
+        # a step past the run's last is no step of it (a bridge sampling on, a broken or
+        # foreign publisher): it must not end the recording early
+        if self.last.get(topic, -1) < step <= self.expected.get(topic, step):
             self.last[topic] = step
 
     @property
