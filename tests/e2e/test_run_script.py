@@ -205,6 +205,7 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     assert summary['estimator_start_step'] is not None
     # accommodated in real time: nominal control loses about 300 rpm under this load
     assert summary['rms_error_after_first_fault'] < 60 and summary['stopped_steps'] == 0
+    assert summary['foreign_commands'] == 0 and summary['safe_steps'] >= 0
     logs = {p.name for p in (out / 'logs').iterdir()}
     assert logs >= {'motor_bridge.log', 'motor_driver.log', 'regulator.log'}
     # the bridge stopped the motor when it was stopped itself (Ctrl-C at the end of the run)

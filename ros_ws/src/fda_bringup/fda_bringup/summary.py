@@ -112,6 +112,9 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
         'failure_output': column(truths, n_out, 'failure_output', ny),
         'deadline_misses': int(outputs[last].deadline_misses),
         'late_ticks': int(outputs[last].late_ticks),
+        # issue 8: steps under the safe command, commands of other publishers rejected
+        'safe_steps': int(outputs[last].safe_steps),
+        'foreign_commands': int(outputs[last].foreign_commands),
         'recording_gaps': {t: g for t, g in gaps.items() if g},
     }
 
@@ -155,6 +158,8 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
         'output_limit': scenario.output_limit,
         'deadline_misses': arrays['deadline_misses'],
         'late_ticks': arrays['late_ticks'],
+        'safe_steps': arrays['safe_steps'],
+        'foreign_commands': arrays['foreign_commands'],
         'recording_gaps': arrays['recording_gaps'],
         'window': scenario.estimator.window if scenario.estimator.type == 'lmbr' else None,
         **(_motor_figures(y, yd, first_fault) if scenario.plant_model == 'dc_motor' else {}),
