@@ -14,6 +14,15 @@ def bridge(**kwargs):
     return MotorBridge(BridgeConfig(**kwargs), start_s=0.0)
 
 
+def spin_executor_until(executor, done, timeout, what):
+    """Spin until ``done()``; fail naming ``what`` after ``timeout`` s (a generous bound: the
+    machine is shared, nothing is timed)."""
+    start = time.monotonic()
+    while not done():
+        executor.spin_once(timeout_sec=0.02)
+        assert time.monotonic() - start < timeout, what
+
+
 def test_commands_are_clamped_to_the_limits():
     b = bridge(v_min=-10.0, v_max=20.0, rate_limit=0.0)
     assert b.last_sent == 0.0
@@ -166,10 +175,7 @@ def test_bridge_node_drives_the_driver_node_and_goes_stale_without_it():
             executor.add_node(n)
 
         def spin_until(done, timeout, what):
-            start = time.monotonic()
-            while not done():
-                executor.spin_once(timeout_sec=0.02)
-                assert time.monotonic() - start < timeout, what
+            spin_executor_until(executor, done, timeout, what)
         # the first sample produced by a command of the graph (safe commands may come before)
         spin_until(lambda: any(m.command_step >= 0 for m in outputs), 5.0, 'no command through')
         first = next(i for i, m in enumerate(outputs) if m.command_step >= 0) - 1
@@ -320,10 +326,7 @@ def test_bridge_node_stops_the_motor_when_commands_stop_and_when_it_closes():
             executor.add_node(n)
 
         def spin_until(done, timeout, what):
-            start = time.monotonic()
-            while not done():
-                executor.spin_once(timeout_sec=0.02)
-                assert time.monotonic() - start < timeout, what
+            spin_executor_until(executor, done, timeout, what)
         spin_until(lambda: driver.command == 20.0, 5.0, 'no command through')
         answering[0] = False                    # the regulator falls silent (end of a run)
         spin_until(lambda: node.bridge.command_lost, 3.0, 'no command loss')

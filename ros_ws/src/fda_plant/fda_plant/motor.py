@@ -451,9 +451,6 @@ class MotorPlant:
                  noise_std: float = 0.0, u_limits=(-90.0, 90.0), seed: int = 0,
                  sensor_faults=()) -> None:
         import dataclasses
-
-        import numpy as np
-        self._np = np
         self.model = model
         self.params = dataclasses.replace(params, noise_std_rpm=float(noise_std))
         self.u_limits = (float(u_limits[0]), float(u_limits[1]))
@@ -471,18 +468,17 @@ class MotorPlant:
     @property
     def y(self):
         """True speed (rpm), shape (1,)."""
-        return self._np.array([self.motor.speed_rpm])
+        return np.array([self.motor.speed_rpm])
 
     def measure(self):
         """Measured speed (rpm), shape (1,); what a faulty sensor reports during an injected
         sensor fault (:mod:`fda_plant.sensors`)."""
         from .sensors import apply_sensor_faults
-        return apply_sensor_faults(self._np.array([self.motor.measure() / RPM]), self.k,
+        return apply_sensor_faults(np.array([self.motor.measure() / RPM]), self.k,
                                    self.sensor_faults)
 
     def clip(self, u):
         """Voltage limits; a non-finite command is replaced by 0 V before limiting."""
-        np = self._np
         u = np.asarray(u, dtype=float).reshape(1)
         u = np.where(np.isfinite(u), u, 0.0)
         return np.clip(u, *self.u_limits)
@@ -505,7 +501,7 @@ class MotorPlant:
         self.motor.step(v, fraction * self.params.rated_load)
         self.brake_fraction = fraction
         self.last_active_failures = active
-        self.last_failure_output = self._np.array([(self.motor.speed - free) / RPM])
+        self.last_failure_output = np.array([(self.motor.speed - free) / RPM])
         self.k += 1
         return self.y
 
@@ -523,7 +519,6 @@ def stopped(speed_rpm, desired_rpm):
     """Mask of the samples where the motor stands while it should turn: speed below
     :data:`STOPPED_RPM` with the desired speed above :data:`MOVING_RPM` (chapter V: "the
     rotation actually stops"). Arrays of one shape, rpm."""
-    import numpy as np
     speed = np.asarray(speed_rpm, dtype=float)
     desired = np.asarray(desired_rpm, dtype=float)
     return (np.abs(speed) < STOPPED_RPM) & (desired > MOVING_RPM)
