@@ -92,17 +92,22 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
     realtime = mode == 'realtime'
     steps, kill_at = (1500, 150) if realtime else (500, 100)
     scenario = write_scenario(tmp_path, steps=steps, mode=mode, period=0.01)
-    procs = Processes(tmp_path, graph_params(tmp_path, scenario, steps, mode=mode))
+    # real time: 10 periods without a command before the plant goes safe, above this VM's
+    # 50-60 ms pauses (4, as in lock-step, went safe once on a pause before the kill)
+    plant = {'command_loss_periods': 10} if realtime else None
+    procs = Processes(tmp_path, graph_params(tmp_path, scenario, steps, mode=mode, plant=plant))
     with InProcess([]) as g:
         probe = g.add(Probe(topics=RECORDED))
         try:
             start_graph(g, probe, procs)
             assert g.spin(lambda: probe.last_step >= kill_at), procs.log('plant')
             killed_at = time.monotonic()
+            kill_step = probe.last_step
             code = procs.signal('regulator', sig)
             # gone: the plant goes safe; restart once it has applied the safe command a while
             went_safe = g.spin(lambda: sum(m.command_mode == PlantOutput.SAFE
-                                           for m in probe.outputs) >= 10, timeout=30.0)
+                                           for m in probe.outputs if m.step >= kill_step)
+                               >= 10, timeout=30.0)
             if realtime:
                 # real time also watches liveliness: the killed writer's lease runs out
                 g.spin(lambda: any(_alive(s) == '0' for t, s in probe.diagnostics
@@ -120,6 +125,11 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
     out = probe.by_step()
     modes = [out[k].command_mode for k in sorted(out) if k > 0]
     first_safe = modes.index(PlantOutput.SAFE) + 1 if PlantOutput.SAFE in modes else None
+    # real time: a pause of the machine before the kill may have made the plant safe for a
+    # while too (what it should do); the kill is the safe stretch from the kill step on
+    if realtime and first_safe is not None and first_safe < kill_step:
+        first_safe = next((k for k in sorted(out) if k >= kill_step
+                           and out[k].command_mode == PlantOutput.SAFE), None)
     resumed = first_safe is not None and PlantOutput.COMMANDED in modes[first_safe:]
     # lock-step: every step between the last command before the kill and the first after the
     # restart is a safe one (the plant never advanced on anything else); real time: late

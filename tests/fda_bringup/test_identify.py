@@ -4,8 +4,9 @@ import math
 import numpy as np
 import pytest
 import yaml
-from fda_bringup.identify import (excitation, fit_first_order, main, noise_std_estimate,
-                                  residual_threshold, tracking_threshold, write_params)
+from fda_bringup.identify import (excitation, fit_first_order, fit_first_order_trimmed, main,
+                                  noise_std_estimate, residual_threshold, tracking_threshold,
+                                  write_params)
 from fda_plant.motor import RPM, DcMotor, DcMotorParams
 
 
@@ -162,3 +163,38 @@ def test_the_start_up_transient_is_left_out_of_the_threshold():
     full = residual_threshold(w, v, 0.7, 6.5)
     later = residual_threshold(w, v, 0.7, 6.5, skip=10)
     assert full['threshold'] > 10 and later['threshold'] < 1e-6 and later['skipped'] == 10
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+@pytest.mark.parametrize('crossed', [[0], [1], [0, 1], [2, 7]])
+def test_a_row_whose_command_crossed_its_sample_is_left_out_of_the_fit(seed, crossed):
+    # the driver applied the previous voltage over [k, k+1) although the record says V(k):
+    # after the start from rest one such row alone pulls g a third low in plain (5.5)
+    motor = DcMotor(DcMotorParams(), seed=seed)
+    w, v, last = [], [], 0.0
+    for k in range(2001):
+        w.append(motor.measure() / RPM)
+        vk = min(excitation(k), last + 10.0)          # the bridge's slew limit
+        motor.step(last if k in crossed else vk, 0.0)
+        v.append(vk)
+        last = vk
+    w, v = np.array(w), np.array(v)
+    f_true, g_true = DcMotorParams().discrete_model()
+    noise = noise_std_estimate(w)
+    f_bad, g_bad = fit_first_order(w, v, noise_std=noise)
+    assert abs(g_bad / g_true - 1) > 0.02              # the failure this guards against
+    f, g, rejected = fit_first_order_trimmed(w, v, noise_std=noise)
+    # the slew-limited start steps 10 V a row; later the voltage hardly moves in a step,
+    # so a crossed row there (7) fits as well as any and may stay
+    assert {k for k in crossed if k < 3} <= set(rejected.tolist())
+    assert len(rejected) <= len(crossed) + 2
+    assert f == pytest.approx(f_true, rel=0.02) and g == pytest.approx(g_true, rel=0.02)
+
+
+def test_the_trimmed_fit_keeps_every_row_of_a_clean_record():
+    w, v = simulate(0.7, 6.5, n=500, noise=2.0)
+    f, g, rejected = fit_first_order_trimmed(np.array(w), np.array(v), noise_std=2.0)
+    assert len(rejected) <= 1
+    np.testing.assert_allclose((f, g), fit_first_order(w, v, noise_std=2.0), rtol=0.01)
+    with pytest.raises(ValueError, match='noise_std'):
+        fit_first_order_trimmed(w, v, noise_std=0.0)

@@ -39,6 +39,7 @@ from fda_plant.motor import DSP_VOLTS, excitation_voltage
 
 WINDOW = 5          # samples of the time-shifting evaluation window (chapter V)
 MARGIN = 1.5        # suggested threshold = MARGIN x the largest nominal windowed residual
+REJECT_SIGMA = 6.0  # rows beyond this many residual sigmas are left out of the fit
 PARAMS_FILE = 'nominal_motor.yaml'
 RUN_PARAMS_FILE = 'params.yaml'   # the same model as dotted fields for scripts/run.sh --params
 LAW = 'excitation'
@@ -129,6 +130,56 @@ def noise_std_estimate(w) -> float:
         raise ValueError(f'need at least 12 samples to estimate the noise, got {len(w)}')
     mad = float(np.median(np.abs(d2 - np.median(d2))))
     return 1.4826 * mad / math.sqrt(6.0)
+
+
+def fit_first_order_trimmed(w, v, *, noise_std: float, reject_sigma: float = REJECT_SIGMA,
+                            max_iter: int = 20) -> tuple:
+    """:func:`fit_first_order`, refitted without the rows the fit cannot explain.
+
+    A row whose input was not the one recorded (a command that reached the driver just after
+    its sample although the bridge had it in time: the two messages crossed) leaves a residual
+    of g x the voltage difference. After the start from rest that is tens of rpm, against
+    sqrt(1 + f^2) s of noise, and it is the start that tells f from g (the slow excitation
+    (5.4) barely does): one such row costs g a third of its value. Each pass fits the rows
+    kept, then keeps every row of the record whose residual is within ``reject_sigma`` x
+    sqrt(1 + f^2) s of that fit (so a good row dropped by a bad first fit comes back), until
+    the set no longer changes.
+
+    Parameters
+    ----------
+    w, v : array_like, shape (n,)
+        As for :func:`fit_first_order`.
+    noise_std : float
+        Standard deviation s of the noise on w (w-units, > 0), e.g. from
+        :func:`noise_std_estimate`.
+    reject_sigma : float
+        Rows beyond this many residual standard deviations are left out (> 0).
+    max_iter : int
+        Passes at most (>= 1).
+
+    Returns
+    -------
+    (float, float, numpy.ndarray)
+        f_linear, g_linear and the indices k of the rows (w(k+1), w(k), V(k)) left out.
+    """
+    if not (noise_std > 0 and reject_sigma > 0 and max_iter >= 1):
+        raise ValueError(f'need noise_std > 0, reject_sigma > 0 and max_iter >= 1, got '
+                         f'{noise_std!r}, {reject_sigma!r}, {max_iter!r}')
+    w = np.asarray(w, dtype=float)
+    v = np.asarray(v, dtype=float)
+    usable = np.isfinite(w[1:]) & np.isfinite(w[:-1]) & np.isfinite(v[:-1])
+    kept = usable.copy()
+    for _ in range(max_iter):
+        trimmed = v.copy()
+        trimmed[:-1][~kept] = math.nan
+        f, g = fit_first_order(w, trimmed, noise_std=noise_std)
+        with np.errstate(invalid='ignore'):
+            r = np.abs(w[1:] - f * w[:-1] - g * v[:-1])
+            now = usable & (r <= reject_sigma * math.sqrt(1.0 + f * f) * noise_std)
+        if np.array_equal(now, kept):
+            break
+        kept = now
+    return f, g, np.flatnonzero(usable & ~kept)
 
 
 def residual_threshold(w, v, f: float, g: float, *, window: int = WINDOW,
@@ -294,15 +345,23 @@ def identify_bag(bag, *, margin: float = MARGIN, provenance: dict | None = None)
     w, v, dt = bag_arrays(bag)
     f_ls, g_ls = fit_first_order(w, v)
     noise = noise_std_estimate(w)
-    f, g = fit_first_order(w, v, noise_std=noise)
+    if noise > 0:
+        f, g, rejected = fit_first_order_trimmed(w, v, noise_std=noise)
+    else:                      # noise-free: no scale to judge rows by
+        (f, g), rejected = fit_first_order(w, v), np.array([], dtype=int)
     # the first second (at least 10 samples) is the start-up transient, not the nominal noise
     skip = min(max(10, int(round(1.0 / dt))) if dt > 0 else 10, max(0, len(w) - 2 * WINDOW))
     res = residual_threshold(w, v, f, g, margin=margin, skip=skip)
     prov = {'bag': str(pathlib.Path(bag).resolve()), 'samples': int(len(w)),
             'excitation': 'V(k) = (0.015 sin(k pi/2000) + 0.015) x volts_per_unit (5.4)',
             'fit': 'batch least squares (5.5), Z = w[1:], H = [w[:-1], V[:-1]], '
-                   'bias-compensated for the noise on w(k)',
+                   'bias-compensated for the noise on w(k), refitted without the rows '
+                   'beyond reject_sigma residual sigmas',
             'noise_std_estimate_rpm': noise,
+            'rows_without_their_command': int(np.count_nonzero(~np.isfinite(v[:-1]))),
+            'rows_rejected': [int(k) for k in rejected[:50]],
+            'rows_rejected_count': int(len(rejected)),
+            'reject_sigma': REJECT_SIGMA,
             'least_squares': {'f_linear': f_ls, 'g_linear': g_ls},
             'date': datetime.datetime.now().isoformat(timespec='seconds')}
     prov.update(provenance or {})
@@ -495,6 +554,10 @@ def report(result: dict, params_file) -> str:
         f'plain (5.5) without its compensation: f_linear = '
         f'{result["provenance"]["least_squares"]["f_linear"]:.6f}, g_linear = '
         f'{result["provenance"]["least_squares"]["g_linear"]:.6f}',
+        f'[identify] rows left out: {result["provenance"]["rows_without_their_command"]} '
+        f'whose command came late, {result["provenance"]["rows_rejected_count"]} beyond '
+        f'{result["provenance"]["reject_sigma"]:g} sigma of the fit '
+        f'(steps {result["provenance"]["rows_rejected"][:10]})',
         f'[identify] DC gain g/(1-f) = {result["dc_gain"]:.3f} rpm/V',
         f'[identify] nominal residual |w(k+1) - f w(k) - g V(k)|: mean {r["residual_mean"]:.3f}'
         f', rms {r["residual_rms"]:.3f}, max {r["residual_max"]:.3f} rpm',
