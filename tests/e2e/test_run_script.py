@@ -197,8 +197,9 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     ros_params = tmp_path / 'rig.yaml'
     ros_params.write_text('motor_driver: {ros__parameters: {joint: spindle}}\n'
                           'motor_bridge: {ros__parameters: {joint: spindle}}\n')
-    run_sh('--scenario', str(scenario), '--hardware', '--processes', '--law', 'first',
-           '--steps', '400', '--ros-params', str(ros_params), '--out', str(out), '--no-plots')
+    proc = run_sh('--scenario', str(scenario), '--hardware', '--processes', '--law', 'first',
+                  '--steps', '400', '--ros-params', str(ros_params), '--out', str(out),
+                  '--no-plots')
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['steps'] == 400 and summary['mode'] == 'realtime'
     assert summary['first_alarm_step'] is not None and summary['first_alarm_step'] > 100
@@ -210,6 +211,14 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     assert logs >= {'motor_bridge.log', 'motor_driver.log', 'regulator.log'}
     # the bridge stopped the motor when it was stopped itself (Ctrl-C at the end of the run)
     assert 'stopped: 0 V sent to the driver' in (out / 'logs' / 'motor_bridge.log').read_text()
+    # --cpu-affinity auto: the sample-to-command path on the highest CPU, the rest elsewhere
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) > 1:
+        assert f'command path on CPU {cpus[-1]}' in proc.stdout
+        for name in ('motor_bridge', 'motor_driver', 'regulator'):
+            assert f'pinned to CPU {cpus[-1]}\n' in (out / 'logs' / f'{name}.log').read_text()
+        assert f'pinned to CPU {",".join(map(str, cpus[:-1]))}\n' in (
+            out / 'logs' / 'recorder.log').read_text()
     topics = read_bag(out / 'bag')
     for topic in ('plant/output', 'regulator/command', 'diagnosis/fault_status',
                   'joint_states', 'voltage_controller/commands'):

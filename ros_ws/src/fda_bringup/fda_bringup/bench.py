@@ -22,6 +22,7 @@ import argparse
 import dataclasses
 import gc
 import json
+import os
 import pathlib
 import statistics
 import subprocess
@@ -150,55 +151,89 @@ def bench_graph(args) -> None:
           f'(target >= 0.30x)')
 
 
+def start_bare_timers(rate: float, ticks: int) -> dict:
+    """Bare rclpy timers at ``rate`` for ``ticks`` ticks, each in a process of its own, started
+    now to run alongside a graph run: ``stock`` as a user starts it, and (with 2+ CPUs)
+    ``pinned`` on the CPU a real-time ``--processes`` run pins its command path to
+    (:func:`fda_bringup.graph.cpu_affinity`), so the graph is compared with a timer on the
+    same CPU as well."""
+    cmd = [sys.executable, '-m', 'fda_bringup.bench', '_timer', str(rate), str(ticks)]
+    timers = {'stock': subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)}
+    cpus = os.sched_getaffinity(0)
+    if len(cpus) > 1:
+        cpu = max(cpus)
+        timers['pinned'] = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, text=True,
+            preexec_fn=lambda: os.sched_setaffinity(0, {cpu}))
+    return timers
+
+
+def late_fractions(timers: dict) -> dict:
+    """Wait for :func:`start_bare_timers`' timers; their late-tick fractions by name."""
+    return {name: float(proc.communicate()[0].split()[-1]) for name, proc in timers.items()}
+
+
+def _ratios(miss: float, late: dict) -> str:
+    def one(x):
+        return x and miss / x or (float('inf') if miss > 0 else 0.0)
+    return ', '.join(f'{one(v):.2f}x {k}' for k, v in late.items())
+
+
+def _lates(late: dict) -> str:
+    return ', '.join(f'{100 * v:5.2f} % {k}' for k, v in late.items())
+
+
 def bench_realtime(args) -> None:
-    print(f'real-time mode, {args.steps} steps per rate; late tick = more than half a period '
-          'late; deadline miss = command for step k not in by tick k+1')
+    print(f'real-time mode, {args.steps} steps per rate, bare rclpy timers at the same rate in '
+          'processes of their own during each graph run (stock, and pinned to the CPU of the '
+          'command path); late tick = more than half a period late; deadline miss = command '
+          'for step k not in by tick k+1')
     for rate in args.rates:
-        late = bare_timer_late_fraction(rate, args.steps)
-        row = [f'  {rate:6.0f} Hz | bare timer late ticks {100 * late:6.2f} %']
         for processes in (False, True):
+            timers = start_bare_timers(rate, args.steps)
             summary = graph_run(steps=args.steps, mode='realtime', processes=processes,
                                 rate=rate)
+            late = late_fractions(timers)
             miss = summary['deadline_misses'] / summary['steps']
             own_late = summary['late_ticks'] / summary['steps']
-            ratio = miss / late if late > 0 else float('inf') if miss > 0 else 0.0
-            row.append(f'{"multi-process" if processes else "in-process"} misses '
-                       f'{100 * miss:6.2f} % ({ratio:.2f}x), plant late ticks '
-                       f'{100 * own_late:5.2f} %')
-        print(' | '.join(row), flush=True)
+            print(f'  {rate:6.0f} Hz {"multi-process" if processes else "in-process   "} | '
+                  f'bare timer late ticks {_lates(late)} | deadline misses {100 * miss:6.2f} % '
+                  f'({_ratios(miss, late)}) | plant late ticks {100 * own_late:5.2f} %',
+                  flush=True)
     print('target: deadline-miss rate <= 1.5x the bare timer late-tick rate')
 
 
 def bench_motor(args) -> None:
     from .run import resolve_scenario
     print(f'hardware mode (bridge + simulated driver + regulator + detector + recorder, one '
-          f'process each), {args.scenario}, law {args.law}, {args.steps} steps at 100 Hz, with a '
-          'bare rclpy timer at 100 Hz in a process of its own at the same time; late tick = '
+          f'process each; --cpu-affinity {args.cpu_affinity}), {args.scenario}, law {args.law}, '
+          f'{args.steps} steps at 100 Hz, with bare rclpy timers at 100 Hz in processes of '
+          'their own at the same time (stock, and pinned to the CPU of the command path); '
+          'late tick = '
           'more than half a period late; deadline miss = a driver sample before the command '
           'answering the previous one')
     for i in range(args.repeats):
-        # the bare timer runs in its own process during the graph run: same machine, same time
-        timer = subprocess.Popen([sys.executable, '-m', 'fda_bringup.bench', '_timer', '100',
-                                  str(args.steps)], stdout=subprocess.PIPE, text=True)
+        # the bare timers run in processes of their own during the graph run: same machine,
+        # same time
+        timers = start_bare_timers(100.0, args.steps)
         with tempfile.TemporaryDirectory(prefix='fda-bench-') as tmp:
             out = pathlib.Path(tmp) / 'run'
             cmd = [sys.executable, '-m', 'fda_bringup.run', '--scenario',
                    str(resolve_scenario(args.scenario)), '--hardware', '--processes',
                    '--law', args.law, '--steps', str(args.steps), '--out', str(out),
-                   '--no-plots']
+                   '--no-plots', '--cpu-affinity', args.cpu_affinity]
             if subprocess.call(cmd, stdout=subprocess.DEVNULL) != 0:
                 raise RuntimeError('bench motor run failed')
             summary = json.loads((out / 'summary.json').read_text())
             from .bag import read_bag
             driver = read_bag(out / 'bag').get('joint_states', [])
-        late = float(timer.communicate()[0].split()[-1])
+        late = late_fractions(timers)
         miss = summary['deadline_misses'] / summary['steps']
         stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in driver]
         gaps = [b - a for a, b in zip(stamps, stamps[1:])]
         driver_late = sum(g > 0.015 for g in gaps) / max(len(gaps), 1)
-        ratio = miss / late if late > 0 else float('inf') if miss > 0 else 0.0
-        print(f'  [{i + 1}] bare timer late ticks {100 * late:5.2f} % | deadline misses '
-              f'{100 * miss:5.2f} % ({ratio:.2f}x) | driver late samples '
+        print(f'  [{i + 1}] bare timer late ticks {_lates(late)} | deadline misses '
+              f'{100 * miss:5.2f} % ({_ratios(miss, late)}) | driver late samples '
               f'{100 * driver_late:5.2f} % | bridge late samples '
               f'{100 * summary["late_ticks"] / summary["steps"]:5.2f} % | rms after the load '
               f'{summary["rms_error_after_first_fault"]:.1f} rpm, stopped steps '
@@ -649,6 +684,8 @@ def main(argv=None) -> int:
     m.add_argument('--law', default='first', choices=('nominal', 'first', 'corrective'))
     m.add_argument('--steps', type=int, default=5000)
     m.add_argument('--repeats', type=int, default=1)
+    m.add_argument('--cpu-affinity', default='auto', metavar='auto|off|CPU',
+                   help='scripts/run.sh --cpu-affinity of the graph run (default: %(default)s)')
     args = ap.parse_args(argv)
     {'graph': bench_graph, 'realtime': bench_realtime, 'motor': bench_motor,
      'regulator': bench_regulator, 'tune': bench_tune}[args.what](args)

@@ -11,26 +11,29 @@ import yaml
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One node of the graph: ROS package, executable, node name."""
+    """One node of the graph: ROS package, executable, node name; ``command_path``: the node
+    is on the path from a sample y(k) to its command u(k) in real time (the detector is not:
+    the real-time regulator takes the newest fault status)."""
 
     package: str
     executable: str
     name: str
+    command_path: bool = False
 
 
 NODES = (
     NodeSpec('fda_bringup', 'recorder', 'recorder'),
     NodeSpec('fda_diagnosis', 'detector', 'detector'),
     NodeSpec('fda_diagnosis', 'diagnosis', 'diagnosis'),
-    NodeSpec('fda_regulator', 'regulator', 'regulator'),
-    NodeSpec('fda_plant', 'plant', 'plant'),
+    NodeSpec('fda_regulator', 'regulator', 'regulator', command_path=True),
+    NodeSpec('fda_plant', 'plant', 'plant', command_path=True),
 )
 
 
 # Hardware mode (chapter V): the motor bridge stands where the plant stands, in front of a motor
 # driver (the simulated one here, or a real ros2_control driver started by the user).
-BRIDGE = NodeSpec('fda_plant', 'motor_bridge', 'motor_bridge')
-DRIVER = NodeSpec('fda_plant', 'motor_driver', 'motor_driver')
+BRIDGE = NodeSpec('fda_plant', 'motor_bridge', 'motor_bridge', command_path=True)
+DRIVER = NodeSpec('fda_plant', 'motor_driver', 'motor_driver', command_path=True)
 
 
 def graph_nodes(*, diagnosis: bool, hardware: bool = False, driver: bool = True) -> tuple:
@@ -42,6 +45,58 @@ def graph_nodes(*, diagnosis: bool, hardware: bool = False, driver: bool = True)
         nodes = tuple(n for n in nodes if n.name != 'plant') + (BRIDGE,) + (
             (DRIVER,) if driver else ())
     return nodes
+
+
+def cpu_affinity(nodes, setting: str, *, cpus=None) -> dict | None:
+    """Which CPUs each node process may run on, for ``--cpu-affinity`` (real time only).
+
+    On a VM, one virtual CPU at a time stalls for tens of milliseconds (the host runs something
+    else); a process on it stalls with it. The command path crosses three processes in the
+    hardware mode (driver, bridge, regulator, bridge, driver): spread over both CPUs it misses
+    a deadline when either CPU stalls, and then keeps missing while the other works off what
+    queued. Pinned to one CPU it stalls only with that CPU, and as a whole, and the other CPU
+    keeps the recorder and the detector out of its way. ros2_control's controller manager has
+    the same knob (``cpu_affinity``).
+
+    Parameters
+    ----------
+    nodes : sequence of NodeSpec
+        The graph (see :func:`graph_nodes`).
+    setting : str
+        ``'off'``: no pinning; ``'auto'``: the command path on the highest CPU this process
+        may use, the other nodes on the rest (no pinning with a single CPU); an integer: the
+        command path on that CPU, the rest elsewhere.
+    cpus : set of int or None
+        The CPUs available (default: this process's affinity).
+
+    Returns
+    -------
+    dict or None
+        Node name to the set of CPUs, or None for no pinning.
+
+    Raises
+    ------
+    ValueError
+        If ``setting`` is none of the above or names a CPU that is not available.
+    """
+    available = set(os.sched_getaffinity(0) if cpus is None else cpus)
+    if setting == 'off':
+        return None
+    if setting == 'auto':
+        if len(available) < 2:
+            return None
+        chosen = max(available)
+    else:
+        try:
+            chosen = int(setting)
+        except ValueError:
+            raise ValueError(f'--cpu-affinity: expected auto, off or a CPU number, got '
+                             f'{setting!r}') from None
+        if chosen not in available:
+            raise ValueError(f'--cpu-affinity: CPU {chosen} is not available (this process '
+                             f'may use {sorted(available)})')
+    rest = (available - {chosen}) or {chosen}
+    return {n.name: ({chosen} if n.command_path else rest) for n in nodes}
 
 
 def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:

@@ -17,8 +17,8 @@ import time
 from fda_plant.errors import FdaError, ScenarioError
 from fda_plant.scenario import LAWS, MODES, dump_scenario, load_scenario
 
-from .graph import (graph_nodes, hardware_params, merge_ros_params, node_command, node_params,
-                    write_params)
+from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_ros_params, node_command,
+                    node_params, write_params)
 from .summary import plot_run, run_arrays, summarize, table, write_summary
 
 
@@ -80,6 +80,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help='ROS params YAML (node: {ros__parameters: ...}) merged over the ones '
                     'the run generates, e.g. motor_bridge joint, joint_states_topic, '
                     'command_topic, v_min, v_max for your motor driver')
+    ap.add_argument('--cpu-affinity', default='auto', metavar='auto|off|CPU',
+                    help='real time with --processes: pin the nodes from a sample to its '
+                    'command (plant or bridge and driver, regulator) to one CPU and the others '
+                    'to the rest; auto: the highest CPU (default: %(default)s)')
     ap.add_argument('--params', default=None, metavar='FILE',
                     help='YAML mapping of dotted scenario fields to values (e.g. the params.yaml '
                     'of scripts/tune.sh), applied over the scenario; the flags above win')
@@ -159,11 +163,20 @@ def execute(args: argparse.Namespace) -> int:
         how += f', hardware mode ({driven})'
     nodes = graph_nodes(diagnosis=diagnosis, hardware=args.hardware,
                         driver=not args.no_driver)
+    pinned = None
+    if args.processes and scenario.mode == 'realtime':
+        try:
+            pinned = cpu_affinity(nodes, args.cpu_affinity)
+        except ValueError as err:
+            raise FdaError(str(err)) from err
+        if pinned:
+            path = sorted({c for n in nodes if n.command_path for c in pinned[n.name]})
+            how += f', command path on CPU {",".join(map(str, path))}'
     print(f'[run] {scenario.name}: {scenario.steps} steps, {scenario.mode}, {how}, '
           f'law {scenario.law}, seed {scenario.seed} -> {run_dir}', flush=True)
     start = time.monotonic()
     if args.processes:
-        code = run_processes(params_file, run_dir, timeout, nodes=nodes)
+        code = run_processes(params_file, run_dir, timeout, nodes=nodes, affinity=pinned)
     else:
         code = run_in_process(params_file, timeout, nodes=nodes)
     wall = time.monotonic() - start
@@ -264,9 +277,11 @@ def spin_until_recorded(nodes, recorder, timeout: float) -> bool:
     """Spin ``nodes`` in one executor until ``recorder`` has every step; False on timeout."""
     import rclpy
     from fda_plant.executor import make_executor
+    from fda_plant.ros_common import freeze_heap
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)
+    freeze_heap()
     deadline = time.monotonic() + timeout
     while rclpy.ok() and not recorder.finished:
         executor.spin_once(timeout_sec=0.1)
@@ -286,8 +301,10 @@ def close_nodes(nodes) -> None:
 
 
 def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: float, *,
-                  nodes=None) -> int:
-    """Each node in its own process; the recorder ends the run when it has every step."""
+                  nodes=None, affinity: dict | None = None) -> int:
+    """Each node in its own process; the recorder ends the run when it has every step.
+    ``affinity``: node name to the CPUs its process may use (see
+    :func:`fda_bringup.graph.cpu_affinity`); ``ros2 run`` passes it on to the node."""
     logs = run_dir / 'logs'
     logs.mkdir(exist_ok=True)
     procs = {}
@@ -296,7 +313,10 @@ def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: flo
         for spec in (graph_nodes(diagnosis=False) if nodes is None else nodes):
             cmd = node_command(spec, str(params_file))
             with open(logs / f'{spec.name}.log', 'wb') as log:
-                procs[spec.name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+                cpus = (affinity or {}).get(spec.name)
+                procs[spec.name] = subprocess.Popen(
+                    cmd, stdout=log, stderr=subprocess.STDOUT,
+                    preexec_fn=(lambda c=cpus: os.sched_setaffinity(0, c)) if cpus else None)
         recorder = procs['recorder']
         deadline = time.monotonic() + timeout
         while recorder.poll() is None:

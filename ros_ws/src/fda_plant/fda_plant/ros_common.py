@@ -1,6 +1,7 @@
 """Node-side helpers shared by the FDA nodes (this module imports rclpy; the core does not)."""
 from __future__ import annotations
 
+import gc
 import os
 import pathlib
 import signal
@@ -292,6 +293,20 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def freeze_heap() -> None:
+    """Leave what start-up made (the imports of rclpy, numpy, torch: some 175,000 objects)
+    out of the garbage collector's full passes from now on.
+
+    A full pass over that heap takes 40-50 ms on a 2-core VM, four periods of the motor's
+    100 Hz: a node stalled in one misses a deadline and then misses more while it works off the
+    samples that queued meanwhile. Frozen objects are never collected, which is right for
+    modules, classes and the node's own long-lived entities; what the run allocates from here
+    on is collected as usual.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.0,
              last_words: bool = False) -> int:
     """The standard main(): spin until done or interrupted, then clean up.
@@ -334,6 +349,10 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
         # every call, which costs more than the callbacks of a lock-step step.
         executor = make_executor(batch_period=batch_period)
         executor.add_node(node)
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) < (os.cpu_count() or len(cpus)):   # scripts/run.sh --cpu-affinity
+            node.get_logger().info(f'pinned to CPU {",".join(map(str, cpus))}')
+        freeze_heap()
         while rclpy.ok() and not getattr(node, 'finished', False):
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
