@@ -164,7 +164,8 @@ def execute(args: argparse.Namespace) -> int:
     nodes = graph_nodes(diagnosis=diagnosis, hardware=args.hardware,
                         driver=not args.no_driver)
     pinned = None
-    if args.processes and scenario.mode == 'realtime':
+    # auto pins in real time only; a CPU named on the command line pins in lock-step too
+    if args.processes and (scenario.mode == 'realtime' or args.cpu_affinity != 'auto'):
         try:
             pinned = cpu_affinity(nodes, args.cpu_affinity)
         except ValueError as err:
