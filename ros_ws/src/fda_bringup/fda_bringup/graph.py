@@ -154,6 +154,10 @@ def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
         if hardware is not None:
             recorder['extra_topics'] = [f'{JOINT_STATES}=sensor_msgs/msg/JointState',
                                         f'{COMMANDS}=std_msgs/msg/Float64MultiArray']
+            # both are volatile (as a ros2_control driver has them): the bridge starts once the
+            # recorder listens to them as well
+            params['motor_bridge']['ros__parameters'].update(
+                {'expected_command_subscribers': 2, 'expected_state_subscribers': 2})
         params['recorder'] = {'ros__parameters': recorder}
     return params
 

@@ -55,6 +55,13 @@ PARAMS = (
           '(s): discovery matches the two ends at different times, and a command sent before '
           'the driver has matched the bridge is only recovered seconds later', low=0.0,
           high=60.0),
+    Param('expected_command_subscribers', 1,
+          'subscribers of the voltage topic to wait for before the first step: the driver, '
+          'and a recorder of that topic (count)', low=1, high=1000),
+    Param('expected_state_subscribers', 1,
+          'subscribers of the joint states to wait for before the first step: this bridge, '
+          'and a recorder of that topic, which the driver publishes volatile so that what it '
+          'sends before they match is lost to the recording (count)', low=1, high=1000),
     Param('safe_command', _DEFAULTS.safe_command,
           'sent while stale or for a non-finite command: zero (0 V) or hold (last voltage)',
           choices=SAFE),
@@ -96,6 +103,8 @@ class BridgeNode(Node):
             allowed = self.get_namespace().rstrip('/') + '/' + allowed
         self.sources = CommandSources(allowed, node_of_gid(self, self.command_sub.topic_name))
         self._driver_listens = False
+        self._state_topic = self.state_sub.topic_name
+        self._expected = (p['expected_command_subscribers'], p['expected_state_subscribers'])
         self._start_delay = p['start_delay']
         self._listening_since: float | None = None
         self._timer = self.create_timer(config.period, self.on_timer)
@@ -113,7 +122,9 @@ class BridgeNode(Node):
             # them applied (the motor would rest through the first steps). Sampling waits.
             now = time.monotonic()
             self.bridge.hold_off(now)
-            if self.driver_pub.get_subscription_count() < 1:
+            commands, states = self._expected
+            if (self.driver_pub.get_subscription_count() < commands
+                    or self.count_subscribers(self._state_topic) < states):
                 return
             if self._listening_since is None:
                 self._listening_since = now
