@@ -5,6 +5,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
@@ -104,3 +105,81 @@ def test_empty_float_sequences_round_trip(tmp_path):
     decoded = [m for _, m in read_bag(tmp_path / 'bag')[COMMAND]]
     assert [m.law for m in decoded] == ['', 'ab', 'first', 'corrective']
     assert all(list(m.u) == [1.0] and list(m.y_desired) == [] for m in decoded)
+
+
+# PlantOutput as it was before the command-loss and publisher checks (issue 8) added fields
+OLD_FIELDS_CUT = ('uint8 command_mode', 'uint64 safe_steps', 'uint64 foreign_commands',
+                  'uint64 rejected_commands')
+
+
+def old_typestore(tmp_path):
+    from fda_bringup.bag import fda_typestore, msg_dir
+    old = tmp_path / 'old_msg'
+    old.mkdir()
+    for path in msg_dir().glob('*.msg'):
+        text = path.read_text()
+        if path.stem == 'PlantOutput':
+            text = '\n'.join(line for line in text.split('\n')
+                             if not line.startswith(OLD_FIELDS_CUT))
+        (old / path.name).write_text(text)
+    return fda_typestore(old)
+
+
+def write_old_bag(tmp_path, steps=4):
+    store = old_typestore(tmp_path)
+    cls = store.types['fda_msgs/msg/PlantOutput']
+    header = store.types['std_msgs/msg/Header']
+    stamp = store.types['builtin_interfaces/msg/Time']
+    rec = BagRecorder(tmp_path / 'old_bag', {PLANT_OUTPUT: 'fda_msgs/msg/PlantOutput'},
+                      typestore=store)
+    for k in range(steps):
+        fields = {'header': header(stamp=stamp(sec=5, nanosec=k), frame_id='rig'),
+                  'step': k, 'dt': 0.01, 'y': np.array([0.5 * k]),
+                  'u_applied': np.array([1.0, -k]), 'command_step': k - 1,
+                  'deadline_misses': 2, 'late_ticks': 3, 'final': k == steps - 1}
+        raw = store.serialize_cdr(cls(**fields), 'fda_msgs/msg/PlantOutput')
+        rec.write(PLANT_OUTPUT, 1000 + k, raw)
+    rec.close()
+    return tmp_path / 'old_bag'
+
+
+def test_a_bag_of_an_older_message_definition_reads_into_the_installed_classes(tmp_path):
+    from fda_bringup.bag import BagSchemaWarning, read_raw
+    from rclpy.serialization import deserialize_message
+    bag = write_old_bag(tmp_path)
+    with pytest.raises(Exception):            # what rclpy alone makes of the old layout
+        with __import__('rosbags.rosbag2', fromlist=['Reader']).Reader(bag) as reader:
+            for _, _, raw in reader.messages():
+                deserialize_message(raw, PlantOutput)
+    with pytest.warns(BagSchemaWarning, match='safe_steps, foreign_commands, '
+                      'rejected_commands at their defaults'):
+        outputs = read_bag(bag)[PLANT_OUTPUT]
+    assert [t for t, _ in outputs] == [1000, 1001, 1002, 1003]
+    for k, (_, msg) in enumerate(outputs):
+        assert isinstance(msg, PlantOutput) and msg.step == k and msg.header.frame_id == 'rig'
+        assert msg.header.stamp.sec == 5 and msg.header.stamp.nanosec == k
+        np.testing.assert_array_equal(msg.u_applied, [1.0, -k])
+        assert (msg.y[0], msg.command_step, msg.late_ticks, msg.final) == (0.5 * k, k - 1, 3,
+                                                                           k == 3)
+        assert (msg.command_mode, msg.safe_steps, msg.foreign_commands) == (0, 0, 0)
+    # the raw reader hands replay and tune the installed layout
+    with pytest.warns(BagSchemaWarning):
+        messages, types, note = read_raw(bag)
+    assert note == '' and types == {PLANT_OUTPUT: 'fda_msgs/msg/PlantOutput'}
+    again = [deserialize_message(raw, PlantOutput) for _, _, raw in messages]
+    assert [m.step for m in again] == [0, 1, 2, 3] and again[2].y[0] == 1.0
+
+
+def test_a_bag_of_the_installed_definitions_is_read_as_it_is(tmp_path):
+    import warnings
+
+    from fda_bringup.bag import read_raw
+    rec = BagRecorder(tmp_path / 'bag', {PLANT_OUTPUT: 'fda_msgs/msg/PlantOutput'})
+    raws = [serialize_message(make_output(k)) for k in range(3)]
+    for k, raw in enumerate(raws):
+        rec.write(PLANT_OUTPUT, k, raw)
+    rec.close()
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        assert [m.step for _, m in read_bag(tmp_path / 'bag')[PLANT_OUTPUT]] == [0, 1, 2]
+        assert [raw for _, _, raw in read_raw(tmp_path / 'bag')[0]] == raws

@@ -5,6 +5,7 @@ files, so the bag embeds full schemas and opens in any MCAP tool (Foxglove, mcap
 """
 from __future__ import annotations
 
+import functools
 import pathlib
 import struct
 from typing import Iterable, Mapping
@@ -23,10 +24,21 @@ def msg_dir() -> pathlib.Path:
 
 
 def fda_typestore(directory: pathlib.Path | None = None):
-    """A Jazzy typestore that also knows every fda_msgs type."""
+    """A Jazzy typestore that also knows every fda_msgs type (the installed ones: built once)."""
+    if directory is None:
+        return _installed_typestore()
+    return _typestore_of(directory)
+
+
+@functools.lru_cache(maxsize=1)
+def _installed_typestore():
+    return _typestore_of(msg_dir())
+
+
+def _typestore_of(directory: pathlib.Path):
     store = get_typestore(Stores.ROS2_JAZZY)
     types = {}
-    for path in sorted((directory or msg_dir()).glob('*.msg')):
+    for path in sorted(directory.glob('*.msg')):
         types.update(get_types_from_msg(path.read_text(), f'{MSG_PACKAGE}/msg/{path.stem}'))
     store.register(types)
     return store
@@ -111,6 +123,12 @@ class BagRecorder:
             self._writer.close()
 
 
+class BagSchemaWarning(UserWarning):
+    """A bag was written with other definitions of its message types than the installed ones
+    (an older fda_msgs) with other fields: its messages were read through the definitions it
+    embeds."""
+
+
 def read_bag(path: str | pathlib.Path) -> dict:
     """All messages of a bag, decoded: {topic: [(timestamp_ns, msg), ...]} in log order.
 
@@ -118,17 +136,103 @@ def read_bag(path: str | pathlib.Path) -> dict:
     implementation that wrote the data: rosbags 0.11.9 misreads a message whose empty float64[]
     is followed by a narrower field ("CDR message size mismatch"; Fast CDR aligns the empty
     sequence to 8, rosbags does not), while mcap_ros2 and rclpy agree.
+
+    A topic whose embedded definition differs from the installed one (a bag of an older
+    fda_msgs) is decoded with that definition by mcap_ros2 and copied into the installed
+    class: fields the bag's type lacks keep their defaults, fields the installed type lacks
+    are dropped, and a :class:`BagSchemaWarning` says which.
     """
     from rclpy.serialization import deserialize_message
     out: dict = {}
     with Reader(pathlib.Path(path)) as reader:
-        classes = {}
+        decoders = {}
         for conn in reader.connections:
             out.setdefault(conn.topic, [])
-            classes[conn.msgtype] = message_class(conn.msgtype)
+            cls = message_class(conn.msgtype)
+            embedded = conn.msgdef.data if conn.msgdef is not None else ''
+            decoders[conn.id] = (
+                _upgrading_decoder(conn.topic, conn.msgtype, embedded, cls)
+                if _differs(conn.msgtype, embedded)
+                else (lambda raw, c=cls: deserialize_message(raw, c)))
         for conn, timestamp, raw in reader.messages():
-            out[conn.topic].append((timestamp, deserialize_message(raw, classes[conn.msgtype])))
+            out[conn.topic].append((timestamp, decoders[conn.id](raw)))
     return out
+
+
+def _differs(msgtype: str, embedded: str) -> bool:
+    """Whether a bag's embedded definition of ``msgtype`` is not the installed one."""
+    if not embedded:
+        return False
+    try:
+        installed = fda_typestore().generate_msgdef(msgtype, ros_version=2)[0]
+    except Exception:  # noqa: BLE001 - a type rosbags does not know: trust the installed class
+        return False
+    return installed != embedded
+
+
+def _upgraded_raw(topic: str, msgtype: str, embedded: str):
+    """None if the bag's ``msgtype`` is the installed one, else a function from the bag's
+    raw CDR to the installed type's (see :func:`read_bag`)."""
+    if not _differs(msgtype, embedded):
+        return None
+    from rclpy.serialization import serialize_message
+    decode = _upgrading_decoder(topic, msgtype, embedded, message_class(msgtype))
+    return lambda raw: serialize_message(decode(raw))
+
+
+def _upgrading_decoder(topic: str, msgtype: str, embedded: str, cls):
+    """Decode with the bag's own definition of ``msgtype``; copy into the installed ``cls``."""
+    import warnings
+
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+    schema = Schema(id=1, name=msgtype, encoding='ros2msg', data=embedded.encode())
+    decode = DecoderFactory().decoder_for('cdr', schema)
+    old_fields = _embedded_fields(embedded)
+    new_fields = list(cls.get_fields_and_field_types())
+    added = [f for f in new_fields if f not in old_fields]
+    dropped = [f for f in old_fields if f not in new_fields]
+    if added or dropped:      # else only the text differs (comments, another recorder)
+        warnings.warn(BagSchemaWarning(
+            f'{topic}: the bag\'s {msgtype} is another definition than the installed one, '
+            f'read through its own'
+            + (f'; {", ".join(added)} at their defaults' if added else '')
+            + (f'; {", ".join(dropped)} dropped' if dropped else '')), stacklevel=3)
+    return lambda raw: _copy_into(decode(bytes(raw)), cls)
+
+
+def _embedded_fields(text: str) -> list:
+    """Field names of the top-level message of an embedded (concatenated) definition."""
+    names = []
+    for line in text.split('\n'):
+        if line.startswith('=' * 10):        # the first nested definition begins
+            break
+        words = line.split('#', 1)[0].split()
+        if len(words) >= 2 and '=' not in words[1] and '=' not in words[0]:
+            names.append(words[1])
+    return names
+
+
+def _copy_into(obj, cls):
+    """An instance of the generated class ``cls`` with the fields ``obj`` has (recursively)."""
+    msg = cls()
+    for name, kind in cls.get_fields_and_field_types().items():
+        if not hasattr(obj, name):
+            continue
+        value = getattr(obj, name)
+        inner = kind.split('<', 1)[1].rstrip('>') if kind.startswith('sequence<') else kind
+        inner = inner.split('[', 1)[0]
+        if '/' in inner:                      # a nested message type, alone or in a sequence
+            nested = message_class(_full_type(inner))
+            value = ([_copy_into(v, nested) for v in value] if inner != kind
+                     else _copy_into(value, nested))
+        setattr(msg, name, value)
+    return msg
+
+
+def _full_type(name: str) -> str:
+    package, _, rest = name.partition('/')
+    return name if rest.startswith('msg/') else f'{package}/msg/{rest}'
 
 
 def message_class(msgtype: str):
@@ -161,27 +265,42 @@ def read_raw(path: str | pathlib.Path) -> tuple[list, dict, str]:
     try:
         with Reader(path) as reader:
             types = {c.topic: c.msgtype for c in reader.connections}
+            schemas = {c.topic: c.msgdef.data if c.msgdef is not None else ''
+                       for c in reader.connections}
             messages = [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
-        return messages, types, ''
+        return _upgraded(messages, types, schemas), types, ''
     except Exception as err:  # noqa: BLE001 - any rosbags failure: try the MCAP file itself
         first_error = err
     files = [path] if path.suffix == '.mcap' else sorted(path.glob('*.mcap'))
     if not files:
         raise BagReadError(f'{path}: not a bag ({first_error})')
-    return _read_mcap_tolerant(files[0], first_error)
+    messages, types, schemas, note = _read_mcap_tolerant(files[0], first_error)
+    return _upgraded(messages, types, schemas), types, note
 
 
-def _read_mcap_tolerant(file: pathlib.Path, first_error: Exception) -> tuple[list, dict, str]:
+def _upgraded(messages: list, types: dict, schemas: dict) -> list:
+    """``messages`` with the raw CDR of every topic whose embedded definition is not the
+    installed one re-serialized as the installed type (see :func:`read_bag`)."""
+    convert = {topic: _upgraded_raw(topic, types[topic], schemas.get(topic, ''))
+               for topic in types}
+    if not any(convert.values()):
+        return messages
+    return [(topic, t, bytes(convert[topic](raw)) if convert.get(topic) else raw)
+            for topic, t, raw in messages]
+
+
+def _read_mcap_tolerant(file: pathlib.Path, first_error: Exception) -> tuple:
     # A recorder killed mid-run leaves no summary section and maybe half a chunk: the stream
     # reader goes through the chunks in order and the last complete one is where it stops.
     from mcap.reader import NonSeekingReader
-    messages, types = [], {}
+    messages, types, schemas = [], {}, {}
     reason = ''
     try:
         with open(file, 'rb') as stream:
             reader = NonSeekingReader(stream)   # the summary at the end may be missing
             for schema, channel, message in reader.iter_messages(log_time_order=False):
                 types[channel.topic] = schema.name if schema else ''
+                schemas[channel.topic] = schema.data.decode() if schema else ''
                 messages.append((channel.topic, message.log_time, bytes(message.data)))
     except Exception as err:  # noqa: BLE001 - the truncation point
         if type(err).__name__ == 'EndOfFile' or isinstance(err, struct.error):
@@ -192,4 +311,4 @@ def _read_mcap_tolerant(file: pathlib.Path, first_error: Exception) -> tuple[lis
         raise BagReadError(f'{file}: no readable messages ({reason or first_error})')
     note = (f'{file}: recovered {len(messages)} messages up to the last complete chunk'
             + (f' ({reason})' if reason else ''))
-    return messages, types, note
+    return messages, types, schemas, note
