@@ -108,11 +108,10 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
             went_safe = g.spin(lambda: sum(m.command_mode == PlantOutput.SAFE
                                            for m in probe.outputs if m.step >= kill_step)
                                >= 10, timeout=30.0)
-            if realtime:
-                # real time also watches liveliness: the killed writer's lease runs out
-                g.spin(lambda: any(_alive(s) == '0' for t, s in probe.diagnostics
-                                   if t > killed_at and 'commands from /regulator' in s.name),
-                       timeout=15.0)
+            # the plant watches liveliness too: the killed writer's lease runs out
+            g.spin(lambda: any(_alive(s) == '0' for t, s in probe.diagnostics
+                               if t > killed_at and 'commands from /regulator' in s.name),
+                   timeout=15.0)
             restarted_at = time.monotonic()
             procs.start('regulator', 'fda_regulator', 'regulator')
             finished = g.spin(lambda: procs.procs['recorder'].poll() is not None)
@@ -151,14 +150,14 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
     clean = sig == signal.SIGKILL or code == 0
     survived = bool(clean and finished and went_safe and resumed and safe_zero and complete
                     and gap_ok and note == '' and DiagnosticStatus.ERROR in outage
-                    and (liveliness or not realtime))
+                    and liveliness)
     name = 'SIGKILL' if sig == signal.SIGKILL else 'SIGTERM'
     fault_ledger.record(
         f'regulator {name} mid-run ({mode}), restarted', survived=survived,
         lost_before_fault=lost, nan_to_actuator=nan,
         detail=f'exit {code}; safe from step {first_safe} on {modes.count(PlantOutput.SAFE)} '
         f'steps, resumed: {resumed}; /diagnostics during the outage: levels {levels}'
-        + (f', liveliness lost: {liveliness}' if realtime else '')
+        + f', liveliness lost: {liveliness}'
         + f'; {len(messages)} messages in the bag, {in_flight} in flight at the kill')
     assert finished and procs.procs['recorder'].returncode == 0, procs.log('recorder')
     assert clean, procs.log('regulator')
@@ -168,8 +167,7 @@ def test_regulator_killed_and_restarted(tmp_path, sig, mode, fault_ledger):
     assert resumed and out[steps].command_mode == PlantOutput.COMMANDED
     assert DiagnosticStatus.ERROR in outage and lost == 0 and nan == 0
     assert note == '' and recorded >= steps + 1
-    if realtime:
-        assert liveliness, [(s.level, s.message, _alive(s)) for _, s in watch]
+    assert liveliness, [(s.level, s.message, _alive(s)) for _, s in watch]
 
 
 @pytest.mark.parametrize('sig', [signal.SIGKILL, signal.SIGTERM], ids=['SIGKILL', 'SIGTERM'])

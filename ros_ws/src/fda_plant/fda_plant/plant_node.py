@@ -83,9 +83,9 @@ class PlantNode(Node):
         # The watchdog's deadline: the loss period itself (lock-step: the re-send timeout).
         lock_period = self.period if mode == 'realtime' else self.resend_timeout
         self.watch_deadline = max(1, p['command_loss_periods']) * lock_period
-        # QoS events in real-time runs only, decided by the scenario as the regulator decides
-        # what it offers (see command_qos); lock-step watches with its own period count.
-        self.qos_watch = scenario.mode == 'realtime'
+        # QoS deadline and liveliness events in both modes (see command_qos); the events only
+        # report, what the actuator gets follows the loop's own period count.
+        self.qos_watch = True
         self.command_sub = VerifiedSubscription(
             self, ControlCommand, COMMAND, self.on_command,
             command_qos(watched=self.qos_watch, deadline=self.watch_deadline, lease=2.0),

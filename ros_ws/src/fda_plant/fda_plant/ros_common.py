@@ -32,24 +32,22 @@ RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-# In real-time runs commands (regulator/command) also offer a deadline and an automatic
-# liveliness lease, so the plant can watch its regulator with QoS events. A subscriber's
-# requested deadline and lease must be at least the offered ones, or the two do not match: the
-# plant requests longer ones (command_qos(deadline=..., lease=...)); the recorder requests none
-# (infinite), which matches. Lock-step runs offer neither: Fast DDS restarts the deadline and
-# lease timers on every sample, which cost about a fifth of the in-process lock-step speed
-# (scripts/bench.sh graph), and lock-step has no period for a deadline to mean anything; there
-# the plant watches with its own count of re-send periods (and the matched publisher count).
+# Commands (regulator/command) also offer a deadline and an automatic liveliness lease, so the
+# plant can watch its regulator with QoS events. A subscriber's requested deadline and lease
+# must be at least the offered ones, or the two do not match: the plant requests longer ones
+# (command_qos(deadline=..., lease=...)); the recorder requests none (infinite), which matches.
+# Fast DDS restarts both timers on every sample: 8 % of the in-process lock-step speed, within
+# the noise of the multi-process one (A/B runs of 5,000 steps, this VM).
 COMMAND_DEADLINE = 0.1   # s, offered by every watched command publisher
 COMMAND_LEASE = 1.0      # s, offered by every watched command publisher
 
 
 def command_qos(*, watched: bool = True, deadline: float = COMMAND_DEADLINE,
                 lease: float = COMMAND_LEASE) -> QoSProfile:
-    """The QoS of regulator/command: :data:`RELIABLE`, and if ``watched`` (real-time runs) a
-    deadline and a liveliness lease (s). Publishers use the defaults; a watching subscriber
-    passes values >= them. A watched publisher matches every subscriber, an unwatched one only
-    unwatched subscribers: both ends decide by the scenario's mode."""
+    """The QoS of regulator/command: :data:`RELIABLE`, and if ``watched`` a deadline and a
+    liveliness lease (s). Publishers use the defaults; a watching subscriber passes values >=
+    them. A watched publisher matches every subscriber, an unwatched one only unwatched
+    subscribers."""
     if not watched:
         return RELIABLE
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,

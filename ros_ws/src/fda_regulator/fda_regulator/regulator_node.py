@@ -45,7 +45,7 @@ class RegulatorNode(Node):
         self._state = RegulatorState()
         # real time: offer the deadline and lease the plant watches (see command_qos)
         self.command_pub = publisher(self, ControlCommand, COMMAND,
-                                     command_qos(watched=scenario.mode == 'realtime'))
+                                     command_qos())
         self.state_pub = publisher(self, RegulatorState, REGULATOR_STATE)
         self.emergency_pub = publisher(self, DiagnosticStatus, EMERGENCY)
         self._emergency_sent = ''
