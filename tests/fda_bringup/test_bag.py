@@ -146,9 +146,10 @@ def write_old_bag(tmp_path, steps=4):
 def test_a_bag_of_an_older_message_definition_reads_into_the_installed_classes(tmp_path):
     from fda_bringup.bag import BagSchemaWarning, read_raw
     from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
     bag = write_old_bag(tmp_path)
     with pytest.raises(Exception):            # what rclpy alone makes of the old layout
-        with __import__('rosbags.rosbag2', fromlist=['Reader']).Reader(bag) as reader:
+        with Reader(bag) as reader:
             for _, _, raw in reader.messages():
                 deserialize_message(raw, PlantOutput)
     with pytest.warns(BagSchemaWarning, match='safe_steps, foreign_commands, '

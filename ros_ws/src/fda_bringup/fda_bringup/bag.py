@@ -150,42 +150,30 @@ def read_bag(path: str | pathlib.Path) -> dict:
             out.setdefault(conn.topic, [])
             cls = message_class(conn.msgtype)
             embedded = conn.msgdef.data if conn.msgdef is not None else ''
-            decoders[conn.id] = (
-                _upgrading_decoder(conn.topic, conn.msgtype, embedded, cls)
-                if _differs(conn.msgtype, embedded)
-                else (lambda raw, c=cls: deserialize_message(raw, c)))
+            decoders[conn.id] = (_upgrader(conn.topic, conn.msgtype, embedded)
+                                 or (lambda raw, c=cls: deserialize_message(raw, c)))
         for conn, timestamp, raw in reader.messages():
             out[conn.topic].append((timestamp, decoders[conn.id](raw)))
     return out
 
 
-def _differs(msgtype: str, embedded: str) -> bool:
-    """Whether a bag's embedded definition of ``msgtype`` is not the installed one."""
+def _upgrader(topic: str, msgtype: str, embedded: str):
+    """None if the bag's definition ``embedded`` of ``msgtype`` is the installed one (or
+    unknown), else a function from the bag's raw CDR to an instance of the installed class:
+    decoded by mcap_ros2 with the bag's own definition, then copied (see :func:`read_bag`)."""
     if not embedded:
-        return False
+        return None
     try:
         installed = fda_typestore().generate_msgdef(msgtype, ros_version=2)[0]
     except Exception:  # noqa: BLE001 - a type rosbags does not know: trust the installed class
-        return False
-    return installed != embedded
-
-
-def _upgraded_raw(topic: str, msgtype: str, embedded: str):
-    """None if the bag's ``msgtype`` is the installed one, else a function from the bag's
-    raw CDR to the installed type's (see :func:`read_bag`)."""
-    if not _differs(msgtype, embedded):
         return None
-    from rclpy.serialization import serialize_message
-    decode = _upgrading_decoder(topic, msgtype, embedded, message_class(msgtype))
-    return lambda raw: serialize_message(decode(raw))
-
-
-def _upgrading_decoder(topic: str, msgtype: str, embedded: str, cls):
-    """Decode with the bag's own definition of ``msgtype``; copy into the installed ``cls``."""
+    if installed == embedded:
+        return None
     import warnings
 
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
+    cls = message_class(msgtype)
     schema = Schema(id=1, name=msgtype, encoding='ros2msg', data=embedded.encode())
     decode = DecoderFactory().decoder_for('cdr', schema)
     old_fields = _embedded_fields(embedded)
@@ -281,12 +269,12 @@ def read_raw(path: str | pathlib.Path) -> tuple[list, dict, str]:
 def _upgraded(messages: list, types: dict, schemas: dict) -> list:
     """``messages`` with the raw CDR of every topic whose embedded definition is not the
     installed one re-serialized as the installed type (see :func:`read_bag`)."""
-    convert = {topic: _upgraded_raw(topic, types[topic], schemas.get(topic, ''))
-               for topic in types}
-    if not any(convert.values()):
+    upgrade = {topic: _upgrader(topic, types[topic], schemas.get(topic, '')) for topic in types}
+    if not any(upgrade.values()):
         return messages
-    return [(topic, t, bytes(convert[topic](raw)) if convert.get(topic) else raw)
-            for topic, t, raw in messages]
+    from rclpy.serialization import serialize_message
+    return [(topic, t, bytes(serialize_message(upgrade[topic](raw))) if upgrade.get(topic)
+             else raw) for topic, t, raw in messages]
 
 
 def _read_mcap_tolerant(file: pathlib.Path, first_error: Exception) -> tuple:

@@ -173,10 +173,16 @@ def late_fractions(timers: dict) -> dict:
     return {name: float(proc.communicate()[0].split()[-1]) for name, proc in timers.items()}
 
 
+def _ratio(miss: float, late: float) -> float:
+    """Deadline misses per late bare tick; inf if the timer was never late but the graph
+    missed."""
+    if late > 0:
+        return miss / late
+    return float('inf') if miss > 0 else 0.0
+
+
 def _ratios(miss: float, late: dict) -> str:
-    def one(x):
-        return x and miss / x or (float('inf') if miss > 0 else 0.0)
-    return ', '.join(f'{one(v):.2f}x {k}' for k, v in late.items())
+    return ', '.join(f'{_ratio(miss, v):.2f}x {k}' for k, v in late.items())
 
 
 def _lates(late: dict) -> str:

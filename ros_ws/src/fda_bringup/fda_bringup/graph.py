@@ -167,16 +167,8 @@ def merge_ros_params(params: dict, path) -> dict:
     node by node and parameter by parameter: e.g. a real driver's joint name and topics for
     ``motor_bridge``. Raises FdaError naming the file on anything but that layout."""
     from fda_plant.errors import FdaError
-    path = pathlib.Path(path)
-    try:
-        user = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except (OSError, UnicodeDecodeError) as err:
-        raise FdaError(f'{path}: cannot read the ROS params file: '
-                       f'{getattr(err, "strerror", None) or err}') from err
-    except yaml.YAMLError as err:
-        raise FdaError(f'{path}: not valid YAML: {getattr(err, "problem", err)}') from err
-    if not isinstance(user, dict):
-        raise FdaError(f'{path}: expected node names mapping to {{ros__parameters: ...}}')
+    from fda_plant.ros_common import read_params_file
+    user = read_params_file(str(path))   # unreadable, not YAML, not that layout: FdaError
     merged = {name: {'ros__parameters': dict(node['ros__parameters'])}
               for name, node in params.items()}
     for name, node in user.items():

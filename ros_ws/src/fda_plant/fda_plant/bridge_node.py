@@ -27,9 +27,8 @@ from .errors import FdaError
 from .motor_driver_node import COMMANDS, DRIVER_QOS, JOINT_STATES
 from .ros_common import (RELIABLE, Param, declare, health_reporter, publisher, run_node,
                          subscription)
-from .safety import CommandSources
 from .topics import COMMAND, PLANT_OUTPUT
-from .verified import VerifiedSubscription, node_of_gid
+from .verified import VerifiedSubscription, command_sources
 
 _DEFAULTS = BridgeConfig()
 _INT64_MAX = 2 ** 63 - 1
@@ -98,10 +97,8 @@ class BridgeNode(Node):
         self.command_sub = VerifiedSubscription(self, ControlCommand, COMMAND, self.on_command,
                                                 RELIABLE)
         self.add_waitable(self.command_sub)
-        allowed = p['command_publisher']
-        if allowed and not allowed.startswith('/'):
-            allowed = self.get_namespace().rstrip('/') + '/' + allowed
-        self.sources = CommandSources(allowed, node_of_gid(self, self.command_sub.topic_name))
+        self.sources = command_sources(self, p['command_publisher'],
+                                       self.command_sub.topic_name)
         self._driver_listens = False
         self._state_topic = self.state_sub.topic_name
         self._expected = (p['expected_command_subscribers'], p['expected_state_subscribers'])

@@ -23,10 +23,10 @@ from .build import make_plant
 from .loop import PlantLoop, Sample
 from .ros_common import (SCENARIO, Param, command_qos, declare, health_reporter, node_scenario,
                          publisher, run_node, stamp)
-from .safety import SAFE_COMMANDS, CommandSources
+from .safety import SAFE_COMMANDS
 from .scenario import MODES
 from .topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
-from .verified import VerifiedSubscription, node_of_gid
+from .verified import VerifiedSubscription, command_sources
 
 PARAMS = (
     SCENARIO,
@@ -83,20 +83,17 @@ class PlantNode(Node):
         # The watchdog's deadline: the loss period itself (lock-step: the re-send timeout).
         lock_period = self.period if mode == 'realtime' else self.resend_timeout
         self.watch_deadline = max(1, p['command_loss_periods']) * lock_period
-        # QoS deadline and liveliness events in both modes (see command_qos); the events only
-        # report, what the actuator gets follows the loop's own period count.
-        self.qos_watch = True
+        # QoS deadline and liveliness events (see command_qos) only report: what the actuator
+        # gets follows the loop's own period count.
         self.command_sub = VerifiedSubscription(
             self, ControlCommand, COMMAND, self.on_command,
-            command_qos(watched=self.qos_watch, deadline=self.watch_deadline, lease=2.0),
+            command_qos(deadline=self.watch_deadline, lease=2.0),
             event_callbacks=SubscriptionEventCallbacks(
                 deadline=self.on_deadline_missed, liveliness=self.on_liveliness,
-                use_default_callbacks=False) if self.qos_watch else None)
+                use_default_callbacks=False))
         self.add_waitable(self.command_sub)
-        allowed = p['command_publisher']
-        if allowed and not allowed.startswith('/'):
-            allowed = self.get_namespace().rstrip('/') + '/' + allowed
-        self.sources = CommandSources(allowed, node_of_gid(self, self.command_sub.topic_name))
+        self.sources = command_sources(self, p['command_publisher'],
+                                       self.command_sub.topic_name)
         self.watch = {'deadline_missed': 0, 'liveliness_changes': 0, 'alive': 0,
                       'late': False, 'startup_missed': False, 'publishers': 0}
         self._startup_timer = self.create_timer(p['startup_timeout'], self.on_startup_timeout)
@@ -106,8 +103,9 @@ class PlantNode(Node):
         self._poll = self.create_timer(0.01, self.on_poll)
         health_reporter(self, self._health)
         self._publish_watch = health_reporter(
-            self, self._watch_health, name=f'commands from {allowed or "any publisher"}',
-            hardware_id=allowed)
+            self, self._watch_health,
+            name=f'commands from {self.sources.allowed or "any publisher"}',
+            hardware_id=self.sources.allowed)
         self._tick = None
         self._t0 = None
         self.get_logger().info(f'scenario {scenario.name}: {scenario.steps} steps, {mode}'

@@ -38,18 +38,15 @@ RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
 # (command_qos(deadline=..., lease=...)); the recorder requests none (infinite), which matches.
 # Fast DDS restarts both timers on every sample: 8 % of the in-process lock-step speed, within
 # the noise of the multi-process one (A/B runs of 5,000 steps, this VM).
-COMMAND_DEADLINE = 0.1   # s, offered by every watched command publisher
-COMMAND_LEASE = 1.0      # s, offered by every watched command publisher
+COMMAND_DEADLINE = 0.1   # s, offered by every command publisher
+COMMAND_LEASE = 1.0      # s, offered by every command publisher
 
 
-def command_qos(*, watched: bool = True, deadline: float = COMMAND_DEADLINE,
+def command_qos(*, deadline: float = COMMAND_DEADLINE,
                 lease: float = COMMAND_LEASE) -> QoSProfile:
-    """The QoS of regulator/command: :data:`RELIABLE`, and if ``watched`` a deadline and a
-    liveliness lease (s). Publishers use the defaults; a watching subscriber passes values >=
-    them. A watched publisher matches every subscriber, an unwatched one only unwatched
-    subscribers."""
-    if not watched:
-        return RELIABLE
+    """The QoS of regulator/command: :data:`RELIABLE` with a deadline and a liveliness lease
+    (s). Publishers use the defaults; the watching plant passes values >= them. A publisher
+    without them (plain :data:`RELIABLE`) offers neither and does not match the plant."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -160,23 +157,29 @@ def health_reporter(node: Node, report: Callable[[], tuple], *, period: float = 
     ``report()`` returns (level, message, {key: value}); level is a DiagnosticStatus constant.
     The entry is named after the node, with ``name`` appended ('node: name') if given.
     Returns a function that publishes at once (call it on a change)."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from diagnostic_msgs.msg import DiagnosticArray
 
     from .topics import DIAGNOSTICS
     pub = publisher(node, DiagnosticArray, DIAGNOSTICS)
 
     def publish() -> None:
-        level, message, values = report()
-        full = node.get_fully_qualified_name() + (f': {name}' if name else '')
-        status = DiagnosticStatus(name=full, level=level, message=message,
-                                  hardware_id=hardware_id,
-                                  values=[KeyValue(key=k, value=str(v)) for k, v in
-                                          values.items()])
+        status = diagnostic_status(node, report(), name=name, hardware_id=hardware_id)
         array = DiagnosticArray(status=[status])
         array.header.stamp = node.get_clock().now().to_msg()
         pub.publish(array)
     node.create_timer(period, publish)
     return publish
+
+
+def diagnostic_status(node: Node, report: tuple, *, name: str = '', hardware_id: str = ''):
+    """``report`` = (level, message, {key: value}) as a diagnostic_msgs/DiagnosticStatus
+    named after the node ('node: name' with ``name``), the values as strings."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+    level, message, values = report
+    return DiagnosticStatus(
+        name=node.get_fully_qualified_name() + (f': {name}' if name else ''), level=level,
+        message=message, hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
 
 def stamp(node: Node, header) -> None:
@@ -249,13 +252,9 @@ def read_params_file(path: str) -> dict:
 def _sections(path: str) -> dict:
     """Node name -> ``ros__parameters`` of params file ``path``; empty if unreadable (rcl has
     read the file already and said so)."""
-    import yaml
     try:
-        with open(path, encoding='utf-8') as handle:
-            data = yaml.safe_load(handle)
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, ValueError, RecursionError):
-        return {}
-    if not isinstance(data, dict):
+        data = read_params_file(path)
+    except FdaError:
         return {}
     return {str(name): section['ros__parameters'] for name, section in data.items()
             if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict)}

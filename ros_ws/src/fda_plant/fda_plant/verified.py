@@ -20,6 +20,7 @@ from rclpy.type_support import check_is_valid_msg_type
 from rclpy.waitable import NumberOfEntities, Waitable
 
 from .errors import FdaError
+from .safety import CommandSources
 
 _GID_SIZE = 16              # RMW_GID_STORAGE_SIZE of Jazzy's rmw/types.h
 _TAKE_FAILED = 401          # RCL_RET_SUBSCRIPTION_TAKE_FAILED: nothing to take
@@ -160,3 +161,12 @@ def node_of_gid(node, topic: str):
                 return f'{ns}/{name}'
         return None
     return lookup
+
+
+def command_sources(node, allowed: str, topic: str) -> CommandSources:
+    """Who may command ``node``'s actuator: the node ``allowed`` (relative to ``node``'s
+    namespace, or absolute; empty: any publisher), checked by publisher gid against the graph
+    of ``topic`` (the resolved name of the verified subscription)."""
+    if allowed and not allowed.startswith('/'):
+        allowed = node.get_namespace().rstrip('/') + '/' + allowed
+    return CommandSources(allowed, node_of_gid(node, topic))

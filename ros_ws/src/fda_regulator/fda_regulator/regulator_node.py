@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import sys
 
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from fda_msgs.msg import (ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput,
                           RegulatorState)
-from fda_plant.ros_common import (SCENARIO, Param, command_qos, declare, health_reporter,
-                                  node_scenario, publisher, run_node, stamp, subscription)
+from fda_plant.ros_common import (SCENARIO, Param, command_qos, declare, diagnostic_status,
+                                  health_reporter, node_scenario, publisher, run_node, stamp,
+                                  subscription)
 from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
                               REGULATOR_STATE)
 from rclpy.node import Node
@@ -43,9 +44,8 @@ class RegulatorNode(Node):
         self._last_diagnosis = (0, '')
         self._command = ControlCommand()
         self._state = RegulatorState()
-        # real time: offer the deadline and lease the plant watches (see command_qos)
-        self.command_pub = publisher(self, ControlCommand, COMMAND,
-                                     command_qos())
+        # offers the deadline and lease the plant watches (see command_qos)
+        self.command_pub = publisher(self, ControlCommand, COMMAND, command_qos())
         self.state_pub = publisher(self, RegulatorState, REGULATOR_STATE)
         self.emergency_pub = publisher(self, DiagnosticStatus, EMERGENCY)
         self._emergency_sent = ''
@@ -53,7 +53,6 @@ class RegulatorNode(Node):
         self._held = False
         self.malformed = 0  # samples not of the plant's shape, or past the run: dropped
         self._shape = (self.regulator.model.n_outputs, self.regulator.model.n_inputs)
-        self._steps = scenario.steps
         self.publish_diagnostics = health_reporter(self, self._health, name='regulator',
                                                    hardware_id=scenario.name)
         subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
@@ -67,8 +66,7 @@ class RegulatorNode(Node):
         # y(N) needs no command; a motor bridge goes on sampling past the run's N steps
         if msg.final or msg.step >= self.steps:
             return
-        if (len(msg.y) != self._shape[0] or len(msg.u_applied) != self._shape[1]
-                or msg.step >= self._steps):
+        if len(msg.y) != self._shape[0] or len(msg.u_applied) != self._shape[1]:
             # Only a broken publisher sends this; a NaN or far-off y(k) of the right shape is
             # a sensor fault the core handles (it holds the last command).
             self.malformed += 1
@@ -81,7 +79,7 @@ class RegulatorNode(Node):
         self.try_step()
 
     def on_status(self, msg: FaultStatus) -> None:
-        if msg.step >= self._steps:
+        if msg.step >= self.steps:
             return   # no step of this run left to act on: only a broken publisher sends it
         if msg.step > self._newest_alarm[0]:
             self._newest_alarm = (msg.step, msg.first_alarm_step >= 0)
@@ -90,7 +88,7 @@ class RegulatorNode(Node):
             self.try_step()
 
     def on_diagnosis(self, msg: DiagnosisStatus) -> None:
-        if self.next_step <= msg.step < self._steps:
+        if self.next_step <= msg.step < self.steps:
             self._diagnoses[msg.step] = (int(msg.status), msg.matched_model)
             self.try_step()
 
@@ -211,12 +209,10 @@ class RegulatorNode(Node):
             'blocked_commands': reg.blocked_commands, 'malformed_samples': self.malformed}
 
     def _status(self) -> DiagnosticStatus:
-        """The regulator's health as one DiagnosticStatus (the regulator/emergency topic)."""
-        level, message, values = self._health()
-        return DiagnosticStatus(
-            name=f'{self.get_fully_qualified_name()}: regulator',
-            hardware_id=self.regulator.scenario.name, level=level, message=message,
-            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        """The regulator's health as one DiagnosticStatus (the regulator/emergency topic), the
+        entry /diagnostics shows."""
+        return diagnostic_status(self, self._health(), name='regulator',
+                                 hardware_id=self.regulator.scenario.name)
 
 
 def main(args=None) -> None:
