@@ -22,8 +22,8 @@ regulator:
     layers: [2, 30, 30, 1]     # 2-30-30-1 MLP (section 4.1.1)
     inputs: ['y(k)', 'y(k-1)']
     activation: tanh
-    learning_rate: 0.1         # = MATLAB's 0.05 on its MSE (whose gradient carries a factor 2)
-    steps_per_sample: 5        # back-propagation steps per new sample (not stated in the text)
+    learning_rate: 0.15        # 3 steps of 0.15: the trajectories of 5 of 0.1 (docs/scenarios.md)
+    steps_per_sample: 3        # back-propagation steps per new sample (not stated in the text)
   corrective:
     eta0: 0.5                  # section 4.1.1
     delta: 1.0e-3

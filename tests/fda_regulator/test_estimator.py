@@ -86,3 +86,24 @@ def test_numpy_estimator_matches_a_plain_torch_one():
         expected = model(torch.from_numpy(probe)).numpy()[:, 0]
     got = np.array([net.predict(p)[0] for p in probe])
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-10)
+
+
+def test_blas_rank_one_update_matches_numpy_outer_product():
+    """The dger path (weights updated in place by BLAS) and the numpy fallback train alike."""
+    fast = OnlineMlp(layers=(2, 30, 30, 1), learning_rate=0.15, steps_per_sample=3, seed=5)
+    plain = OnlineMlp(layers=(2, 30, 30, 1), learning_rate=0.15, steps_per_sample=3, seed=5)
+    assert fast._rank_one
+    plain._rank_one = False
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        x = rng.uniform(-1, 1, 2)
+        t = np.array([0.5 * np.sin(x[0] * x[1])])
+        np.testing.assert_allclose(fast.train(x, t), plain.train(x, t), rtol=0, atol=1e-12)
+    for w_fast, w_plain in zip(fast.weights + fast.biases, plain.weights + plain.biases):
+        np.testing.assert_allclose(w_fast, w_plain, rtol=0, atol=1e-12)
+
+
+def test_in_place_probe_refuses_an_array_blas_would_copy():
+    from fda_regulator.estimator import _updates_in_place
+    assert _updates_in_place(np.zeros((4, 3), order='F'))
+    assert not _updates_in_place(np.zeros((4, 3), order='C'))

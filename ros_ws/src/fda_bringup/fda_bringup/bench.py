@@ -248,6 +248,14 @@ def bench_motor(args) -> None:
 
 
 def bench_regulator(args) -> None:
+    from .graph import command_path_cpu
+    cpu = command_path_cpu(args.cpu_affinity)
+    if cpu is not None:
+        # as a real-time --processes run pins its regulator (graph.cpu_affinity): the VM's
+        # stalls and migrations of an unpinned process make most of the p99 otherwise
+        os.sched_setaffinity(0, {cpu})
+    print(f'bench process pinned to CPU {cpu} (--cpu-affinity {args.cpu_affinity})'
+          if cpu is not None else f'bench process not pinned (--cpu-affinity {args.cpu_affinity})')
     if not args.skip_case1:
         _bench_case1(args)
     _bench_case4(args)
@@ -312,21 +320,29 @@ def _bench_case1(args) -> None:
     from .run import resolve_scenario
     from .simulate import simulate
     path = resolve_scenario(args.scenario)
-    print(f'regulator compute per step, {path.stem}, {args.steps} steps (offline core, no DDS)')
+    print(f'regulator compute per step, {path.stem}, {args.steps} steps (offline core, no DDS), '
+          f'{args.repeats} runs per law')
+    corrective_p99 = []
     for law in ('nominal', 'first', 'corrective'):
         s = load_scenario(path, overrides={'regulator.law': law, 'steps': args.steps})
-        out = simulate(s)
-        start = max(out['estimator_start_step'], 0)
-        us = out['compute_time'][start:] * 1e6
-        print(f'  {law:10s} p50 {np.percentile(us, 50):7.1f} us  p99 {np.percentile(us, 99):7.1f} '
-              f'us  (steps {start}..{args.steps - 1})')
+        for _ in range(args.repeats):
+            out = simulate(s)
+            start = max(out['estimator_start_step'], 0)
+            p50, p99 = np.percentile(out['compute_time'][start:] * 1e6, [50, 99])
+            if law == 'corrective':
+                corrective_p99.append(p99)
+            print(f'  {law:10s} p50 {p50:7.1f} us  p99 {p99:7.1f} us  (steps {start}..'
+                  f'{args.steps - 1})')
     est = load_scenario(path).estimator
     numpy_us, torch_us = _estimator_step_times(est, args.samples)
     print(f'estimator {"-".join(map(str, est.layers))}, {est.steps_per_sample} back-propagation '
           f'steps per sample: numpy p50 {np.percentile(numpy_us, 50):.1f} us, plain torch p50 '
           f'{np.percentile(torch_us, 50):.1f} us (torch / numpy = '
           f'{np.percentile(torch_us, 50) / np.percentile(numpy_us, 50):.1f}x)')
-    print('target: corrective law p99 <= 200 us')
+    median = statistics.median(corrective_p99)
+    print(f'target: corrective law p99 <= 200 us: median of the runs {median:.1f} us '
+          f'({"met" if median <= 200 else "not met"}; {sum(p <= 200 for p in corrective_p99)} '
+          f'of {len(corrective_p99)} runs at or under it)')
 
 
 CASE4_SCENARIO, STEADY_SCENARIO = 's4_4_1_abrupt', 's4_2_2_abrupt'
@@ -670,6 +686,10 @@ def main(argv=None) -> int:
     g.add_argument('--steps', type=int, default=2000)
     g.add_argument('--samples', type=int, default=2000)
     g.add_argument('--skip-case1', action='store_true', help='only the case-4 section')
+    g.add_argument('--repeats', type=int, default=3, help='case-1 runs per law')
+    g.add_argument('--cpu-affinity', default='auto', metavar='auto|off|CPU',
+                   help='pin the bench process as run.sh pins a real-time regulator '
+                        '(default: %(default)s)')
     g.add_argument('--case4-steps', type=int, default=None,
                    help=f'steps of the {CASE4_SCENARIO} run (default: its own, 500)')
     g.add_argument('--case4-runs', type=int, default=3,

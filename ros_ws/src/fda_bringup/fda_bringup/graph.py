@@ -80,23 +80,36 @@ def cpu_affinity(nodes, setting: str, *, cpus=None) -> dict | None:
         If ``setting`` is none of the above or names a CPU that is not available.
     """
     available = set(os.sched_getaffinity(0) if cpus is None else cpus)
+    chosen = command_path_cpu(setting, cpus=available)
+    if chosen is None:
+        return None
+    rest = (available - {chosen}) or {chosen}
+    return {n.name: ({chosen} if n.command_path else rest) for n in nodes}
+
+
+def command_path_cpu(setting: str, *, cpus=None) -> int | None:
+    """The CPU ``--cpu-affinity`` ``setting`` puts the command path on (see
+    :func:`cpu_affinity`), or None for no pinning.
+
+    Raises
+    ------
+    ValueError
+        If ``setting`` is not auto, off or an available CPU number.
+    """
+    available = set(os.sched_getaffinity(0) if cpus is None else cpus)
     if setting == 'off':
         return None
     if setting == 'auto':
-        if len(available) < 2:
-            return None
-        chosen = max(available)
-    else:
-        try:
-            chosen = int(setting)
-        except ValueError:
-            raise ValueError(f'--cpu-affinity: expected auto, off or a CPU number, got '
-                             f'{setting!r}') from None
-        if chosen not in available:
-            raise ValueError(f'--cpu-affinity: CPU {chosen} is not available (this process '
-                             f'may use {sorted(available)})')
-    rest = (available - {chosen}) or {chosen}
-    return {n.name: ({chosen} if n.command_path else rest) for n in nodes}
+        return max(available) if len(available) > 1 else None
+    try:
+        chosen = int(setting)
+    except ValueError:
+        raise ValueError(f'--cpu-affinity: expected auto, off or a CPU number, got '
+                         f'{setting!r}') from None
+    if chosen not in available:
+        raise ValueError(f'--cpu-affinity: CPU {chosen} is not available (this process '
+                         f'may use {sorted(available)})')
+    return chosen
 
 
 def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:

@@ -6,6 +6,7 @@ import math
 from typing import Sequence
 
 import numpy as np
+from scipy.linalg import blas
 
 ACTIVATIONS = ('tanh', 'sigmoid')
 
@@ -39,26 +40,54 @@ class OnlineMlp:
         self.learning_rate = float(learning_rate)
         self.steps_per_sample = int(steps_per_sample)
         self.activation = activation
-        self.weights = [rng.uniform(-1.0, 1.0, (n_out, n_in)) / math.sqrt(n_in)
-                        for n_in, n_out in zip(self.layers, self.layers[1:])]
-        self.biases = [np.zeros(n_out) for n_out in self.layers[1:]]
+        pairs = list(zip(self.layers, self.layers[1:]))
+        # One flat buffer holds every layer's [W | b] (bias as the last column), so a step's
+        # update of a layer is one outer product, and the finiteness check is one reduction.
+        self._flat = np.zeros(sum(n_out * (n_in + 1) for n_in, n_out in pairs))
+        self._augmented, offset = [], 0
+        for n_in, n_out in pairs:
+            block = self._flat[offset:offset + n_out * (n_in + 1)].reshape(n_out, n_in + 1)
+            block[:, :n_in] = rng.uniform(-1.0, 1.0, (n_out, n_in)) / math.sqrt(n_in)
+            self._augmented.append(block)
+            offset += block.size
+        # views into the flat buffer: writing through them changes the network
+        self.weights = [block[:, :-1] for block in self._augmented]
+        self.biases = [block[:, -1] for block in self._augmented]
+        self._transposed = [w.T for w in self.weights]
+        # Layer inputs with a constant 1 appended (the bias input), and their value parts
+        self._inputs = [np.ones(n + 1) for n in self.layers[:-1]]
+        self._values = [a[:-1] for a in self._inputs]
+        self._sums = [np.zeros(n) for n in self.layers[1:-1]]
+        self._output = np.zeros(self.layers[-1])
+        self._backs = [np.zeros(n) for n in self.layers[1:-1]]
+        self._slopes = [np.zeros(n) for n in self.layers[1:-1]]
+        # [W | b]^T of each layer is Fortran-ordered, so BLAS dger updates it in place: one
+        # call per layer and step instead of numpy's outer product and subtraction (2.4 us
+        # against 0.9 us for 30 x 31 here).
+        self._blocks_t = [block.T for block in self._augmented]
+        self._rank_one = all(_updates_in_place(b) for b in self._blocks_t)
 
-    def _activate(self, z: np.ndarray) -> np.ndarray:
-        """The hidden activation, in place on a fresh array."""
+    def _activate(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The hidden activation of ``z`` into ``out``."""
         if self.activation == 'tanh':
-            return np.tanh(z, out=z)
-        np.negative(z, out=z)
-        np.exp(z, out=z)
-        z += 1.0
-        return np.reciprocal(z, out=z)
+            return np.tanh(z, out=out)
+        np.negative(z, out=out)
+        np.exp(out, out=out)
+        out += 1.0
+        return np.reciprocal(out, out=out)
 
     def predict(self, x) -> np.ndarray:
         """Output for input ``x`` (shape (n_in,)); shape (n_out,)."""
-        a = np.asarray(x, dtype=float)
-        last = len(self.weights) - 1
+        return self._forward(x).copy()
+
+    def _forward(self, x) -> np.ndarray:
+        """Forward pass through the layer buffers; the output buffer (overwritten next call)."""
+        blocks, inputs, values = self._augmented, self._inputs, self._values
+        values[0][:] = x
+        last = len(blocks) - 1
         for i in range(last):
-            a = self._activate(self.weights[i] @ a + self.biases[i])
-        return self.weights[last] @ a + self.biases[last]
+            self._activate(np.dot(blocks[i], inputs[i], out=self._sums[i]), values[i + 1])
+        return np.dot(blocks[last], inputs[last], out=self._output)
 
     def input_jacobian(self, x) -> tuple[np.ndarray, np.ndarray]:
         """Output for ``x`` (shape (n_out,)) and its derivative with respect to the input,
@@ -67,7 +96,8 @@ class OnlineMlp:
         last = len(self.weights) - 1
         slopes = []
         for i in range(last):
-            a = self._activate(self.weights[i] @ a + self.biases[i])
+            z = self.weights[i] @ a + self.biases[i]
+            a = self._activate(z, z)
             slopes.append(1.0 - a * a if self.activation == 'tanh' else a * (1.0 - a))
         jac = self.weights[last]
         for i in range(last - 1, -1, -1):
@@ -77,37 +107,52 @@ class OnlineMlp:
     def train(self, x, target) -> np.ndarray:
         """Back-propagate ``steps_per_sample`` times on one sample; return the error
         ``target - output`` before the update, shape (n_out,)."""
-        x = np.asarray(x, dtype=float)
         target = np.asarray(target, dtype=float)
-        ws, bs, lr = self.weights, self.biases, self.learning_rate
-        last = len(ws) - 1
+        blocks, transposed = self._augmented, self._transposed
+        inputs, values, backs, slopes = self._inputs, self._values, self._backs, self._slopes
+        last = len(blocks) - 1
         tanh = self.activation == 'tanh'
+        dot, multiply, subtract, outer = np.dot, np.multiply, np.subtract, np.multiply.outer
+        blocks_t, dger = self._blocks_t, blas.dger if self._rank_one else None
+        minus_lr = -self.learning_rate
         first_error = None
-        # This is the per-step hot path of the regulator: few numpy calls, no temporaries
-        # beyond the layer outputs (about 12 us per step for 2-30-30-1 here).
+        # The per-step hot path of the case-1 regulator: numpy's per-call cost, not the
+        # arithmetic, is what a 2-30-30-1 net pays, so the calls are few and write in place.
         for _ in range(self.steps_per_sample):
-            outs = [x]
-            a = x
-            for i in range(last):
-                a = self._activate(ws[i] @ a + bs[i])
-                outs.append(a)
-            error = target - (ws[last] @ a + bs[last])
+            error = subtract(target, self._forward(x))
             if first_error is None:
                 first_error = error
-            # lr folded into delta: each layer's gradient step is outer(lr * delta, input)
-            delta = error * -lr
-            for i in range(last, -1, -1):
-                a = outs[i]
-                if i > 0:
-                    back = ws[i].T @ delta  # with the weights before this update
-                    back *= (1.0 - a * a) if tanh else a * (1.0 - a)
-                ws[i] -= np.multiply.outer(delta, a)
-                bs[i] -= delta
-                if i > 0:
-                    delta = back
+            # lr folded into delta: each layer's step is W -= outer(lr * delta, [input, 1])
+            delta = multiply(error, minus_lr)
+            for i in range(last, 0, -1):
+                a, slope = values[i], slopes[i - 1]
+                back = dot(transposed[i], delta, out=backs[i - 1])  # weights before the update
+                if tanh:
+                    subtract(1.0, multiply(a, a, out=slope), out=slope)
+                else:
+                    multiply(a, subtract(1.0, a, out=slope), out=slope)
+                back *= slope
+                if dger:
+                    dger(-1.0, inputs[i], delta, a=blocks_t[i], overwrite_a=1)
+                else:
+                    blocks[i] -= outer(delta, inputs[i])
+                delta = back
+            if dger:
+                dger(-1.0, inputs[0], delta, a=blocks_t[0], overwrite_a=1)
+            else:
+                blocks[0] -= outer(delta, inputs[0])
         return first_error
 
     def finite(self) -> bool:
         """False once any weight is NaN or infinite (a diverged estimator)."""
-        return all(np.all(np.isfinite(w)) for w in self.weights) and all(
-            np.all(np.isfinite(b)) for b in self.biases)
+        # a NaN or inf anywhere makes the sum NaN or inf (finite weights near 1e308 would
+        # overflow it too, and such a net has diverged as well)
+        return math.isfinite(self._flat.sum())
+
+
+def _updates_in_place(block_t: np.ndarray) -> bool:
+    """True when BLAS dger writes its rank-one update into ``block_t`` itself (it copies an
+    array that is not Fortran-ordered, and the copy would leave the network untouched)."""
+    probe = np.zeros(block_t.shape[0]), np.zeros(block_t.shape[1])
+    out = blas.dger(0.0, *probe, a=block_t, overwrite_a=1)
+    return np.shares_memory(out, block_t) and out.ctypes.data == block_t.ctypes.data

@@ -229,9 +229,9 @@ class Regulator:
         if u_applied is None or self._predicted is None:
             return
         applied = np.asarray(u_applied, dtype=float)
-        if applied.shape != self.history.u[0].shape or not np.all(np.isfinite(applied)):
+        if applied.shape != self.history.u[0].shape or not _all_finite(applied):
             return  # not what a plant applies: keep the command the regulator sent
-        if np.array_equal(applied, self.history.u[0]):
+        if applied.tolist() == self.history.u[0].tolist():
             return
         # y(k-1) is still the newest sample: redo N^y(k) with what the plant really applied, as
         # at step k-1 (before u(k-1) entered the history)
@@ -365,12 +365,12 @@ class Regulator:
         u = np.asarray(u, dtype=float)
         if decision.source == REGULATOR:
             self._watch_divergence(k, u)
-        if not np.all(np.isfinite(u)):
+        if not _all_finite(u):
             # No NaN or inf ever leaves the regulator: the nominal law, else the last command.
             self.blocked_commands += 1
             u = np.asarray(self.nominal.command(yd_next, yd, free_gain=self._free_gain()),
                            dtype=float)
-            if not np.all(np.isfinite(u)):
+            if not _all_finite(u):
                 u = self.history.u[0].copy()
             decision.source, decision.law = NOMINAL, 'nominal'
         decision.estimator_fallback = bool(self.fallback_reason)
@@ -567,6 +567,11 @@ class Regulator:
         decision.search_iterations = result.iterations
         decision.inequality_held = result.held
         return result.u
+
+
+def _all_finite(values: np.ndarray) -> bool:
+    """No NaN or inf in a small 1-d array (a tenth of np.all(np.isfinite()) at this size)."""
+    return all(map(math.isfinite, values.tolist()))
 
 
 def _finite(net) -> bool:
