@@ -369,8 +369,10 @@ def _case4_compute(path, steps: int | None, runs: int):
         if net.alpha is not None:       # the first fit initializes alpha, beta: not comparable
             X, T = self.samples()
             fits.append((X.copy(), T.copy(), net.parameters, net.alpha, net.beta, net.mu))
-        if not nets:
-            nets.append(net)
+            # the regulator's estimator, not its start-up warm-up network (default options,
+            # one fit, alpha None): the comparison must use the scenario's own options
+            if not nets:
+                nets.append(net)
         return original(self)
     WindowEstimator.fit = recording_fit
     try:
@@ -496,7 +498,7 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
     print(f'\nLM vs scipy on the window fits of that run: {len(fits)} fits with alpha, beta set '
           f'(the first, which initializes them, left out), {len(picked)} compared (evenly '
           f'spaced), windows of {min(sizes)}..{max(sizes)} samples, {layers[0]}-{layers[1]}-'
-          f'{layers[2]} net')
+          f'{layers[2]} net, the scenario\'s damping {options.damping!r}')
     print('  every solver minimizes F = beta E_D + alpha E_W with the alpha, beta that fit '
           'started with HELD FIXED (no evidence updates),\n  from the fit\'s start parameters '
           f'(ours also from its mu); time = min of {repeats} runs per window; ours timed '
@@ -538,7 +540,8 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
           f'above rounding, or |grad| < min) on {share["stalled"]:.1f} %, hit the '
           f'{MAX_ITERATIONS_TO_OPTIMUM}-iteration cap on {share["cap"]:.1f} %{where}')
     print(f'target: >= 3x faster than scipy at an equal or lower objective (read as: p50 ratio '
-          f'>= 3 and F <= scipy\'s on every window\n  compared): {"; ".join(verdicts)}  '
+          f'>= 3 and F <= scipy\'s on every window\n  compared), damping {options.damping!r}: '
+          f'{"; ".join(verdicts)}  '
           f'[comparison took {elapsed:.1f} s]')
 
 
