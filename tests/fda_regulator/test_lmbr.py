@@ -365,6 +365,7 @@ def test_options_are_validated():
 # ------------------------------------------------------------------ damping 'gain_ratio'
 GAIN = LmbrOptions(damping='gain_ratio')
 DAMPING = lmbr.DAMPING_SCHEDULES
+GAIN_RATIO = ('gain_ratio', 'scaled_gain_ratio')
 
 
 @pytest.mark.parametrize('layers', NETS)
@@ -397,13 +398,14 @@ def test_one_gain_ratio_iteration_is_nielsens_step_and_update(layers):
     assert res.mu == pytest.approx(mu * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), rel=1e-9)
 
 
+@pytest.mark.parametrize('damping', GAIN_RATIO)
 @pytest.mark.parametrize('layers', NETS)
-def test_gain_ratio_decreases_f_at_fixed_hyperparameters(layers):
+def test_gain_ratio_decreases_f_at_fixed_hyperparameters(layers, damping):
     X, T = _data(20, layers, seed=1)
-    net = LmbrNetwork(layers=layers, seed=0, options=GAIN)
+    net = LmbrNetwork(layers=layers, seed=0, options=LmbrOptions(damping=damping))
     net.fit(X, T)
     alpha, beta = net.alpha, net.beta
-    net.options = LmbrOptions(damping='gain_ratio', max_iterations=1, min_gradient=0.0)
+    net.options = LmbrOptions(damping=damping, max_iterations=1, min_gradient=0.0)
     values = [net.objective(X, T, alpha=alpha, beta=beta)]
     for _ in range(80):
         res = net.fit(X, T, alpha=alpha, beta=beta)
@@ -417,15 +419,16 @@ def test_gain_ratio_decreases_f_at_fixed_hyperparameters(layers):
     assert values[-1] < 0.9 * values[0]
 
 
-def test_gain_ratio_converges_on_smooth_functions():
+@pytest.mark.parametrize('damping', GAIN_RATIO)
+def test_gain_ratio_converges_on_smooth_functions(damping):
     x = np.linspace(-2.0, 2.0, 25)[:, None]
-    net = LmbrNetwork(layers=(1, 4, 1), seed=0, options=GAIN)
+    net = LmbrNetwork(layers=(1, 4, 1), seed=0, options=LmbrOptions(damping=damping))
     for _ in range(60):
         res = net.fit(x, np.sin(1.5 * x))
     assert math.sqrt(res.sse / 25) < 0.01      # the target's rms is 0.7
     rng = np.random.default_rng(1)
     X = rng.uniform(-1.0, 1.0, (25, 3))
-    net = LmbrNetwork(layers=(3, 4, 1), seed=0, options=GAIN)
+    net = LmbrNetwork(layers=(3, 4, 1), seed=0, options=LmbrOptions(damping=damping))
     for _ in range(100):
         res = net.fit(X, _smooth(X))
     assert math.sqrt(res.sse / 25) < 0.03
@@ -457,10 +460,11 @@ def test_gain_ratio_reaches_scipy_converged_objective():
                 assert res.stop == 'iterations'
                 iterations += 1
                 evaluations[damping] += res.evaluations - 1
-            if damping == 'gain_ratio':
+            if damping in GAIN_RATIO:
                 assert ours.objective(X, T, alpha=alpha, beta=beta) <= target
                 assert iterations <= 150
         assert evaluations['gain_ratio'] < evaluations['matlab']
+        assert evaluations['scaled_gain_ratio'] < evaluations['matlab']
 
 
 @pytest.mark.parametrize('damping', DAMPING)
@@ -482,14 +486,15 @@ def test_same_seed_gives_bit_identical_results_for_both_schedules(damping):
     assert not np.array_equal(a, run(8)[0])
 
 
+@pytest.mark.parametrize('damping', GAIN_RATIO)
 @pytest.mark.parametrize('case', ['few_errors', 'zero_targets', 'exact_targets', 'tiny_targets'])
-def test_gain_ratio_hyperparameters_stay_valid(case):
+def test_gain_ratio_hyperparameters_stay_valid(case, damping):
     rng = np.random.default_rng(4)
     n = 5 if case == 'few_errors' else 20
     X = rng.uniform(-1.0, 1.0, (n, 3))
     T = {'few_errors': rng.normal(0.0, 0.5, (n, 2)), 'zero_targets': np.zeros((n, 2)),
          'exact_targets': _exact_targets(X), 'tiny_targets': 1e-9 * rng.standard_normal((n, 2))}
-    net = LmbrNetwork(layers=(3, 4, 2), seed=0, options=GAIN)
+    net = LmbrNetwork(layers=(3, 4, 2), seed=0, options=LmbrOptions(damping=damping))
     for _ in range(60):
         res = net.fit(X, T[case])
         assert 0.0 < res.gamma <= net.n_params
@@ -557,3 +562,82 @@ def test_gain_ratio_restarts_a_dead_hidden_layer():
     assert restarts >= 1
     assert live_mse < 0.25 * dead_mse
     assert live_mse < 0.1 * T[300:].var()
+
+
+# ----------------------------------------------------------- damping 'scaled_gain_ratio'
+@pytest.mark.parametrize('layers', NETS)
+def test_one_scaled_gain_ratio_iteration_is_marquardts_scaled_step(layers):
+    """Written out: the step of (A + mu D) dw = grad, A = beta J^T J + alpha I, D = diag(A)
+    (Marquardt 1963), mu = mu_tau at the first fit, x2, x4, ... on failed trials, then Nielsen's
+    x max(1/3, 1 - (2 rho - 1)^3) with L(0) - L(h) = dw.grad + mu dw.D dw."""
+    X, T = _data(25, layers)
+    opts = LmbrOptions(max_iterations=1, damping='scaled_gain_ratio')
+    net = LmbrNetwork(layers=layers, seed=2, options=opts)
+    assert math.isnan(net.mu)
+    w0 = net.parameters
+    e, jac = net.residual_jacobian(X, T)
+    alpha, beta = _init_hyperparameters(net, X, T)
+    a = beta * jac.T @ jac + alpha * np.eye(net.n_params)
+    scale = np.diag(np.diag(a))
+    grad = beta * jac.T @ e + alpha * w0
+    res = net.fit(X, T)
+    assert (res.iterations, res.stop) == (1, 'iterations')
+    failed = res.evaluations - 2
+    mu = opts.mu_tau * 2.0 ** (failed * (failed + 1) // 2)
+    step = np.linalg.solve(a + mu * scale, grad)
+    np.testing.assert_allclose(net.parameters, w0 - step, rtol=1e-9, atol=1e-12)
+    before = beta * (e @ e) + alpha * (w0 @ w0)
+    after = beta * res.sse + alpha * res.ssw
+    model = before - (beta * np.sum((e - jac @ step) ** 2) + alpha * np.sum((w0 - step) ** 2))
+    assert model == pytest.approx(step @ grad + mu * (step @ scale @ step), rel=1e-9)
+    rho = (before - after) / model
+    assert rho > 0.0
+    assert res.mu == pytest.approx(mu * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), rel=1e-9)
+
+
+def test_scaled_gain_ratio_fits_an_exactly_representable_target_without_regularization():
+    """A known minimum, F = 0: targets made by a network of the same shape, plain LM (alpha =
+    0, so D is diag(J^T J) alone, floored)."""
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-1.0, 1.0, (30, 3))
+    teacher = LmbrNetwork(layers=(3, 3, 1), seed=11)
+    T = teacher.predict_batch(X)
+    net = LmbrNetwork(layers=(3, 3, 1), seed=0,
+                      options=LmbrOptions(regularization=False, damping='scaled_gain_ratio',
+                                          max_iterations=200, min_gradient=0.0))
+    res = net.fit(X, T)
+    assert res.sse < 1e-9 * res.initial_objective
+    dead = LmbrNetwork(layers=(3, 3, 1), seed=0, options=net.options)
+    vec = dead.parameters
+    vec[12:15] = 0.0      # W2 = 0: every hidden-layer column of J is zero, diag(J^T J) too
+    dead.set_parameters(vec)
+    with np.errstate(all='raise'):
+        res = dead.fit(X, T)
+    assert dead.finite() and res.iterations >= 1 and res.objective < res.initial_objective
+
+
+def test_scaled_gain_ratio_matches_scipy_on_a_toy_window():
+    """Same objective, same start, fixed alpha and beta: after enough iterations ours reaches
+    scipy's converged F; at the run's 5 iterations, against scipy with as many residual
+    evaluations, neither is far behind (on these random windows each wins about half; on the
+    case-4 windows of the bench ours wins most)."""
+    pytest.importorskip('scipy')
+    cases = [(10, 0), (20, 1), (25, 2), (20, 3), (15, 5), (20, 6), (20, 7), (20, 8)]
+    for window, seed in cases:
+        X, T = _data(window, (3, 3, 1), seed=seed)
+        net = LmbrNetwork(layers=(3, 3, 1), seed=seed,
+                          options=LmbrOptions(max_iterations=3, damping='scaled_gain_ratio'))
+        for _ in range(5):     # warm-started, as on line
+            net.fit(X, T)
+        alpha, beta = net.alpha, net.beta
+        ours = net.copy()
+        ours.options = LmbrOptions(max_iterations=5, damping='scaled_gain_ratio')
+        res = ours.fit(X, T, alpha=alpha, beta=beta)
+        _, theirs, _ = lmbr.scipy_window_fit(net, X, T, alpha=alpha, beta=beta,
+                                             max_nfev=res.evaluations)
+        assert res.objective <= 1.25 * theirs
+        _, target, _ = lmbr.scipy_window_fit(net, X, T, alpha=alpha, beta=beta)
+        ours.options = LmbrOptions(max_iterations=300, damping='scaled_gain_ratio',
+                                   min_gradient=0.0)
+        ours.fit(X, T, alpha=alpha, beta=beta)
+        assert ours.objective(X, T, alpha=alpha, beta=beta) <= target * (1.0 + 1e-6) + 1e-12

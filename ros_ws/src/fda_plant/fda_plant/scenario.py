@@ -66,7 +66,7 @@ class EstimatorSpec:
     warmup: int = 0        # samples collected after the alarm before the estimator is used
     min_gradient: float = 1e-7    # LM stops when |dF/dw| falls below this (lmbr)
     objective_tolerance: float = 0.0  # LM stops when F decreases by less than this fraction
-    damping: str = 'matlab'       # LM damping schedule: 'matlab' (trainbr's) or 'gain_ratio'
+    damping: str = 'matlab'  # LM damping: 'matlab' (trainbr's), 'gain_ratio', 'scaled_gain_ratio'
     target_average: int = 1  # fy target = mean over blocks of this many samples (chapter V: 10)
     divergence_steps: int = 0  # the regulated u beyond the actuator limits this many steps in
     #                            a row: the estimator has diverged (0: only non-finite counts)
@@ -653,7 +653,7 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
                                      'regulator.estimator.objective_tolerance',
                                      nonnegative=True),
         damping=f.choice(est['damping'], 'regulator.estimator.damping',
-                         ('matlab', 'gain_ratio')),
+                         ('matlab', 'gain_ratio', 'scaled_gain_ratio')),
         target_average=f.integer(est['target_average'], 'regulator.estimator.target_average',
                                  low=1, high=100_000),
         divergence_steps=0 if est['divergence_steps'] is None else f.integer(

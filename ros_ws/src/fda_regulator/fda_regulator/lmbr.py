@@ -32,13 +32,14 @@ from typing import Optional, Sequence
 import numpy as np
 
 STOP_REASONS = ('iterations', 'gradient', 'objective', 'mu_max', 'nonfinite')
-DAMPING_SCHEDULES = ('matlab', 'gain_ratio')
+DAMPING_SCHEDULES = ('matlab', 'gain_ratio', 'scaled_gain_ratio')
 
 _MU_MIN = 1e-20        # trainbr: mu never falls below this
 _SS_FLOOR = 1e-100     # floor of E_D and E_W in alpha, beta (keeps both finite)
 _NU_FLOOR = 1e-3       # floor of N_e - gamma, the residual degrees of freedom, in beta
 _GAMMA_FLOOR = 1e-12   # floor of gamma, so that alpha stays > 0
 _ROUNDING = 1e-14      # relative decrease of F below which a trial cannot be resolved
+_D_FLOOR = 1e-12       # 'scaled_gain_ratio' without alpha: D_i >= this * max D (MINPACK: 1)
 
 
 @dataclass(frozen=True)
@@ -95,13 +96,24 @@ class LmbrOptions:
         failed trial gives mu *= nu, nu *= 2 (nu starts at 2 every call). Fewer failed trials
         and longer steps: at fixed alpha, beta it reaches a lower F per evaluation (the case-4
         comparison with scipy's MINPACK in ``fda_bringup.bench``); 'matlab' stays the default
-        because it was the more robust one in closed loop.
+        because it was the more robust one in closed loop. 'scaled_gain_ratio': the same
+        gain-ratio rule on Marquardt's (1963) scaled damping, the step solving
+        (beta J^T J + alpha I + mu D) dw = beta J^T e + alpha w with D = diag(beta J^T J +
+        alpha I) at the current point, so that mu is dimensionless, relative to each
+        parameter's own curvature (MINPACK lmder's ``mode=1`` scaling, More 1978, is the same
+        D as a running maximum over a solve; here it is recomputed at every iteration, which
+        keeps calls of 1 and of n iterations alike and did as well on the case-4 windows).
+        The columns of J differ by decades (output bias against the hidden weights of small
+        inputs), and a scalar mu damps the well-determined ones too much whenever it
+        protects the poorly determined ones: at equal evaluations this one reaches a lower F
+        than scipy's MINPACK on most case-4 windows (``fda_bringup.bench regulator``).
     mu_tau : float
-        'gain_ratio' only: mu starts (at the first fit, after a restart, after mu_max, or at
-        every call with ``reset_mu``) at mu_tau * max diag(beta J^T J + alpha I), Nielsen's
-        tau, instead of the absolute ``mu_initial``: beta ranges over many decades with the
-        target scale (1e2 .. 1e7 in the 4.4 runs), and this keeps the relative damping of the
-        first step, from a random start, the same whatever that scale.
+        'gain_ratio' and 'scaled_gain_ratio': mu starts (at the first fit, after a restart,
+        after mu_max, or at every call with ``reset_mu``) at mu_tau * max diag(beta J^T J +
+        alpha I), Nielsen's tau ('scaled_gain_ratio': at mu_tau itself, its D already being
+        that diagonal), instead of the absolute ``mu_initial``: beta ranges over many decades
+        with the target scale (1e2 .. 1e7 in the 4.4 runs), and this keeps the relative
+        damping of the first step, from a random start, the same whatever that scale.
     """
 
     max_iterations: int = 5
@@ -154,7 +166,7 @@ class FitResult:
         NaN when alpha and beta were held fixed.
     mu : float
         Marquardt damping after the fit (trainbr's mu, in the units of F's curvature, for
-        both schedules).
+        'matlab' and 'gain_ratio'; the dimensionless factor of D for 'scaled_gain_ratio').
     stop : str
         'iterations' (max_iterations steps taken), 'gradient' (|grad F| < min_gradient),
         'objective' (relative decrease < objective_tolerance), 'mu_max' (no trial lowered F
@@ -316,6 +328,8 @@ class LmbrNetwork:
         self._ainv = np.empty((p, p))
         self._ainv_diag = self._ainv.reshape(-1)[::p + 1]
         self._ones = np.ones(p)
+        self._diag_r = np.empty(p)     # 'scaled_gain_ratio': D / beta = diag(J^T J) + alpha / beta
+        self._dw_scaled = np.empty(p)  # D dw / beta
         self.reset_hyperparameters()
 
     # ----------------------------------------------------------------- parameters and state
@@ -524,10 +538,13 @@ class LmbrNetwork:
         objective = initial_objective = beta * sse + alpha * ssw
         gamma = self.gamma
         self._jacobian(work, cur)
-        gain_ratio = opt.damping == 'gain_ratio'
+        scaled = opt.damping == 'scaled_gain_ratio'
+        gain_ratio = scaled or opt.damping == 'gain_ratio'
         mu = self.mu
         if opt.reset_mu or not mu <= opt.mu_max:   # also NaN: not set yet
-            if gain_ratio:   # tau max diag(beta J^T J + alpha I) (Nielsen; see mu_tau)
+            if scaled:   # relative to D (see mu_tau)
+                mu = min(max(opt.mu_tau, _MU_MIN), opt.mu_max)
+            elif gain_ratio:   # tau max diag(beta J^T J + alpha I) (Nielsen; see mu_tau)
                 mu = opt.mu_tau * (beta * float(work.diag0.max()) + alpha)
                 if not mu >= _MU_MIN:    # also NaN
                     mu = _MU_MIN
@@ -550,7 +567,8 @@ class LmbrNetwork:
             self._ones
         matmul, tanh, multiply, subtract, add, dot, copyto = np.matmul, np.tanh, \
             np.multiply, np.subtract, np.add, np.dot, np.copyto
-        solve, inv, isfinite = _SOLVE, _INV, math.isfinite
+        solve, inv, isfinite, maximum = _SOLVE, _INV, math.isfinite, np.maximum
+        dw_scaled, diag_r = self._dw_scaled, self._diag_r
         mu_dec, mu_inc, mu_max = opt.mu_decrease, opt.mu_increase, opt.mu_max
         min_grad2 = opt.min_gradient ** 2
         ratio_cap = opt.max_alpha_ratio * work.n
@@ -567,8 +585,15 @@ class LmbrNetwork:
                 break
             trial = 1 - cur
             wc, wt, w1t, w2a_t = w[cur], w[trial], w1a[trial], w2a[trial]
+            if scaled:   # D / beta, fixed over this iteration's trials
+                add(diag0, rho, out=diag_r)
+                if rho == 0.0:   # no alpha I: a dead unit's zero column would leave D singular
+                    maximum(diag_r, _D_FLOOR * float(diag_r.max()), out=diag_r)
             while True:   # raise mu until F decreases (Foresee & Hagan 1997; trainbr)
-                add(diag0, (mu + alpha) / beta, out=diag)
+                if scaled:   # diagonal of J^T J + rho I + mu D / beta = (1 + mu) D / beta
+                    multiply(diag_r, 1.0 + mu, out=diag)
+                else:
+                    add(diag0, (mu + alpha) / beta, out=diag)
                 solve(jtj, g, out=dw, signature='dd->d')
                 subtract(wc, dw, out=wt)
                 matmul(w1t, xa, out=h)       # forward pass of the trial (= _forward)
@@ -581,9 +606,13 @@ class LmbrNetwork:
                 evaluations += 1
                 if objective_t < objective:   # False for NaN too
                     if gain_ratio:
-                        # L(0) - L(h) = beta g.dw + mu dw.dw (> 0: the matrix is positive
-                        # definite), from (beta J^T J + alpha I + mu I) dw = beta g
-                        model = beta * float(dot(g, dw)) + mu * float(dot(dw, dw))
+                        # L(0) - L(h) = beta g.dw + mu dw.M dw (> 0: the matrix is positive
+                        # definite), from (beta J^T J + alpha I + mu M) dw = beta g, M = I or D
+                        if scaled:
+                            multiply(dw, diag_r, out=dw_scaled)
+                            model = beta * (float(dot(g, dw)) + mu * float(dot(dw, dw_scaled)))
+                        else:
+                            model = beta * float(dot(g, dw)) + mu * float(dot(dw, dw))
                         gain = (objective - objective_t) / model if model > 0.0 else 1.0
                         r = 2.0 * gain - 1.0
                         mu *= max(1.0 / 3.0, 1.0 - r * r * r)
