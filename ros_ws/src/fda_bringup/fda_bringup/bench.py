@@ -445,12 +445,12 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
     from scipy.optimize import least_squares
 
     picked = np.unique(np.linspace(0, len(fits) - 1, min(windows, len(fits))).astype(int))
-    keys = ('a', 'b', 'c', 'd')
+    keys = ('a', 'b', 'c', 'd', 'e')
     times = {key: [] for key in keys}
     objectives = {key: [] for key in keys}
-    ours_evals, scipy_nfev, scipy_njev, to_optimum = [], {'b': [], 'c': []}, \
-        {'b': [], 'c': []}, []
-    reached, stops, sizes = [], [], []
+    ours_evals, scipy_nfev, scipy_njev = [], {'b': [], 'c': []}, {'b': [], 'c': []}
+    iterations, reached, stops = ({'d': [], 'e': []} for _ in range(3))
+    sizes = []
     net = LmbrNetwork(layers=layers, options=options)
     stepper = LmbrNetwork(layers=layers, options=dataclasses.replace(options, max_iterations=1))
     probe = LmbrNetwork(layers=layers, options=options)
@@ -483,31 +483,33 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
             objectives[key].append(objective(sol.x))
             scipy_nfev[key].append(int(sol.nfev))
             scipy_njev[key].append(int(sol.njev))
-        # (d) ours until F <= scipy converged's F (1 + tol): iterations found untimed one LM
-        # iteration per call, then one call with that budget timed
-        target = objectives['c'][-1] * (1.0 + REL_TOL)
-        start(stepper)()
-        count, stop = 0, 'cap'
-        while objective(stepper.parameters) > target:
-            if count >= MAX_ITERATIONS_TO_OPTIMUM:
-                break
-            res = stepper.fit(X, T, alpha=alpha, beta=beta)
-            count += res.iterations
-            if res.stop != 'iterations':   # 'mu_max' (no decrease above rounding), 'gradient'
-                stop = 'stalled'
-                break
-        else:
-            stop = 'reached'
-        stops.append(stop)
-        count = min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM)
-        long = LmbrNetwork(layers=layers,
-                           options=dataclasses.replace(options, max_iterations=count))
-        t, res = _best_time(lambda: long.fit(X, T, alpha=alpha, beta=beta), start(long),
-                            repeats)
-        times['d'].append(t)
-        objectives['d'].append(objective(long.parameters))
-        to_optimum.append(res.iterations)
-        reached.append(objectives['d'][-1] <= target)
+        # (d) ours until F <= scipy converged's F (1 + tol), (e) until F <= the F scipy reached
+        # on (a)'s budget: iterations found untimed one LM iteration per call, then one call
+        # with that budget timed
+        for key, goal in (('d', 'c'), ('e', 'b')):
+            target = objectives[goal][-1] * (1.0 + REL_TOL)
+            start(stepper)()
+            count, stop = 0, 'cap'
+            while objective(stepper.parameters) > target:
+                if count >= MAX_ITERATIONS_TO_OPTIMUM:
+                    break
+                res = stepper.fit(X, T, alpha=alpha, beta=beta)
+                count += res.iterations
+                if res.stop != 'iterations':   # 'mu_max' (no decrease above rounding), 'gradient'
+                    stop = 'stalled'
+                    break
+            else:
+                stop = 'reached'
+            stops[key].append(stop)
+            count = min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM)
+            long = LmbrNetwork(layers=layers,
+                               options=dataclasses.replace(options, max_iterations=count))
+            t, res = _best_time(lambda: long.fit(X, T, alpha=alpha, beta=beta), start(long),
+                                repeats)
+            times[key].append(t)
+            objectives[key].append(objective(long.parameters))
+            iterations[key].append(res.iterations)
+            reached[key].append(objectives[key][-1] <= target)
     elapsed = time.perf_counter() - started
     us = {key: np.asarray(v) * 1e6 for key, v in times.items()}
     obj = {key: np.asarray(v) for key, v in objectives.items()}
@@ -529,7 +531,9 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
         ('c', '(c) scipy lm converged (default tolerances)',
          f'nfev p50 {_pct(scipy_nfev["c"], 50):.0f}, njev p50 {_pct(scipy_njev["c"], 50):.0f}'),
         ('d', f'(d) ours until F <= (c) F (1 + {REL_TOL:g}), <= {MAX_ITERATIONS_TO_OPTIMUM} it.',
-         f'LM iterations p50 {_pct(to_optimum, 50):.0f}, max {max(to_optimum)}'),
+         f'LM iterations p50 {_pct(iterations["d"], 50):.0f}, max {max(iterations["d"])}'),
+        ('e', f'(e) ours until F <= (b) F (1 + {REL_TOL:g}), <= {MAX_ITERATIONS_TO_OPTIMUM} it.',
+         f'LM iterations p50 {_pct(iterations["e"], 50):.0f}, max {max(iterations["e"])}'),
     )
     for key, label, extra in rows:
         print(f'  {label:56s} p50 {_pct(us[key], 50):7.1f} us  p99 {_pct(us[key], 99):7.1f} us'
@@ -537,7 +541,8 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
     verdicts = []
     for name, ours, theirs, what in (
             ('equal budget', 'a', 'b', 'ours F <= scipy F'),
-            ('to scipy\'s optimum', 'd', 'c', 'ours reached (c)\'s F')):
+            ('to scipy\'s optimum', 'd', 'c', 'ours reached (c)\'s F'),
+            ('to scipy\'s equal-budget F', 'e', 'b', 'ours reached (b)\'s F')):
         ratio = _pct(us[theirs], 50) / _pct(us[ours], 50)
         per_window = float(np.median(us[theirs] / us[ours]))
         frac = float(np.mean(obj[ours] <= obj[theirs] * (1.0 + REL_TOL)))
@@ -546,15 +551,17 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
               f'{100 * frac:.1f} % of windows')
         meets = 'meets' if ratio >= 3.0 and frac >= 1.0 else 'does not meet'
         verdicts.append(f'({theirs})/({ours}) {meets} it')
-    share = {key: 100.0 * stops.count(key) / len(stops) for key in ('reached', 'stalled', 'cap')}
-    ok = np.asarray(reached)
-    where = ''
-    if ok.any():
-        ratio = _pct(us['c'][ok], 50) / _pct(us['d'][ok], 50)
-        where = f'; on those windows scipy / ours time {ratio:.2f}x on the p50s'
-    print(f'  (d) reached (c)\'s F on {share["reached"]:.1f} % of windows, stalled (no decrease '
-          f'above rounding, or |grad| < min) on {share["stalled"]:.1f} %, hit the '
-          f'{MAX_ITERATIONS_TO_OPTIMUM}-iteration cap on {share["cap"]:.1f} %{where}')
+    for key, goal in (('d', 'c'), ('e', 'b')):
+        share = {s: 100.0 * stops[key].count(s) / len(stops[key])
+                 for s in ('reached', 'stalled', 'cap')}
+        ok = np.asarray(reached[key])
+        where = ''
+        if ok.any():
+            ratio = _pct(us[goal][ok], 50) / _pct(us[key][ok], 50)
+            where = f'; on those windows scipy / ours time {ratio:.2f}x on the p50s'
+        print(f'  ({key}) reached ({goal})\'s F on {share["reached"]:.1f} % of windows, stalled '
+              f'(no decrease above rounding, or |grad| < min) on {share["stalled"]:.1f} %, hit '
+              f'the {MAX_ITERATIONS_TO_OPTIMUM}-iteration cap on {share["cap"]:.1f} %{where}')
     print(f'target: >= 3x faster than scipy at an equal or lower objective (read as: p50 ratio '
           f'>= 3 and F <= scipy\'s on every window\n  compared), damping {options.damping!r}: '
           f'{"; ".join(verdicts)}  '
