@@ -304,8 +304,11 @@ def freeze_heap() -> None:
     gc.freeze()
 
 
+CLEANUP_TIMEOUT = 30  # s a node's cleanup may take before the kernel ends the process
+
+
 def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.0,
-             last_words: bool = False) -> int:
+             last_words: bool = False, cleanup_timeout: int = CLEANUP_TIMEOUT) -> int:
     """The standard main(): spin until done or interrupted, then clean up.
 
     A bad scenario or parameter is reported in one line and exits with code 2 (no traceback).
@@ -313,6 +316,11 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
     rclpy's own SIGINT/SIGTERM handlers shut the context down first, after which nothing can
     be published; so here Python's handlers stop the spin instead, and the context lives until
     ``close()`` has run.
+
+    The cleanup (``close()``, destroying the node, shutting rclpy down) gets ``cleanup_timeout``
+    seconds; then SIGALRM, at its default action, ends the process. Once a detector's main
+    thread hung at 96 % CPU in that teardown after its SIGINT, deaf to SIGTERM until SIGKILL: a
+    hang inside rclpy's C++ holds the GIL, so no Python timer could end it, but the kernel does.
     """
     try:
         check_dds_profile()
@@ -367,10 +375,18 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
         # A second Ctrl-C (the terminal's, then the launcher's) must not cut the cleanup short:
         # the recorder finalizes its bag here.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        previous = signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        pending = signal.alarm(max(1, int(cleanup_timeout)))
+        try:
+            if node is not None:
+                close = getattr(node, 'close', None)
+                if close is not None:
+                    close()
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:   # in-process callers (tests) get their own SIGALRM back
+            signal.alarm(0)
+            signal.signal(signal.SIGALRM, previous)
+            if pending:
+                signal.alarm(pending)
     return code

@@ -1,0 +1,57 @@
+"""A node whose cleanup hangs does not outlive it: run_node's SIGALRM ends the process."""
+import signal
+import subprocess
+import sys
+import textwrap
+
+HANGING_NODE = textwrap.dedent('''
+    import sys
+    from rclpy.node import Node
+    from fda_plant.ros_common import run_node
+
+    class HangsInClose(Node):
+        def __init__(self):
+            super().__init__('hangs_in_close')
+            self.finished = True     # leave the spin at once, straight into the cleanup
+
+        def close(self):
+            while True:              # a teardown that never returns, busy
+                pass
+
+    sys.exit(run_node(HangsInClose, sys.argv, cleanup_timeout=1))
+''')
+
+
+def test_a_hanging_cleanup_is_ended_by_the_kernel(tmp_path, fault_ledger):
+    script = tmp_path / 'hang.py'
+    script.write_text(HANGING_NODE)
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=60)
+    ended = proc.returncode == -signal.SIGALRM
+    fault_ledger.record('node cleanup hangs (busy loop in close)', survived=ended,
+                        detail=f'exit {proc.returncode}')
+    assert ended, (proc.returncode, proc.stderr[-500:])
+
+
+def test_a_normal_cleanup_leaves_no_alarm_behind(tmp_path):
+    script = tmp_path / 'ok.py'
+    script.write_text(textwrap.dedent('''
+        import signal, sys, time
+        from rclpy.node import Node
+        from fda_plant.ros_common import run_node
+
+        class Done(Node):
+            def __init__(self):
+                super().__init__('done_at_once')
+                self.finished = True
+
+        code = run_node(Done, sys.argv, cleanup_timeout=1)
+        time.sleep(2)                # an alarm still armed would kill the process here
+        default = signal.getsignal(signal.SIGALRM) == signal.SIG_DFL
+        print('alarm', signal.alarm(0), 'default', default)
+        sys.exit(code)
+    '''))
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr[-500:]
+    assert 'alarm 0 default True' in proc.stdout, proc.stdout
