@@ -55,3 +55,26 @@ def test_a_normal_cleanup_leaves_no_alarm_behind(tmp_path):
                           timeout=60)
     assert proc.returncode == 0, proc.stderr[-500:]
     assert 'alarm 0 default True' in proc.stdout, proc.stdout
+
+
+def test_a_node_main_keeps_the_alarm_through_the_interpreter_exit(tmp_path):
+    """args None (a node's own main): a hang after run_node returns, where the interpreter
+    tears DDS down, is ended too."""
+    script = tmp_path / 'exit.py'
+    script.write_text(textwrap.dedent('''
+        import sys, time
+        from rclpy.node import Node
+        from fda_plant.ros_common import run_node
+
+        class Done(Node):
+            def __init__(self):
+                super().__init__('done_at_once')
+                self.finished = True
+
+        run_node(Done, cleanup_timeout=1)
+        while True:                  # stands for a hang in the exit's teardown
+            time.sleep(0.1)
+    '''))
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == -signal.SIGALRM, (proc.returncode, proc.stderr[-500:])

@@ -321,6 +321,9 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
     seconds; then SIGALRM, at its default action, ends the process. Once a detector's main
     thread hung at 96 % CPU in that teardown after its SIGINT, deaf to SIGTERM until SIGKILL: a
     hang inside rclpy's C++ holds the GIL, so no Python timer could end it, but the kernel does.
+    With ``args`` None (a node's own main) the alarm stays armed through the interpreter's
+    exit, which tears the DDS participant down too; with ``args`` given (in-process callers)
+    it is cleared on return.
     """
     try:
         check_dds_profile()
@@ -384,9 +387,10 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
                     close()
                 node.destroy_node()
             rclpy.try_shutdown()
-        finally:   # in-process callers (tests) get their own SIGALRM back
-            signal.alarm(0)
-            signal.signal(signal.SIGALRM, previous)
-            if pending:
-                signal.alarm(pending)
+        finally:
+            if args is not None:   # an in-process caller (tests) gets its own SIGALRM back
+                signal.alarm(0)
+                signal.signal(signal.SIGALRM, previous)
+                if pending:
+                    signal.alarm(pending)
     return code
