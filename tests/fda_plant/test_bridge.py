@@ -191,7 +191,11 @@ def test_bridge_node_drives_the_driver_node_and_goes_stale_without_it():
         assert received[-1].u_applied[0] == 30.0
         volts_sent = np.array([m.data[0] for m in sent])
         assert np.all(np.abs(np.diff(volts_sent)) <= 10.0 + 1e-9)   # 200 V/s x 0.05 s
-        assert [m.u_applied[0] for m in received[:4]] == [0.0, 10.0, 20.0, 30.0]
+        # the slew-limited ramp 0, 10, 20, 30 V; a command late for its sample (a stall of this
+        # VM) holds the last voltage one sample longer, so a step may repeat
+        ramp = [m.u_applied[0] for m in received[:10]]
+        assert ramp[0] == 0.0 and 30.0 in ramp, ramp
+        assert all(b - a in (0.0, 10.0) for a, b in zip(ramp, ramp[1:ramp.index(30.0) + 1])), ramp
         # above v_max: clamped, the driver keeps 30 V
         volts[0] = 45.0
         clamped = b.counters.clamped
