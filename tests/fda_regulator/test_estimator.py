@@ -92,8 +92,8 @@ def test_blas_rank_one_update_matches_numpy_outer_product():
     """The dger path (weights updated in place by BLAS) and the numpy fallback train alike."""
     fast = OnlineMlp(layers=(2, 30, 30, 1), learning_rate=0.15, steps_per_sample=3, seed=5)
     plain = OnlineMlp(layers=(2, 30, 30, 1), learning_rate=0.15, steps_per_sample=3, seed=5)
-    assert fast._rank_one
-    plain._rank_one = False
+    assert fast._dger is not None
+    plain._dger = None
     rng = np.random.default_rng(2)
     for _ in range(200):
         x = rng.uniform(-1, 1, 2)

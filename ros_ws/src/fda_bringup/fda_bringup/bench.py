@@ -157,11 +157,11 @@ def start_bare_timers(rate: float, ticks: int) -> dict:
     ``pinned`` on the CPU a real-time ``--processes`` run pins its command path to
     (:func:`fda_bringup.graph.cpu_affinity`), so the graph is compared with a timer on the
     same CPU as well."""
+    from .graph import command_path_cpu
     cmd = [sys.executable, '-m', 'fda_bringup.bench', '_timer', str(rate), str(ticks)]
     timers = {'stock': subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)}
-    cpus = os.sched_getaffinity(0)
-    if len(cpus) > 1:
-        cpu = max(cpus)
+    cpu = command_path_cpu('auto')
+    if cpu is not None:
         timers['pinned'] = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, text=True,
             preexec_fn=lambda: os.sched_setaffinity(0, {cpu}))
@@ -484,24 +484,12 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
             scipy_nfev[key].append(int(sol.nfev))
             scipy_njev[key].append(int(sol.njev))
         # (d) ours until F <= scipy converged's F (1 + tol), (e) until F <= the F scipy reached
-        # on (a)'s budget: iterations found untimed one LM iteration per call, then one call
-        # with that budget timed
+        # on (a)'s budget
         for key, goal in (('d', 'c'), ('e', 'b')):
             target = objectives[goal][-1] * (1.0 + REL_TOL)
-            start(stepper)()
-            count, stop = 0, 'cap'
-            while objective(stepper.parameters) > target:
-                if count >= MAX_ITERATIONS_TO_OPTIMUM:
-                    break
-                res = stepper.fit(X, T, alpha=alpha, beta=beta)
-                count += res.iterations
-                if res.stop != 'iterations':   # 'mu_max' (no decrease above rounding), 'gradient'
-                    stop = 'stalled'
-                    break
-            else:
-                stop = 'reached'
+            count, stop = _iterations_to(target, stepper, start(stepper), objective,
+                                         lambda: stepper.fit(X, T, alpha=alpha, beta=beta))
             stops[key].append(stop)
-            count = min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM)
             long = LmbrNetwork(layers=layers,
                                options=dataclasses.replace(options, max_iterations=count))
             t, res = _best_time(lambda: long.fit(X, T, alpha=alpha, beta=beta), start(long),
@@ -566,6 +554,22 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
           f'>= 3 and F <= scipy\'s on every window\n  compared), damping {options.damping!r}: '
           f'{"; ".join(verdicts)}  '
           f'[comparison took {elapsed:.1f} s]')
+
+
+def _iterations_to(target: float, stepper, reset, objective, step) -> tuple[int, str]:
+    """LM iterations our fit needs to bring F to ``target``, found untimed one iteration per
+    ``step()`` call of ``stepper`` (a 1-iteration network) from ``reset()``: (count in 1 ..
+    MAX_ITERATIONS_TO_OPTIMUM, 'reached' | 'stalled' | 'cap')."""
+    reset()
+    count = 0
+    while objective(stepper.parameters) > target:
+        if count >= MAX_ITERATIONS_TO_OPTIMUM:
+            return MAX_ITERATIONS_TO_OPTIMUM, 'cap'
+        res = step()
+        count += res.iterations
+        if res.stop != 'iterations':   # 'mu_max' (no decrease above rounding), 'gradient'
+            return min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM), 'stalled'
+    return min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM), 'reached'
 
 
 def _rss_mib() -> float:

@@ -65,7 +65,8 @@ class OnlineMlp:
         # call per layer and step instead of numpy's outer product and subtraction (2.4 us
         # against 0.9 us for 30 x 31 here).
         self._blocks_t = [block.T for block in self._augmented]
-        self._rank_one = all(_updates_in_place(b) for b in self._blocks_t)
+        self._dger = (blas.dger if all(_updates_in_place(b) for b in self._blocks_t)
+                      else None)   # None: numpy's outer product instead
 
     def _activate(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The hidden activation of ``z`` into ``out``."""
@@ -113,7 +114,7 @@ class OnlineMlp:
         last = len(blocks) - 1
         tanh = self.activation == 'tanh'
         dot, multiply, subtract, outer = np.dot, np.multiply, np.subtract, np.multiply.outer
-        blocks_t, dger = self._blocks_t, blas.dger if self._rank_one else None
+        blocks_t, dger = self._blocks_t, self._dger
         minus_lr = -self.learning_rate
         first_error = None
         # The per-step hot path of the case-1 regulator: numpy's per-call cost, not the
