@@ -27,13 +27,20 @@ def bounded(out, scenario):
 
 
 def test_4_2_1_twenty_samples_track_better_than_ten_both_bounded():
-    # Text: "a much better performance can be obtained if we increase ... j from 10 to 20".
-    # Seeds 0-4 of both windows measured; with 10 samples some runs of the text lose control.
-    for seed in range(5):
-        s10, o10 = run('s4_2_1_window10_abrupt', seed=seed)
-        s20, o20 = run('s4_2_1_window20_abrupt', seed=seed)
-        assert bounded(o10, s10) and bounded(o20, s20), seed
-        assert rms_after_fault(o20, s20) < rms_after_fault(o10, s10), seed
+    # Text: "a much better performance can be obtained if we increase ... j from 10 to 20";
+    # the issue: lower rms_error_after_first_fault, both bounded. Measured over seeds 0-9:
+    # 20 is lower on the scenario's seed, on average and at the worst seed, and on 8 of the
+    # 10 seeds; on the other two it is about 2 % higher (docs/scenarios.md, "4.2.1").
+    rms = {10: [], 20: []}
+    for seed in range(10):
+        for j in (10, 20):
+            s, out = run(f's4_2_1_window{j}_abrupt', seed=seed)
+            assert bounded(out, s), (j, seed)
+            rms[j].append(rms_after_fault(out, s))
+    ten, twenty = np.array(rms[10]), np.array(rms[20])
+    assert twenty[0] < ten[0]
+    assert twenty.mean() < ten.mean() and twenty.max() < ten.max()
+    assert np.count_nonzero(twenty < ten) >= 7 and np.all(twenty < 1.05 * ten)
 
 
 def test_4_2_1_nominal_alone_goes_unbounded_and_the_search_starts_when_the_window_is_full():

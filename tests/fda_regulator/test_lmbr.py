@@ -72,7 +72,8 @@ def test_input_jacobian_and_predict_match(layers):
 def test_one_iteration_is_the_trainbr_step_and_update(layers, regularization):
     """Written-out trainbr: init, LM step, gamma at the new point, MacKay update."""
     X, T = _data(25, layers)
-    opts = LmbrOptions(max_iterations=1, regularization=regularization)
+    opts = LmbrOptions(max_iterations=1, regularization=regularization,
+                       challenge_collapsed=False)   # the step alone
     net = LmbrNetwork(layers=layers, seed=2, options=opts)
     w0 = net.parameters
     e, jac = net.residual_jacobian(X, T)
@@ -257,9 +258,15 @@ def _narma(steps, seed):
     return lmbr._narma_sequence(steps, 1, np.random.default_rng(seed))
 
 
-def test_dead_hidden_layer_is_restarted_on_line():
-    """fy of a few hundredths: without the restart the hidden weights decay to exactly 0 and
-    the estimator is a moving average for good; with it, it tracks the failure dynamics."""
+@pytest.mark.parametrize('live', [
+    {},                                     # both ways out (the default)
+    {'challenge_collapsed': False},         # the restart of a dead hidden layer alone
+    {'restart_dead': False},                # the evidence challenge alone
+], ids=['both', 'restart_dead', 'challenge_collapsed'])
+def test_dead_hidden_layer_is_restarted_on_line(live):
+    """fy of a few hundredths: with neither way out the hidden weights decay to exactly 0 and
+    the estimator is a moving average for good; with either, it tracks the failure dynamics
+    (the challenge gets there before the path has died)."""
     X, T = _narma(600, 0)
 
     def one_step_mse(options):
@@ -273,9 +280,10 @@ def test_dead_hidden_layer_is_restarted_on_line():
                     errors.append(float(est.predict(X[k + 1])[0] - T[k + 1, 0]) ** 2)
         return np.mean(errors), restarts, est.network
 
-    dead_mse, restarts, dead = one_step_mse(LmbrOptions(restart_dead=False))
+    dead_mse, restarts, dead = one_step_mse(LmbrOptions(restart_dead=False,
+                                                        challenge_collapsed=False))
     assert restarts == 0 and not np.abs(dead.parameters[:-1]).any()   # only b2 left
-    live_mse, restarts, _ = one_step_mse(LmbrOptions())
+    live_mse, restarts, _ = one_step_mse(LmbrOptions(**live))
     assert restarts >= 1
     assert live_mse < 0.25 * dead_mse
     assert live_mse < 0.1 * T[300:].var()
@@ -355,7 +363,7 @@ def test_same_seed_gives_bit_identical_parameters():
 def test_options_are_validated():
     for bad in ({'max_iterations': 0}, {'mu_decrease': 1.5}, {'mu_initial': 0.0},
                 {'min_gradient': -1.0}, {'max_alpha_ratio': 0.0}, {'damping': 'nielsen'},
-                {'mu_tau': 0.0}):
+                {'mu_tau': 0.0}, {'initial_beta': 'one'}):
         with pytest.raises(ValueError):
             LmbrOptions(**bad)
     with pytest.raises(ValueError):
@@ -373,7 +381,7 @@ def test_one_gain_ratio_iteration_is_nielsens_step_and_update(layers):
     """Written-out Nielsen (1999): mu from tau max diag(beta J^T J + alpha I), x2, x4, ... on
     failed trials, then x max(1/3, 1 - (2 rho - 1)^3) from the gain ratio of the step."""
     X, T = _data(25, layers)
-    opts = LmbrOptions(max_iterations=1, damping='gain_ratio')
+    opts = LmbrOptions(max_iterations=1, damping='gain_ratio', challenge_collapsed=False)
     net = LmbrNetwork(layers=layers, seed=2, options=opts)
     assert math.isnan(net.mu)                              # set by the first fit
     w0 = net.parameters
@@ -556,7 +564,8 @@ def test_gain_ratio_restarts_a_dead_hidden_layer():
         return np.mean(errors), restarts, est.network
 
     dead_mse, restarts, dead = one_step_mse(LmbrOptions(damping='gain_ratio',
-                                                        restart_dead=False))
+                                                        restart_dead=False,
+                                                        challenge_collapsed=False))
     assert restarts == 0 and not np.abs(dead.parameters[:-1]).any()
     live_mse, restarts, _ = one_step_mse(GAIN)
     assert restarts >= 1
@@ -571,7 +580,8 @@ def test_one_scaled_gain_ratio_iteration_is_marquardts_scaled_step(layers):
     (Marquardt 1963), mu = mu_tau at the first fit, x2, x4, ... on failed trials, then Nielsen's
     x max(1/3, 1 - (2 rho - 1)^3) with L(0) - L(h) = dw.grad + mu dw.D dw."""
     X, T = _data(25, layers)
-    opts = LmbrOptions(max_iterations=1, damping='scaled_gain_ratio')
+    opts = LmbrOptions(max_iterations=1, damping='scaled_gain_ratio',
+                       challenge_collapsed=False)
     net = LmbrNetwork(layers=layers, seed=2, options=opts)
     assert math.isnan(net.mu)
     w0 = net.parameters
@@ -641,3 +651,96 @@ def test_scaled_gain_ratio_matches_scipy_on_a_toy_window():
                                    min_gradient=0.0)
         ours.fit(X, T, alpha=alpha, beta=beta)
         assert ours.objective(X, T, alpha=alpha, beta=beta) <= target * (1.0 + 1e-6) + 1e-12
+
+
+def _replaced_dynamics(n=60, seed=0):
+    """A 4.4.2-like window stream: fy = -0.3 y(k) - 0.6 y(k-1) - u(k) of a few tenths, inputs
+    [y(k), y(k-1), u(k)] as the estimator sees them after the first failure."""
+    rng = np.random.default_rng(seed)
+    y = 0.5 * np.sin(0.3 * np.arange(n)) + 0.05 * rng.standard_normal(n)
+    u = rng.uniform(-0.05, 0.05, n)
+    X = np.stack([y[1:-1], y[:-2], u[1:-1]], axis=1)
+    return X, (-0.3 * X[:, 0] - 0.6 * X[:, 1] - X[:, 2])[:, None]
+
+
+def _on_line(X, T, options, seed):
+    est = WindowEstimator(layers=(3, 3, 1), window=20, seed=seed, options=options,
+                          min_samples=1)
+    collapsed = restarted = 0
+    sse = []
+    for k in range(len(X)):
+        est.add(X[k], T[k])
+        res = est.fit()
+        collapsed += res.gamma < 1.5
+        restarted += res.restarted
+        if k >= 30:
+            sse.append(res.sse)
+    return collapsed, restarted, float(np.mean(sse)), est.network
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_a_collapsed_fit_loses_to_a_fresh_start_by_its_evidence(seed):
+    """Fitted from its first sample on, the network falls into the moving-average fixed point
+    and, warm-started, stays there on every later window (the hidden path is shrunk but not
+    dead, so restart_dead never fires). The challenger gets out within the first window."""
+    X, T = _replaced_dynamics()
+    off = LmbrOptions(restart_dead=False, challenge_collapsed=False)
+    collapsed, restarted, sse, _ = _on_line(X, T, off, seed)
+    assert collapsed == len(X) and restarted == 0 and sse > 1.0
+    on = LmbrOptions(restart_dead=False)
+    collapsed, restarted, sse, net = _on_line(X, T, on, seed)
+    assert collapsed <= 15 and restarted >= 1 and sse < 1e-4
+    again = _on_line(X, T, on, seed)[3]   # the challengers come from the seeded stream
+    assert np.array_equal(net.parameters, again.parameters) and net.alpha == again.alpha
+
+
+def test_scale_free_initial_beta_shortens_the_collapse():
+    X, T = _replaced_dynamics()
+    steps = {kind: sum(_on_line(X, T, LmbrOptions(restart_dead=False, initial_beta=kind),
+                                seed)[0] for seed in range(5))
+             for kind in ('trainbr', 'scale_free')}
+    assert steps['scale_free'] < 0.75 * steps['trainbr']   # measured 41 against 76
+
+
+@pytest.mark.parametrize('scale', [1.0, 100.0])
+def test_initial_beta_on_a_window_smaller_than_the_network(scale):
+    """N_e < n_params, where trainbr's (N_e - n_params) / (2 E_D) is negative: trainbr takes
+    beta = 1; 'scale_free' takes N_e / (2 E_D), so beta E_D starts at N_e / 2 in any units.
+    alpha = n_params / (2 E_W) either way, so F starts at (N_e + n_params) / 2."""
+    X, T = _data(5, (3, 3, 1))
+    T = scale * T
+    for kind in ('trainbr', 'scale_free'):
+        net = LmbrNetwork(layers=(3, 3, 1), seed=4,
+                          options=LmbrOptions(initial_beta=kind, max_iterations=1))
+        e = net.predict_batch(X) - T
+        sse, p = float(np.sum(e * e)), net.n_params
+        res = net.fit(X, T)
+        expected = sse + p / 2.0 if kind == 'trainbr' else (e.size + p) / 2.0
+        assert res.initial_objective == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize('layers', NETS)
+def test_log_evidence_is_the_laplace_approximation(layers):
+    X, T = _data(30, layers)
+    net = LmbrNetwork(layers=layers, seed=3, options=LmbrOptions(max_iterations=20))
+    with pytest.raises(ValueError):
+        net.log_evidence(X, T)   # no hyperparameters yet
+    net.fit(X, T)
+    e, jac = net.residual_jacobian(X, T)
+    w, a, b, p = net.parameters, net.alpha, net.beta, net.n_params
+    F = b * float(e @ e) + a * float(w @ w)
+    # ln of (beta/pi)^(N_e/2) (alpha/pi)^(W/2) (2 pi)^(W/2) det(2 (beta J^T J + alpha I))^-1/2
+    # exp(-F), written out with its constants
+    hessian = 2.0 * (b * jac.T @ jac + a * np.eye(p))
+    expected = (0.5 * e.size * math.log(b / math.pi) + 0.5 * p * math.log(a / math.pi)
+                + 0.5 * p * math.log(2.0 * math.pi) - 0.5 * np.linalg.slogdet(hessian)[1] - F)
+    assert net.log_evidence(X, T) == pytest.approx(expected, rel=1e-10, abs=1e-9)
+    # the fitted network explains the window better than its average does
+    average = net.copy()
+    vec = np.zeros(p)
+    vec[net.n_params - layers[2] * (layers[1] + 1):].reshape(layers[2], -1)[:, -1] = \
+        T.mean(axis=0)   # output biases only (layout: module docstring)
+    average.set_parameters(vec)
+    np.testing.assert_allclose(average.predict_batch(X), np.tile(T.mean(axis=0), (30, 1)),
+                               rtol=0, atol=1e-15)
+    assert net.log_evidence(X, T) > average.log_evidence(X, T)

@@ -67,6 +67,8 @@ class EstimatorSpec:
     min_gradient: float = 1e-7    # LM stops when |dF/dw| falls below this (lmbr)
     objective_tolerance: float = 0.0  # LM stops when F decreases by less than this fraction
     damping: str = 'matlab'  # LM damping: 'matlab' (trainbr's), 'gain_ratio', 'scaled_gain_ratio'
+    initial_beta: str = 'scale_free'  # first beta on a window smaller than the net (or 'trainbr')
+    challenge_collapsed: bool = True  # a fresh start challenges a fit collapsed to an average
     target_average: int = 1  # fy target = mean over blocks of this many samples (chapter V: 10)
     divergence_steps: int = 0  # the regulated u beyond the actuator limits this many steps in
     #                            a row: the estimator has diverged (0: only non-finite counts)
@@ -208,7 +210,9 @@ DEFAULTS: dict[str, Any] = {
                       'learning_rate': 0.05, 'steps_per_sample': 1, 'activation': 'tanh',
                       'window': 20, 'max_iterations': 5, 'regularization': True,
                       'warmup': None, 'min_gradient': 1e-7, 'objective_tolerance': 0.0,
-                      'damping': 'matlab', 'target_average': 1, 'divergence_steps': None},
+                      'damping': 'matlab', 'initial_beta': 'scale_free',
+                      'challenge_collapsed': True, 'target_average': 1,
+                      'divergence_steps': None},
         'search': {'learning_rate': 1.0, 'rate_min': 1e-6, 'rate_max': 1e6, 'increase': 1.5,
                    'decrease': 0.5, 'max_iterations': 20, 'u_tolerance': 1e-6,
                    'start': 'compensated'},
@@ -654,6 +658,10 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
                                      nonnegative=True),
         damping=f.choice(est['damping'], 'regulator.estimator.damping',
                          ('matlab', 'gain_ratio', 'scaled_gain_ratio')),
+        initial_beta=f.choice(est['initial_beta'], 'regulator.estimator.initial_beta',
+                              ('scale_free', 'trainbr')),
+        challenge_collapsed=f.boolean(est['challenge_collapsed'],
+                                      'regulator.estimator.challenge_collapsed'),
         target_average=f.integer(est['target_average'], 'regulator.estimator.target_average',
                                  low=1, high=100_000),
         divergence_steps=0 if est['divergence_steps'] is None else f.integer(

@@ -15,15 +15,18 @@ unit followed by its bias, then the output layer as an (n_out, n_h + 1) block la
 way. The fit runs every control step, so its hot path is a fixed sequence of numpy calls on
 preallocated work arrays: an analytic Jacobian, no Python loop over samples.
 
-Two guards go beyond trainbr, both needed by the on-line, warm-started use on tiny windows
-(see ``LmbrOptions``): a cap on alpha / beta, and the restart of a network whose hidden layer
-the evidence updates have switched off for good. Besides trainbr's damping schedule (mu / 10
+Four guards go beyond trainbr, all needed by the on-line, warm-started use on tiny windows
+(see ``LmbrOptions``): a cap on alpha / beta; a starting beta that does not depend on the
+target's units; a fresh start challenging, by its evidence, a fit that has collapsed to a
+moving average; and the restart of a network whose hidden layer the evidence updates have
+switched off for good. Besides trainbr's damping schedule (mu / 10
 after a success, x 10 after a failed trial) the gain-ratio schedule of Nielsen (1999) is
 available (``LmbrOptions.damping``); it fits the same objective with the same evidence updates.
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -33,6 +36,7 @@ import numpy as np
 
 STOP_REASONS = ('iterations', 'gradient', 'objective', 'mu_max', 'nonfinite')
 DAMPING_SCHEDULES = ('matlab', 'gain_ratio', 'scaled_gain_ratio')
+INITIAL_BETAS = ('scale_free', 'trainbr')
 
 _MU_MIN = 1e-20        # trainbr: mu never falls below this
 _SS_FLOOR = 1e-100     # floor of E_D and E_W in alpha, beta (keeps both finite)
@@ -73,6 +77,27 @@ class LmbrOptions:
         is the data-term curvature along each output bias (its Jacobian column is all ones),
         so the cap limits the shrinkage of the output towards 0 to 1/(1 + ratio): the numbers
         stay bounded and the bias keeps following the data. Ordinary fits never reach it.
+    initial_beta : str
+        beta of the first fit (and after a restart) when trainbr's (N_e - n_params) / (2 E_D)
+        is not positive, i.e. on a window of fewer residuals than parameters, where trainbr
+        takes beta = 1. 'trainbr': that 1. 'scale_free' (default): N_e / (2 E_D), the inverse
+        of the initial mean squared error. MATLAB fits normalized targets (mapminmax to
+        [-1, 1]), where 1 is of the order of the targets' own spread; fitted in their own units
+        (an fy of a few hundredths, 4.4.2's first samples), a beta of 1 puts the prior far
+        above the data term, and the evidence iteration shrinks the network to the moving
+        average below (``challenge_collapsed``) before the window has filled. N_e / (2 E_D)
+        scales with the targets as beta must (t -> c t gives beta / c^2).
+    challenge_collapsed : bool
+        The evidence iteration has a second fixed point besides the fitted one: every weight
+        shrunk but the output biases (gamma ~ n_out), a moving average of the window. A network
+        warm-started into it stays there while the data say otherwise (4.4.2: 15 steps at an
+        SSE 1e5 times the one a fresh start reaches on the same window). True (default): when
+        a fit ends with gamma < n_out + 0.5, a fresh initialization (the seeded stream
+        continued, hyperparameters reset) is fitted on the same window with the same budget,
+        and the one of larger log evidence ln p(D | alpha, beta) (MacKay 1992, Laplace
+        approximation; see ``LmbrNetwork.log_evidence``) is kept; FitResult.restarted says
+        which. This at most doubles the cost of a collapsed step; a window without structure
+        keeps its average, as it should.
     restart_dead : bool
         Re-initialize a network whose hidden layer has died (not in MATLAB). The evidence
         iteration has a second fixed point besides the fitted one: all weights off but the
@@ -126,6 +151,8 @@ class LmbrOptions:
     regularization: bool = True
     reset_mu: bool = False
     max_alpha_ratio: float = 1e4
+    initial_beta: str = 'scale_free'
+    challenge_collapsed: bool = True
     restart_dead: bool = True
     damping: str = 'matlab'
     mu_tau: float = 1e-3
@@ -145,6 +172,9 @@ class LmbrOptions:
             raise ValueError(f'damping must be one of {DAMPING_SCHEDULES}, got {self.damping!r}')
         if not self.mu_tau > 0.0:
             raise ValueError('mu_tau must be > 0')
+        if self.initial_beta not in INITIAL_BETAS:
+            raise ValueError(f'initial_beta must be one of {INITIAL_BETAS}, '
+                             f'got {self.initial_beta!r}')
 
 
 @dataclass
@@ -178,7 +208,8 @@ class FitResult:
     evaluations : int
         Forward passes over the window (the initial one and every LM trial).
     restarted : bool
-        The call started from a fresh initialization (see LmbrOptions.restart_dead).
+        The weights kept come from a fresh initialization (LmbrOptions.restart_dead, or a
+        challenger that won, LmbrOptions.challenge_collapsed).
     """
 
     iterations: int
@@ -499,7 +530,57 @@ class LmbrNetwork:
             raise ValueError(f'need beta > 0 and alpha >= 0, got {alpha}, {beta}')
         work = self._load(X, T)
         with np.errstate(invalid='ignore'):   # a singular LM matrix: NaN trial, rejected
-            return self._fit(work, alpha, beta)
+            result = self._fit(work, alpha, beta)
+            if (alpha is None and self.options.challenge_collapsed and self.options.regularization
+                    and result.gamma < self.n_out + 0.5 and result.stop != 'nonfinite'):
+                result = self._challenge(work, result)
+        return result
+
+    def _challenge(self, work: _Workspace, result: FitResult) -> FitResult:
+        """A fit collapsed to the moving average against a fresh start on the same window:
+        the larger log evidence stays (see LmbrOptions.challenge_collapsed)."""
+        incumbent = self._evidence(work)
+        saved = (self._w[self._cur].copy(), self.alpha, self.beta, self.gamma, self.mu,
+                 self._dead)
+        self._initialize()            # the seeded stream moves on either way: reproducible
+        self.reset_hyperparameters()
+        challenger = self._fit(work, None, None)
+        evaluations = result.evaluations + challenger.evaluations
+        if self._evidence(work) > incumbent:   # False for NaN
+            return dataclasses.replace(challenger, restarted=True, evaluations=evaluations)
+        w, self.alpha, self.beta, self.gamma, self.mu, self._dead = saved
+        self._w[self._cur][:] = w
+        self._set_views()
+        return dataclasses.replace(result, evaluations=evaluations)
+
+    def _evidence(self, work: _Workspace) -> float:
+        """ln p(D | alpha, beta) at the current weights, alpha and beta, from the J^T J
+        the fit left in ``work`` (see ``log_evidence``)."""
+        alpha, beta = self.alpha, self.beta
+        p = self.n_params
+        sse = self._forward(work, self._cur)
+        w = self._w[self._cur]
+        objective = beta * sse + alpha * float(np.dot(w, w))
+        self._jacobian(work, self._cur)
+        a = work.jtj
+        np.add(work.diag0, alpha / beta, out=work.diag)
+        sign, logdet = np.linalg.slogdet(a)
+        if not sign > 0.0:
+            return -math.inf
+        n_e = work.n * self.n_out
+        return (0.5 * n_e * math.log(beta / math.pi) + 0.5 * p * math.log(alpha) - objective
+                - 0.5 * (p * math.log(beta) + logdet))
+
+    def log_evidence(self, X, T) -> float:
+        """Log evidence ln p(D | alpha, beta) of the window (X, T) at the current weights and
+        hyperparameters, in the Laplace (Gauss-Newton) approximation about them (MacKay 1992):
+        (N_e / 2) ln(beta / pi) + (W / 2) ln alpha - F - (1 / 2) ln det(beta J^T J + alpha I),
+        W = n_params, with the likelihood (beta / pi)^(N_e / 2) exp(-beta E_D) and the prior
+        (alpha / pi)^(W / 2) exp(-alpha E_W) that F = beta E_D + alpha E_W stands for. The
+        comparison ``challenge_collapsed`` makes; needs fitted (or given) hyperparameters."""
+        if self.alpha is None or self.beta is None or not self.alpha > 0.0:
+            raise ValueError('no positive alpha, beta yet: fit with regularization first')
+        return self._evidence(self._load(X, T))
 
     def _fit(self, work: _Workspace, alpha, beta) -> FitResult:
         opt = self.options
@@ -530,8 +611,8 @@ class LmbrNetwork:
         elif self.alpha is None:    # trainbr's initialization
             self.gamma = float(p)
             beta = (n_errors - p) / (2.0 * sse) if sse > 0.0 else 1.0
-            if not beta > 0.0:
-                beta = 1.0
+            if not beta > 0.0:   # fewer residuals than parameters (see initial_beta)
+                beta = n_errors / (2.0 * sse) if opt.initial_beta == 'scale_free' else 1.0
             alpha = min(p / (2.0 * max(ssw, _SS_FLOOR)), opt.max_alpha_ratio * beta * work.n)
         else:
             alpha, beta = self.alpha, self.beta

@@ -193,7 +193,9 @@ class Regulator:
                                   regularization=spec.regularization,
                                   min_gradient=spec.min_gradient,
                                   objective_tolerance=spec.objective_tolerance,
-                                  damping=spec.damping)
+                                  damping=spec.damping,
+                                  initial_beta=spec.initial_beta,
+                                  challenge_collapsed=spec.challenge_collapsed)
             # fitted from its first sample on (the window fills while it learns); it drives
             # u(k) once ``warmup`` samples are in
             self.estimators = [WindowEstimator(layers=spec.layers, window=spec.window,
