@@ -71,6 +71,18 @@ def test_lockstep_is_bit_for_bit_the_same_in_and_across_processes(tmp_path):
     assert not np.array_equal(run_arrays(out / 'bag')['y'], a['y'])
 
 
+def _plant_outputs(bag: pathlib.Path) -> int:
+    from fda_bringup.bag import read_raw
+    from fda_plant.topics import PLANT_OUTPUT
+    if not list(bag.glob('*.mcap')):
+        return 0
+    try:
+        messages = read_raw(bag)[0]
+    except Exception:  # noqa: BLE001 - nothing complete in the file yet
+        return 0
+    return sum(topic.endswith(PLANT_OUTPUT.lstrip('~/')) for topic, _, _ in messages)
+
+
 def test_ctrl_c_stops_every_node_and_leaves_a_finalized_bag(tmp_path):
     out = tmp_path / 'run'
     scenario = tmp_path / 'long.yaml'
@@ -80,10 +92,12 @@ def test_ctrl_c_stops_every_node_and_leaves_a_finalized_bag(tmp_path):
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     try:
+        # let it record for a while: until the bag being written holds 100 plant outputs
+        # (a fixed 3 s once the file appeared was not always enough for four nodes to start
+        # on a loaded 2-core machine)
         deadline = time.monotonic() + 120
-        while not list((out / 'bag').glob('*.mcap')) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        time.sleep(3.0)  # let it record for a while
+        while _plant_outputs(out / 'bag') < 100 and time.monotonic() < deadline:
+            time.sleep(0.5)
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
         stdout, stderr = proc.communicate(timeout=60)
     finally:

@@ -366,9 +366,13 @@ def test_a_truncated_bag_is_scored_up_to_its_last_complete_chunk(runs, tmp_path,
     shutil.copytree(runs[S1] / 'bag', cut / 'bag')
     mcap = next((cut / 'bag').glob('*.mcap'))
     data = mcap.read_bytes()
-    mcap.write_bytes(data[:int(len(data) * 0.6)])
+    # cut between the two onsets (125, 430), far from both: a bag that ends a few steps after
+    # an onset scores that failure as missed, and tune exits 1 (the run's message count per
+    # step varies a little, so a cut at 60 % of the bytes landed on 426-434)
+    mcap.write_bytes(data[:int(len(data) * 0.45)])
     messages, _, note = read_raw(cut)
     assert 0 < len(messages) and 'recovered' in note
+    assert 200 < tune.load_recording(str(cut)).steps < 400
     for arg in (cut, mcap):
         assert tune.main([str(arg), '--out', str(tmp_path / 'out'), '--quiet']) == 0
         text = capsys.readouterr().out
