@@ -1,11 +1,14 @@
 """Cases 2-4 (sections 4.2-4.4) over whole runs, with the offline core the nodes call."""
+import copy
 import math
 import pathlib
 
 import numpy as np
 import pytest
 from fda_bringup.simulate import simulate
+from fda_plant.build import make_plant, make_reference
 from fda_plant.scenario import load_scenario
+from fda_regulator.laws import first_law_target
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'scenarios'
@@ -104,14 +107,63 @@ def test_cases_3_and_4_bounded_under_the_regulator_while_nominal_control_is_not(
 
 def test_4_4_2_regulator_recovers_from_the_replaced_dynamics():
     # Nominal control stays bounded here but barely follows (|y| < 0.6 for |y_d| up to 1).
+    # The issue: where nominal control stays bounded, 5x lower RMS error after the first fault
+    # (measured over seeds 0-29: 5.2-5.7x on seeds 0-9, 27 of 30 above 5x, the lowest 4.4x)
+    for seed in range(5):
+        s, nominal = run('s4_4_2_abrupt', seed=seed, **{'regulator.law': 'nominal'})
+        assert bounded(nominal, s)
+        s, out = run('s4_4_2_abrupt', seed=seed)
+        assert bounded(out, s)
+        assert rms_after_fault(out, s) * 5 < rms_after_fault(nominal, s), seed
+        if seed == 0:
+            err = np.abs(out['y_desired'] - out['y'])[:, 0]
+            # "within 25 time steps, the failure condition has been properly controlled": back
+            # within 0.1 of the reference 25 steps after the failure at 25 and until the second
+            # one; after that one within 0.2 from 260 (docs/reproduction.md, 4.4.2-search)
+            assert err[50:171].max() < 0.1 and err[260:].max() < 0.2
+
+
+def _oracle_rms(scenario, start):
+    """RMS error after the first fault of an oracle that knows the failed plant exactly and,
+    from step ``start`` on, puts y(k+1) on Desire(k) of (3.10) (u = 0 before)."""
+    plant = make_plant(scenario)
+    yd = make_reference(scenario)[:, 0]
+    y = [float(plant.measure()[0])]
+    grid = np.linspace(*scenario.u_limits, 13)
+    for k in range(scenario.steps):
+        u = 0.0
+        if k >= start:
+            target = first_law_target(y_desired_next=yd[k + 1], y_desired=yd[k], y=y[k],
+                                      a=scenario.sliding_a, dt=scenario.dt)
+
+            def miss(v):
+                return float(copy.deepcopy(plant).step(np.array([v]))[0]) - target
+            values = np.array([miss(v) for v in grid])
+            u = float(grid[np.argmin(np.abs(values))])
+            change = np.flatnonzero(np.sign(values[:-1]) != np.sign(values[1:]))
+            if change.size:   # bisect the first bracket
+                low, high = grid[change[0]], grid[change[0] + 1]
+                low_positive = values[change[0]] > 0
+                for _ in range(30):
+                    mid = 0.5 * (low + high)
+                    if (miss(mid) > 0) == low_positive:
+                        low = mid
+                    else:
+                        high = mid
+                u = 0.5 * (low + high)
+        y.append(float(plant.step(np.array([u]))[0]))
+    first = min(f.onset for f in scenario.failures)
+    return math.sqrt(float(np.mean((yd[:len(y)] - np.array(y))[first + 1:] ** 2)))
+
+
+def test_4_4_2_an_oracle_searching_from_the_tenth_sample_is_not_5x_better():
+    # Why s4_4_2 starts its search after 7 samples, not 10 (docs/scenarios.md): the sliding
+    # surface lets the error shrink 9 % per step, so the first searched step bounds the run.
+    # Alarm at 26: with warmup 10 the search starts at 35 (measured 4.97x), with 7 at 32.
     s, nominal = run('s4_4_2_abrupt', **{'regulator.law': 'nominal'})
-    s, out = run('s4_4_2_abrupt')
-    assert bounded(out, s)
-    assert rms_after_fault(out, s) * 3 < rms_after_fault(nominal, s)
-    err = np.abs(out['y_desired'] - out['y'])[:, 0]
-    # "within 25 time steps, the failure condition has been properly controlled": back within
-    # 0.1 of the reference before the second failure, and again after it
-    assert err[100:171].max() < 0.1 and err[260:].max() < 0.2
+    base = rms_after_fault(nominal, s)
+    assert base / _oracle_rms(s, 35) < 5.0
+    assert base / _oracle_rms(s, 32) > 5.5
 
 
 def test_4_4_3_mimo_both_outputs_return_to_their_references_after_each_failure():

@@ -112,26 +112,26 @@ class LmbrOptions:
         fresh initialization (the seeded stream continued) with the hyperparameters reset
         as at the first fit; FitResult.restarted reports it.
     damping : str
-        The mu schedule. 'matlab' (default): trainbr's, mu * mu_decrease after a successful
-        trial, mu * mu_increase after a failed one. 'gain_ratio': Nielsen's (1999; Madsen,
-        Nielsen & Tingleff, Methods for non-linear least squares problems, sec. 3.2) from the
-        gain ratio rho = (F(w) - F(w + h)) / (L(0) - L(h)) of the step h, L the Gauss-Newton
-        model of F = beta E_D + alpha E_W (alpha, beta those of the step): a trial that lowers
-        F is accepted (as in 'matlab') and mu *= max(1/3, 1 - (2 rho - 1)^3), nu = 2; a
-        failed trial gives mu *= nu, nu *= 2 (nu starts at 2 every call). Fewer failed trials
-        and longer steps: at fixed alpha, beta it reaches a lower F per evaluation (the case-4
-        comparison with scipy's MINPACK in ``fda_bringup.bench``); 'matlab' stays the default
-        because it was the more robust one in closed loop. 'scaled_gain_ratio': the same
-        gain-ratio rule on Marquardt's (1963) scaled damping, the step solving
-        (beta J^T J + alpha I + mu D) dw = beta J^T e + alpha w with D = diag(beta J^T J +
-        alpha I) at the current point, so that mu is dimensionless, relative to each
-        parameter's own curvature (MINPACK lmder's ``mode=1`` scaling, More 1978, is the same
-        D as a running maximum over a solve; here it is recomputed at every iteration, which
-        keeps calls of 1 and of n iterations alike and did as well on the case-4 windows).
-        The columns of J differ by decades (output bias against the hidden weights of small
-        inputs), and a scalar mu damps the well-determined ones too much whenever it
-        protects the poorly determined ones: at equal evaluations this one reaches a lower F
-        than scipy's MINPACK on most case-4 windows (``fda_bringup.bench regulator``).
+        The mu schedule. 'matlab' (default): trainbr's, mu * mu_decrease after a successful trial,
+        mu * mu_increase after a failed one. 'gain_ratio': Nielsen's (1999; Madsen, Nielsen &
+        Tingleff, Methods for non-linear least squares problems, sec. 3.2) from the gain ratio rho
+        = (F(w) - F(w + h)) / (L(0) - L(h)) of the step h, L the Gauss-Newton model of F = beta E_D
+        + alpha E_W (alpha, beta those of the step): a trial that lowers F is accepted (as in
+        'matlab') and mu *= max(1/3, 1 - (2 rho - 1)^3), nu = 2; a failed trial gives mu *= nu, nu
+        *= 2 (nu starts at 2 every call). Fewer failed trials and longer steps: at fixed alpha,
+        beta it reaches a lower F per evaluation (the case-4 comparison with scipy's MINPACK in
+        ``fda_bringup.bench``); 'matlab' stays the default (trainbr's, and as robust in closed loop
+        on all but one case-4 scenario). 'scaled_gain_ratio': the same gain-ratio rule on
+        Marquardt's (1963) scaled damping, the step solving (beta J^T J + alpha I + mu D) dw = beta
+        J^T e + alpha w with D = diag(beta J^T J + alpha I) at the current point, so that mu is
+        dimensionless, relative to each parameter's own curvature (MINPACK lmder's ``mode=1``
+        scaling, More 1978, is the same D as a running maximum over a solve; here it is recomputed
+        at every iteration, which keeps calls of 1 and of n iterations alike and did as well on the
+        case-4 windows). The columns of J differ by decades (output bias against the hidden weights
+        of small inputs), and a scalar mu damps the well-determined ones too much whenever it
+        protects the poorly determined ones: at equal evaluations this one reaches a lower F than
+        scipy's MINPACK on most case-4 windows (``fda_bringup.bench regulator``), and s4_4_1 runs
+        with it (docs/scenarios.md).
     mu_tau : float
         'gain_ratio' and 'scaled_gain_ratio': mu starts (at the first fit, after a restart,
         after mu_max, or at every call with ``reset_mu``) at mu_tau * max diag(beta J^T J +
