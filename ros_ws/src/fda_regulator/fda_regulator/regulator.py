@@ -498,8 +498,8 @@ class Regulator:
             # Section 4.2.1: the search starts once the window holds its j samples.
             decision.estimator_error = errors
             return u_nominal
-        estimates, _ = self._estimate(k, self._held_u())
-        estimates = estimates.tolist()
+        held_estimate, _ = self._estimate(k, self._held_u())
+        estimates = held_estimate.tolist()
         if not all(map(math.isfinite, estimates + errors)) or not all(
                 _finite(net) for net in self.estimators):
             # A diverged estimator must not reach the actuator: the nominal law takes over.
@@ -511,7 +511,7 @@ class Regulator:
         decision.law = self.law
         controlled = self.controlled
         if self.law == 'search':
-            return self._search(k, y, yd, yd_next, surface, u_nominal, decision)
+            return self._search(k, y, yd, yd_next, surface, u_nominal, held_estimate, decision)
         decision.estimator_output = estimates
         free, gain = self.nominal_model.free_gain
         if self.law == 'first':  # (3.30), with the first-law target whatever the nominal law
@@ -534,8 +534,10 @@ class Regulator:
     def _held_u(self) -> np.ndarray:
         return self.history.u[0]
 
-    def _search(self, k, y, yd, yd_next, surface, u_nominal, decision) -> np.ndarray:
-        """Steps 8-9: search u(k) until (3.8)/(3.9) holds, u converges or the limit is hit."""
+    def _search(self, k, y, yd, yd_next, surface, u_nominal, held_estimate,
+                decision) -> np.ndarray:
+        """Steps 8-9: search u(k) until (3.8)/(3.9) holds, u converges or the limit is hit.
+        ``held_estimate``: nfy(k+1) at u(k-1), shape (n_c,)."""
         controlled = self.controlled
         gain = self.a + 1.0 / self.dt
         desire = np.array([first_law_target(y_desired_next=yd_next[c], y_desired=yd[c],
@@ -545,9 +547,12 @@ class Regulator:
         model = self.nominal_model
         everything = controlled == list(range(self.model.n_outputs))
 
+        tried = []   # (u, nfy) of every candidate: the one kept is reported without recomputing
+
         def predict(u):
             n_hat, dn = model.predict(u)
             nfy, dnf = self._estimate(k, u, jacobian=True)
+            tried.append((u, nfy))
             if everything:
                 return n_hat + nfy, dn + dnf                            # (3.14), (3.15)
             return n_hat[controlled] + nfy, dn[controlled] + dnf
@@ -556,7 +561,6 @@ class Regulator:
         if spec.start == 'compensated':
             # the nominal controller aimed at Desire(k) - nfy(k+1), nfy taken at u(k-1): the
             # case-1 law (3.30) as a starting point; the search corrects for nfy's u-dependence
-            held_estimate, _ = self._estimate(k, self._held_u())
             u0 = self.nominal.command_for(desire - held_estimate, free_gain=self._free_gain())
         elif spec.start == 'nominal':
             u0 = u_nominal
@@ -564,7 +568,8 @@ class Regulator:
             u0 = self._held_u()
         result = search_control(predict, u0, desire=desire, band=band, spec=spec,
                                 u_limits=self.u_limits)
-        estimates, _ = self._estimate(k, result.u)
+        # result.u is one of the arrays the search passed to predict (search_control)
+        estimates = next(nfy for u, nfy in reversed(tried) if u is result.u)
         decision.estimator_output = estimates.tolist()
         decision.search_iterations = result.iterations
         decision.inequality_held = result.held

@@ -124,7 +124,9 @@ def search_control(predict: Callable[[np.ndarray], tuple], u0, *, desire, band, 
         Actuator limits; the search stays inside them.
 
     With several outputs the direction is the mean of the per-output gradients of
-    Error_i(k)^2 (section 4.4.3), and "worse" compares the sum of Error_i(k)^2.
+    Error_i(k)^2 (section 4.4.3), and "worse" compares the sum of Error_i(k)^2. The returned
+    ``u`` is the very array of the ``predict`` call that evaluated it (callers may look up what
+    they computed there).
     """
     desire = np.asarray(desire, dtype=float)
     band = np.asarray(band, dtype=float)
