@@ -41,8 +41,8 @@ regulator:
                                # usually converges within 10 iterations" (section 7.1)
     regularization: true
     warmup: 7                  # the search starts once 7 samples are in: with 10 (section
-                               # 4.2), even an oracle regulator that knew the plant from there
-                               # on would be only 5.0x better than nominal control (docs)
+                               # 4.2) an oracle exact from there on is only 5.67x better than
+                               # nominal control, and the runs reach 4.7-5.1x (docs)
   search:                      # section 3.1.1 variable learning rate
     learning_rate: 0.01        # dN^y/du = 2u - 5: a rate ~1/(2 G^2) = 0.02 solves in one step
     rate_min: 1.0e-5

@@ -123,15 +123,16 @@ def test_4_4_2_regulator_recovers_from_the_replaced_dynamics():
             assert err[50:171].max() < 0.1 and err[260:].max() < 0.2
 
 
-def _oracle_rms(scenario, start):
+def _oracle_rms(scenario, start, u_before):
     """RMS error after the first fault of an oracle that knows the failed plant exactly and,
-    from step ``start`` on, puts y(k+1) on Desire(k) of (3.10) (u = 0 before)."""
+    from step ``start`` on, puts y(k+1) on Desire(k) of (3.10); before, it applies
+    ``u_before`` (the nominal run's commands: what the regulator applies during warm-up)."""
     plant = make_plant(scenario)
     yd = make_reference(scenario)[:, 0]
     y = [float(plant.measure()[0])]
     grid = np.linspace(*scenario.u_limits, 13)
     for k in range(scenario.steps):
-        u = 0.0
+        u = float(u_before[k])
         if k >= start:
             target = first_law_target(y_desired_next=yd[k + 1], y_desired=yd[k], y=y[k],
                                       a=scenario.sliding_a, dt=scenario.dt)
@@ -156,14 +157,18 @@ def _oracle_rms(scenario, start):
     return math.sqrt(float(np.mean((yd[:len(y)] - np.array(y))[first + 1:] ** 2)))
 
 
-def test_4_4_2_an_oracle_searching_from_the_tenth_sample_is_not_5x_better():
-    # Why s4_4_2 starts its search after 7 samples, not 10 (docs/scenarios.md): the sliding
-    # surface lets the error shrink 9 % per step, so the first searched step bounds the run.
-    # Alarm at 26: with warmup 10 the search starts at 35 (measured 4.97x), with 7 at 32.
+def test_4_4_2_oracle_bound_of_the_first_searched_step():
+    # Why s4_4_2 searches after 7 samples, not 10 (docs/scenarios.md): the sliding surface
+    # lets the error shrink only 9 % per step, so the first searched step bounds the run. An
+    # oracle that is exact from that step on (nominal control before, as during the warm-up):
+    # alarm at 26, warmup 10 -> search from 35, 5.67x; warmup 7 -> 32, 6.35x. Against 5x,
+    # warmup 10 leaves the estimator 12 % of slack from its tenth sample, warmup 7 21 %.
     s, nominal = run('s4_4_2_abrupt', **{'regulator.law': 'nominal'})
     base = rms_after_fault(nominal, s)
-    assert base / _oracle_rms(s, 35) < 5.0
-    assert base / _oracle_rms(s, 32) > 5.5
+    # the oracle's loop replays the nominal run exactly when it never searches
+    np.testing.assert_allclose(_oracle_rms(s, s.steps, nominal['u'][:, 0]), base, rtol=1e-12)
+    at_35, at_32 = (base / _oracle_rms(s, start, nominal['u'][:, 0]) for start in (35, 32))
+    assert 5.5 < at_35 < 5.8 and 6.2 < at_32 < 6.5
 
 
 def test_4_4_3_mimo_both_outputs_return_to_their_references_after_each_failure():

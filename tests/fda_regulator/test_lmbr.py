@@ -744,3 +744,13 @@ def test_log_evidence_is_the_laplace_approximation(layers):
     np.testing.assert_allclose(average.predict_batch(X), np.tile(T.mean(axis=0), (30, 1)),
                                rtol=0, atol=1e-15)
     assert net.log_evidence(X, T) > average.log_evidence(X, T)
+
+
+def test_scale_free_initial_beta_stays_finite_on_an_almost_exact_start():
+    """A start that fits the window to 1e-155 (E_D ~ 1e-310, subnormal): N_e / (2 E_D) would be
+    inf, and F with it; E_D is floored here as in every other beta update."""
+    X, _ = _data(5, (3, 3, 1))
+    net = LmbrNetwork(layers=(3, 3, 1), seed=4)
+    T = net.predict_batch(X) + 1e-155
+    res = net.fit(X, T)
+    assert math.isfinite(res.beta) and math.isfinite(res.objective)

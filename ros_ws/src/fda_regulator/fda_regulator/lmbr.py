@@ -612,7 +612,8 @@ class LmbrNetwork:
             self.gamma = float(p)
             beta = (n_errors - p) / (2.0 * sse) if sse > 0.0 else 1.0
             if not beta > 0.0:   # fewer residuals than parameters (see initial_beta)
-                beta = n_errors / (2.0 * sse) if opt.initial_beta == 'scale_free' else 1.0
+                beta = n_errors / (2.0 * max(sse, _SS_FLOOR)) \
+                    if opt.initial_beta == 'scale_free' else 1.0
             alpha = min(p / (2.0 * max(ssw, _SS_FLOOR)), opt.max_alpha_ratio * beta * work.n)
         else:
             alpha, beta = self.alpha, self.beta
