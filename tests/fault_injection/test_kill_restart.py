@@ -8,7 +8,7 @@ import time
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
-from fi_graph import TIMEOUT, InProcess, Probe, Processes, write_scenario  # noqa: E402
+from fi_graph import InProcess, Probe, Processes, write_scenario  # noqa: E402
 from fda_msgs.msg import PlantOutput  # noqa: E402
 
 RECORDED = {'plant/output': 'fda_msgs/msg/PlantOutput',
@@ -47,13 +47,6 @@ def lost_before(probe, bag_messages, before: float) -> tuple:
         lost += sum(not g for g in got[:last])
         in_flight += sum(not g for g in got[last + 1:])
     return lost, in_flight
-
-
-def wait(procs, name, timeout=TIMEOUT) -> int | None:
-    try:
-        return procs.procs[name].wait(timeout=timeout)
-    except Exception:  # noqa: BLE001 - reported by the caller
-        return None
 
 
 def recorder_matched(probe, topics=('regulator/command', 'regulator/state',
@@ -191,11 +184,17 @@ def test_recorder_killed_mid_run_loses_nothing_it_committed(tmp_path, sig, fault
                 procs.start(name, package, executable, debug if name == 'recorder' else ())
             assert g.spin(lambda: probe.last_step >= kill_at), procs.log('plant')
             killed_at = time.monotonic()
-            code = procs.signal('recorder', sig)
-            procs.start('recorder', 'fda_bringup', 'recorder',
-                        ['-p', f'bag:={tmp_path / "bag2"}'])
-            finished = wait(procs, 'recorder') == 0
+            # the probe is the ground truth: it keeps spinning while the recorders stop and
+            # record, or messages waiting in its reader (depth 1000 per topic) are dropped
+            # under load and the bag holds messages the probe "never saw"
+            old = procs.procs['recorder']
+            old.send_signal(sig)
+            g.spin(lambda: old.poll() is not None, timeout=30)
+            code = old.wait(timeout=5)
+            new = procs.start('recorder', 'fda_bringup', 'recorder',
+                              ['-p', f'bag:={tmp_path / "bag2"}'])
             plant_done = g.spin(lambda: probe.last_step >= steps)
+            finished = g.spin(lambda: new.poll() is not None) and new.returncode == 0
         finally:
             procs.stop_all()
     log = procs.log('recorder')
