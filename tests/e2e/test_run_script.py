@@ -80,7 +80,7 @@ def _plant_outputs(bag: pathlib.Path) -> int:
         messages = read_raw(bag)[0]
     except Exception:  # noqa: BLE001 - nothing complete in the file yet
         return 0
-    return sum(topic.endswith(PLANT_OUTPUT.lstrip('~/')) for topic, _, _ in messages)
+    return sum(topic.endswith(PLANT_OUTPUT) for topic, _, _ in messages)
 
 
 def test_ctrl_c_stops_every_node_and_leaves_a_finalized_bag(tmp_path):

@@ -86,12 +86,13 @@ class LmbrOptions:
         (an fy of a few hundredths, 4.4.2's first samples), a beta of 1 puts the prior far
         above the data term, and the evidence iteration shrinks the network to the moving
         average below (``challenge_collapsed``) before the window has filled. N_e / (2 E_D)
-        scales with the targets as beta must (t -> c t gives beta / c^2).
+        is a beta in the targets' own units, as trainbr's formula gives on a larger window.
     challenge_collapsed : bool
-        The evidence iteration has a second fixed point besides the fitted one: every weight
-        shrunk but the output biases (gamma ~ n_out), a moving average of the window. A network
-        warm-started into it stays there while the data say otherwise (4.4.2: 15 steps at an
-        SSE 1e5 times the one a fresh start reaches on the same window). True (default): when
+        Warm-started, a network that has fallen into the evidence iteration's moving-average
+        fixed point (``restart_dead``; gamma ~ n_out) stays there while the data say otherwise
+        (4.4.2: 15 steps at an SSE 1e5 times the one a fresh start reaches on the same window),
+        and its hidden path is shrunk, not dead, so ``restart_dead`` does not fire. True
+        (default): when
         a fit ends with gamma < n_out + 0.5, a fresh initialization (the seeded stream
         continued, hyperparameters reset) is fitted on the same window with the same budget,
         and the one of larger log evidence ln p(D | alpha, beta) (MacKay 1992, Laplace
@@ -539,32 +540,29 @@ class LmbrNetwork:
     def _challenge(self, work: _Workspace, result: FitResult) -> FitResult:
         """A fit collapsed to the moving average against a fresh start on the same window:
         the larger log evidence stays (see LmbrOptions.challenge_collapsed)."""
-        incumbent = self._evidence(work)
+        incumbent = self._evidence(work, result.sse, result.ssw)
         saved = (self._w[self._cur].copy(), self.alpha, self.beta, self.gamma, self.mu,
                  self._dead)
         self._initialize()            # the seeded stream moves on either way: reproducible
         self.reset_hyperparameters()
         challenger = self._fit(work, None, None)
         evaluations = result.evaluations + challenger.evaluations
-        if self._evidence(work) > incumbent:   # False for NaN
+        if self._evidence(work, challenger.sse, challenger.ssw) > incumbent:   # False for NaN
             return dataclasses.replace(challenger, restarted=True, evaluations=evaluations)
         w, self.alpha, self.beta, self.gamma, self.mu, self._dead = saved
         self._w[self._cur][:] = w
         self._set_views()
         return dataclasses.replace(result, evaluations=evaluations)
 
-    def _evidence(self, work: _Workspace) -> float:
-        """ln p(D | alpha, beta) at the current weights, alpha and beta, from the J^T J
-        the fit left in ``work`` (see ``log_evidence``)."""
+    def _evidence(self, work: _Workspace, sse: float, ssw: float) -> float:
+        """ln p(D | alpha, beta) at the current weights (E_D ``sse``, E_W ``ssw``), alpha and
+        beta, from the J^T J of the current point that a fit leaves in ``work`` (its diagonal
+        shifted: ``diag0`` keeps the original; see ``log_evidence``)."""
         alpha, beta = self.alpha, self.beta
         p = self.n_params
-        sse = self._forward(work, self._cur)
-        w = self._w[self._cur]
-        objective = beta * sse + alpha * float(np.dot(w, w))
-        self._jacobian(work, self._cur)
-        a = work.jtj
+        objective = beta * sse + alpha * ssw
         np.add(work.diag0, alpha / beta, out=work.diag)
-        sign, logdet = np.linalg.slogdet(a)
+        sign, logdet = np.linalg.slogdet(work.jtj)
         if not sign > 0.0:
             return -math.inf
         n_e = work.n * self.n_out
@@ -580,7 +578,11 @@ class LmbrNetwork:
         comparison ``challenge_collapsed`` makes; needs fitted (or given) hyperparameters."""
         if self.alpha is None or self.beta is None or not self.alpha > 0.0:
             raise ValueError('no positive alpha, beta yet: fit with regularization first')
-        return self._evidence(self._load(X, T))
+        work = self._load(X, T)
+        sse = self._forward(work, self._cur)
+        self._jacobian(work, self._cur)
+        w = self._w[self._cur]
+        return self._evidence(work, sse, float(np.dot(w, w)))
 
     def _fit(self, work: _Workspace, alpha, beta) -> FitResult:
         opt = self.options
