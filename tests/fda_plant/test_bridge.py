@@ -5,6 +5,7 @@ import time
 import numpy as np
 import pytest
 from fda_plant.bridge import BridgeConfig, MotorBridge
+from fda_plant.loop import COMMANDED, HELD, NO_COMMAND, SAFE
 from fda_plant.motor import RPM, DcMotorParams
 
 JOINT = 'motor_joint'
@@ -107,15 +108,16 @@ def test_deadline_misses_duplicates_and_late_commands():
     b.on_joint_state([JOINT], [0.0], 0.00)              # step 0
     b.on_joint_state([JOINT], [0.0], 0.01)              # no command yet: step 0 again
     assert b.step == 0 and b.counters.resent_first == 1
+    assert b.command_mode == NO_COMMAND
     b.command(4.0, 0.012, step=0)
     b.on_joint_state([JOINT], [0.0], 0.02)              # step 1: step 0 was answered
-    assert b.step == 1
+    assert b.step == 1 and b.command_mode == COMMANDED
     b.command(5.0, 0.025, step=1)
     assert b.command_step == 1
     b.on_joint_state([JOINT], [0.0], 0.03)              # step 2: step 1 was answered
     assert b.counters.deadline_misses == 0
     b.on_joint_state([JOINT], [0.0], 0.04)              # step 3: step 2's command missing
-    assert b.counters.deadline_misses == 1
+    assert b.counters.deadline_misses == 1 and b.command_mode == HELD
     assert b.command(9.0, 0.041, step=1) == 5.0         # a re-sent step-1 command: ignored
     assert b.counters.duplicate_commands == 1
     assert b.command(7.0, 0.042, step=2) == 7.0         # late, still applied
@@ -292,8 +294,11 @@ def test_commands_that_stop_give_the_safe_command_until_they_return():
     assert b.lost_command(0.061) == 0.0 and b.command_lost   # the end of a run, say
     assert b.lost_command(0.071) == 0.0 and b.counters.command_losses == 1
     b.on_joint_state([JOINT], [0.0], 0.075)             # (fresh data, so not stale)
+    assert b.command_mode == SAFE and b.counters.safe_samples == 1
     assert b.command(24.0, 0.08, step=1) == 24.0        # commands return: applied again
     assert not b.command_lost and b.counters.command_recoveries == 1
+    b.on_joint_state([JOINT], [0.0], 0.085)
+    assert b.command_mode == COMMANDED and b.counters.safe_samples == 1
     with pytest.raises(ValueError):
         BridgeConfig(command_timeout_periods=0)
 

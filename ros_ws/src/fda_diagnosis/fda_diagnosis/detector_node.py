@@ -6,8 +6,8 @@ import sys
 import numpy as np
 from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_plant.build import make_reference
-from fda_plant.ros_common import (SCENARIO, declare, health_reporter, node_scenario, publisher,
-                                  run_node, stamp, subscription)
+from fda_plant.ros_common import (SCENARIO, Answer, declare, health_reporter, node_scenario,
+                                  publisher, run_node, sample_subscription, stamp)
 from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
 from fda_regulator.nominal import NominalPredictor
 from rclpy.node import Node
@@ -42,8 +42,9 @@ class DetectorNode(Node):
         self._msg.window = scenario.detector_window
         self._msg.detector = self.detector.name
         self.status_pub = publisher(self, FaultStatus, FAULT_STATUS)
+        self._answer = Answer(self.status_pub)
         health_reporter(self, self._health)
-        subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
+        sample_subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
 
     def _health(self) -> tuple:
         from diagnostic_msgs.msg import DiagnosticStatus
@@ -57,11 +58,12 @@ class DetectorNode(Node):
             'first_alarm_step': m.first_alarm_step, 'sensor_fault_steps': m.sensor_fault_steps,
             'malformed_samples': self.malformed}
 
-    def on_output(self, msg: PlantOutput) -> None:
+    def on_output(self, msg: PlantOutput, *, received_ns: int | None = None) -> None:
+        """Take y(k). ``received_ns``: when DDS received it (system clock, ns), if known."""
         if msg.step < self.next_step:
             # A re-sent sample: repeat the decision already taken, never update twice.
             if msg.step == self.next_step - 1:
-                self.status_pub.publish(self._msg)
+                self._answer.repeat(received_ns)
             return
         detection, y_desired = self.evaluate(msg.step, msg.y, msg.u_applied)
         if detection is None:
@@ -77,7 +79,7 @@ class DetectorNode(Node):
         out.measurement = detection.measurement
         out.sensor_fault = detection.sensor_fault
         out.sensor_fault_steps = detection.sensor_fault_steps
-        self.status_pub.publish(out)
+        self._answer.publish(out)
 
     def evaluate(self, k: int, y, u_applied):
         """The detection of step k from the sample's y(k) and u(k-1), and the y_d(k) (or ny(k))

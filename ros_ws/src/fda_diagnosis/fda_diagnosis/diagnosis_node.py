@@ -7,8 +7,8 @@ import sys
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from fda_msgs.msg import DiagnosisStatus, FaultStatus, PlantOutput
-from fda_plant.ros_common import (SCENARIO, declare, health_reporter, node_scenario, publisher,
-                                  run_node, stamp, subscription)
+from fda_plant.ros_common import (SCENARIO, Answer, declare, health_reporter, node_scenario,
+                                  publisher, run_node, sample_subscription, stamp, subscription)
 from fda_plant.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
@@ -38,18 +38,20 @@ class DiagnosisNode(Node):
         self._msg = DiagnosisStatus()
         self._msg.model_names = list(self.core.names)
         self.status_pub = publisher(self, DiagnosisStatus, DIAGNOSIS_STATUS)
+        self._answer = Answer(self.status_pub)
         self.publish_diagnostics = health_reporter(self, self._health, name='FDA status',
                                                    hardware_id=self.scenario.name)
-        subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
+        sample_subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
         subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
 
-    def on_output(self, msg: PlantOutput) -> None:
+    def on_output(self, msg: PlantOutput, *, received_ns: int | None = None) -> None:
+        """Take y(k). ``received_ns``: when DDS received it (system clock, ns), if known."""
         if msg.step > self.scenario.steps:
             self.malformed += 1   # not a step of this run: only a broken publisher sends it
             return
         if msg.step < self.next_step:
             if msg.step == self.next_step - 1:
-                self.status_pub.publish(self._msg)  # a re-sent sample: the same answer
+                self._answer.repeat(received_ns)  # a re-sent sample: the same answer
             return
         self._outputs[msg.step] = msg
         self.try_step()
@@ -92,7 +94,7 @@ class DiagnosisNode(Node):
             out.status = d.status
             out.matched_model = d.matched
             out.model_scores = d.scores
-            self.status_pub.publish(out)
+            self._answer.publish(out)
             if d.status != previous:
                 self.get_logger().info(f'step {k}: {STATUS_NAMES[d.status]}'
                                        + (f' ({d.matched})' if d.matched else ''))

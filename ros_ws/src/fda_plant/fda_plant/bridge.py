@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from . import loop
 from .motor import RPM
 
 UNITS = ('rpm', 'rad_s')
@@ -113,6 +114,7 @@ class BridgeCounters:
     deadline_misses: int = 0      # samples that came before the previous step's command
     late_samples: int = 0         # samples more than 1.5 periods after the previous one
     resent_first: int = 0         # samples sent again as step 0 before the first command
+    safe_samples: int = 0         # samples over which the safe command was the one applied
     stale_events: int = 0         # times the sensor data went stale
     recoveries: int = 0           # times it came back
     command_losses: int = 0       # times the commands stopped for command_timeout_periods
@@ -149,6 +151,7 @@ class MotorBridge:
         self._commanded = False        # any command has arrived (deadline misses count after)
         self._last_command: float | None = None   # time of the latest command (s)
         self.command_lost = False      # commands stopped (see command_timeout_periods)
+        self._safe = False             # last_sent is the safe command (or the shutdown one)
 
     # -- sensor side ---------------------------------------------------------------------------
     def on_joint_state(self, names, velocities, stamp_s: float) -> float | None:
@@ -198,6 +201,7 @@ class MotorBridge:
         else:
             self.step += 1
         c.samples += 1
+        c.safe_samples += self.command_mode == loop.SAFE
         self.value = w / RPM if self.config.units == 'rpm' else float(w)
         return self.value
 
@@ -284,13 +288,27 @@ class MotorBridge:
             c.rate_limited += 1
         self.last_sent = v
         self.command_step = -1 if step is None else step
+        self._safe = False
         return v
+
+    @property
+    def command_mode(self) -> int:
+        """How the input over the latest sample was chosen, as the simulated plant reports it
+        (``PlantOutput.command_mode``): NO_COMMAND before the first command, SAFE while the
+        safe command is out, COMMANDED when the previous step's command came in time, else
+        HELD (the last voltage sent went on acting)."""
+        if not self._commanded:
+            return loop.NO_COMMAND
+        if self._safe:
+            return loop.SAFE
+        return loop.COMMANDED if self.command_step == self.step - 1 else loop.HELD
 
     def shutdown_command(self) -> float:
         """What goes out when the bridge stops (V): 0 V clamped to the limits, whatever
         ``safe_command`` says ('hold' would leave the motor running with nobody watching)."""
         self.last_sent = self._clamp(0.0)[0]
         self.command_step = -1
+        self._safe = True
         return self.last_sent
 
     def safe(self) -> float:
@@ -300,6 +318,7 @@ class MotorBridge:
         if self.config.safe_command == 'zero':
             self.last_sent = self._clamp(0.0)[0]
         self.command_step = -1
+        self._safe = True
         return self.last_sent
 
     def _clamp(self, v: float) -> tuple:

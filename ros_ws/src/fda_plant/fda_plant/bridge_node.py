@@ -147,6 +147,8 @@ class BridgeNode(Node):
         out.y = [value]
         out.u_applied = [bridge.last_sent]
         out.command_step = bridge.command_step
+        out.command_mode = bridge.command_mode
+        out.safe_steps = bridge.counters.safe_samples
         out.deadline_misses = bridge.counters.deadline_misses
         out.late_ticks = bridge.counters.late_samples
         out.foreign_commands = self.sources.rejected

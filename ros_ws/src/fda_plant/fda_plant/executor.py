@@ -20,6 +20,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.subscription import Subscription
 from rclpy.waitable import NumberOfEntities
 from rclpy.utilities import get_default_context, timeout_sec_to_nsec
 
@@ -128,8 +129,12 @@ class LeanExecutor:
                 continue
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                with_info = sub._callback_type is Subscription.CallbackType.WithMessageInfo
                 while taken is not None:
-                    sub.callback(taken[0])
+                    if with_info:
+                        sub.callback(*taken)   # (msg, msg_info), as rclpy's executors do
+                    else:
+                        sub.callback(taken[0])
                     taken = (sub.handle.take_message(sub.msg_type, sub.raw)
                              if self._batch_period else None)
         for pointer in ws.get_ready_entities('timer'):

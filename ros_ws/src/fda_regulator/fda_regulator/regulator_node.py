@@ -6,9 +6,9 @@ import sys
 from diagnostic_msgs.msg import DiagnosticStatus
 from fda_msgs.msg import (ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput,
                           RegulatorState)
-from fda_plant.ros_common import (SCENARIO, Param, command_qos, declare, diagnostic_status,
-                                  health_reporter, node_scenario, publisher, run_node, stamp,
-                                  subscription)
+from fda_plant.ros_common import (SCENARIO, Answer, Param, command_qos, declare,
+                                  diagnostic_status, health_reporter, node_scenario, publisher,
+                                  run_node, sample_subscription, stamp, subscription)
 from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
                               REGULATOR_STATE)
 from rclpy.node import Node
@@ -46,6 +46,7 @@ class RegulatorNode(Node):
         self._state = RegulatorState()
         # offers the deadline and lease the plant watches (see command_qos)
         self.command_pub = publisher(self, ControlCommand, COMMAND, command_qos())
+        self._answer = Answer(self.command_pub)
         self.state_pub = publisher(self, RegulatorState, REGULATOR_STATE)
         self.emergency_pub = publisher(self, DiagnosticStatus, EMERGENCY)
         self._emergency_sent = ''
@@ -55,14 +56,15 @@ class RegulatorNode(Node):
         self._shape = (self.regulator.model.n_outputs, self.regulator.model.n_inputs)
         self.publish_diagnostics = health_reporter(self, self._health, name='regulator',
                                                    hardware_id=scenario.name)
-        subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
+        sample_subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
         self._health_subs = [subscription(self, FaultStatus, FAULT_STATUS, self.on_status)]
         if self.diagnosed:
             self._health_subs.append(
                 subscription(self, DiagnosisStatus, DIAGNOSIS_STATUS, self.on_diagnosis))
         self._statuses_heard = self.wait_for_status   # waiting for each status is enough
 
-    def on_output(self, msg: PlantOutput) -> None:
+    def on_output(self, msg: PlantOutput, *, received_ns: int | None = None) -> None:
+        """Take y(k). ``received_ns``: when DDS received it (system clock, ns), if known."""
         # y(N) needs no command; a motor bridge goes on sampling past the run's N steps
         if msg.final or msg.step >= self.steps:
             return
@@ -73,7 +75,7 @@ class RegulatorNode(Node):
             return
         if msg.step < self.next_step:
             if msg.step == self.next_step - 1:
-                self.command_pub.publish(self._command)  # re-sent sample: same answer again
+                self._answer.repeat(received_ns)   # a re-sent sample: the same answer
             return
         self._outputs[msg.step] = msg
         self.try_step()
@@ -143,7 +145,7 @@ class RegulatorNode(Node):
         cmd.y_desired = d.y_desired_next.tolist()
         cmd.source = d.source
         cmd.law = d.law
-        self.command_pub.publish(cmd)
+        self._answer.publish(cmd)
         st = self._state
         st.header = cmd.header
         st.step = d.step
