@@ -239,10 +239,10 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
         assert len(topics.get(topic, [])) > 300, topic
     # Accommodated in real time: over the last 100 steps the speed is within a few rpm of
     # y_d, where nominal control (5.6) is 279 rpm off (lock-step, this file). Judged at the
-    # end: (5.6)'s a = 1 lets an error shrink only 1 % per step, so a start-up race (the first
-    # command reaching the driver a tick late) or a scheduler stall of the driver (the bridge
-    # then sends 0 V) leaves a transient for hundreds of steps; seen here: 7-30 rpm RMS over
-    # the last 100 steps, 20-127 over all 300 after the load.
+    # end: (5.6)'s a = 1 lets an error shrink only 1 % per step, so a scheduler stall of the
+    # driver longer than 30 periods (the bridge then sends 0 V, as it must) leaves a transient
+    # for hundreds of steps. Seen here under a CPU hog: 5-6 rpm RMS over the last 100 steps and
+    # 17-24 over the 300 after the load (lock-step: 5.6 and 20.8); with such a stall 30 and 127.
     y = {m.step: m.y[0] for _, m in topics['plant/output']}
     y_desired = {m.step + 1: m.y_desired[0] for _, m in topics['regulator/command']}
     error = np.array([y_desired[k] - y[k] for k in range(300, 401) if k in y_desired])

@@ -108,22 +108,30 @@ def test_deadline_misses_duplicates_and_late_commands():
     b.on_joint_state([JOINT], [0.0], 0.00)              # step 0
     b.on_joint_state([JOINT], [0.0], 0.01)              # no command yet: step 0 again
     assert b.step == 0 and b.counters.resent_first == 1
-    assert b.command_mode == NO_COMMAND
-    b.command(4.0, 0.012, step=0)
-    b.on_joint_state([JOINT], [0.0], 0.02)              # step 1: step 0 was answered
-    assert b.step == 1 and b.command_mode == COMMANDED
-    b.command(5.0, 0.025, step=1)
+    assert b.command_mode == NO_COMMAND and b.release_first(0.011) is None
+    # the answer to y(0) is held: it goes out right after the next sample, y(0) once more,
+    # at the start of a driver period, so the sample after is y(1) one period later
+    assert b.command(4.0, 0.012, step=0) is None and b.command_step == -1
+    assert b.command(4.0, 0.013, step=0) is None        # re-sent: still held
+    b.on_joint_state([JOINT], [0.0], 0.02)
+    assert b.step == 0 and b.counters.resent_first == 2 and b.command_mode == NO_COMMAND
+    assert b.release_first(0.0201) == 4.0 and b.release_first(0.0202) is None
+    assert b.command(4.0, 0.022, step=0) == 4.0 and b.counters.duplicate_commands == 1
+    b.on_joint_state([JOINT], [0.0], 0.03)              # step 1: step 0 was answered
+    assert b.step == 1 and b.command_mode == COMMANDED and b.counters.deadline_misses == 0
+    b.command(5.0, 0.035, step=1)
     assert b.command_step == 1
-    b.on_joint_state([JOINT], [0.0], 0.03)              # step 2: step 1 was answered
+    b.on_joint_state([JOINT], [0.0], 0.04)              # step 2: step 1 was answered
     assert b.counters.deadline_misses == 0
-    b.on_joint_state([JOINT], [0.0], 0.04)              # step 3: step 2's command missing
+    b.on_joint_state([JOINT], [0.0], 0.05)              # step 3: step 2's command missing
     assert b.counters.deadline_misses == 1 and b.command_mode == HELD
-    assert b.command(9.0, 0.041, step=1) == 5.0         # a re-sent step-1 command: ignored
-    assert b.counters.duplicate_commands == 1
-    assert b.command(7.0, 0.042, step=2) == 7.0         # late, still applied
+    assert b.command(9.0, 0.051, step=1) == 5.0         # a re-sent step-1 command: ignored
+    assert b.counters.duplicate_commands == 2
+    assert b.command(7.0, 0.052, step=2) == 7.0         # late, still applied
     assert b.counters.late_commands == 1
-    b.on_joint_state([JOINT], [0.0], 0.06)              # 2 periods after: a late sample
+    b.on_joint_state([JOINT], [0.0], 0.07)              # 2 periods after: a late sample
     assert b.counters.late_samples == 1 and b.counters.deadline_misses == 2
+    assert b.counters.commands == 6
 
 
 @pytest.mark.parametrize('kwargs', [dict(v_min=10.0, v_max=10.0), dict(units='deg_s'),
@@ -180,7 +188,7 @@ def test_bridge_node_drives_the_driver_node_and_goes_stale_without_it():
             spin_executor_until(executor, done, timeout, what)
         # the first sample produced by a command of the graph (safe commands may come before)
         spin_until(lambda: any(m.command_step >= 0 for m in outputs), 5.0, 'no command through')
-        first = next(i for i, m in enumerate(outputs) if m.command_step >= 0) - 1
+        first = next(i for i, m in enumerate(outputs) if m.command_step >= 0 and m.step) - 1
         spin_until(lambda: len(outputs) >= first + 20, 3.0, f'{len(outputs)} outputs')
         received = outputs[first:]
         assert [m.step for m in received] == list(range(received[0].step,
@@ -289,7 +297,10 @@ def test_commands_that_stop_give_the_safe_command_until_they_return():
     b = bridge(period=0.01, rate_limit=0.0, command_timeout_periods=5)
     b.on_joint_state([JOINT], [0.0], 0.0)
     assert b.lost_command(1.0) is None                  # no command yet: nothing to watch
-    b.command(24.0, 0.010, step=0)
+    b.command(24.0, 0.005, step=0)                      # held for the next sample
+    assert b.lost_command(1.0) is None
+    b.on_joint_state([JOINT], [0.0], 0.0099)
+    assert b.release_first(0.010) == 24.0
     assert b.lost_command(0.059) is None and not b.command_lost
     assert b.lost_command(0.061) == 0.0 and b.command_lost   # the end of a run, say
     assert b.lost_command(0.071) == 0.0 and b.counters.command_losses == 1

@@ -12,8 +12,12 @@ Step accounting follows the real-time mode of the simulated plant
 (:class:`fda_plant.loop.PlantLoop`): every valid sensor sample is a step k; a sample that comes
 before the command answering the previous step is a deadline miss. Until the first command
 arrives, every sample is sent again as step 0 (with its fresh value), as the plant re-sends y(0)
-while the graph connects: step 1 is the first sample after the regulator has answered, so
-start-up latency is neither a tracking error nor a deadline miss.
+while the graph connects, so start-up latency is neither a tracking error nor a deadline miss.
+The first command (the answer to y(0)) is held until the next sample, which goes out as y(0)
+once more, and is sent to the driver right after it: it then starts at the beginning of a
+driver period, as every later command does, and the sample after is y(1). Sent at once it
+would come at any phase of the period, and when it reached the driver just after a tick, that
+tick's sample (taken at rest) would count as y(1) (2 of 5 starts under load).
 """
 from __future__ import annotations
 
@@ -152,6 +156,7 @@ class MotorBridge:
         self._last_command: float | None = None   # time of the latest command (s)
         self.command_lost = False      # commands stopped (see command_timeout_periods)
         self._safe = False             # last_sent is the safe command (or the shutdown one)
+        self._first: float | None = None   # the first command (V), held for the next sample
 
     # -- sensor side ---------------------------------------------------------------------------
     def on_joint_state(self, names, velocities, stamp_s: float) -> float | None:
@@ -205,6 +210,14 @@ class MotorBridge:
         self.value = w / RPM if self.config.units == 'rpm' else float(w)
         return self.value
 
+    def release_first(self, now_s: float) -> float | None:
+        """The first command's voltage (V), to send right after the sample just taken (a y(0)
+        again) has gone out, at ``now_s`` (s); ``None`` if no first command is held."""
+        if self._first is None:
+            return None
+        first, self._first = self._first, None
+        return self._apply(first, now_s, 0)
+
     def hold_off(self, stamp_s: float) -> None:
         """A sample arrived at ``stamp_s`` (s) that the bridge does not take yet (it waits for
         the driver to listen): the sensor is alive, so the staleness clock restarts, but no
@@ -250,8 +263,10 @@ class MotorBridge:
         return self.safe()
 
     # -- command side --------------------------------------------------------------------------
-    def command(self, u_volts: float, now_s: float, step: int | None = None) -> float:
-        """The voltage (V) to send for the graph's command ``u_volts`` (V) at ``now_s`` (s).
+    def command(self, u_volts: float, now_s: float, step: int | None = None) -> float | None:
+        """The voltage (V) to send for the graph's command ``u_volts`` (V) at ``now_s`` (s),
+        or ``None`` for the first command answering y(0): it goes out after the next sample
+        (:meth:`release_first`).
 
         Clamped to [``v_min``, ``v_max``], then moved at most ``rate_limit * period`` V from the
         last voltage sent. A non-finite command, or any command while the data is stale, gives
@@ -259,8 +274,14 @@ class MotorBridge:
         the deadline accounting: a re-sent command for the step already applied is ignored
         (the last voltage is returned), one for an older step is applied and counted late.
         """
+        self.counters.commands += 1
+        if step == 0 and self.step == 0 and not self._commanded:
+            self._first = u_volts    # (a re-sent answer replaces it)
+            return None
+        return self._apply(u_volts, now_s, step)
+
+    def _apply(self, u_volts: float, now_s: float, step: int | None) -> float:
         c = self.counters
-        c.commands += 1
         self._commanded = True
         self._last_command = now_s
         if self.command_lost:

@@ -153,6 +153,9 @@ class BridgeNode(Node):
         out.late_ticks = bridge.counters.late_samples
         out.foreign_commands = self.sources.rejected
         self.output_pub.publish(out)
+        volts = bridge.release_first(time.monotonic())
+        if volts is not None:
+            self._send(volts)    # the first command, at the start of a driver period
 
     def on_command(self, msg: ControlCommand, gid: bytes | None = None) -> None:
         # gid None: called directly, not from DDS (tests); every DDS message brings its gid
@@ -167,7 +170,9 @@ class BridgeNode(Node):
         # a uint64 step past int64 is no step of a run (and would not fit the int64
         # command_step of PlantOutput): the command counts, without a step
         step = msg.step if msg.step <= _INT64_MAX else None
-        self._send(self.bridge.command(u, time.monotonic(), step))
+        volts = self.bridge.command(u, time.monotonic(), step)
+        if volts is not None:
+            self._send(volts)
 
     def on_timer(self) -> None:
         bridge = self.bridge
