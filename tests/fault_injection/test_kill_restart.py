@@ -20,6 +20,20 @@ GRAPH = (('recorder', 'fda_bringup', 'recorder'), ('detector', 'fda_diagnosis', 
          ('regulator', 'fda_regulator', 'regulator'), ('plant', 'fda_plant', 'plant'))
 
 
+def steps_missing(probe, steps) -> dict:
+    """{topic: how many of its steps} the probe has not received, for each RECORDED topic
+    short of any."""
+    from fda_bringup.bag import step_of
+    from fda_plant.topics import FINAL_STEP_OFFSET
+    short = {}
+    for topic in RECORDED:
+        got = {step_of(raw) for _, raw in probe.raw.get(topic, ())}
+        n = len(set(range(steps + FINAL_STEP_OFFSET[topic] + 1)) - got)
+        if n:
+            short[topic] = n
+    return short
+
+
 def graph_params(tmp_path, scenario, steps, *, plant=None, recorder=None, bag='bag',
                  mode='lockstep'):
     from fda_bringup.graph import node_params
@@ -171,7 +185,7 @@ def test_recorder_killed_mid_run_loses_nothing_it_committed(tmp_path, sig, fault
     records the rest (transient-local history included) and the two bags cover the run."""
     import re
 
-    from fda_bringup.bag import read_raw
+    from fda_bringup.bag import read_raw, step_of
     steps, kill_at = 700, 250
     scenario = write_scenario(tmp_path, steps=steps)
     procs = Processes(tmp_path, graph_params(tmp_path, scenario, steps,
@@ -195,8 +209,12 @@ def test_recorder_killed_mid_run_loses_nothing_it_committed(tmp_path, sig, fault
                               ['-p', f'bag:={tmp_path / "bag2"}'])
             plant_done = g.spin(lambda: probe.last_step >= steps)
             finished = g.spin(lambda: new.poll() is not None) and new.returncode == 0
+            # the ground truth complete before it judges (the plant lingers, so every writer
+            # is still there to repair a gap in one of the probe's reliable readers)
+            probe_complete = g.spin(lambda: not steps_missing(probe, steps), timeout=30)
         finally:
             procs.stop_all()
+    assert probe_complete, f'the probe lacks steps: {steps_missing(probe, steps)}'
     log = procs.log('recorder')
     first, types, note = read_raw(tmp_path / 'bag')
     second, _, note2 = read_raw(tmp_path / 'bag2')
@@ -208,10 +226,10 @@ def test_recorder_killed_mid_run_loses_nothing_it_committed(tmp_path, sig, fault
         claimed = int(received[-1]) if received else -1
     # every recovered message is one the probe got too, byte for byte (ground truth aside)
     seen = {(topic, raw) for topic, items in probe.raw.items() for _, raw in items}
-    foreign = [1 for topic, _, raw in first if topic in RECORDED and (topic, raw) not in seen]
+    foreign = [(topic, step_of(raw)) for topic, _, raw in first
+               if topic in RECORDED and (topic, raw) not in seen]
     lost = max(0, claimed - len(first))
     # the two bags together hold every step of every topic
-    from fda_bringup.bag import step_of
     from fda_plant.topics import FINAL_STEP_OFFSET
     missing = 0
     for topic in RECORDED:
@@ -226,7 +244,9 @@ def test_recorder_killed_mid_run_loses_nothing_it_committed(tmp_path, sig, fault
         f'({"truncated" if note else "finalized"}), recorder claimed {claimed}; '
         f'restarted bag {len(second)}; {missing} steps missing from both')
     assert claimed > 0, log
-    assert lost == 0 and not foreign
+    assert lost == 0 and not foreign, (
+        f'{len(foreign)} recorded, not received: {foreign[:10]}; the probe got '
+        f'{ {t: len(items) for t, items in probe.raw.items()} }')
     if sig == signal.SIGKILL:
         assert 'recovered' in note
     else:
