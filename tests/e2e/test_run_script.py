@@ -203,6 +203,7 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     # detector and the recorder) as separate processes in real time at 100 Hz, the load from
     # step 100 on so the short run sees the alarm and the accommodation
     from fda_bringup.bag import read_bag
+    from fda_bringup.summary import run_arrays
     from fda_msgs.msg import PlantOutput
     out = tmp_path / 'run'
     scenario = tmp_path / 'exp2.yaml'
@@ -243,10 +244,9 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     # driver longer than 30 periods (the bridge then sends 0 V, as it must) leaves a transient
     # for hundreds of steps. Seen here under a CPU hog: 5-6 rpm RMS over the last 100 steps and
     # 17-24 over the 300 after the load (lock-step: 5.6 and 20.8); with such a stall 30 and 127.
-    y = {m.step: m.y[0] for _, m in topics['plant/output']}
-    y_desired = {m.step + 1: m.y_desired[0] for _, m in topics['regulator/command']}
-    error = np.array([y_desired[k] - y[k] for k in range(300, 401) if k in y_desired])
-    assert len(error) > 90     # (a step the regulator skipped has no command)
+    arrays = run_arrays(out / 'bag')
+    error = (arrays['y_desired'] - arrays['y'])[300:401, 0]
+    assert np.isfinite(error).all()
     assert np.sqrt(np.mean(error ** 2)) < 60
     assert summary['rms_error_after_first_fault'] < 180    # nominal: 220
     # the bridge reports how each input was chosen, as the simulated plant does

@@ -20,18 +20,25 @@ GRAPH = (('recorder', 'fda_bringup', 'recorder'), ('detector', 'fda_diagnosis', 
          ('regulator', 'fda_regulator', 'regulator'), ('plant', 'fda_plant', 'plant'))
 
 
-def steps_missing(probe, steps) -> dict:
-    """{topic: how many of its steps} the probe has not received, for each RECORDED topic
-    short of any."""
+def steps_missing(messages, steps) -> dict:
+    """{topic: how many of its steps 0..N} ``messages`` ((topic, raw) pairs) lack, for each
+    RECORDED topic short of any."""
     from fda_bringup.bag import step_of
     from fda_plant.topics import FINAL_STEP_OFFSET
+    got = {}
+    for topic, raw in messages:
+        got.setdefault(topic, set()).add(step_of(raw))
     short = {}
     for topic in RECORDED:
-        got = {step_of(raw) for _, raw in probe.raw.get(topic, ())}
-        n = len(set(range(steps + FINAL_STEP_OFFSET[topic] + 1)) - got)
+        n = len(set(range(steps + FINAL_STEP_OFFSET[topic] + 1)) - got.get(topic, set()))
         if n:
             short[topic] = n
     return short
+
+
+def probe_messages(probe) -> list:
+    """The (topic, raw) pairs the probe received."""
+    return [(topic, raw) for topic, items in probe.raw.items() for _, raw in items]
 
 
 def graph_params(tmp_path, scenario, steps, *, plant=None, recorder=None, bag='bag',
@@ -211,10 +218,11 @@ def test_recorder_killed_mid_run_loses_nothing_it_committed(tmp_path, sig, fault
             finished = g.spin(lambda: new.poll() is not None) and new.returncode == 0
             # the ground truth complete before it judges (the plant lingers, so every writer
             # is still there to repair a gap in one of the probe's reliable readers)
-            probe_complete = g.spin(lambda: not steps_missing(probe, steps), timeout=30)
+            probe_complete = g.spin(lambda: not steps_missing(probe_messages(probe), steps),
+                                    timeout=30)
         finally:
             procs.stop_all()
-    assert probe_complete, f'the probe lacks steps: {steps_missing(probe, steps)}'
+    assert probe_complete, f'the probe lacks steps: {steps_missing(probe_messages(probe), steps)}'
     log = procs.log('recorder')
     first, types, note = read_raw(tmp_path / 'bag')
     second, _, note2 = read_raw(tmp_path / 'bag2')
@@ -225,16 +233,12 @@ def test_recorder_killed_mid_run_loses_nothing_it_committed(tmp_path, sig, fault
         received = re.findall(r'bag finalized: (\d+) messages', log)
         claimed = int(received[-1]) if received else -1
     # every recovered message is one the probe got too, byte for byte (ground truth aside)
-    seen = {(topic, raw) for topic, items in probe.raw.items() for _, raw in items}
+    seen = set(probe_messages(probe))
     foreign = [(topic, step_of(raw)) for topic, _, raw in first
                if topic in RECORDED and (topic, raw) not in seen]
     lost = max(0, claimed - len(first))
     # the two bags together hold every step of every topic
-    from fda_plant.topics import FINAL_STEP_OFFSET
-    missing = 0
-    for topic in RECORDED:
-        steps_in = {step_of(raw) for t, _, raw in first + second if t == topic}
-        missing += len(set(range(steps + FINAL_STEP_OFFSET[topic] + 1)) - steps_in)
+    missing = sum(steps_missing([(t, raw) for t, _, raw in first + second], steps).values())
     name = 'SIGKILL' if sig == signal.SIGKILL else 'SIGTERM'
     survived = bool(finished and plant_done and claimed > 0 and lost == 0 and not foreign
                     and missing == 0 and note2 == '')

@@ -92,9 +92,9 @@ class LmbrOptions:
         fixed point (``restart_dead``; gamma ~ n_out) stays there while the data say otherwise
         (4.4.2: 15 steps at an SSE 1e5 times the one a fresh start reaches on the same window),
         and its hidden path is shrunk, not dead, so ``restart_dead`` does not fire. True
-        (default): when
-        a fit ends with gamma < n_out + 0.5, a fresh initialization (the seeded stream
-        continued, hyperparameters reset) is fitted on the same window with the same budget,
+        (default): when a fit ends with gamma < n_out + 0.5, a fresh initialization (the
+        seeded stream continued, hyperparameters reset) is fitted on the same window with the
+        same budget,
         and the one of larger log evidence ln p(D | alpha, beta) (MacKay 1992, Laplace
         approximation; see ``LmbrNetwork.log_evidence``) is kept; FitResult.restarted says
         which. This at most doubles the cost of a collapsed step; a window without structure
