@@ -7,7 +7,7 @@ import pytest
 from fda_bringup.relay import DelayLine, RelaySchedule
 from fda_plant.build import make_plant
 from fda_plant.loop import COMMANDED, HELD, NO_COMMAND, SAFE, PlantLoop
-from fda_plant.safety import CommandSources
+from fda_plant.safety import CommandSources, PendingCommands
 from fda_plant.scenario import load_scenario
 
 
@@ -114,6 +114,29 @@ def test_command_sources_accept_only_the_configured_node():
     assert sources.accept(b'n' * 16)
     assert (sources.foreign, sources.unknown, sources.foreign_nodes) == (2, 1, {'/flooder'})
     assert CommandSources('', lambda gid: None).accept(b'x' * 16)   # no check configured
+
+
+def test_a_command_of_a_publisher_still_being_discovered_waits_for_its_verdict():
+    # The regulator's first command can arrive before discovery names its node: it is held,
+    # applied once the graph knows it, and only a publisher never named is dropped (counted
+    # apart from the foreign ones).
+    graph = {b'f' * 16: '/flooder'}
+    sources = CommandSources('/regulator', graph.get)
+    pending = PendingCommands(sources, timeout=1.0, size=3)
+    assert sources.verdict(b'r' * 16) is None
+    pending.hold('u(0)', b'r' * 16, now=0.0)
+    pending.hold('foreign', b'f' * 16, now=0.1)   # known and foreign: refused on resolve
+    pending.hold('never named', b'x' * 16, now=0.2)
+    assert pending.resolve(now=0.5) == [] and len(pending) == 2
+    assert sources.foreign == 1
+    graph[b'r' * 16] = '/regulator'              # discovery caught up
+    assert pending.resolve(now=0.6) == ['u(0)']
+    assert (sources.foreign, sources.unknown, len(pending)) == (1, 0, 1)
+    assert pending.resolve(now=1.3) == []        # 1.1 s after it came: dropped, unverified
+    assert (sources.foreign, sources.unknown, len(pending)) == (1, 1, 0)
+    for i in range(4):                           # beyond ``size``: the oldest is dropped
+        pending.hold(i, b'x' * 16, now=2.0)
+    assert len(pending) == 3 and sources.unknown == 2
 
 
 @pytest.mark.parametrize('drop', [0.01, 0.10])

@@ -108,13 +108,16 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
         'searched': np.array([k in states and states[k].law == 'search' for k in range(n_cmd)],
                              dtype=bool),
         'convergence_step': int(last_state.convergence_step) if last_state else -1,
+        'estimator_restarts': column(states, n_cmd, 'estimator_restarts', dtype=int, fill=0),
         'emergency': last_state.emergency_reason if last_state and last_state.emergency else None,
         'failure_output': column(truths, n_out, 'failure_output', ny),
         'deadline_misses': int(outputs[last].deadline_misses),
         'late_ticks': int(outputs[last].late_ticks),
-        # issue 8: steps under the safe command, commands of other publishers rejected
+        # steps under the safe command; commands of other publishers, or of publishers the
+        # graph never named, refused
         'safe_steps': int(outputs[last].safe_steps),
         'foreign_commands': int(outputs[last].foreign_commands),
+        'unverified_commands': int(outputs[last].unverified_commands),
         'recording_gaps': {t: g for t, g in gaps.items() if g},
     }
 
@@ -160,6 +163,7 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
         'late_ticks': arrays['late_ticks'],
         'safe_steps': arrays.get('safe_steps', 0),      # a recorded run's (none offline)
         'foreign_commands': arrays.get('foreign_commands', 0),
+        'unverified_commands': arrays.get('unverified_commands', 0),
         'recording_gaps': arrays['recording_gaps'],
         'window': scenario.estimator.window if scenario.estimator.type == 'lmbr' else None,
         **(_motor_figures(y, yd, first_fault) if scenario.plant_model == 'dc_motor' else {}),

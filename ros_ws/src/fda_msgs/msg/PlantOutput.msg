@@ -22,5 +22,9 @@ bool final                  # true on the last sample of the run (k == steps)
 uint8 command_mode          # how u_applied was chosen: one of the constants above
 uint64 safe_steps           # steps the safe command was applied so far (count)
 uint64 foreign_commands     # commands rejected so far because their publisher is not the
-                            # configured regulator node, or not yet known to the graph (count)
+                            # configured regulator node (count)
+uint64 unverified_commands  # commands dropped so far because the graph did not name their
+                            # publisher within the verification timeout (count); a command of
+                            # a publisher still being discovered waits for it, and counts here
+                            # only if it never is
 uint64 rejected_commands    # commands rejected so far as malformed: wrong number of inputs (count)

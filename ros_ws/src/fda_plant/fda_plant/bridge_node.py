@@ -27,6 +27,7 @@ from .errors import FdaError
 from .motor_driver_node import COMMANDS, DRIVER_QOS, JOINT_STATES
 from .ros_common import (RELIABLE, Param, declare, health_reporter, publisher, run_node,
                          subscription)
+from .safety import PendingCommands
 from .topics import COMMAND, PLANT_OUTPUT
 from .verified import VerifiedSubscription, command_sources
 
@@ -70,6 +71,9 @@ PARAMS = (
     Param('command_publisher', 'regulator',
           'node whose commands are sent to the driver (relative to the bridge\'s namespace, or '
           'absolute); commands of any other publisher are rejected and counted; empty: no check'),
+    Param('verify_timeout', 2.0,
+          'how long a command may wait for discovery to name its publisher before it is '
+          'dropped as unverified (s)', low=0.0, high=3600.0),
 )
 
 
@@ -99,6 +103,7 @@ class BridgeNode(Node):
         self.add_waitable(self.command_sub)
         self.sources = command_sources(self, p['command_publisher'],
                                        self.command_sub.topic_name)
+        self.pending = PendingCommands(self.sources, timeout=p['verify_timeout'])
         self._driver_listens = False
         self._state_topic = self.state_sub.topic_name
         self._expected = (p['expected_command_subscribers'], p['expected_state_subscribers'])
@@ -152,6 +157,7 @@ class BridgeNode(Node):
         out.deadline_misses = bridge.counters.deadline_misses
         out.late_ticks = bridge.counters.late_samples
         out.foreign_commands = self.sources.rejected
+        out.unverified_commands = self.sources.unknown
         self.output_pub.publish(out)
         volts = bridge.release_first(time.monotonic())
         if volts is not None:
@@ -159,11 +165,20 @@ class BridgeNode(Node):
 
     def on_command(self, msg: ControlCommand, gid: bytes | None = None) -> None:
         # gid None: called directly, not from DDS (tests); every DDS message brings its gid
-        if gid is not None and not self.sources.accept(gid):
+        verdict = True if gid is None else self.sources.verdict(gid)
+        if verdict is None:
+            # its publisher is still being discovered: held until the graph names it
+            self.pending.hold(msg, gid, time.monotonic())
+            return
+        if not verdict:
             self.get_logger().warn(
                 f'{self.sources.rejected} commands rejected: publisher not '
                 f'{self.sources.allowed}', throttle_duration_sec=5.0)
             return
+        self.apply_command(msg)
+
+    def apply_command(self, msg: ControlCommand) -> None:
+        """A command of the configured regulator: to the driver, clamped and slew-limited."""
         if self.bridge.command_lost:
             self.get_logger().info(f'commands back at step {msg.step}; resuming')
         u = msg.u[0] if len(msg.u) else math.nan
@@ -175,6 +190,9 @@ class BridgeNode(Node):
             self._send(volts)
 
     def on_timer(self) -> None:
+        if len(self.pending):
+            for msg in self.pending.resolve(time.monotonic()):
+                self.apply_command(msg)
         bridge = self.bridge
         was_stale = bridge.stale
         volts = bridge.stale_command(time.monotonic())
@@ -229,11 +247,13 @@ class BridgeNode(Node):
             level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
             message = f'step {b.step}, {speed} at {b.last_sent:.1f} V' + ''.join(
                 f', {p}' for p in problems)
-        if self.sources.rejected:
+        if self.sources.rejected or self.sources.unknown:
             level = max(level, DiagnosticStatus.WARN)
-            message += f', {self.sources.rejected} commands from other publishers rejected'
+            message += (f', {self.sources.rejected} commands from other publishers rejected, '
+                        f'{self.sources.unknown} of unverified publishers dropped')
         values = {k: v for k, v in vars(c).items() if k != 'reasons'}
         values['foreign_commands'] = self.sources.rejected
+        values['unverified_commands'] = self.sources.unknown
         values.update(step=b.step, voltage=f'{b.last_sent:.3f}', stale=b.stale)
         return level, message, values
 

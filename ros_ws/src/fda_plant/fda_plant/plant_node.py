@@ -23,7 +23,7 @@ from .build import make_plant
 from .loop import PlantLoop, Sample
 from .ros_common import (SCENARIO, Param, command_qos, declare, health_reporter, node_scenario,
                          publisher, run_node, stamp)
-from .safety import SAFE_COMMANDS
+from .safety import SAFE_COMMANDS, PendingCommands
 from .scenario import MODES
 from .topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
 from .verified import VerifiedSubscription, command_sources
@@ -49,6 +49,9 @@ PARAMS = (
     Param('safe_command', 'zero',
           'input applied while commands are lost: zero (0 within the actuator limits) or hold '
           '(the last command from the regulator)', choices=SAFE_COMMANDS),
+    Param('verify_timeout', 2.0,
+          'how long a command may wait for discovery to name its publisher before it is '
+          'dropped as unverified (s)', low=0.0, high=3600.0),
     Param('startup_timeout', 10.0,
           'watchdog: no command within this long after start-up is an ERROR on /diagnostics (s)',
           low=0.01, high=3600.0),
@@ -94,6 +97,7 @@ class PlantNode(Node):
         self.add_waitable(self.command_sub)
         self.sources = command_sources(self, p['command_publisher'],
                                        self.command_sub.topic_name)
+        self.pending = PendingCommands(self.sources, timeout=p['verify_timeout'])
         self.watch = {'deadline_missed': 0, 'liveliness_changes': 0, 'alive': 0,
                       'late': False, 'startup_missed': False, 'publishers': 0}
         self._startup_timer = self.create_timer(p['startup_timeout'], self.on_startup_timeout)
@@ -124,6 +128,9 @@ class PlantNode(Node):
 
     def on_poll(self) -> None:
         now = self.get_clock().now()
+        if len(self.pending):
+            for msg in self.pending.resolve(time.monotonic()):
+                self.apply_command(msg)
         publishers = self.command_sub.get_publisher_count()
         if publishers != self.watch['publishers']:
             # a regulator that stopped cleanly (or whose participant lease ran out) is unmatched
@@ -156,13 +163,22 @@ class PlantNode(Node):
 
     def on_command(self, msg: ControlCommand, gid: bytes | None = None) -> None:
         # gid None: called directly, not from DDS (tests); every DDS message brings its gid
-        if gid is not None and not self.sources.accept(gid):
+        verdict = True if gid is None else self.sources.verdict(gid)
+        if verdict is None:
+            # its publisher is still being discovered: held until the graph names it
+            self.pending.hold(msg, gid, time.monotonic())
+            return
+        if not verdict:
             if self.sources.rejected == 1 or self.sources.rejected % 1000 == 0:
                 self.get_logger().warn(
                     f'{self.sources.rejected} commands rejected: publisher not '
                     f'{self.sources.allowed} ({", ".join(sorted(self.sources.foreign_nodes))})')
                 self._publish_watch()
             return
+        self.apply_command(msg)
+
+    def apply_command(self, msg: ControlCommand) -> None:
+        """A command of the configured regulator: into the loop."""
         if not self._started:
             # no y(0) is out yet, so no regulator has answered one: not a command of this run
             self.loop.stale_commands += 1
@@ -230,10 +246,10 @@ class PlantNode(Node):
         elif w['late']:
             level, message = DiagnosticStatus.STALE, (
                 f'no command for more than {self.watch_deadline:g} s (deadline missed)')
-        elif src.rejected or self.loop.malformed_commands:
+        elif src.rejected or src.unknown or self.loop.malformed_commands:
             level, message = DiagnosticStatus.WARN, (
-                f'{src.rejected} commands from other publishers rejected, '
-                f'{self.loop.malformed_commands} malformed')
+                f'{src.rejected} commands from other publishers rejected, {src.unknown} of '
+                f'unverified publishers dropped, {self.loop.malformed_commands} malformed')
         else:
             level, message = DiagnosticStatus.OK, f'commands at step {loop.step}'
         return level, message, {
@@ -273,7 +289,7 @@ class PlantNode(Node):
             f'stale commands '
             f'{self.loop.stale_commands}, re-sent samples {self.resends}, safe steps '
             f'{self.loop.safe_steps}, rejected commands {self.sources.rejected} foreign + '
-            f'{self.loop.malformed_commands} malformed')
+            f'{self.sources.unknown} unverified + {self.loop.malformed_commands} malformed')
 
     def publish(self, sample: Sample) -> None:
         msg = self._msg
@@ -288,6 +304,7 @@ class PlantNode(Node):
         msg.command_mode = sample.command_mode
         msg.safe_steps = sample.safe_steps
         msg.foreign_commands = self.sources.rejected
+        msg.unverified_commands = self.sources.unknown
         msg.rejected_commands = self.loop.malformed_commands
         self.output_pub.publish(msg)
         # Ground truth after the output: off the lock-step chain (only the recorder reads it).
