@@ -34,7 +34,8 @@ regulator:
     layers: [2, 30, 30, 1]     # 2-30-30-1 MLP (section 4.1.1)
     inputs: ['y(k)', 'y(k-1)']
     activation: tanh
-    learning_rate: 0.15        # 3 steps of 0.15: the trajectories of 5 of 0.1 (docs/scenarios.md)
+    learning_rate: 0.1         # under noise 3 steps of 0.1, not 0.15: the corrective law then
+                               # stays bounded on 40 of 40 seeds (docs/scenarios.md, "4.1.5")
     steps_per_sample: 3        # back-propagation steps per new sample (not stated in the text)
   corrective:
     eta0: 0.5                  # section 4.1.1

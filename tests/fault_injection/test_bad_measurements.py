@@ -4,7 +4,9 @@ diverging estimator.
 Required: the detector flags a sensor fault, not a plant failure; the regulator holds a safe
 command and its estimator never sees the bad samples (weights stay finite); the loop resumes
 when the measurements return; no NaN or inf ever leaves the regulator as a command. A diverged
-estimator hands the plant back to the nominal controller and says so.
+estimator restarts on its recent window, reporting each restart; one that diverges again after
+its last restart (``regulator.supervisor.max_restarts``) hands the plant back to the nominal
+controller and says so.
 """
 from __future__ import annotations
 
@@ -165,7 +167,7 @@ def test_sensor_fault_of_a_healthy_plant_raises_no_alarm(detector, fault_ledger)
 # -- estimator divergence --------------------------------------------------------------------
 
 # a learning rate that overflows the weights on the first training step
-DIVERGING = BASE.replace('learning_rate: 0.1', 'learning_rate: 1.0e100')
+DIVERGING = BASE.replace('learning_rate: 0.1', 'learning_rate: 1.0e300')
 
 
 @pytest.mark.filterwarnings('ignore::RuntimeWarning')  # the overflow is the point
@@ -176,6 +178,9 @@ DIVERGING = BASE.replace('learning_rate: 0.1', 'learning_rate: 1.0e100')
 ], ids=['non-finite weights', 'u beyond the limits'])
 def test_diverging_estimator_falls_back_to_the_nominal_controller(fault_ledger, extra, reason):
     text = DIVERGING if not extra else BASE.split('regulator:')[0] + extra
+    text = text.replace('steps_per_sample: 5}', 'steps_per_sample: 5}, '
+                        'supervisor: {max_restarts: 3}').replace(
+        'divergence_steps: 3}', 'divergence_steps: 3}, supervisor: {max_restarts: 3}')
     scenario = parse_scenario(text)
     regulator = Regulator(scenario)
     clean = simulate(parse_scenario(BASE))
@@ -194,6 +199,13 @@ def test_diverging_estimator_falls_back_to_the_nominal_controller(fault_ledger, 
                         nan_to_actuator=nan_u, detail=regulator.fallback_reason[:80])
     assert nan_u == 0
     assert fallback and reason in regulator.fallback_reason
+    # the estimator restarted on its window first, each restart reported with its reason: at
+    # a rate of 1e300 the fresh fit on the window overflows too, which ends the restarts at
+    # once; beyond the limits it restarts until none is left (3 here)
+    restarts = [d.estimator_restarts for d in decisions]
+    assert restarts == sorted(restarts) and restarts[-1] == (3 if extra else 1)
+    assert reason in decisions[-1].restart_reason
+    assert all(d.estimator_restarts == restarts[-1] for d in decisions if d.step >= fallback[0])
     after = [d for d in decisions if d.step > fallback[0]]
     assert after and all(d.source == NOMINAL and d.law == 'nominal' for d in after)
     if extra:  # it drove the plant until its u(k) stayed beyond the limits
@@ -308,13 +320,15 @@ def test_graph_reports_the_estimator_fallback_as_error(tmp_path, fault_ledger):
               if 'regulator' in s.name and s.level == DiagnosticStatus.ERROR]
     values = dict((kv.key, kv.value) for kv in errors[-1].values) if errors else {}
     survived = bool(fallback) and bool(errors) and nan_commands == 0
-    fault_ledger.record('graph: estimator divergence (learning rate 1e100)', survived=survived,
+    fault_ledger.record('graph: estimator divergence (learning rate 1e300)', survived=survived,
                         nan_to_actuator=nan_commands,
                         detail=(errors[-1].message[:90] if errors else 'no ERROR'))
     assert nan_commands == 0
     assert fallback and fallback == list(range(fallback[0], 120))
     assert all(commands[k].source == NOMINAL for k in fallback)
     assert 'not finite' in states[119].fallback_reason
+    # a restart came first (its fresh fit on the window overflowed too), on the state topic
+    assert states[119].estimator_restarts == 1 and 'not finite' in states[119].restart_reason
     assert errors and 'nominal controller since' in errors[-1].message
     assert values['estimator_fallback_step'] == str(fallback[0])
 

@@ -49,6 +49,7 @@ def simulate(scenario: Scenario) -> dict:
     out['sensor_fault'] = np.zeros(n + 1, dtype=bool)
     out['held'] = np.zeros(n, dtype=bool)
     out['estimator_fallback'] = np.zeros(n, dtype=bool)
+    out['estimator_restarts'] = np.zeros(n, dtype=int)   # restarts so far, per step
     out['matched'] = [''] * (n + 1)
     out['residual'] = np.full(n + 1, np.nan)
     n_bank = len(diagnosis.names) if diagnosis else 0
@@ -94,6 +95,7 @@ def simulate(scenario: Scenario) -> dict:
         out['source'][k] = decision.source
         out['held'][k] = decision.sensor_fault
         out['estimator_fallback'][k] = decision.estimator_fallback
+        out['estimator_restarts'][k] = decision.estimator_restarts
         for key in ('estimator_output', 'estimator_error', 'sliding_surface', 'boundary_layer'):
             values = getattr(decision, key)
             if values:

@@ -197,11 +197,13 @@ def _regulator_figures(arrays: dict) -> dict:
     converged = arrays['convergence_step']
     searched = arrays['searched']
     iterations = arrays['search_iterations'][searched]
+    restarts = arrays['estimator_restarts']
     return {
         'emergency': arrays['emergency'],
         'estimator_start_step': start,
         'estimator_converged_step': converged if converged >= 0 else None,
         'estimator_rms_error': float(math.sqrt(np.mean(finite ** 2))) if finite.size else None,
+        'estimator_restarts': int(np.max(restarts)) if restarts.size else 0,
         'regulator_us_p50': round(float(np.percentile(micros, 50)), 1) if micros.size else None,
         'regulator_us_p99': round(float(np.percentile(micros, 99)), 1) if micros.size else None,
         # gradient search (3.10)-(3.15), over the steps it ran

@@ -20,3 +20,6 @@ bool sensor_fault           # y(k) unusable (NaN, inf, outside plant.output_rang
 bool estimator_fallback     # the on-line estimator diverged (non-finite weights or output, or
                             # its u(k) beyond the actuator limits too long): nominal control
 string fallback_reason      # why and at which step the fallback happened; empty while none
+uint32 estimator_restarts   # restarts of the on-line estimator so far: fresh weights fitted on
+                            # the recent window after it diverged (count)
+string restart_reason       # why and at which step the last restart came; empty while none

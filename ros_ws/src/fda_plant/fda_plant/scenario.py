@@ -10,7 +10,7 @@ import copy
 import math
 import pathlib
 import re
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
@@ -94,6 +94,19 @@ class SearchSpec:
 
 
 @dataclass(frozen=True)
+class SupervisorSpec:
+    """Supervision of the on-line estimator (``fda_regulator.supervisor``): when it must
+    restart from fresh weights on the recent window."""
+
+    innovation_factor: float = 4.0  # |e(k)| beyond this x its running RMS ... (0: test off)
+    innovation_steps: int = 3       # ... this many trained samples in a row: restart
+    innovation_memory: int = 50     # time constant of the running mean of e(k)^2 (samples)
+    settle_samples: int = 5         # samples after a start that only set that mean
+    restart_fits: int = 4           # fits (LM) or passes (back-propagation) on the window
+    max_restarts: int = 20          # then a divergence latches the nominal controller
+
+
+@dataclass(frozen=True)
 class CorrectiveSpec:
     eta0: float            # initial upper bound of the remaining uncertainty (plant units/s)
     epsilon: float         # boundary-layer margin (plant units/s)
@@ -172,6 +185,7 @@ class Scenario:
     plant_inputs: int = 1         # inputs of an 'expression' plant
     reference_r_per_output: tuple = ()  # one r(k) per output, when the file gives a list
     diagnosis: DiagnosisSpec = DiagnosisSpec()
+    supervisor: SupervisorSpec = SupervisorSpec()
     noise_bursts: tuple = ()  # (from, to, amplitude): uniform noise on y(from) ... y(to)
     motor: dict = field(default_factory=dict)  # DcMotorParams overrides of a dc_motor plant
     output_range: tuple = (-math.inf, math.inf)  # a healthy sensor's range of y (plant units)
@@ -220,6 +234,7 @@ DEFAULTS: dict[str, Any] = {
                        'd_estimate': 'finite_difference', 'd_range': [10.0, 220.0],
                        'eta0_from_output': False},
         'emergency': {'surface_bound': 1.0e4, 'saturation_steps': 20},
+        'supervisor': asdict(SupervisorSpec()),
     },
     'detector': {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5, 'evaluate_every': 1,
                  'forced_alarm_step': None, 'start_step': 0},
@@ -718,6 +733,8 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         eta0_from_output=f.boolean(cor['eta0_from_output'],
                                    'regulator.corrective.eta0_from_output'))
 
+    supervisor = _supervisor(regulator, f)
+
     det = raw['detector'] = f.mapping(raw['detector'], 'detector', DEFAULTS['detector'])
     detector_type = f.choice(det['type'], 'detector.type', DETECTORS)
     window = f.integer(det['window'], 'detector.window', low=1, high=100_000)
@@ -759,9 +776,28 @@ def _build(raw: dict, f: _Fields, path: str) -> Scenario:
         estimator=estimator, corrective=corrective, detector_type=detector_type,
         detector_window=window, detector_threshold=threshold, detector_every=every,
         forced_alarm_step=forced, detector_start_step=detector_start, diagnosis=diagnosis,
-        motor=motor,
+        supervisor=supervisor, motor=motor,
         output_range=output_range,
         sensor_faults=sensor_faults, raw=raw)
+
+
+def _supervisor(regulator: dict, f: _Fields) -> SupervisorSpec:
+    """``regulator.supervisor``: the estimator's restart rules (see SupervisorSpec)."""
+    sup = regulator['supervisor'] = f.mapping(regulator['supervisor'], 'regulator.supervisor',
+                                              DEFAULTS['regulator']['supervisor'])
+    where = 'regulator.supervisor.'
+    return SupervisorSpec(
+        innovation_factor=f.number(sup['innovation_factor'], where + 'innovation_factor',
+                                   nonnegative=True),
+        innovation_steps=f.integer(sup['innovation_steps'], where + 'innovation_steps', low=1,
+                                   high=100_000),
+        innovation_memory=f.integer(sup['innovation_memory'], where + 'innovation_memory',
+                                    low=1, high=10_000_000),
+        settle_samples=f.integer(sup['settle_samples'], where + 'settle_samples', low=1,
+                                 high=100_000),
+        restart_fits=f.integer(sup['restart_fits'], where + 'restart_fits', low=1, high=1000),
+        max_restarts=f.integer(sup['max_restarts'], where + 'max_restarts', low=0,
+                               high=1_000_000))
 
 
 def _sensor_faults(raw: dict, f: _Fields, n_outputs: int) -> tuple:

@@ -27,10 +27,15 @@ class OnlineMlp:
     seed : int
         Seed of the weight initialization: uniform in +-1/sqrt(fan_in), biases 0.
     activation : {'tanh', 'sigmoid'}
+    error_limit : float
+        Bound of the error |target - output| back-propagated in one step (output units; the
+        error reported is not clipped): a bounded step keeps the weights finite whatever a
+        sample holds.
     """
 
     def __init__(self, *, layers: Sequence[int], learning_rate: float,
-                 steps_per_sample: int = 1, seed: int = 0, activation: str = 'tanh') -> None:
+                 steps_per_sample: int = 1, seed: int = 0, activation: str = 'tanh',
+                 error_limit: float = math.inf) -> None:
         if len(layers) < 2 or any(n < 1 for n in layers):
             raise ValueError(f'layers must be at least two positive sizes, got {list(layers)}')
         if activation not in ACTIVATIONS:
@@ -40,6 +45,9 @@ class OnlineMlp:
         self.learning_rate = float(learning_rate)
         self.steps_per_sample = int(steps_per_sample)
         self.activation = activation
+        if not error_limit > 0:
+            raise ValueError(f'error_limit must be > 0, got {error_limit}')
+        self.error_limit = float(error_limit)
         pairs = list(zip(self.layers, self.layers[1:]))
         # One flat buffer holds every layer's [W | b] (bias as the last column), so a step's
         # update of a layer is one outer product, and the finiteness check is one reduction.
@@ -119,10 +127,13 @@ class OnlineMlp:
         first_error = None
         # The per-step hot path of the case-1 regulator: numpy's per-call cost, not the
         # arithmetic, is what a 2-30-30-1 net pays, so the calls are few and write in place.
+        limit = self.error_limit
         for _ in range(self.steps_per_sample):
             error = subtract(target, self._forward(x))
             if first_error is None:
                 first_error = error
+            if not all(abs(e) <= limit for e in error.tolist()):  # rare: plain floats first
+                error = np.minimum(np.maximum(error, -limit), limit)
             # lr folded into delta: each layer's step is W -= outer(lr * delta, [input, 1])
             delta = multiply(error, minus_lr)
             for i in range(last, 0, -1):

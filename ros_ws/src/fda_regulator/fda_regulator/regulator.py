@@ -26,6 +26,7 @@ from fda_plant.errors import FdaError, ScenarioError
 
 from .nominal import NnNominalController, make_nominal
 from .search import InputMap, search_control
+from .supervisor import RESTART_SEED_STRIDE, EstimatorSupervisor, PatternWindow
 
 NOMINAL, POST_FAILURE, REGULATOR = 0, 1, 2  # ControlCommand source constants
 # DiagnosisStatus constants (chapter VI)
@@ -55,6 +56,8 @@ class Decision:
     sensor_fault: bool = False       # y(k) unusable: the last command held, nothing trained
     estimator_fallback: bool = False  # the estimator diverged: the nominal controller drives
     fallback_reason: str = ''
+    estimator_restarts: int = 0      # restarts of the on-line estimator so far (count)
+    restart_reason: str = ''         # why and at which step the last one came
 
 
 class Regulator:
@@ -89,12 +92,15 @@ class Regulator:
         self.sensor_fault_steps = 0
         self._clean_steps = depth
         self._last_source = NOMINAL
-        # estimator divergence: non-finite weights or output, or its u(k) beyond the actuator
-        # limits divergence_steps steps in a row (0: that test off) -> the nominal controller
-        self.divergence_steps = spec.divergence_steps
+        # estimator divergence (non-finite numbers, u(k) beyond the actuator limits
+        # divergence_steps steps in a row, the innovation test): a restart on the recent
+        # window; with no restart left, the nominal controller (latched)
+        self.supervisor = EstimatorSupervisor(scenario.supervisor,
+                                              divergence_steps=spec.divergence_steps,
+                                              u_limits=scenario.u_limits)
+        self._patterns: list = []   # back-propagation: each network's recent patterns
         self.fallback_reason = ''
         self.fallback_step = -1
-        self._beyond_run = 0
         self.blocked_commands = 0   # non-finite commands replaced before leaving the regulator
         # estimator inputs: at offset 0 for nfy(k+1) (u(k) the candidate), offset 1 to train
         self.estimator_inputs = [InputMap(group, nu) for group in spec.inputs]
@@ -116,6 +122,7 @@ class Regulator:
         self.emergency_step = -1
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
         self._action_controllers = []
+        self._recognized = ''       # the bank model of the last ANTICIPATED status (chapter VI)
         self.post_failure_actions = self._post_failure_actions(scenario)
         self._warm_up()
 
@@ -185,7 +192,9 @@ class Regulator:
         return getattr(self.nominal_model, 'input_expressions', ()) + getattr(
             self.nominal, 'input_expressions', ())
 
-    def _start_estimator(self, step: int, y: np.ndarray) -> None:
+    def _new_estimators(self, seed: int) -> list:
+        """Fresh networks, one per controlled output (or one shared), network i seeded by
+        ``seed + i``."""
         spec = self.estimator_spec
         n_nets = 1 if spec.shared else len(self.controlled)
         if spec.type == 'lmbr':
@@ -198,17 +207,22 @@ class Regulator:
                                   challenge_collapsed=spec.challenge_collapsed)
             # fitted from its first sample on (the window fills while it learns); it drives
             # u(k) once ``warmup`` samples are in
-            self.estimators = [WindowEstimator(layers=spec.layers, window=spec.window,
-                                               seed=self.scenario.seed + i, options=options,
-                                               min_samples=1)
-                               for i in range(n_nets)]
-        else:
-            # One estimator per controlled output (or one shared), seeded by the run's seed.
-            self.estimators = [OnlineMlp(layers=spec.layers, learning_rate=spec.learning_rate,
-                                         steps_per_sample=spec.steps_per_sample,
-                                         seed=self.scenario.seed + i,
-                                         activation=spec.activation)
-                               for i in range(n_nets)]
+            return [WindowEstimator(layers=spec.layers, window=spec.window, seed=seed + i,
+                                    options=options, min_samples=1) for i in range(n_nets)]
+        # An error beyond twice the output bound says nothing about a failure the plant
+        # survives, and back-propagated it overflows the weights: the step is clipped there.
+        return [OnlineMlp(layers=spec.layers, learning_rate=spec.learning_rate,
+                          steps_per_sample=spec.steps_per_sample, seed=seed + i,
+                          activation=spec.activation,
+                          error_limit=2.0 * self.scenario.output_limit)
+                for i in range(n_nets)]
+
+    def _start_estimator(self, step: int, y: np.ndarray) -> None:
+        spec = self.estimator_spec
+        self.estimators = self._new_estimators(self.scenario.seed)
+        self._patterns = ([PatternWindow(spec.window) for _ in self.estimators]
+                          if spec.type == 'backprop' else [])
+        self.supervisor.start()
         if self.law == 'corrective':
             c = self.scenario.corrective
             self.corrective = []
@@ -222,7 +236,7 @@ class Regulator:
                 self.corrective.append(CorrectiveLaw(params, a=self.a, dt=self.dt))
         self.estimator_start_step = step
         self._target_block, self._block_target, self._first_block = [], None, True
-        self.fallback_reason, self._beyond_run = '', 0   # a fresh estimator
+        self.fallback_reason = ''   # a fresh estimator
         if self.first_estimator_step < 0:
             self.first_estimator_step = step
         self.samples_seen = 0
@@ -295,12 +309,38 @@ class Regulator:
         return self.y_desired[min(max(k, 0), len(self.y_desired) - 1)]
 
     def _diverge(self, k: int, why: str) -> None:
-        """The estimator diverged: the nominal controller takes over (latched until a fresh
-        estimator starts), and the emergency says so."""
+        """The estimator diverged with no restart left: the nominal controller takes over
+        (latched until a fresh estimator starts), and the emergency says so."""
         if not self.fallback_reason:
             self.fallback_reason, self.fallback_step = f'{why} at step {k}', k
         if self.estimator_diverged_step < 0:
             self.estimator_diverged_step = k
+
+    def _restart_estimators(self, k: int, why: str) -> bool:
+        """Replace the diverged estimator by fresh networks fitted on the recent window
+        (:mod:`fda_regulator.supervisor`); False (and the nominal fallback) when no restart
+        is left."""
+        supervisor = self.supervisor
+        if supervisor.exhausted:
+            self._diverge(k, why)
+            return False
+        supervisor.restarted(k, why)
+        fresh = self._new_estimators(self.scenario.seed
+                                     + RESTART_SEED_STRIDE * supervisor.restarts)
+        fits = supervisor.spec.restart_fits
+        for i, net in enumerate(fresh):
+            if isinstance(net, WindowEstimator):
+                xs, ts = self.estimators[i].samples()
+                for x, t in zip(xs.copy(), ts.copy()):
+                    net.add(x, t)
+                for _ in range(fits):
+                    net.fit()
+            else:
+                for _ in range(fits):
+                    for x, t in self._patterns[i]:
+                        net.train(x, t)
+        self.estimators = fresh
+        return True
 
     def _observe(self, y) -> np.ndarray:
         """Take y(k) into every history: the nominal controller's, the post-failure
@@ -345,6 +385,9 @@ class Regulator:
             unanticipated = status == STATUS_UNANTICIPATED
             if status == STATUS_ANTICIPATED:
                 action = self.post_failure_actions.get(matched)
+                self._recognized = matched
+            elif not unanticipated:
+                self._recognized = ''   # nominal again, or a false alarm
             if not unanticipated:
                 self.estimators = self.corrective = None  # a fresh one on the next entry
         if unanticipated and self.law != 'nominal' and self.estimators is None:
@@ -366,7 +409,9 @@ class Regulator:
             u = self._accommodate(k, y, yd, yd_next, surface, decision)
         u = np.asarray(u, dtype=float)
         if decision.source == REGULATOR:
-            self._watch_divergence(k, u)
+            why = self.supervisor.check_command(u)
+            if why:
+                self._restart_estimators(k, why)
         if not _all_finite(u):
             # No NaN or inf ever leaves the regulator: the nominal law, else the last command.
             self.blocked_commands += 1
@@ -377,6 +422,8 @@ class Regulator:
             decision.source, decision.law = NOMINAL, 'nominal'
         decision.estimator_fallback = bool(self.fallback_reason)
         decision.fallback_reason = self.fallback_reason
+        decision.estimator_restarts = self.supervisor.restarts
+        decision.restart_reason = self.supervisor.last_reason
         # The actuator limits bind the command here already: the plant would clip it anyway, and
         # the nominal prediction behind fy(k+1) must use the u the plant really applies, or the
         # estimator learns the clipping as a failure.
@@ -387,15 +434,6 @@ class Regulator:
         self.history.u.appendleft(decision.u.copy())
         decision.compute_time = time.perf_counter() - start
         return decision
-
-    def _watch_divergence(self, k: int, u: np.ndarray) -> None:
-        """The regulator's u(k) beyond the actuator limits ``divergence_steps`` steps in a row
-        (or not finite): its estimator has diverged."""
-        low, high = self.u_limits
-        beyond = any(not low <= v <= high for v in u.tolist())   # NaN counts as beyond
-        self._beyond_run = self._beyond_run + 1 if beyond else 0
-        if self.divergence_steps and self._beyond_run >= self.divergence_steps:
-            self._diverge(k, f'|u| beyond the actuator limits for {self._beyond_run} steps')
 
     def _free_gain(self):
         return getattr(self.nominal_model, 'free_gain', None)
@@ -445,6 +483,7 @@ class Regulator:
                     net.fit()
             else:
                 errors.extend(net.train(x, target).tolist())
+                self._patterns[i].add(x, target)
         self.samples_seen += 1
         return errors
 
@@ -497,15 +536,13 @@ class Regulator:
         if self.samples_seen < self.estimator_spec.warmup:
             # Section 4.2.1: the search starts once the window holds its j samples.
             decision.estimator_error = errors
-            return u_nominal
-        held_estimate, _ = self._estimate(k, self._held_u())
-        estimates = held_estimate.tolist()
-        if not all(map(math.isfinite, estimates + errors)) or not all(
-                _finite(net) for net in self.estimators):
+            return self._warm_up_command(yd_next, yd, u_nominal, decision)
+        held_estimate = self._supervised_estimate(k, errors)
+        if held_estimate is None:
             # A diverged estimator must not reach the actuator: the nominal law takes over.
-            self._diverge(k, 'estimator weights or output not finite')
             decision.estimator_fallback = True
             return u_nominal
+        estimates = held_estimate.tolist()
         decision.estimator_error = errors
         decision.source = REGULATOR
         decision.law = self.law
@@ -530,6 +567,35 @@ class Regulator:
         decision.convergence_step = self.corrective[0].convergence_step
         decision.converged = decision.convergence_step >= 0
         return u
+
+    def _warm_up_command(self, yd_next, yd, u_nominal, decision) -> np.ndarray:
+        """What drives the plant while the estimator collects its first samples: after an
+        anticipated failure (chapter VI) the post-failure action of the model recognized last,
+        which held the plant until now and is still the best known model of it; else the
+        nominal controller."""
+        action = self.post_failure_actions.get(self._recognized)
+        if action is None:
+            return u_nominal
+        decision.source, decision.law = POST_FAILURE, f'post_failure:{self._recognized}'
+        return action(yd_next, yd)
+
+    def _supervised_estimate(self, k: int, errors: list):
+        """nfy(k+1) at u(k-1), shape (n_c,), from an estimator the supervisor passed: one
+        that diverged (non-finite numbers, the innovation test on ``errors``) is first
+        restarted on its window. None when it diverged with no restart left."""
+        held_estimate, _ = self._estimate(k, self._held_u())
+        why = self.supervisor.check_numbers(held_estimate.tolist() + errors, self.estimators)
+        if not why and errors:
+            why = self.supervisor.trained(errors)
+        if not why:
+            return held_estimate
+        if not self._restart_estimators(k, why):
+            return None
+        held_estimate, _ = self._estimate(k, self._held_u())
+        if self.supervisor.check_numbers(held_estimate.tolist(), self.estimators):
+            self._diverge(k, why)   # not even a fresh fit on the window is finite
+            return None
+        return held_estimate
 
     def _held_u(self) -> np.ndarray:
         return self.history.u[0]
@@ -579,9 +645,3 @@ class Regulator:
 def _all_finite(values: np.ndarray) -> bool:
     """No NaN or inf in a small 1-d array (a tenth of np.all(np.isfinite()) at this size)."""
     return all(map(math.isfinite, values.tolist()))
-
-
-def _finite(net) -> bool:
-    """All weights of an on-line estimator (back-propagation MLP or LM window) finite."""
-    finite = getattr(net, 'finite', None) or net.network.finite
-    return bool(finite())

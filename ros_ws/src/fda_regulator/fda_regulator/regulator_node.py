@@ -51,6 +51,7 @@ class RegulatorNode(Node):
         self.emergency_pub = publisher(self, DiagnosticStatus, EMERGENCY)
         self._emergency_sent = ''
         self._fallback_sent = ''
+        self._restarts_sent = 0
         self._held = False
         self.malformed = 0  # samples not of the plant's shape, or past the run: dropped
         self._shape = (self.regulator.model.n_outputs, self.regulator.model.n_inputs)
@@ -165,8 +166,15 @@ class RegulatorNode(Node):
         st.sensor_fault = d.sensor_fault
         st.estimator_fallback = d.estimator_fallback
         st.fallback_reason = d.fallback_reason
+        st.estimator_restarts = d.estimator_restarts
+        st.restart_reason = d.restart_reason
         self.state_pub.publish(st)
-        changed = d.sensor_fault != self._held or d.fallback_reason != self._fallback_sent
+        changed = (d.sensor_fault != self._held or d.fallback_reason != self._fallback_sent
+                   or d.estimator_restarts != self._restarts_sent)
+        if d.estimator_restarts != self._restarts_sent:
+            self._restarts_sent = d.estimator_restarts
+            self.get_logger().warning(f'estimator restart {d.estimator_restarts}: '
+                                      f'{d.restart_reason}')
         if d.sensor_fault != self._held:
             self._held = d.sensor_fault
             if d.sensor_fault:   # (rclpy wants one severity per call site)
@@ -189,7 +197,8 @@ class RegulatorNode(Node):
 
     def _health(self) -> tuple:
         """/diagnostics (through ros_common.health_reporter): ERROR in an emergency (an
-        estimator divergence is one), WARN while a sensor fault holds the command, else OK."""
+        estimator divergence with no restart left is one), WARN while a sensor fault holds the
+        command or once the estimator has restarted, else OK."""
         reg = self.regulator
         reason = reg.emergency_reason
         if reason:
@@ -200,6 +209,10 @@ class RegulatorNode(Node):
         elif self._held:
             level, message = DiagnosticStatus.WARN, (
                 f'sensor fault at step {self.next_step - 1}: holding the last command')
+        elif reg.supervisor.restarts:
+            level, message = DiagnosticStatus.WARN, (
+                f'estimator restarted {reg.supervisor.restarts} times, the last: '
+                f'{reg.supervisor.last_reason}')
         else:
             level, message = DiagnosticStatus.OK, f'law {reg.law}, step {self.next_step}'
         return level, message, {
@@ -207,6 +220,8 @@ class RegulatorNode(Node):
             'estimator_start_step': reg.estimator_start_step,
             'emergency_step': reg.emergency_step,
             'estimator_fallback_step': reg.fallback_step,
+            'estimator_restarts': reg.supervisor.restarts,
+            'last_restart_step': reg.supervisor.last_step,
             'sensor_fault_steps': reg.sensor_fault_steps,
             'blocked_commands': reg.blocked_commands, 'malformed_samples': self.malformed}
 
