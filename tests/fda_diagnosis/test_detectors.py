@@ -59,3 +59,17 @@ def test_chapter_5_absolute_value_instead_of_the_square(kind):
     assert np.isnan(metrics[3])
     np.testing.assert_allclose(metrics[4:], [60.0, 160.0], rtol=1e-12)   # mean |e|, not e^2
     assert det.update(6, [1200.0], [1200.0]).first_alarm_step == 5
+
+
+@pytest.mark.parametrize('kind,alarms', [('tracking_mse', False), ('residual_mse', True)])
+def test_a_sample_of_a_held_input_is_left_out_of_the_tracking_window(kind, alarms):
+    # Real time: y(3) came from u(1) held over a missed deadline. Its tracking error (1.0 here)
+    # is the schedule's, not a failure's: (3.57) leaves it out and holds its last decision (by
+    # hand: at k = 4 the window holds y(2) and y(4): Psi = 0). (6.1)'s ny(3) is predicted from
+    # the held input, so a residual of 1.0 is the plant's and counts: Psi = 1/2 > 0.1 at 3, 4.
+    det = make_detector(kind=kind, window=2, threshold=0.1, evaluate_every=1)
+    held = [False, False, False, True, False]
+    out = [det.update(k, [1.0 if k == 3 else 0.0], [0.0], input_held=h)
+           for k, h in enumerate(held)]
+    assert out[3].alarm is alarms and out[3].measurement == 0 and out[3].sensor_fault_steps == 0
+    assert out[4].alarm is alarms

@@ -65,6 +65,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument('--seed', type=int, default=None, help='override the seed')
     ap.add_argument('--steps', type=int, default=None, help='override the number of steps')
     ap.add_argument('--no-plots', action='store_true', help='skip plots/*.png')
+    ap.add_argument('--no-saving', action='store_true',
+                    help='chapter VI: skip the offline timing of what the bank saves '
+                         '(compute_saving_vs_unanticipated: 14 offline runs)')
     ap.add_argument('--no-bank', action='store_true',
                     help='diagnosis without the post-failure bank: every alarm unanticipated')
     ap.add_argument('--timeout', type=float, default=None,
@@ -186,7 +189,7 @@ def execute(args: argparse.Namespace) -> int:
         return code or 1
     arrays = run_arrays(bag)
     baseline = None
-    if diagnosis and scenario.diagnosis.use_bank:
+    if diagnosis and scenario.diagnosis.use_bank and not args.no_saving:
         # the cost the bank saves, against the same scenario with every alarm unanticipated
         from .simulate import compute_saving
         baseline = compute_saving(scenario)

@@ -65,7 +65,8 @@ class DetectorNode(Node):
             if msg.step == self.next_step - 1:
                 self._answer.repeat(received_ns)
             return
-        detection, y_desired = self.evaluate(msg.step, msg.y, msg.u_applied)
+        detection, y_desired = self.evaluate(msg.step, msg.y, msg.u_applied,
+                                             input_held=msg.command_mode == PlantOutput.HELD)
         if detection is None:
             return
         self.next_step = msg.step + 1
@@ -81,10 +82,11 @@ class DetectorNode(Node):
         out.sensor_fault_steps = detection.sensor_fault_steps
         self._answer.publish(out)
 
-    def evaluate(self, k: int, y, u_applied):
+    def evaluate(self, k: int, y, u_applied, *, input_held: bool = False):
         """The detection of step k from the sample's y(k) and u(k-1), and the y_d(k) (or ny(k))
         it compared with; (None, None) for a malformed sample, which is dropped and counted
-        (only a broken publisher sends one: the plant's samples have the plant's shape)."""
+        (only a broken publisher sends one: the plant's samples have the plant's shape).
+        ``input_held``: u(k-1) was held over a missed deadline (see the detector's update)."""
         y = np.asarray(y, dtype=float)
         u_applied = np.asarray(u_applied, dtype=float)
         if (y.shape != (self.shape[0],) or u_applied.shape != (self.shape[1],)
@@ -95,7 +97,8 @@ class DetectorNode(Node):
         if self.predictor is not None:
             usable = measurement_status(y, self.output_range) == MEASUREMENT_OK
             y_desired = self.predictor.update(y, u_applied, usable=usable)
-        return self.detector.update(k, y[self.channels], y_desired[self.channels]), y_desired
+        return self.detector.update(k, y[self.channels], y_desired[self.channels],
+                                    input_held=input_held), y_desired
 
 
 def main(args=None) -> None:

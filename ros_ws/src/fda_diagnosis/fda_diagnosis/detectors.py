@@ -64,6 +64,8 @@ class TrackingMseDetector:
                  absolute: bool = False, output_range: tuple | None = None,
                  start_step: int = 0) -> None:
         self.name = name
+        # (6.1) compares y(k) with ny(k), predicted from the input the plant applied
+        self.residual = name.startswith('residual')
         self.start_step = start_step
         self.absolute = absolute  # chapter V: |e| instead of e^2
         self.output_range = output_range
@@ -79,8 +81,14 @@ class TrackingMseDetector:
         self._count = 0
         self._last = Detection(step=-1, alarm=False, metric=float('nan'), first_alarm_step=-1)
 
-    def update(self, step: int, y, y_desired) -> Detection:
-        """Take y(k) and y_d(k) (arrays of shape (n_outputs,)) and decide for step k."""
+    def update(self, step: int, y, y_desired, *, input_held: bool = False) -> Detection:
+        """Take y(k) and y_d(k) (arrays of shape (n_outputs,)) and decide for step k.
+
+        ``input_held``: y(k) came from an input the plant held over a missed real-time deadline
+        (``PlantOutput.command_mode`` HELD). The tracking error (3.57) of such a sample shows
+        the schedule's deviation, counted as a deadline miss, not the plant's: it is left out
+        of the window and the last decision holds. A residual (6.1) keeps it, since ny(k) is
+        predicted from the input the plant really applied."""
         if step < self.start_step:
             self._last = dataclasses.replace(self._last, step=step)
             return self._forced(step)
@@ -93,6 +101,8 @@ class TrackingMseDetector:
             if not np.all(np.isfinite(np.asarray(y_desired, dtype=float))):
                 # no usable comparison (a nominal prediction still made from a bad sample)
                 return self._hold(step, MEASUREMENT_OK)
+        if input_held and not self.residual:
+            return self._hold(step, MEASUREMENT_OK)
         err = np.asarray(y_desired, dtype=float) - np.asarray(y, dtype=float)
         sq = float(np.abs(err).sum()) if self.absolute else float(np.dot(err, err))
         if not np.isfinite(sq):

@@ -41,6 +41,7 @@ class RegulatorNode(Node):
         # chapter VI: the diagnosis of step k picks the source (it implies the fault status)
         self.diagnosed = scenario.diagnosis.enabled
         self._diagnoses: dict[int, tuple] = {}
+        self._newest_diagnosis = (-1, 0, '')   # (step, status, matched) of the newest one in
         self._last_diagnosis = (0, '')
         self._command = ControlCommand()
         self._state = RegulatorState()
@@ -91,8 +92,15 @@ class RegulatorNode(Node):
             self.try_step()
 
     def on_diagnosis(self, msg: DiagnosisStatus) -> None:
-        if self.next_step <= msg.step < self.steps:
-            self._diagnoses[msg.step] = (int(msg.status), msg.matched_model)
+        if msg.step >= self.steps:
+            return   # no step of this run left to act on: only a broken publisher sends it
+        diagnosis = (int(msg.status), msg.matched_model)
+        # in real time the regulator has answered y(k) before the diagnosis of k arrives: that
+        # diagnosis is the newest one for the next step (the documented one-step delay)
+        if msg.step > self._newest_diagnosis[0]:
+            self._newest_diagnosis = (msg.step, *diagnosis)
+        if msg.step >= self.next_step:
+            self._diagnoses[msg.step] = diagnosis
             self.try_step()
 
     def _statuses_connected(self) -> bool:
@@ -127,8 +135,10 @@ class RegulatorNode(Node):
         self._outputs = {s: m for s, m in self._outputs.items() if s > k}
         self._alarms = {s: a for s, a in self._alarms.items() if s > k}
         if self.diagnosed:
-            # a diagnosis not in (real time without waiting): the last one still holds
-            self._last_diagnosis = self._diagnoses.get(k, self._last_diagnosis)
+            # a diagnosis not in (real time without waiting): the newest one holds
+            newest = self._newest_diagnosis
+            self._last_diagnosis = self._diagnoses.get(
+                k, newest[1:] if newest[0] >= 0 else self._last_diagnosis)
             status, matched = self._last_diagnosis
             self._diagnoses = {s: d for s, d in self._diagnoses.items() if s > k}
             decision = self.regulator.decide(k, output.y, alarm, status=status, matched=matched,
