@@ -9,6 +9,9 @@
 #   scripts/bench.sh tune      [--steps N] [--points P]   tune.sh scorer: steps x points/s per core
 #   scripts/bench.sh motor     [--scenario S] [--law L] [--steps N]  chapter V hardware mode at 100 Hz
 #        (bridge, driver, regulator as processes): deadline misses vs bare timer late ticks
+#   scripts/bench.sh robustness [--quick] [--seeds N] [--kernels default,Sandybridge,Prescott]
+#        every accommodated scenario x documented law: bounded seeds and RMS after the first
+#        fault under each OpenBLAS kernel (OPENBLAS_CORETYPE set in its subprocesses only)
 #   scripts/bench.sh all       graph and realtime
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)

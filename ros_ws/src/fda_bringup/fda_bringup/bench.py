@@ -684,6 +684,9 @@ def main(argv=None) -> int:
     if argv[:1] == ['_timer']:     # bench motor's concurrent bare timer: prints its late fraction
         print(bare_timer_late_fraction(float(argv[1]), int(argv[2])))
         return 0
+    if argv[:1] == ['robustness']:  # its own options (fda_bringup.robustness)
+        from .robustness import main as robustness
+        return robustness(argv[1:])
     ap = argparse.ArgumentParser(prog='bench.sh', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest='what', required=True)
@@ -719,6 +722,8 @@ def main(argv=None) -> int:
     t.add_argument('--steps', type=int, default=20000)
     t.add_argument('--points', type=int, default=64)
     t.add_argument('--repeats', type=int, default=3)
+    sub.add_parser('robustness', help='bounded seeds and RMS of every accommodated scenario x '
+                   'law under several OpenBLAS kernels (--quick, --seeds N, --kernels K,...)')
     m = sub.add_parser('motor', help='hardware mode at 100 Hz: deadline misses vs bare timer')
     m.add_argument('--scenario', default='s5_2_constant_1200rpm')
     m.add_argument('--law', default='first', choices=('nominal', 'first', 'corrective'))
