@@ -1,5 +1,8 @@
 # Section 4.2.1: the consecutive abrupt failures of 4.1.2.1, treated as case 2 (the estimator is
-# not told the failure ignores u(k)). 10-sample window: "some 10-sample runs lose control".
+# not told the failure ignores u(k)), with a 10-sample window. The text (4.2.4) says some of its
+# 10-sample runs lose control; none of ours does (0 of seeds 0-9, with our first LM fits and with
+# trainbr's), and 20 samples track only a few % better here: docs/reproduction.md, rows
+# 4.2.1-window10-control and 4.2.1-window20 (known deviations, docs/scenarios.md).
 name: s4_2_1_window10_abrupt
 section: '4.2.1'
 description: "Case 2, example 1: the consecutive abrupt failures of 4.1.2.1 handled without prior knowledge; 3-2-1 LM-BR estimator on a 10-sample window (Figs. 4.40-4.42). Run length not given, 800 steps."

@@ -4,6 +4,7 @@ import re
 import subprocess
 
 from fda_bringup.reproduce import EXPERIMENTS
+from fda_bringup.reproduction_inputs import inputs_digest, recorded_digest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
@@ -36,4 +37,5 @@ def test_quick_reproduction_passes_and_links_existing_figures(tmp_path):
         for target in targets:
             assert target.endswith('.png') and (report.parent / target).is_file(), target
     assert f'{len(quick)} pass / 0 fail' in text
+    assert recorded_digest(text) == inputs_digest(ROOT)[0]  # what the staleness test compares
     assert '0 fail' in proc.stdout

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 from fda_diagnosis.detectors import scenario_detector
-from fda_diagnosis.diagnosis import DiagnosisCore
+from fda_diagnosis.diagnosis import UNANTICIPATED, DiagnosisCore
 from fda_plant.build import make_plant, make_reference
 from fda_plant.loop import PlantLoop
 from fda_plant.scenario import Scenario
@@ -110,39 +110,62 @@ def simulate(scenario: Scenario) -> dict:
     return out
 
 
-def compute_saving(scenario: Scenario, *, repeats: int = 3) -> dict:
+def compute_saving(scenario: Scenario, *, repeats: int = 7) -> dict:
     """What the post-failure bank saves (section 6.2.1.1): the regulator's compute from the
     first alarm on, with the bank and with it disabled (every alarm unanticipated), both runs
-    offline on this machine; per step the least of ``repeats`` identical runs, against noise.
+    offline on this machine.
 
-    Returns the ``summary.json`` keys ``compute_saving_vs_unanticipated`` (1 - with / without),
+    The timing measures the same work both ways and holds from run to run: a lock-step run is
+    bit-identical every time, so step k does the same work in each of ``repeats`` repeats and
+    its cost is the least of its timings (load and scheduling only ever add time); and the two
+    runs alternate (bank, baseline, baseline, bank, ...), so a slow stretch of a shared machine
+    falls on both alike. Timed one after the other (three runs each) the saving came out -14 %
+    on one machine; alternated, 7 repeats, 0.33-0.40 on a loaded 2-core VM.
+
+    Returns the ``summary.json`` keys ``compute_saving_vs_unanticipated`` (1 - with / without,
+    every step from the alarm on), ``online_compute_saving_vs_unanticipated`` (the same over
+    the UNANTICIPATED steps only: the cost the text counts, its diagnosis and post-failure
+    actions being "ignorable"), ``regulator_compute_s_offline`` and
+    ``regulator_compute_s_baseline`` (the two totals, s), ``compute_repeats``,
     ``unanticipated_steps`` and ``unanticipated_steps_baseline`` (steps driven by the on-line
-    regulator), ``step_saving_vs_unanticipated`` (1 - their ratio) and ``baseline_bounded``.
+    regulator, warm-up included), ``step_saving_vs_unanticipated`` (1 - their ratio, exact) and
+    ``baseline_bounded``.
     """
     import dataclasses
 
-    def timed(s):
-        runs = [simulate(s) for _ in range(max(1, repeats))]
-        times = np.min([r['compute_time'] for r in runs], axis=0)
-        return runs[0], times
-    with_bank, t_bank = timed(scenario)
     baseline = dataclasses.replace(
         scenario, diagnosis=dataclasses.replace(scenario.diagnosis, use_bank=False))
-    without, t_base = timed(baseline)
+    pair = (scenario, baseline)
+    runs, times = [None, None], [[], []]
+    repeats = max(1, repeats)
+    for r in range(repeats):
+        for i in ((0, 1) if r % 2 == 0 else (1, 0)):
+            out = simulate(pair[i])
+            if runs[i] is None:
+                runs[i] = out
+            times[i].append(out['compute_time'])
+    with_bank, without = runs
     first = without['first_alarm_step']
     if first < 0:
         return {'compute_saving_vs_unanticipated': None}
-    cost, base = float(t_bank[first:].sum()), float(t_base[first:].sum())
+    t_bank, t_base = (np.min(t, axis=0)[first:] for t in times)
     # steps the diagnosis handed to the on-line regulator (UNANTICIPATED), warm-up included
-    steps = int(np.count_nonzero(with_bank['status'][first:-1] == 2))
-    base_steps = int(np.count_nonzero(without['status'][first:-1] == 2))
+    online = with_bank['status'][first:-1] == UNANTICIPATED
+    online_base = without['status'][first:-1] == UNANTICIPATED
+    steps, base_steps = int(np.count_nonzero(online)), int(np.count_nonzero(online_base))
+
+    def saving(cost, base):
+        return round(1.0 - cost / base, 4) if base > 0 else None
+    cost, base = float(t_bank.sum()), float(t_base.sum())
     return {
-        'compute_saving_vs_unanticipated': round(1.0 - cost / base, 4) if base > 0 else None,
+        'compute_saving_vs_unanticipated': saving(cost, base),
+        'online_compute_saving_vs_unanticipated': saving(float(t_bank[online].sum()),
+                                                         float(t_base[online_base].sum())),
         'regulator_compute_s_offline': round(cost, 6),
         'regulator_compute_s_baseline': round(base, 6),
+        'compute_repeats': repeats,
         'unanticipated_steps': steps,
         'unanticipated_steps_baseline': base_steps,
-        'step_saving_vs_unanticipated': round(1.0 - steps / base_steps, 4) if base_steps
-        else None,
+        'step_saving_vs_unanticipated': saving(steps, base_steps),
         'baseline_bounded': bool(np.all(np.abs(without['y']) < scenario.output_limit)),
     }
