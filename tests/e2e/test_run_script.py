@@ -2,6 +2,7 @@
 import json
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import time
@@ -28,6 +29,10 @@ def test_4_1_2_1_nominal_goes_unbounded_after_about_230_processes(tmp_path):
     assert summary['bounded'] is False
     assert 220 <= summary['first_out_of_bounds_step'] <= 240  # text: "after time step 230"
     assert summary['first_alarm_step'] == 21  # first failure at T1 = 20
+    # Lock-step: the plant applies its safe command only after command_loss_periods (10)
+    # re-send timeouts (1 s each) without the command of a step, a 10 s silence of the
+    # regulator; in a run whose commands all come there is none (README "Plant-side safety")
+    assert summary['safe_steps'] == 0
     assert (out / 'bag' / 'metadata.yaml').is_file()
     assert {p.name for p in (out / 'logs').iterdir()} == {
         'plant.log', 'detector.log', 'regulator.log', 'recorder.log'}
@@ -155,9 +160,23 @@ def test_each_case_2_to_4_scenario_runs_briefly(tmp_path, index, name):
     run_sh('--scenario', name, '--law', law, '--steps', '120', '--out', str(out), '--no-plots')
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['law'] == law and summary['steps'] == 120
-    assert summary['first_alarm_step'] is not None
+    from fda_plant.scenario import load_scenario
+    s = load_scenario(out / 'scenario.yaml')
+    # the alarm: where it is forced (4.4.4), there; without noise after the first failure's
+    # onset T (a tracking detector sees a failure first in y(T + 1)); with noise (4.2.3) the
+    # noise itself may raise it earlier (test_general_cases.py,
+    # test_4_2_3_threshold_sits_above_the_fault_free_loop); within the run in any case
+    alarm = summary['first_alarm_step']
+    if s.forced_alarm_step >= 0:
+        assert alarm == s.forced_alarm_step
+    elif s.noise_std == 0:
+        assert min(f.onset for f in s.failures) < alarm <= 120
+    else:
+        assert 0 < alarm <= 120
     if law == 'search':
-        assert summary['search_steps'] > 0 and summary['search_iterations_max'] is not None
+        # the search runs, and never past its cap (regulator.search.max_iterations)
+        assert summary['search_steps'] > 0
+        assert 0 <= summary['search_iterations_max'] <= s.search.max_iterations
         assert summary['bounded'] is True
 
 
@@ -181,6 +200,7 @@ def test_default_run_is_6_2_1_1_with_every_node_its_own_process(tmp_path):
     assert summary['scenario'] == 's6_2_1_1_anticipated_then_combined'
     assert [t[1] for t in summary['status_timeline']] == [
         'NOMINAL', 'UNANTICIPATED', 'ANTICIPATED', 'UNANTICIPATED']
+    assert summary['safe_steps'] == 0   # lock-step, every command came (as in the 4.1.2.1 run)
     assert (out / 'logs' / 'diagnosis.log').exists()
     assert (out / 'plots' / 'status.png').exists()
 
@@ -221,7 +241,7 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     assert summary['first_alarm_step'] is not None and summary['first_alarm_step'] > 100
     assert summary['estimator_start_step'] is not None
     assert summary['stopped_steps'] == 0
-    assert summary['foreign_commands'] == 0 and summary['safe_steps'] >= 0
+    assert summary['foreign_commands'] == 0
     logs = {p.name for p in (out / 'logs').iterdir()}
     assert logs >= {'motor_bridge.log', 'motor_driver.log', 'regulator.log'}
     # the bridge stopped the motor when it was stopped itself (Ctrl-C at the end of the run)
@@ -252,6 +272,27 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     # the bridge reports how each input was chosen, as the simulated plant does
     modes = [m.command_mode for _, m in topics['plant/output'] if m.step > 0]
     assert modes.count(PlantOutput.COMMANDED) > 300
+    # The safe command: the bridge applies it only after stale sensor data (no sample for
+    # stale_periods = 5 periods), a command loss (none for command_timeout_periods = 30) or a
+    # non-finite command (README "Plant-side safety" and chapter V "Bridge"). A stale episode
+    # ends with the next sample and a loss with the next command, and the bridge logs either
+    # end with the step it resumed at. So: the summary's count is the bag's count of SAFE
+    # samples, and it is 0 unless the bridge logged such an episode after the start (a
+    # scheduler stall of the driver can cause one, see above; a regulator's NaN never may).
+    first_copy = {}
+    for _, m in topics['plant/output']:
+        first_copy.setdefault(m.step, m)
+    safe = [k for k, m in first_copy.items() if 0 < k <= 400 and m.command_mode ==
+            PlantOutput.SAFE]
+    if summary['recording_gaps'].get('plant/output', 0) == 0:
+        assert summary['safe_steps'] == len(safe)
+    else:
+        assert summary['safe_steps'] >= len(safe)
+    bridge_log = (out / 'logs' / 'motor_bridge.log').read_text()
+    resumed = [int(a or b) for a, b in re.findall(
+        r'resuming at step (\d+)|commands back at step (\d+)', bridge_log)]
+    assert summary['safe_steps'] == 0 or any(j > 0 for j in resumed), (
+        summary['safe_steps'], safe, bridge_log[-2000:])
     volts = np.array([m.data[0] for _, m in topics['voltage_controller/commands']])
     assert np.all(np.isfinite(volts)) and np.all(np.abs(volts) <= 120.0)
     speeds = [m.velocity[0] for _, m in topics['joint_states']]

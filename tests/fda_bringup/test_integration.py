@@ -35,7 +35,12 @@ def test_in_process_run_writes_the_run_folder(tmp_path):
         {'T': 20, 'profile': 'abrupt', 'name': 'f1', 'expression': '0.5*sin(y(k)*y(k-1))'},
         {'T': 100, 'profile': 'incipient', 'name': 'f2', 'expression': '0.2*y(k)*y(k-1)'}]
     assert summary['deadline_misses'] == 0
-    assert 20 < summary['first_alarm_step'] < 40
+    # By hand: nominal control tracks y_d exactly before the failure (test_no_failure_tracks_
+    # exactly), so y(21) - y_d(21) = 0.5 sin(y_d(20) y_d(19)) = 0.5 sin(0.4262 * 0.3991) =
+    # 0.0846 ((4.2); y_d of the 4.1.1 reference model). The window-5 MSE of (3.57) at 21 is then
+    # 0.0846^2 / 5 = 1.4e-3, 143x the threshold 1e-5, while before 21 only the noise (std 2e-4,
+    # an MSE near 4e-8) is in it: the alarm comes at 21.
+    assert summary['first_alarm_step'] == 21
     plots = {p.name for p in (out / 'plots').iterdir()}
     assert plots == {'response.png', 'control.png', 'alarm.png'}
     arrays = run_arrays(out / 'bag')
@@ -204,8 +209,11 @@ def test_mm_fda_6_2_1_1_with_all_nodes_in_one_process(tmp_path):
     timeline = summary['status_timeline']
     assert [t[1] for t in timeline] == ['NOMINAL', 'UNANTICIPATED', 'ANTICIPATED',
                                         'UNANTICIPATED']
-    assert timeline[2][2] == 'post_failure_1' and timeline[2][0] - timeline[1][0] <= 20
-    assert 430 < timeline[3][0] <= 440
+    # text 6.2.1.1: recognized "approximately 10 to 15 time steps" after the alarm; the status
+    # turns unanticipated at the first (6.1) evaluation after the second failure at 430 whose
+    # window holds y(431): by 435 (tests/fda_diagnosis/test_fda_runs.py)
+    assert timeline[2][2] == 'post_failure_1' and timeline[2][0] - timeline[1][0] <= 15
+    assert 430 < timeline[3][0] <= 435
     assert summary['first_recognition_step'] == {'f1': timeline[2][0], 'f2': None}
     assert summary['bounded'] is True
     assert 0.3 < summary['step_saving_vs_unanticipated'] < 0.6

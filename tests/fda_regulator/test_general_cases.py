@@ -1,14 +1,15 @@
-"""Cases 2-4 (sections 4.2-4.4) over whole runs, with the offline core the nodes call."""
-import copy
+"""Cases 2-4 (sections 4.2-4.4) over whole runs, with the offline core the nodes call.
+
+Rule: every expected value comes from the text, a hand calculation or an independent
+reference (never from an earlier output of the code); each comment says which."""
+import functools
 import math
 import pathlib
 
 import numpy as np
 import pytest
 from fda_bringup.simulate import simulate
-from fda_plant.build import make_plant, make_reference
 from fda_plant.scenario import load_scenario
-from fda_regulator.laws import first_law_target
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'scenarios'
@@ -17,6 +18,15 @@ SCENARIOS = ROOT / 'scenarios'
 def run(name, **overrides):
     s = load_scenario(SCENARIOS / f'{name}.yaml', overrides=overrides)
     return s, simulate(s)
+
+
+@functools.lru_cache(maxsize=None)
+def cached_run(name, seed=None, law=None):
+    """The same run for several tests of this file (the outputs are only read)."""
+    overrides = {} if seed is None else {'seed': seed}
+    if law is not None:
+        overrides['regulator.law'] = law
+    return run(name, **overrides)
 
 
 def rms_after_fault(out, scenario):
@@ -29,21 +39,34 @@ def bounded(out, scenario):
     return bool(np.all(np.abs(out['y']) < scenario.output_limit))
 
 
-def test_4_2_1_twenty_samples_track_better_than_ten_both_bounded():
-    # Text: "a much better performance can be obtained if we increase ... j from 10 to 20";
-    # the issue: lower rms_error_after_first_fault, both bounded. Measured over seeds 0-9:
-    # 20 is lower on the scenario's seed, on average and at the worst seed, and on 8 of the
-    # 10 seeds; on the other two it is about 2 % higher (docs/scenarios.md, "4.2.1").
-    rms = {10: [], 20: []}
+def _window_rms(j):
+    """RMS error after the first fault of the j-sample window runs, seeds 0-9 (bounded each)."""
+    rms = []
     for seed in range(10):
-        for j in (10, 20):
-            s, out = run(f's4_2_1_window{j}_abrupt', seed=seed)
-            assert bounded(out, s), (j, seed)
-            rms[j].append(rms_after_fault(out, s))
-    ten, twenty = np.array(rms[10]), np.array(rms[20])
+        s, out = cached_run(f's4_2_1_window{j}_abrupt', seed)
+        assert bounded(out, s), (j, seed)
+        rms.append(rms_after_fault(out, s))
+    return np.array(rms)
+
+
+def test_4_2_1_twenty_samples_track_better_than_ten_both_bounded():
+    # Text (4.2.1): "a much better performance can be obtained if we increase ... j from 10
+    # to 20". The direction of that claim: lower RMS error after the first fault on the
+    # scenario's seed (the text shows one run) and on average over seeds 0-9, both bounded
+    # on every seed (issue 15: accommodated runs stay bounded). "Much" is judged below.
+    ten, twenty = _window_rms(10), _window_rms(20)
     assert twenty[0] < ten[0]
-    assert twenty.mean() < ten.mean() and twenty.max() < ten.max()
-    assert np.count_nonzero(twenty < ten) >= 7 and np.all(twenty < 1.05 * ten)
+    assert twenty.mean() < ten.mean()
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    'known deviation (issue 15 point 4, docs/reproduction.md 4.2.1-window20): 20 samples '
+    'track only a few per cent better than 10 on average, not "much better"'))
+def test_4_2_1_twenty_samples_track_much_better_than_ten():
+    # "Much better" (text 4.2.1; "significantly improved", Fig. 4.43 against Fig. 4.40),
+    # read as: the mean RMS error after the first fault over seeds 0-9 at least 20 % lower
+    ten, twenty = _window_rms(10), _window_rms(20)
+    assert twenty.mean() <= 0.8 * ten.mean(), (twenty.mean(), ten.mean())
 
 
 def test_4_2_1_nominal_alone_goes_unbounded_and_the_search_starts_when_the_window_is_full():
@@ -105,70 +128,126 @@ def test_cases_3_and_4_bounded_under_the_regulator_while_nominal_control_is_not(
         assert rms_after_fault(out, s) < 0.4, seed
 
 
-def test_4_4_2_regulator_recovers_from_the_replaced_dynamics():
+def test_4_4_2_regulator_beats_nominal_control_five_fold():
     # Nominal control stays bounded here but barely follows (|y| < 0.6 for |y_d| up to 1).
     # The issue: where nominal control stays bounded, 5x lower RMS error after the first fault
     # (measured over seeds 0-29: 5.2-5.7x on seeds 0-9, 27 of 30 above 5x, the lowest 4.4x)
     for seed in range(5):
-        s, nominal = run('s4_4_2_abrupt', seed=seed, **{'regulator.law': 'nominal'})
+        s, nominal = cached_run('s4_4_2_abrupt', seed, 'nominal')
         assert bounded(nominal, s)
-        s, out = run('s4_4_2_abrupt', seed=seed)
+        s, out = cached_run('s4_4_2_abrupt', seed)
         assert bounded(out, s)
         assert rms_after_fault(out, s) * 5 < rms_after_fault(nominal, s), seed
-        if seed == 0:
-            err = np.abs(out['y_desired'] - out['y'])[:, 0]
-            # "within 25 time steps, the failure condition has been properly controlled": back
-            # within 0.1 of the reference 25 steps after the failure at 25 and until the second
-            # one; after that one within 0.2 from 260 (docs/reproduction.md, 4.4.2-search)
-            assert err[50:171].max() < 0.1 and err[260:].max() < 0.2
 
 
-def _oracle_rms(scenario, start, u_before):
-    """RMS error after the first fault of an oracle that knows the failed plant exactly and,
-    from step ``start`` on, puts y(k+1) on Desire(k) of (3.10); before, it applies
-    ``u_before`` (the nominal run's commands: what the regulator applies during warm-up)."""
-    plant = make_plant(scenario)
-    yd = make_reference(scenario)[:, 0]
-    y = [float(plant.measure()[0])]
-    grid = np.linspace(*scenario.u_limits, 13)
+def _steps_to_recover(err, onset, end, tolerance):
+    """Steps after ``onset`` until |e| is below ``tolerance`` at every step up to ``end``
+    (exclusive): the first k > onset with max |e(k..end-1)| < tolerance, minus onset; None if
+    it never is."""
+    inside = err[onset + 1:end] < tolerance
+    # still_inside[i]: every step from onset + 1 + i to end - 1 is inside
+    still_inside = np.logical_and.accumulate(inside[::-1])[::-1]
+    return int(np.argmax(still_inside)) + 1 if still_inside.any() else None
+
+
+# Text (4.4.2): "within 25 time steps, the failure condition has been properly controlled such
+# that the system output is driven back to the desired trajectory until the second failure
+# happens at time step 171. It takes almost the same time" after the second failure.
+# Tolerances, stated: "driven back to the desired trajectory" is |y_d - y| < 0.1, a tenth of
+# the reference's peak (about 1: 0.2 sin(k pi / 100) through the 4.1.1 reference model, DC
+# gain 1 / (1 - 0.6 - 0.2) = 5), held from then until the next failure (or the end); "within
+# 25 time steps" is <= 25; "almost the same time" is within 20 % of it, <= 30. The text shows
+# one run: the scenario's seed.
+@pytest.mark.parametrize('failure, within', [
+    (0, 25),
+    pytest.param(1, 30, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+        'known deviation (docs/scenarios.md 4.4.2, docs/reproduction.md 4.4.2-search): after '
+        'the second failure the 20-sample window still holds the old dynamics until step 191 '
+        'and the recovery takes longer than after the first'))),
+])
+def test_4_4_2_recovers_within_the_texts_25_steps_after_each_failure(failure, within):
+    s, out = cached_run('s4_4_2_abrupt')
+    err = np.max(np.abs(out['y_desired'] - out['y']), axis=1)
+    onsets = sorted(f.onset for f in s.failures)
+    assert onsets == [25, 171]                                  # T1, T2 of the text
+    end = (onsets + [len(err)])[failure + 1]
+    steps = _steps_to_recover(err, onsets[failure], end, 0.1)
+    assert steps is not None and steps <= within, (onsets[failure], steps)
+
+
+def test_steps_to_recover_by_hand():
+    err = np.array([0.0, 0.5, 0.05, 0.3, 0.05, 0.05, 0.2])
+    assert _steps_to_recover(err, 0, 6, 0.1) == 4       # inside from step 4 to 5
+    assert _steps_to_recover(err, 0, 7, 0.1) is None     # out again at the last step
+    assert _steps_to_recover(err, 3, 6, 0.1) == 1
+
+
+def _plant_4_4_2(k, y, y1, u):
+    """y(k+1) of (4.13) under the failures of section 4.4.2, written here from the text (an
+    independent re-implementation, not the core's expression engine): beta1 = U(k - 25),
+    beta2 = U(k - 171); the text's beta1 {... + beta2 0.6 y y1 ...} is the same sum."""
+    nominal = 0.3 * y + 0.6 * y1 + u * u - 5.0 * u
+    f1 = -(0.3 * y + 0.6 * y1 + 2.0 * u * u + 5.0 * u) + 0.05 * k / 20.0 * y * y + 4.0 * u
+    f2 = 0.6 * y * y1
+    return nominal + (k >= 25) * f1 + (k >= 171) * f2
+
+
+def _oracle_4_4_2(scenario, y_desired, u_before, start):
+    """y(0..N) of an oracle that knows the failed plant exactly and from step ``start`` on puts
+    y(k+1) on Desire(k) of (3.10); before, it applies ``u_before`` (the nominal run's commands:
+    what the regulator applies during its warm-up). From step 25 on the plant is
+    y(k+1) = -u^2 - 6u + g(k), g = 0.05 (k/20) y(k)^2 + U(k - 171) 0.6 y(k) y(k-1), monotone
+    in u on [-1.5, 1.5] (derivative -2u - 6 < 0), so Desire(k) is solved exactly:
+    u = -3 + sqrt(9 - (Desire - g)). Returns y and whether every u stayed in the limits."""
+    a, dt = scenario.sliding_a, scenario.dt
+    low, high = scenario.u_limits
+    assert start >= 25
+    y, reachable = [0.0], True                      # y(0) = y(-1) = 0 (y_initial: [])
     for k in range(scenario.steps):
+        y_k, y_1 = y[k], (y[k - 1] if k else 0.0)
         u = float(u_before[k])
         if k >= start:
-            target = first_law_target(y_desired_next=yd[k + 1], y_desired=yd[k], y=y[k],
-                                      a=scenario.sliding_a, dt=scenario.dt)
-
-            def miss(v):
-                return float(copy.deepcopy(plant).step(np.array([v]))[0]) - target
-            values = np.array([miss(v) for v in grid])
-            u = float(grid[np.argmin(np.abs(values))])
-            change = np.flatnonzero(np.sign(values[:-1]) != np.sign(values[1:]))
-            if change.size:   # bisect the first bracket
-                low, high = grid[change[0]], grid[change[0] + 1]
-                low_positive = values[change[0]] > 0
-                for _ in range(30):
-                    mid = 0.5 * (low + high)
-                    if (miss(mid) > 0) == low_positive:
-                        low = mid
-                    else:
-                        high = mid
-                u = 0.5 * (low + high)
-        y.append(float(plant.step(np.array([u]))[0]))
-    first = min(f.onset for f in scenario.failures)
-    return math.sqrt(float(np.mean((yd[:len(y)] - np.array(y))[first + 1:] ** 2)))
+            y_bar = (y_desired[k + 1] - y_desired[k] + y_k) / dt + a * y_desired[k + 1]
+            desire = y_bar / (a + 1.0 / dt)                           # (3.10)
+            g = _plant_4_4_2(k, y_k, y_1, 0.0)
+            u = -3.0 + math.sqrt(9.0 - (desire - g))
+            reachable &= low <= u <= high
+        y.append(_plant_4_4_2(k, y_k, y_1, u))
+    return np.array(y), reachable
 
 
 def test_4_4_2_oracle_bound_of_the_first_searched_step():
     # Why s4_4_2 searches after 7 samples, not 10 (docs/scenarios.md): the sliding surface
-    # lets the error shrink only 9 % per step, so the first searched step bounds the run. An
-    # oracle that is exact from that step on (nominal control before, as during the warm-up):
-    # alarm at 26, warmup 10 -> search from 35, 5.67x; warmup 7 -> 32, 6.35x. Against 5x,
-    # warmup 10 leaves the estimator 12 % of slack from its tenth sample, warmup 7 21 %.
-    s, nominal = run('s4_4_2_abrupt', **{'regulator.law': 'nominal'})
+    # lets the error shrink only 9 % per step, so the first searched step bounds the run. The
+    # reference: an oracle, re-implemented here from the text, exact from that step on.
+    s, nominal = cached_run('s4_4_2_abrupt', law='nominal')
+    yd, y_nominal = nominal['y_desired'][:, 0], nominal['y'][:, 0]
+    u_nominal = nominal['u'][:, 0]
+    # the re-implementation is the plant the core simulates: it replays the nominal run
+    replay, _ = _oracle_4_4_2(s, yd, u_nominal, start=s.steps)
+    np.testing.assert_allclose(replay, y_nominal, rtol=1e-12, atol=1e-12)
+    # the regulator's first searched step: the alarm (the failure at 25 shows in y(26)) plus
+    # the warm-up samples, the first of which is fy(alarm) itself (as in 4.2.1)
+    _, out = cached_run('s4_4_2_abrupt')
+    assert out['first_alarm_step'] == 26
+    first_searched = int(np.flatnonzero(out['searched'])[0])
+    assert first_searched == 26 + s.estimator.warmup - 1 == 32
+    first = min(f.onset for f in s.failures)
     base = rms_after_fault(nominal, s)
-    # the oracle's loop replays the nominal run exactly when it never searches
-    np.testing.assert_allclose(_oracle_rms(s, s.steps, nominal['u'][:, 0]), base, rtol=1e-12)
-    at_35, at_32 = (base / _oracle_rms(s, start, nominal['u'][:, 0]) for start in (35, 32))
-    assert 5.5 < at_35 < 5.8 and 6.2 < at_32 < 6.5
+    ratio = {}
+    for start in (32, 35):                       # warmup 7 (shipped) and 10 (section 4.2)
+        y, reachable = _oracle_4_4_2(s, yd, u_nominal, start)
+        assert reachable, start                  # so the oracle is exact at every step
+        # hand calculation: y(k+1) = Desire(k) gives e(k+1) = e(k) / (1 + a dt), so
+        # e(k) = e(start) (1 + a dt)^-(k - start) from start on; before start the nominal run's
+        e = yd - y
+        decay = (1.0 + s.sliding_a * s.dt) ** -np.arange(len(e) - start)
+        np.testing.assert_allclose(e[:start + 1], (yd - y_nominal)[:start + 1], atol=1e-12)
+        np.testing.assert_allclose(e[start:], e[start] * decay, rtol=1e-9, atol=1e-12)
+        ratio[start] = base / math.sqrt(float(np.mean(e[first + 1:] ** 2)))
+    # both starts leave room for the issue's 5x; the earlier one more (docs: 6.35x against
+    # 5.67x, i.e. 21 % against 12 % of slack)
+    assert ratio[32] > ratio[35] > 5.0, ratio
 
 
 def test_4_4_3_mimo_both_outputs_return_to_their_references_after_each_failure():

@@ -24,6 +24,7 @@ def run(repo_root, name: str, law: str, seed: int) -> dict:
     y, yd = out['y'][:, 0], out['y_desired'][:, 0]
     loaded = slice(scenario.failures[0].onset + 1, None)   # the brake acts from T on
     return {'rms_loaded': float(np.sqrt(np.mean((yd[loaded] - y[loaded]) ** 2))),
+            'largest_drop': float(np.max(yd[loaded] - y[loaded])),
             'stopped': int(np.count_nonzero(stopped(y[loaded], yd[loaded]))),
             'first_alarm': out['first_alarm_step'], 'onset': scenario.failures[0].onset,
             'u': out['u'][:, 0], 'limits': scenario.u_limits}
@@ -49,9 +50,24 @@ def test_both_laws_keep_the_speed_at_least_3x_better_than_nominal(repo_root, nam
                                          ('s5_4_sinusoid_low_speed', True)])
 def test_nominal_control_loses_speed_as_the_text_says(repo_root, name, stops):
     nominal = run(repo_root, name, 'nominal', 0)
-    # experiment 2: "drop of rotational speed up to 300 rpm"; 3 and 4: the motor stops
-    assert (nominal['stopped'] > 100) == stops
+    # experiment 2: "drop of rotational speed up to 300 rpm" from 1200 rpm: it never stands;
+    # 3 and 4: the motor stops (for 1,350 and 400 + 800 steps in the text)
+    if stops:
+        assert nominal['stopped'] > 100
+    else:
+        assert nominal['stopped'] == 0
     assert nominal['rms_loaded'] > 150
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    'known deviation (docs/scenarios.md, Chapter V, "Rated load"): with rated_load 0.8 N m '
+    'nominal control loses more than the text\'s 300 rpm in experiment 2'))
+def test_experiment_2_nominal_control_drops_about_300_rpm(repo_root):
+    # Text (5.2): "the nominal control law results in drop of rotational speed up to 300 rpm";
+    # docs/scenarios.md: rated_load is "calibrated so the nominal controller loses about 300
+    # rpm in experiment 2 as in the text". "About": the largest drop within 20 % of 300 rpm.
+    nominal = run(repo_root, 's5_2_constant_1200rpm', 'nominal', 0)
+    np.testing.assert_allclose(nominal['largest_drop'], 300.0, rtol=0.2)
 
 
 def test_experiment_3_stops_around_the_load_peak(repo_root):

@@ -54,14 +54,24 @@ def test_4_1_2_regulated_runs_stay_bounded_over_five_seeds(name):
             assert np.all(np.abs(out['y']) < s.output_limit), (law, seed)
 
 
+# The step |y| first reaches the output limit under nominal control, from the text: 4.1.2.1
+# "goes unbounded after time step 230", 4.1.2.3 "becomes unstable at time step 240", each
+# within +-10 steps (a step read off the text's figure); 4.1.2.2 gives no step, only that the
+# output is "eventually out of control" after the second failure (T2 = 60), so: after 60 and
+# within the run.
 @pytest.mark.parametrize('name, leaves', [('s4_1_2_1_consecutive_abrupt', (220, 240)),
-                                          ('s4_1_2_2_consecutive_incipient', (1400, 1500)),
-                                          ('s4_1_2_3_incipient_then_abrupt', (225, 255))])
+                                          ('s4_1_2_2_consecutive_incipient', None),
+                                          ('s4_1_2_3_incipient_then_abrupt', (230, 250))])
 def test_4_1_2_nominal_only_goes_unbounded(name, leaves):
     s = load_scenario(ROOT / 'scenarios' / f'{name}.yaml', overrides={'regulator.law': 'nominal'})
     y = simulate(s)['y'][:, 0]
-    first = int(np.flatnonzero(np.abs(y) >= s.output_limit)[0])
-    assert leaves[0] <= first <= leaves[1]
+    out_of_bounds = np.flatnonzero(np.abs(y) >= s.output_limit)
+    assert out_of_bounds.size, 'bounded under nominal control'
+    first = int(out_of_bounds[0])
+    if leaves is None:
+        assert max(f.onset for f in s.failures) == 60 < first
+    else:
+        assert leaves[0] <= first <= leaves[1]
 
 
 def test_4_1_4_false_alarm_both_laws_keep_tracking():
