@@ -61,7 +61,12 @@ def test_6_2_1_1_bank_saves_compute_and_regulator_steps():
     # text: about 43 % of the cost saved; steps are exact, times are machine-dependent
     assert 0.3 < saving['step_saving_vs_unanticipated'] < 0.6
     assert saving['unanticipated_steps'] < saving['unanticipated_steps_baseline']
-    assert saving['compute_saving_vs_unanticipated'] is not None  # a time: reported, not judged
+    # The compute saving is a time: judged by the reproduction report (6.2.1.1-saving), never
+    # by a test; here its bookkeeping: 1 - with / without over the steps from the alarm on
+    cost, base = saving['regulator_compute_s_offline'], saving['regulator_compute_s_baseline']
+    assert cost > 0 and base > 0 and saving['compute_repeats'] == 1
+    assert saving['compute_saving_vs_unanticipated'] == round(1.0 - cost / base, 4)
+    assert -1.0 < saving['online_compute_saving_vs_unanticipated'] < 1.0
 
 
 def test_6_2_1_3_larger_threshold_bounces_between_post_failure_2_and_unanticipated():
