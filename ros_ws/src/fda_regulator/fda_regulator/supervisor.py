@@ -38,9 +38,10 @@ class InnovationTest:
     def reset(self) -> None:
         """Forget the running mean (a fresh estimator has errors of its own)."""
         self._mean_square = None
-        self._last_square = None
         self._samples = 0
-        self._run = 0
+        self._run = 0              # samples beyond the bound in a row
+        self._run_first = 0.0      # the largest e^2 of the run's first sample
+        self._run_largest = 0.0    # ... and of all its samples
 
     def update(self, errors) -> bool:
         """Take e(k) (shape (n_c,), finite) of one trained sample; True once the test failed
@@ -56,17 +57,22 @@ class InnovationTest:
         if spec.innovation_factor <= 0:
             return False
         bound_square = spec.innovation_factor ** 2 * self._mean_square
-        # e > factor * rms (on squares; a zero running mean fails on any error), and growing:
-        # a runaway's errors grow sample after sample, those after a new failure's jump shrink
-        # as the estimator learns it
-        beyond = bool(np.any(square > bound_square)) and (
-            self._last_square is None or bool(np.any(square >= self._last_square)))
-        self._last_square = square
-        self._run = self._run + 1 if beyond else 0
+        # e > factor * rms (on squares; a zero running mean fails on any error)
+        largest = float(np.max(square))
+        if bool(np.any(square > bound_square)):
+            if self._run == 0:
+                self._run_first = self._run_largest = largest
+            self._run += 1
+            self._run_largest = max(self._run_largest, largest)
+        else:
+            self._run = 0
         weight = 1.0 / spec.innovation_memory
         self._mean_square = (1.0 - weight) * self._mean_square + weight * np.minimum(
             square, bound_square)
-        if self._run >= spec.innovation_steps:
+        # ... on innovation_steps samples in a row, grown past the first of them on the way: a
+        # runaway's errors grow, noise or not, while the jump a new failure makes is the
+        # largest and shrinks as the estimator learns it
+        if self._run >= spec.innovation_steps and self._run_largest > self._run_first:
             self._run = 0
             return True
         return False
