@@ -107,9 +107,9 @@ def test_empty_float_sequences_round_trip(tmp_path):
     assert all(list(m.u) == [1.0] and list(m.y_desired) == [] for m in decoded)
 
 
-# PlantOutput as it was before the command-loss and publisher checks (issue 8) added fields
+# PlantOutput as it was before the command-loss and publisher checks added fields
 OLD_FIELDS_CUT = ('uint8 command_mode', 'uint64 safe_steps', 'uint64 foreign_commands',
-                  'uint64 rejected_commands')
+                  'uint64 rejected_commands', 'uint64 unverified_commands')
 
 
 def old_typestore(tmp_path):
@@ -153,7 +153,7 @@ def test_a_bag_of_an_older_message_definition_reads_into_the_installed_classes(t
             for _, _, raw in reader.messages():
                 deserialize_message(raw, PlantOutput)
     with pytest.warns(BagSchemaWarning, match='safe_steps, foreign_commands, '
-                      'rejected_commands at their defaults'):
+                      'unverified_commands, rejected_commands at their defaults'):
         outputs = read_bag(bag)[PLANT_OUTPUT]
     assert [t for t, _ in outputs] == [1000, 1001, 1002, 1003]
     for k, (_, msg) in enumerate(outputs):
@@ -162,7 +162,8 @@ def test_a_bag_of_an_older_message_definition_reads_into_the_installed_classes(t
         np.testing.assert_array_equal(msg.u_applied, [1.0, -k])
         assert (msg.y[0], msg.command_step, msg.late_ticks, msg.final) == (0.5 * k, k - 1, 3,
                                                                            k == 3)
-        assert (msg.command_mode, msg.safe_steps, msg.foreign_commands) == (0, 0, 0)
+        assert (msg.command_mode, msg.safe_steps, msg.foreign_commands,
+                msg.unverified_commands) == (0, 0, 0, 0)
     # the raw reader hands replay and tune the installed layout
     with pytest.warns(BagSchemaWarning):
         messages, types, note = read_raw(bag)

@@ -2,15 +2,16 @@
 run in real time in one process and with a process per node, against the lock-step run.
 
 The lock-step reference is the offline core (``simulate``), bit-for-bit a lock-step graph run
-(tests/e2e/test_run_script.py checks that). In real time the regulator answers y(k) at once with
-the newest fault status and diagnosis it has, those of step k - 1 (README, "The node graph"):
-a source it selects comes one step after the lock-step run's, and the statuses, decided by the
-detector and the diagnosis on the samples themselves, at the same steps. That holds exactly in a run without deadline misses. A missed deadline is a
-counted deviation: the plant held the last input, its trajectory is no longer the lock-step
-one, and a decision may move to the detector's next evaluation; the test then asks for the same
-decisions in the same order, each within that evaluation period (and a one-step source that
-fell on a skipped step may be missing). The runs are cut after the text's last event, to keep
-the matrix within the suite's budget.
+(tests/e2e/test_run_script.py checks that). In real time the regulator answers y(k) at once
+with the newest fault status and diagnosis it has, those of step k - 1 (README, "The node
+graph"): a source it selects comes one step after the lock-step run's, and the statuses,
+decided by the detector and the diagnosis on the samples themselves, at the same steps. That
+holds exactly in a run without deadline misses. A missed deadline is a counted deviation: the
+plant held the last input, its trajectory is no longer the lock-step one, and a decision may
+move to the detector's next evaluation; the test then asks for the same decisions in the same
+order, each within that evaluation period (and a one-step source that fell on a skipped step
+may be missing). The runs are cut after the text's last event, to keep the matrix within the
+suite's budget.
 """
 import json
 

@@ -5,7 +5,7 @@ import pathlib
 import numpy as np
 import pytest
 from fda_bringup.simulate import simulate
-from fda_plant.scenario import SupervisorSpec, load_scenario, parse_scenario
+from fda_plant.scenario import SupervisorSpec, load_scenario
 from fda_regulator.regulator import REGULATOR, Regulator
 from fda_regulator.supervisor import EstimatorSupervisor, InnovationTest
 

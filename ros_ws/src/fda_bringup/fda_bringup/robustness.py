@@ -40,10 +40,10 @@ QUICK_SEEDS = 5
 
 def documented_combinations() -> list[tuple[str, str]]:
     """(scenario, law) of every accommodated scenario of scenarios/, in name order: a failure,
-    a forced alarm or noise bursts to accommodate, and each law the text documents for it. The scenarios
-    that run the nominal controller by default on a linear-in-control plant (§4.1, chapter V)
-    document the first law (3.30) and the corrective law (3.51)-(3.56); the others their own
-    law (the search of cases 2-4, the laws of chapter VI)."""
+    a forced alarm or noise bursts to accommodate, and each law the text documents for it. The
+    scenarios that run the nominal controller by default on a linear-in-control plant (§4.1,
+    chapter V) document the first law (3.30) and the corrective law (3.51)-(3.56); the others
+    their own law (the search of cases 2-4, the laws of chapter VI)."""
     from fda_plant.models import LINEAR_IN_CONTROL
     from fda_plant.scenario import load_scenario
 
