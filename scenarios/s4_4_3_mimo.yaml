@@ -48,6 +48,10 @@ regulator:
     max_iterations: 5          # LM iterations per step, warm-started
     regularization: true
     warmup: 10                 # the search starts once 10 samples are in (as in section 4.2)
+  supervisor:                  # restarts on non-finite numbers or u beyond the limits only:
+    innovation_factor: 0       # after the third failure (123) the coupled outputs' errors grow
+                               # for several samples, which the innovation test takes for a
+                               # runaway; its restarts there cost more than they save (docs)
   search:                      # section 3.1.1 variable learning rate
     learning_rate: 0.001       # |J J^T| up to ~780: the step is stable below 2/780
     rate_min: 1.0e-6
