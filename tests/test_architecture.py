@@ -1,0 +1,53 @@
+"""Guards of the layout: the pure core (algorithms, and the offline lock-step run) imports no
+rclpy, directly or through any project module it reaches, so the same core runs offline,
+in tune and in the nodes bit for bit. Read from the sources (import statements, function-level
+ones included), never by importing them."""
+import ast
+import pathlib
+
+import pytest
+from fda_bringup.reproduction_inputs import source_files
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SRC = ROOT / 'ros_ws' / 'src'
+# the ROS layer: nodes and the plumbing they share; everything else of these packages is core
+ROS_LAYER = {'ros_common', 'executor', 'verified'}
+CORE_PACKAGES = ('fda_plant', 'fda_diagnosis', 'fda_regulator')
+OFFLINE_RUN = ('fda_bringup.simulate',)
+
+
+def core_modules() -> list[str]:
+    names = []
+    for package in CORE_PACKAGES:
+        for path in sorted((SRC / package / package).glob('*.py')):
+            if path.stem.endswith('_node') or path.stem in ROS_LAYER:
+                continue
+            names.append(package if path.stem == '__init__' else f'{package}.{path.stem}')
+    return names + list(OFFLINE_RUN)
+
+
+def imports_rclpy(path: pathlib.Path) -> bool:
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            if any(alias.name.split('.')[0] == 'rclpy' for alias in node.names):
+                return True
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            if (node.module or '').split('.')[0] == 'rclpy':
+                return True
+    return False
+
+
+def test_the_guard_sees_an_rclpy_import(tmp_path):
+    """The check itself can fail: a module with a function-level rclpy import is caught."""
+    bad = tmp_path / 'bad.py'
+    bad.write_text('def f():\n    from rclpy.node import Node\n    return Node\n')
+    good = tmp_path / 'good.py'
+    good.write_text('import numpy as np\nfrom .rclpy_like import x\n')
+    assert imports_rclpy(bad) and not imports_rclpy(good)
+
+
+@pytest.mark.parametrize('module', core_modules())
+def test_a_core_module_reaches_no_rclpy(module):
+    reached = [p for p in source_files(ROOT, module) if imports_rclpy(p)]
+    assert not reached, (f'{module} reaches rclpy through '
+                         f'{", ".join(str(p.relative_to(ROOT)) for p in reached)}')
