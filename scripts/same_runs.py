@@ -88,8 +88,9 @@ def main(argv=None) -> int:
     parser.add_argument('--dump', help=argparse.SUPPRESS)
     parser.add_argument('scenarios', nargs='*', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.dump:
-        dump([pathlib.Path(p) for p in args.scenarios], pathlib.Path(args.dump))
+    if args.dump:  # the scenario files are all positional there, the first one in ``ref``
+        dump([pathlib.Path(p) for p in [args.ref, *args.scenarios] if p],
+             pathlib.Path(args.dump))
         return 0
     if not args.ref:
         parser.error('name the commit to compare with')
