@@ -24,7 +24,10 @@ def test_a_flooding_foreign_publisher_changes_nothing(tmp_path, kind, qos, fault
     from fda_plant.plant_node import PlantNode
     from fda_plant.scenario import load_scenario
     from fda_regulator.regulator_node import RegulatorNode
-    steps = 150
+    # under a flood of ~6,000 commands/s the plant's reader takes each one, and a lock-step
+    # step waits behind them (0.15 s alone on 2 cores, up to 0.5 s inside the suite): 60 steps
+    # hold the claim (every u applied is the configured regulator's) at a fraction of the time
+    steps = 60
     scenario = write_scenario(tmp_path, steps=steps)
     flooder = python_script(HERE / 'fi_flooder.py', kind, qos)
     try:
