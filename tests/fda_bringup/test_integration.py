@@ -218,8 +218,10 @@ def test_mm_fda_6_2_1_1_with_all_nodes_in_one_process(tmp_path):
     assert summary['bounded'] is True
     assert 0.3 < summary['step_saving_vs_unanticipated'] < 0.6
     # a time (judged by the reproduction report, not by a test): 1 - with / without the bank
-    assert summary['compute_saving_vs_unanticipated'] == round(
-        1.0 - summary['regulator_compute_s_offline'] / summary['regulator_compute_s_baseline'], 4)
+    # (the summary rounds the times to 1 µs and the saving to 4 digits: equal within that)
+    assert summary['compute_saving_vs_unanticipated'] == pytest.approx(
+        1.0 - summary['regulator_compute_s_offline'] / summary['regulator_compute_s_baseline'],
+        abs=2e-4)
     assert {'status.png', 'signatures.png'} <= {p.name for p in (out / 'plots').iterdir()}
     arrays = run_arrays(out / 'bag')
     assert arrays['model_names'] == ['post_failure_1', 'post_failure_2', 'post_failure_3',

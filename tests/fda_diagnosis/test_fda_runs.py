@@ -65,7 +65,9 @@ def test_6_2_1_1_bank_saves_compute_and_regulator_steps():
     # by a test; here its bookkeeping: 1 - with / without over the steps from the alarm on
     cost, base = saving['regulator_compute_s_offline'], saving['regulator_compute_s_baseline']
     assert cost > 0 and base > 0 and saving['compute_repeats'] == 1
-    assert saving['compute_saving_vs_unanticipated'] == round(1.0 - cost / base, 4)
+    # the summary rounds the times to 1 µs and the saving to 4 digits: equal within that
+    assert saving['compute_saving_vs_unanticipated'] == pytest.approx(1.0 - cost / base,
+                                                                      abs=2e-4)
     assert -1.0 < saving['online_compute_saving_vs_unanticipated'] < 1.0
 
 
