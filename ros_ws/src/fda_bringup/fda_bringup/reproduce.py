@@ -44,6 +44,7 @@ from typing import Callable
 
 import numpy as np
 from fda_diagnosis.diagnosis import ANTICIPATED, FALSE_ALARM, NOMINAL, UNANTICIPATED
+from fda_plant.codes import SOURCE_POST_FAILURE
 from fda_plant.scenario import Scenario, load_scenario
 
 from .reproduction_inputs import inputs_digest
@@ -877,7 +878,7 @@ def recognition(model: str, *, within_alarm: int, within_onset: int | None = 15,
             # one source per step: the pre-stored action while anticipated
             k = hits[0]
             end = next((c[0] for c in timeline if c[0] > k), len(out['source']))
-            ok &= bool(np.all(np.asarray(out['source'])[k:end] == 1))
+            ok &= bool(np.all(np.asarray(out['source'])[k:end] == SOURCE_POST_FAILURE))
         return Verdict(text, _result(ok))
     return check
 

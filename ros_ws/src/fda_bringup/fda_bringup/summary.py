@@ -6,14 +6,13 @@ import math
 import pathlib
 
 import numpy as np
+from fda_plant.codes import SOURCE_REGULATOR, STATUS_ANTICIPATED, STATUS_NAMES
 from fda_plant.errors import FdaError
 from fda_plant.scenario import Scenario
 from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT, PLANT_TRUTH,
                               REGULATOR_STATE)
 
 from .bag import read_bag
-
-STATUS_NAMES = ('NOMINAL', 'ANTICIPATED', 'UNANTICIPATED', 'FALSE_ALARM')  # DiagnosisStatus
 
 
 def run_arrays(bag_path: str | pathlib.Path) -> dict:
@@ -188,7 +187,7 @@ def _motor_figures(y, yd, first_fault) -> dict:
 
 def _regulator_figures(arrays: dict) -> dict:
     source = arrays['regulator_source']
-    started = np.flatnonzero(source == 2)  # first step driven by the on-line regulator
+    started = np.flatnonzero(source == SOURCE_REGULATOR)  # first on-line regulator step
     start = int(started[0]) if started.size else None
     errors = arrays['estimator_error']
     finite = errors[np.isfinite(errors)]
@@ -227,7 +226,7 @@ def _diagnosis_figures(scenario: Scenario, arrays: dict, baseline: dict | None) 
     for f in scenario.failures:
         if f.bank_model:
             hits = [k for k in range(f.onset, len(status))
-                    if status[k] == 1 and matched[k] == f.bank_model]
+                    if status[k] == STATUS_ANTICIPATED and matched[k] == f.bank_model]
             recognition[f.name] = hits[0] if hits else None
     times = arrays['compute_time']
     figures = {
@@ -374,7 +373,7 @@ def _plot_diagnosis(arrays: dict, summary: dict, folder: pathlib.Path, title: st
     status, matched, names = arrays['status'], arrays['matched'], arrays['model_names']
     # one row per status, anticipated split by bank model: NOMINAL, post failures..., UNANT.
     rows = ['NOMINAL', 'FALSE_ALARM'] + names + ['UNANTICIPATED']
-    level = [rows.index(matched[k]) if status[k] == 1 and matched[k] in rows
+    level = [rows.index(matched[k]) if status[k] == STATUS_ANTICIPATED and matched[k] in rows
              else rows.index(STATUS_NAMES[status[k]]) for k in range(len(status))]
     fig, ax = plt.subplots(figsize=(9, 3.5))
     ax.step(arrays['step'], level, where='post', lw=1.2)

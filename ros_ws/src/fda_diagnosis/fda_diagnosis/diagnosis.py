@@ -6,10 +6,11 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+from fda_plant.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NAMES,  # noqa: F401
+                             STATUS_NOMINAL, STATUS_UNANTICIPATED)
 
-NOMINAL, ANTICIPATED, UNANTICIPATED, FALSE_ALARM = 0, 1, 2, 3  # DiagnosisStatus constants
-STATUS_NAMES = {NOMINAL: 'NOMINAL', ANTICIPATED: 'ANTICIPATED', UNANTICIPATED: 'UNANTICIPATED',
-                FALSE_ALARM: 'FALSE_ALARM'}
+NOMINAL, ANTICIPATED = STATUS_NOMINAL, STATUS_ANTICIPATED  # DiagnosisStatus constants
+UNANTICIPATED, FALSE_ALARM = STATUS_UNANTICIPATED, STATUS_FALSE_ALARM
 
 
 def status_changes(status, matched) -> list:

@@ -5,14 +5,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
 from .plant import SimulatedPlant
 from .safety import SAFE_COMMANDS
 
-# How the input u(k-1) of a sample was chosen (PlantOutput.command_mode).
-NO_COMMAND = 0   # the initial sample: nothing applied yet
-COMMANDED = 1    # the regulator's command for step k-1
-HELD = 2         # real time: the command came late, the last applied one is held
-SAFE = 3         # commands lost for more than ``loss_periods`` periods: the safe command
+# How the input u(k-1) of a sample was chosen (PlantOutput.command_mode): nothing applied yet
+# (the initial sample); the regulator's command for step k-1; in real time, the last applied
+# input held because the command came late; the safe command, after commands were lost for
+# more than ``loss_periods`` periods.
+NO_COMMAND, COMMANDED, HELD, SAFE = MODE_NO_COMMAND, MODE_COMMANDED, MODE_HELD, MODE_SAFE
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# FaultStatus.MEASUREMENT_* constants
-MEASUREMENT_OK, MEASUREMENT_NON_FINITE, MEASUREMENT_OUT_OF_RANGE = 0, 1, 2
+from .codes import MEASUREMENT_NON_FINITE, MEASUREMENT_OK, MEASUREMENT_OUT_OF_RANGE
+
 KINDS = ('nan', 'inf', '-inf', 'value')
 _VALUES = {'nan': math.nan, 'inf': math.inf, '-inf': -math.inf}
 

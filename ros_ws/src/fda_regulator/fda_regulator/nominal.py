@@ -9,7 +9,9 @@ from fda_plant.models import history_rows
 
 from .laws import first_law_target
 
-NOMINAL_LAWS = ('deadbeat', 'sliding')
+# the laws NominalController computes from an analytic model (regulator.nominal 'nn' is
+# NnNominalController's)
+ANALYTIC_NOMINAL_LAWS = ('deadbeat', 'sliding')
 # NN controller inputs that take Desire(k): y*(k+1), or y1*(k+1), y2*(k+1) ... per output
 _TARGET = re.compile(r'^y([1-9][0-9]?)?\*\(k\+1\)$')
 
@@ -34,8 +36,8 @@ class NominalController:
 
     def __init__(self, model, y_initial=(), *, law: str = 'deadbeat', a: float = 10.0,
                  dt: float = 0.01) -> None:
-        if law not in NOMINAL_LAWS:
-            raise ValueError(f'unknown nominal law {law!r}; one of {NOMINAL_LAWS}')
+        if law not in ANALYTIC_NOMINAL_LAWS:
+            raise ValueError(f'unknown nominal law {law!r}; one of {ANALYTIC_NOMINAL_LAWS}')
         self.model = model
         self.law = law
         self.a = a

@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from fda_plant.build import make_reference
+from fda_plant.codes import (SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR,
+                             STATUS_ANTICIPATED, STATUS_UNANTICIPATED)
 from fda_plant.history import SignalHistory
 from fda_plant.scenario import Scenario
 from fda_plant.sensors import MEASUREMENT_OK, measurement_status
@@ -28,9 +30,8 @@ from .nominal import NnNominalController, make_nominal
 from .search import InputMap, search_control
 from .supervisor import RESTART_SEED_STRIDE, EstimatorSupervisor, PatternWindow
 
-NOMINAL, POST_FAILURE, REGULATOR = 0, 1, 2  # ControlCommand source constants
-# DiagnosisStatus constants (chapter VI)
-STATUS_NOMINAL, STATUS_ANTICIPATED, STATUS_UNANTICIPATED, STATUS_FALSE_ALARM = 0, 1, 2, 3
+# ControlCommand source constants
+NOMINAL, POST_FAILURE, REGULATOR = SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR
 
 
 @dataclass
