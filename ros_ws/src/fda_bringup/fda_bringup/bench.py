@@ -441,7 +441,7 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
     """Ours (LmbrNetwork.fit at fixed alpha, beta) against scipy least_squares(method='lm') on
     the same objective, start point and window, for the recorded window fits."""
     import numpy as np
-    from fda_regulator.lmbr import LmbrNetwork, _augmented_problem
+    from fda_regulator.lmbr import LmbrNetwork, augmented_problem
     from scipy.optimize import least_squares
 
     picked = np.unique(np.linspace(0, len(fits) - 1, min(windows, len(fits))).astype(int))
@@ -475,7 +475,7 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
         ours_evals.append(res.evaluations)
         # (b), (c) scipy from the same start: only least_squares is timed
         probe.set_parameters(w0)
-        residuals, jacobian, x0 = _augmented_problem(probe, X, T, alpha, beta)
+        residuals, jacobian, x0 = augmented_problem(probe, X, T, alpha, beta)
         for key, budget in (('b', {'max_nfev': res.evaluations}), ('c', {})):
             t, sol = _best_time(lambda: least_squares(residuals, x0, jac=jacobian, method='lm',
                                                       **budget), lambda: None, repeats)

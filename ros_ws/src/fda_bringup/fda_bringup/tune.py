@@ -201,7 +201,7 @@ def read_params(path) -> dict:
     """
     import yaml
     from fda_plant.scenario import DEFAULTS
-    from fda_plant.scenario import _StrictLoader as ScenarioLoader  # the scenarios' own loader
+    from fda_plant.scenario import StrictLoader as ScenarioLoader  # the scenarios' reader
     path = pathlib.Path(path)
     try:
         text = path.read_text(encoding='utf-8')

@@ -17,7 +17,7 @@ The first command (the answer to y(0)) is held until the next sample, which goes
 once more, and is sent to the driver right after it: it then starts at the beginning of a
 driver period, as every later command does, and the sample after is y(1). Sent at once it
 would come at any phase of the period, and when it reached the driver just after a tick, that
-tick's sample (taken at rest) would count as y(1) (2 of 5 starts under load).
+tick's sample (taken at rest) would count as y(1).
 """
 from __future__ import annotations
 

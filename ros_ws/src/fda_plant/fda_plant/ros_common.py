@@ -37,8 +37,8 @@ RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
 # plant can watch its regulator with QoS events. A subscriber's requested deadline and lease
 # must be at least the offered ones, or the two do not match: the plant requests longer ones
 # (command_qos(deadline=..., lease=...)); the recorder requests none (infinite), which matches.
-# Fast DDS restarts both timers on every sample: 8 % of the in-process lock-step speed, within
-# the noise of the multi-process one (A/B runs of 5,000 steps, this VM).
+# Their cost: Fast DDS restarts both timers on every sample, about 8 % of the in-process
+# lock-step speed and within the noise of the multi-process one.
 COMMAND_DEADLINE = 0.1   # s, offered by every command publisher
 COMMAND_LEASE = 1.0      # s, offered by every command publisher
 
@@ -359,9 +359,8 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
     ``close()`` has run.
 
     The cleanup (``close()``, destroying the node, shutting rclpy down) gets ``cleanup_timeout``
-    seconds; then SIGALRM, at its default action, ends the process. Once a detector's main
-    thread hung at 96 % CPU in that teardown after its SIGINT, deaf to SIGTERM until SIGKILL: a
-    hang inside rclpy's C++ holds the GIL, so no Python timer could end it, but the kernel does.
+    seconds; then SIGALRM, at its default action, ends the process: a hang inside rclpy's C++
+    teardown holds the GIL, so no Python timer or handler could end it, but the kernel does.
     With ``args`` None (a node's own main) the alarm stays armed through the interpreter's
     exit, which tears the DDS participant down too; with ``args`` given (in-process callers)
     it is cleared on return.

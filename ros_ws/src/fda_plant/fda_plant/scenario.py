@@ -245,7 +245,7 @@ BANK_ENTRY_DEFAULTS = {'name': None, 'signature': None, 'signature_model': None,
                        'threshold': None, 'action': 'compensate', 'action_controller': None}
 
 
-class _StrictLoader(yaml.SafeLoader):
+class StrictLoader(yaml.SafeLoader):
     """The safe loader, refusing duplicate keys, and reading 1e-5 as a number (YAML 1.1 reads
     exponents without a dot, such as 1e-5, as strings)."""
 
@@ -261,8 +261,8 @@ def _no_duplicates(loader, node, deep=False):
     return loader.construct_mapping(node, deep=deep)
 
 
-_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _no_duplicates)
-_StrictLoader.add_implicit_resolver(
+StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _no_duplicates)
+StrictLoader.add_implicit_resolver(
     'tag:yaml.org,2002:float',
     re.compile(r'^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$'),
     list('-+0123456789'))
@@ -370,7 +370,7 @@ def _read_text(path: pathlib.Path, what: str = '') -> str:
 def _parse_yaml(text: str, path: str):
     """YAML ``text`` by the strict safe loader: a non-empty document, or a ScenarioError."""
     try:
-        raw = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader subclass)
+        raw = yaml.load(text, Loader=StrictLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.YAMLError as err:
         mark = getattr(err, 'problem_mark', None)
         where = f' (line {mark.line + 1})' if mark else ''

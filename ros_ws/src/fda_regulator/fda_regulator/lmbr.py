@@ -862,7 +862,7 @@ class WindowEstimator:
 
 
 # ------------------------------------------------------------------------- benchmark helpers
-def _augmented_problem(network: LmbrNetwork, X, T, alpha: float, beta: float):
+def augmented_problem(network: LmbrNetwork, X, T, alpha: float, beta: float):
     """Residual and Jacobian callables of r(w) = [sqrt(beta) e(w); sqrt(alpha) w] (so that
     |r|^2 = F) on a private copy of ``network``, and the start point."""
     net = network.copy()
@@ -915,7 +915,7 @@ def scipy_window_fit(network: LmbrNetwork, X, T, *, alpha: float, beta: float,
     """
     from scipy.optimize import least_squares   # benchmark-only dependency
 
-    residuals, jacobian, x0 = _augmented_problem(network, X, T, alpha, beta)
+    residuals, jacobian, x0 = augmented_problem(network, X, T, alpha, beta)
     kwargs = {} if max_nfev is None else {'max_nfev': int(max_nfev)}
     res = least_squares(residuals, x0, jac=jacobian, method='lm', **kwargs)
     r = residuals(res.x)
@@ -988,7 +988,7 @@ def compare_with_scipy(*, layers: Sequence[int] = (3, 3, 1), window: int = 20,
         Xw, Tw = (a.copy() for a in est.samples())
         a0, b0 = net.alpha, net.beta
         twin = net.copy()
-        residuals, jacobian, x0 = _augmented_problem(net, Xw, Tw, a0, b0)
+        residuals, jacobian, x0 = augmented_problem(net, Xw, Tw, a0, b0)
         t0 = clock()
         res = est.fit()
         times['br'].append(clock() - t0)
