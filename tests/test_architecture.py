@@ -1,9 +1,12 @@
-"""Guards of the layout: the pure core (algorithms, and the offline lock-step run) imports no
-rclpy, directly or through any project module it reaches, so the same core runs offline,
-in tune and in the nodes bit for bit. Read from the sources (import statements, function-level
-ones included), never by importing them."""
+"""Guards of the layout, read from the sources (import statements, function-level ones
+included), never by importing them: the pure core (algorithms, and the offline lock-step run)
+imports no rclpy, directly or through any project module it reaches, so the same core runs
+offline, in tune and in the nodes bit for bit; and each package.xml declares exactly the
+packages its modules import."""
 import ast
 import pathlib
+import sys
+from xml.etree import ElementTree
 
 import pytest
 from fda_bringup.reproduction_inputs import source_files
@@ -51,3 +54,38 @@ def test_a_core_module_reaches_no_rclpy(module):
     reached = [p for p in source_files(ROOT, module) if imports_rclpy(p)]
     assert not reached, (f'{module} reaches rclpy through '
                          f'{", ".join(str(p.relative_to(ROOT)) for p in reached)}')
+
+
+# import name -> the rosdep key package.xml declares it by (ROS packages go by their own name)
+ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'scipy': 'python3-scipy',
+               'torch': 'python3-torch', 'matplotlib': 'python3-matplotlib',
+               'PIL': 'python3-pil', 'mcap': 'python3-mcap', 'mcap_ros2': 'python3-mcap-ros2',
+               'rosbags': 'python3-rosbags'}
+PACKAGES = ('fda_plant', 'fda_diagnosis', 'fda_regulator', 'fda_bringup')
+
+
+def imported_distributions(package: str) -> set[str]:
+    """Top-level names every module of ``package`` imports (absolute imports, function-level
+    ones included), less the standard library and the package itself."""
+    names = set()
+    for path in (SRC / package / package).glob('*.py'):
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                names.update(alias.name.split('.')[0] for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                names.add(node.module.split('.')[0])
+    return {ROSDEP_KEYS.get(n, n) for n in names
+            if n not in sys.stdlib_module_names and n != package}
+
+
+def declared(package: str) -> set[str]:
+    root = ElementTree.parse(SRC / package / 'package.xml').getroot()
+    return {e.text.strip() for tag in ('depend', 'exec_depend') for e in root.iter(tag)}
+
+
+@pytest.mark.parametrize('package', PACKAGES)
+def test_package_xml_declares_exactly_what_the_package_imports(package):
+    used, listed = imported_distributions(package), declared(package)
+    assert used == listed, (f'{package}/package.xml: imported but not declared '
+                            f'{sorted(used - listed)}, declared but not imported '
+                            f'{sorted(listed - used)}')

@@ -11,8 +11,8 @@
   <exec_depend>fda_plant</exec_depend>
   <exec_depend>fda_regulator</exec_depend>  <!-- the nominal models ny(k) of (6.1) and the NN bank models -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

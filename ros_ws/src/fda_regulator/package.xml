@@ -13,6 +13,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-torch</exec_depend>  <!-- training only (train_models); pip: torch==2.13.0, CPU -->
   <exec_depend>python3-yaml</exec_depend>
 
   <export>
