@@ -7,11 +7,11 @@ with the newest fault status and diagnosis it has, those of step k - 1 (README, 
 graph"): a source it selects comes one step after the lock-step run's, and the statuses,
 decided by the detector and the diagnosis on the samples themselves, at the same steps. That
 holds exactly in a run without deadline misses. A missed deadline is a counted deviation: the
-plant held the last input, its trajectory is no longer the lock-step one, and a decision may
-move to the detector's next evaluation; the test then asks for the same decisions in the same
-order, each within that evaluation period (and a one-step source that fell on a skipped step
-may be missing). The runs are cut after the text's last event, to keep the matrix within the
-suite's budget.
+plant held the last input, and from that sample on its trajectory is another one. The test
+then asks for the lock-step verdicts exactly up to that sample, and after it only for
+verdicts the lock-step run reaches too (a marginal decision, such as the bouncing of §6.2.1.3,
+may then bounce fewer times, but no status or source appears that lock-step never has). The
+runs are cut after the text's last event, to keep the matrix within the suite's budget.
 """
 import json
 
@@ -24,7 +24,8 @@ from fda_bringup.run import main as run_main  # noqa: E402
 from fda_bringup.run import resolve_scenario  # noqa: E402
 from fda_bringup.simulate import simulate  # noqa: E402
 from fda_plant.scenario import load_scenario  # noqa: E402
-from fda_plant.topics import DIAGNOSIS_STATUS, REGULATOR_STATE  # noqa: E402
+from fda_msgs.msg import PlantOutput  # noqa: E402
+from fda_plant.topics import DIAGNOSIS_STATUS, PLANT_OUTPUT, REGULATOR_STATE  # noqa: E402
 
 # (scenario, law override, steps): the steps reach past the text's last event of the scenario
 CASES = (
@@ -44,32 +45,22 @@ MODES = ('--in-process', '--processes')
 REAL_TIME_DELAY = 1   # steps: the regulator acts on the status of k - 1
 
 
-def changes(values: dict, *, min_run: int = 1) -> list:
+def changes(values: dict) -> list:
     """(step, value) at the first step and wherever the value changes, over the steps present
-    (a step missing from a real-time bag is skipped, not a change); a value held on fewer
-    than ``min_run`` steps in between is dropped, as if the value before it had lasted."""
-    runs = []                                # [first step, value, steps present]
+    (a step missing from a real-time bag is skipped, not a change)."""
+    out = []
     for k in sorted(values):
-        if runs and values[k] == runs[-1][1]:
-            runs[-1][2] += 1
-        else:
-            runs.append([k, values[k], 1])
-    kept = []
-    for i, run in enumerate(runs):
-        if 0 < i < len(runs) - 1 and run[2] < min_run:
-            continue
-        if kept and kept[-1][1] == run[1]:
-            continue                         # the same value again after a dropped blip
-        kept.append(run)
-    return [(k, value) for k, value, _ in kept]
+        if not out or values[k] != out[-1][1]:
+            out.append((k, values[k]))
+    return out
 
 
-def same_sequence(real_time: list, lockstep: list, *, delay: int, tolerance: int = 0) -> bool:
-    """The same values in the same order, each change ``delay`` steps after lock-step's, within
-    ``tolerance`` steps (the first entry, step 0, at 0)."""
+def same_sequence(real_time: list, lockstep: list, *, delay: int) -> bool:
+    """The same values in the same order, each change ``delay`` steps after lock-step's (the
+    first entry, step 0, at 0)."""
     if [v for _, v in real_time] != [v for _, v in lockstep]:
         return False
-    return all(abs(k_rt - k_ls - (delay if k_ls else 0)) <= tolerance
+    return all(k_rt == k_ls + (delay if k_ls else 0)
                for (k_rt, _), (k_ls, _) in zip(real_time, lockstep))
 
 
@@ -106,18 +97,43 @@ def test_real_time_reaches_the_lockstep_verdicts(name, law, steps, mode, lockste
     assert summary['bounded'] is ref['bounded']
     # no legitimate command refused: not as foreign, not for an incomplete discovery
     assert summary['foreign_commands'] == 0 and summary['unverified_commands'] == 0
-    exact = summary['deadline_misses'] == 0
-    tolerance = 0 if exact else ref['evaluation_period']
-    min_run = 1 if exact else 2
     bag = read_bag(out / 'bag')
-    states = changes({int(m.step): int(m.source) for _, m in bag[REGULATOR_STATE]},
-                     min_run=min_run)
-    expected = changes(ref['source'], min_run=min_run)
-    assert same_sequence(states, expected, delay=REAL_TIME_DELAY, tolerance=tolerance), (
-        summary['deadline_misses'], states, expected)
+    # from the first sample of an input other than the regulator's (a missed deadline held the
+    # last one) the plant's trajectory is another one: up to it the verdicts must be the
+    # lock-step ones exactly, after it they may differ where a decision is marginal, but stay
+    # among the lock-step run's own
+    parted = next((int(m.step) for _, m in bag[PLANT_OUTPUT]
+                   if m.step > 0 and m.command_mode != PlantOutput.COMMANDED), steps + 1)
+    assert (parted > steps) is (summary['deadline_misses'] == 0)
+    margin = ref['evaluation_period']   # a decision due before the miss may come after it
+    sources = {int(m.step): int(m.source) for _, m in bag[REGULATOR_STATE]}
+    agree(sources, ref['source'], delay=REAL_TIME_DELAY, parted=parted, margin=margin)
     if ref['diagnosed']:
-        diagnoses = changes({int(m.step): (int(m.status), m.matched_model)
-                             for _, m in bag[DIAGNOSIS_STATUS]})
-        expected = changes(ref['status'])
-        assert same_sequence(diagnoses, expected, delay=0, tolerance=tolerance), (
-            summary['deadline_misses'], diagnoses, expected)
+        diagnoses = {int(m.step): (int(m.status), m.matched_model)
+                     for _, m in bag[DIAGNOSIS_STATUS]}
+        agree(diagnoses, ref['status'], delay=0, parted=parted, margin=margin)
+
+
+def agree(real_time: dict, lockstep: dict, *, delay: int, parted: int, margin: int) -> None:
+    """The real-time run's values: the lock-step ones, ``delay`` steps later, before step
+    ``parted``; from it on, only values the lock-step run takes from ``parted - margin`` on."""
+    before = changes({k: v for k, v in real_time.items() if k < parted})
+    expected = changes({k: v for k, v in lockstep.items() if k + delay < parted})
+    assert same_sequence(before, expected, delay=delay), (parted, before, expected)
+    after = {v for k, v in real_time.items() if k >= parted}
+    allowed = {v for k, v in lockstep.items() if k + delay >= parted - margin}
+    assert after <= allowed, (parted, sorted(after - allowed), changes(real_time))
+
+
+def test_the_comparison_fails_where_it_should():
+    """agree() on hand-made runs: lock-step switches 0 -> 2 at 10 and 2 -> 1 at 20."""
+    lockstep = {k: 0 if k < 10 else 2 if k < 20 else 1 for k in range(40)}
+    late = {k: 0 if k < 11 else 2 if k < 21 else 1 for k in range(40)}
+    agree(late, lockstep, delay=1, parted=41, margin=5)            # one step later: agrees
+    with pytest.raises(AssertionError):                           # two steps later: not
+        agree({k: 0 if k < 12 else 2 for k in range(40)}, lockstep, delay=1, parted=41,
+              margin=5)
+    bounced = {**late, 30: 2, 31: 2}                         # after a miss at 25: a
+    agree(bounced, lockstep, delay=1, parted=25, margin=5)         # value lock-step has
+    with pytest.raises(AssertionError):                           # ... one it never has
+        agree({**late, 30: 3}, lockstep, delay=1, parted=25, margin=5)
