@@ -133,7 +133,7 @@ def test_the_comparison_fails_where_it_should():
     with pytest.raises(AssertionError):                           # two steps later: not
         agree({k: 0 if k < 12 else 2 for k in range(40)}, lockstep, delay=1, parted=41,
               margin=5)
-    bounced = {**late, 30: 2, 31: 2}                         # after a miss at 25: a
-    agree(bounced, lockstep, delay=1, parted=25, margin=5)         # value lock-step has
-    with pytest.raises(AssertionError):                           # ... one it never has
+    # after a miss at 25: a value lock-step has there passes, one it never has does not
+    agree({**late, 30: 2, 31: 2}, lockstep, delay=1, parted=25, margin=5)
+    with pytest.raises(AssertionError):
         agree({**late, 30: 3}, lockstep, delay=1, parted=25, margin=5)
