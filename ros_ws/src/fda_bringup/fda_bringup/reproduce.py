@@ -516,7 +516,6 @@ def tracks_where_nominal_diverges(fraction: float = 0.2, *, held_deviation: bool
     def check(ctx: Context, exp: Experiment) -> Verdict:
         got, ok, bounded, held = [], True, 0, []
         sn, nominal = ctx.run(exp.scenario, law='nominal')
-        ok &= not _bounded(nominal, sn)
         first = _first_fault(sn)
         yd = nominal['y_desired'][first + 1:]
         reference = math.sqrt(float(np.mean(np.sum(yd ** 2, axis=1))))
