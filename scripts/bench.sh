@@ -20,8 +20,8 @@ here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 fda_activate
 if [ "${1:-}" = all ]; then
   shift
-  python -m fda_bringup.bench graph "$@"
-  python -m fda_bringup.bench realtime
+  python -m fda_experiments.bench graph "$@"
+  python -m fda_experiments.bench realtime
 else
-  exec python -m fda_bringup.bench "$@"
+  exec python -m fda_experiments.bench "$@"
 fi

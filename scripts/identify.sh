@@ -3,7 +3,7 @@
 # excitation (5.4) for 20,000 steps at 100 Hz (200 s real time) through the motor bridge, the
 # bag, the batch least-squares fit of f_linear, g_linear, and the detection threshold suggested
 # from the nominal residuals (window 5, absolute value), written to <out>/nominal_motor.yaml
-# (sets up on first use). Arguments go to python -m fda_bringup.identify, e.g.
+# (sets up on first use). Arguments go to python -m fda_experiments.identify, e.g.
 #   scripts/identify.sh --steps 300 --rate 50 --out /tmp/ident   # a short run
 #   scripts/identify.sh --no-driver            # real hardware: your driver, not the simulation
 #   scripts/identify.sh --from-bag runs/identify-X/bag           # refit a recorded bag
@@ -13,4 +13,4 @@ here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 . "$here/lib.sh"
 fda_activate
 cd "$FDA_ROOT"
-exec python -m fda_bringup.identify "$@"
+exec python -m fda_experiments.identify "$@"

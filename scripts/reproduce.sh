@@ -10,4 +10,4 @@ here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 . "$here/lib.sh"
 fda_activate
 cd "$FDA_ROOT"
-exec python -m fda_bringup.reproduce "$@"
+exec python -m fda_experiments.reproduce "$@"

@@ -23,7 +23,9 @@ import warnings
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PACKAGES = ('fda_plant', 'fda_diagnosis', 'fda_regulator', 'fda_bringup')
+# the Python packages of a tree: whichever of these it has (the layout changed over time)
+PACKAGES = ('fda_core', 'fda_ros', 'fda_plant', 'fda_diagnosis', 'fda_regulator', 'fda_bringup',
+            'fda_experiments')
 COMPARED = ('y', 'u', 'status', 'source')
 # where the lock-step core lives, newest layout first: a layout change adds its location here
 SIMULATE = ('fda_bringup.simulate',)

@@ -9,4 +9,4 @@ here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 "$here/setup.sh" >&2
 . "$here/lib.sh"
 fda_activate
-exec python -m fda_bringup.tune "$@"
+exec python -m fda_experiments.tune "$@"

@@ -13,7 +13,7 @@ _DOMAIN_LOCK = None
 
 def _claim_domain() -> int:
     global _DOMAIN_LOCK
-    from fda_plant.domain import claim_ros_domain
+    from fda_ros.domain import claim_ros_domain
     domain, _DOMAIN_LOCK = claim_ros_domain()  # held until the test session ends
     return domain
 

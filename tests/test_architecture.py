@@ -1,29 +1,46 @@
 """Guards of the layout, read from the sources (import statements, function-level ones
-included), never by importing them: the pure core (algorithms, and the offline lock-step run)
-imports no rclpy, directly or through any project module it reaches, so the same core runs
-offline, in tune and in the nodes bit for bit; and each package.xml declares exactly the
-packages its modules import."""
+included), never by importing them:
+
+- the pure core (fda_core, the algorithms of the plant, diagnosis and regulator packages, and
+  the offline lock-step run) imports no rclpy, directly or through any project module it
+  reaches, so the same core runs offline, in tune and in the nodes bit for bit;
+- the packages import each other only downwards (fda_core, fda_ros below fda_plant, below
+  fda_diagnosis and fda_regulator, which never import each other, below fda_bringup, below
+  fda_experiments);
+- each package.xml declares exactly the packages its modules import."""
 import ast
 import pathlib
 import sys
 from xml.etree import ElementTree
 
 import pytest
-from fda_bringup.reproduction_inputs import source_files
+from fda_experiments.reproduction_inputs import source_files
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros_ws' / 'src'
-# the ROS layer: nodes and the plumbing they share; everything else of these packages is core
-ROS_LAYER = {'ros_common', 'executor', 'verified'}
-CORE_PACKAGES = ('fda_plant', 'fda_diagnosis', 'fda_regulator')
+# every module of these packages but their nodes is core (the ROS layer is fda_ros)
+CORE_PACKAGES = ('fda_core', 'fda_plant', 'fda_diagnosis', 'fda_regulator')
 OFFLINE_RUN = ('fda_bringup.simulate',)
+PACKAGES = tuple(sorted(p.name for p in SRC.glob('fda_*') if (p / 'setup.py').is_file()))
+# the project packages each may import (fda_msgs: the message definitions, no rclpy)
+MAY_IMPORT = {
+    'fda_core': {'fda_msgs'},
+    'fda_ros': {'fda_msgs', 'fda_core'},
+    'fda_plant': {'fda_msgs', 'fda_core', 'fda_ros'},
+    'fda_diagnosis': {'fda_msgs', 'fda_core', 'fda_ros', 'fda_plant'},
+    'fda_regulator': {'fda_msgs', 'fda_core', 'fda_ros', 'fda_plant'},
+    'fda_bringup': {'fda_msgs', 'fda_core', 'fda_ros', 'fda_plant', 'fda_diagnosis',
+                    'fda_regulator'},
+    'fda_experiments': {'fda_msgs', 'fda_core', 'fda_ros', 'fda_plant', 'fda_diagnosis',
+                        'fda_regulator', 'fda_bringup'},
+}
 
 
 def core_modules() -> list[str]:
     names = []
     for package in CORE_PACKAGES:
         for path in sorted((SRC / package / package).glob('*.py')):
-            if path.stem.endswith('_node') or path.stem in ROS_LAYER:
+            if path.stem.endswith('_node'):
                 continue
             names.append(package if path.stem == '__init__' else f'{package}.{path.stem}')
     return names + list(OFFLINE_RUN)
@@ -61,7 +78,6 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'scipy': 'pytho
                'torch': 'python3-torch', 'matplotlib': 'python3-matplotlib',
                'PIL': 'python3-pil', 'mcap': 'python3-mcap', 'mcap_ros2': 'python3-mcap-ros2',
                'rosbags': 'python3-rosbags'}
-PACKAGES = ('fda_plant', 'fda_diagnosis', 'fda_regulator', 'fda_bringup')
 
 
 def imported_distributions(package: str) -> set[str]:
@@ -89,3 +105,19 @@ def test_package_xml_declares_exactly_what_the_package_imports(package):
     assert used == listed, (f'{package}/package.xml: imported but not declared '
                             f'{sorted(used - listed)}, declared but not imported '
                             f'{sorted(listed - used)}')
+
+
+def test_every_package_has_its_place_in_the_layering():
+    assert set(PACKAGES) == set(MAY_IMPORT)
+
+
+@pytest.mark.parametrize('package', PACKAGES)
+def test_a_package_imports_only_the_packages_below_it(package):
+    project = {n for n in imported_distributions(package) if n.startswith('fda_')}
+    assert project <= MAY_IMPORT[package], (
+        f'{package} imports {sorted(project - MAY_IMPORT[package])}, above or beside it')
+
+
+def test_diagnosis_and_regulator_never_import_each_other():
+    assert 'fda_regulator' not in imported_distributions('fda_diagnosis')
+    assert 'fda_diagnosis' not in imported_distributions('fda_regulator')

@@ -3,8 +3,8 @@ import pathlib
 import re
 import subprocess
 
-from fda_bringup.reproduce import EXPERIMENTS
-from fda_bringup.reproduction_inputs import inputs_digest, recorded_digest
+from fda_experiments.reproduce import EXPERIMENTS
+from fda_experiments.reproduction_inputs import inputs_digest, recorded_digest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 

@@ -78,7 +78,7 @@ def test_lockstep_is_bit_for_bit_the_same_in_and_across_processes(tmp_path):
 
 def _plant_outputs(bag: pathlib.Path) -> int:
     from fda_bringup.bag import read_raw
-    from fda_plant.topics import PLANT_OUTPUT
+    from fda_ros.topics import PLANT_OUTPUT
     if not list(bag.glob('*.mcap')):
         return 0
     try:

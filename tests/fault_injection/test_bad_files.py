@@ -18,7 +18,7 @@ import subprocess
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-MODEL = ROOT / 'ros_ws' / 'src' / 'fda_regulator' / 'fda_regulator' / 'models' / \
+MODEL = ROOT / 'ros_ws' / 'src' / 'fda_core' / 'fda_core' / 'networks' / \
     'case3_nominal_model.json'
 BANK = ROOT / 'scenarios' / 'banks' / 'case1_6_3.yaml'
 
@@ -281,7 +281,7 @@ NODE_CASES = [
 def test_bad_node_params_file(tmp_path, fault_ledger, case, body, field):
     # the node's main() in-process, as `plant --ros-args --params-file FILE` calls it
     from fda_plant.plant_node import PlantNode
-    from fda_plant.ros_common import run_node
+    from fda_ros.ros_common import run_node
     path = _node_params(tmp_path, body)
     previous = signal.getsignal(signal.SIGINT)
     try:

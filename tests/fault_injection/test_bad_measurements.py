@@ -15,11 +15,12 @@ import pathlib
 
 import numpy as np
 import pytest
+from fda_core.codes import (MEASUREMENT_NON_FINITE, MEASUREMENT_OK, MEASUREMENT_OUT_OF_RANGE,
+                            SOURCE_NOMINAL, SOURCE_REGULATOR)
 from fda_bringup.simulate import simulate
-from fda_diagnosis.detectors import (MEASUREMENT_NON_FINITE, MEASUREMENT_OK,
-                                     MEASUREMENT_OUT_OF_RANGE, TrackingMseDetector)
+from fda_diagnosis.detectors import TrackingMseDetector
 from fda_plant.scenario import parse_scenario
-from fda_regulator.regulator import NOMINAL, REGULATOR, Regulator
+from fda_regulator.regulator import Regulator
 
 # Case 1 (4.1) with an abrupt failure at 50 and the first law (3.30): from the alarm on the
 # on-line estimator is trained every step, so bad samples after it would reach its weights.
@@ -207,9 +208,9 @@ def test_diverging_estimator_falls_back_to_the_nominal_controller(fault_ledger, 
     assert reason in decisions[-1].restart_reason
     assert all(d.estimator_restarts == restarts[-1] for d in decisions if d.step >= fallback[0])
     after = [d for d in decisions if d.step > fallback[0]]
-    assert after and all(d.source == NOMINAL and d.law == 'nominal' for d in after)
+    assert after and all(d.source == SOURCE_NOMINAL and d.law == 'nominal' for d in after)
     if extra:  # it drove the plant until its u(k) stayed beyond the limits
-        assert any(d.source == REGULATOR for d in decisions[:fallback[0]])
+        assert any(d.source == SOURCE_REGULATOR for d in decisions[:fallback[0]])
     assert regulator.emergency_reason   # latched, shown as ERROR on /diagnostics
     assert decisions[-1].estimator_fallback and decisions[-1].fallback_reason
 
@@ -223,9 +224,9 @@ def _spin_graph(tmp_path, text: str) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
     from fda_diagnosis.detector_node import DetectorNode
     from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput, RegulatorState
-    from fda_plant.executor import make_executor
+    from fda_ros.executor import make_executor
     from fda_plant.plant_node import PlantNode
-    from fda_plant.ros_common import RELIABLE
+    from fda_ros.ros_common import RELIABLE
     from fda_regulator.regulator_node import RegulatorNode
     from rclpy.node import Node
     scenario = tmp_path / 'graph.yaml'
@@ -325,7 +326,7 @@ def test_graph_reports_the_estimator_fallback_as_error(tmp_path, fault_ledger):
                         detail=(errors[-1].message[:90] if errors else 'no ERROR'))
     assert nan_commands == 0
     assert fallback and fallback == list(range(fallback[0], 120))
-    assert all(commands[k].source == NOMINAL for k in fallback)
+    assert all(commands[k].source == SOURCE_NOMINAL for k in fallback)
     assert 'not finite' in states[119].fallback_reason
     # a restart came first (its fresh fit on the window overflowed too), on the state topic
     assert states[119].estimator_restarts == 1 and 'not finite' in states[119].restart_reason

@@ -15,8 +15,8 @@ import pathlib
 import numpy as np
 import pytest
 import yaml
-from fda_plant.errors import FdaError
-from fda_plant.expr import FUNCTIONS, compile_expression
+from fda_core.errors import FdaError
+from fda_core.expr import FUNCTIONS, compile_expression
 from fda_plant.scenario import DEFAULTS, load_bank, parse_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -121,10 +121,10 @@ def test_random_banks_load_or_fail_cleanly(tmp_path_factory, data):
 @FUZZ
 @given(st.binary(max_size=300) | st.text(max_size=300).map(str.encode))
 def test_random_bytes_are_refused_by_every_file_reader(tmp_path_factory, content):
-    from fda_bringup.tune import read_params
-    from fda_plant.ros_common import read_params_file
+    from fda_plant.scenario import load_params_file as read_params
+    from fda_ros.ros_common import read_params_file
     from fda_plant.scenario import load_scenario
-    from fda_regulator.nn_models import load_model
+    from fda_core.nn_models import load_model
     path = tmp_path_factory.mktemp('bytes') / 'file.yaml'
     path.write_bytes(content)
     for reader in (load_scenario, load_bank, read_params, read_params_file, load_model):
@@ -134,7 +134,7 @@ def test_random_bytes_are_refused_by_every_file_reader(tmp_path_factory, content
             assert str(path) in str(err), (reader, err)
 
 
-MODEL = ROOT / 'ros_ws' / 'src' / 'fda_regulator' / 'fda_regulator' / 'models' / \
+MODEL = ROOT / 'ros_ws' / 'src' / 'fda_core' / 'fda_core' / 'networks' / \
     'case3_nominal_model.json'
 
 
@@ -147,7 +147,7 @@ MODEL = ROOT / 'ros_ws' / 'src' / 'fda_regulator' / 'fda_regulator' / 'models' /
 def test_mutated_model_files_load_or_fail_cleanly(changes):
     import json
 
-    from fda_regulator.nn_models import model_from_dict
+    from fda_core.nn_models import model_from_dict
     data = json.loads(MODEL.read_text())
     for key, value in changes:
         if value == 'DROP':
@@ -182,7 +182,7 @@ def _expressions():
 @settings(FUZZ, max_examples=500)
 @given(_expressions(), st.lists(FLOATS, min_size=8, max_size=8), st.integers(0, 10 ** 7))
 def test_expressions_compile_and_evaluate_or_fail_cleanly(source, samples, k):
-    from fda_plant.errors import ExpressionError
+    from fda_core.errors import ExpressionError
     try:
         expr = compile_expression(source)
     except ExpressionError:

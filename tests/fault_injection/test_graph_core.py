@@ -4,9 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from fda_core.codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
 from fda_bringup.relay import DelayLine, RelaySchedule
 from fda_plant.build import make_plant
-from fda_plant.loop import COMMANDED, HELD, NO_COMMAND, SAFE, PlantLoop
+from fda_plant.loop import PlantLoop
 from fda_plant.safety import CommandSources, PendingCommands
 from fda_plant.scenario import load_scenario
 
@@ -23,7 +24,7 @@ def test_real_time_loss_applies_the_safe_command_within_two_periods_and_resumes(
     n = 5
     loop = PlantLoop(_plant(tmp_path), steps=200, realtime=True, period=0.01, loss_periods=n,
                      safe=safe)
-    assert loop.last_sample.command_mode == NO_COMMAND
+    assert loop.last_sample.command_mode == MODE_NO_COMMAND
     modes, safe_u = [], []
     for k in range(10):                       # commands come
         loop.on_command(k, [0.7])
@@ -31,21 +32,21 @@ def test_real_time_loss_applies_the_safe_command_within_two_periods_and_resumes(
     for _ in range(20):                       # commands stop for 20 periods
         sample = loop.on_tick()
         modes.append(sample.command_mode)
-        if sample.command_mode == SAFE:
+        if sample.command_mode == MODE_SAFE:
             safe_u.append(float(sample.u_applied[0]))
     for k in range(30, 40):                   # and come back
         loop.on_command(k, [0.3])
         modes.append(loop.on_tick().command_mode)
     lost = modes[10:30]
-    assert lost[:n] == [HELD] * n             # up to N periods: the last command held
-    first_safe = lost.index(SAFE)
+    assert lost[:n] == [MODE_HELD] * n             # up to N periods: the last command held
+    first_safe = lost.index(MODE_SAFE)
     assert first_safe <= n + 1                # more than N periods: safe within 2 periods
-    assert set(lost[first_safe:]) == {SAFE}
-    assert modes[30:] == [COMMANDED] * 10     # resumed at once
+    assert set(lost[first_safe:]) == {MODE_SAFE}
+    assert modes[30:] == [MODE_COMMANDED] * 10     # resumed at once
     assert loop.safe_steps == 20 - n and loop.losses == 1 and loop.resumes == 1
     expected = 0.0 if safe == 'zero' else 0.7
     fault_ledger.record(f'core: real-time command loss ({safe})',
-                        survived=first_safe <= n + 1 and modes[30] == COMMANDED,
+                        survived=first_safe <= n + 1 and modes[30] == MODE_COMMANDED,
                         detail=f'N={n}: first safe tick {first_safe + 1} after the loss, '
                         f'safe u={expected}')
     assert safe_u == [expected] * (20 - n)    # the safe samples applied the safe command
@@ -56,15 +57,15 @@ def test_lockstep_loss_counts_silent_periods_and_never_before_the_first_command(
     for _ in range(50):                       # start-up: the graph is still connecting
         assert loop.on_silent_period() is None
     assert loop.step == 0 and loop.safe_steps == 0
-    assert loop.on_command(0, [1.5]).command_mode == COMMANDED
+    assert loop.on_command(0, [1.5]).command_mode == MODE_COMMANDED
     assert [loop.on_silent_period() for _ in range(3)] == [None] * 3
     sample = loop.on_silent_period()
-    assert sample.command_mode == SAFE and sample.step == 2 and sample.command_step == -1
+    assert sample.command_mode == MODE_SAFE and sample.step == 2 and sample.command_step == -1
     assert list(sample.u_applied) == [0.0]
     assert loop.on_silent_period().step == 3   # one safe step per further period
     assert loop.on_command(2, [1.0]) is None   # late command of an old step: stale
     back = loop.on_command(3, [1.0])
-    assert back.command_mode == COMMANDED and list(back.u_applied) == [1.0]
+    assert back.command_mode == MODE_COMMANDED and list(back.u_applied) == [1.0]
     assert (loop.safe_steps, loop.losses, loop.resumes) == (2, 1, 1)
 
 

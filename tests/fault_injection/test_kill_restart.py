@@ -24,7 +24,7 @@ def steps_missing(messages, steps) -> dict:
     """{topic: how many of its steps 0..N} ``messages`` ((topic, raw) pairs) lack, for each
     RECORDED topic short of any."""
     from fda_bringup.bag import step_of
-    from fda_plant.topics import FINAL_STEP_OFFSET
+    from fda_ros.topics import FINAL_STEP_OFFSET
     got = {}
     for topic, raw in messages:
         got.setdefault(topic, set()).add(step_of(raw))

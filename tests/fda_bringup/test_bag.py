@@ -11,7 +11,7 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 from fda_bringup.bag import BagRecorder, RunCompletion, read_bag, step_of  # noqa: E402
 from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput  # noqa: E402
-from fda_plant.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, TYPES  # noqa: E402
+from fda_ros.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, TYPES  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 
 

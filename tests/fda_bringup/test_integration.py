@@ -47,7 +47,7 @@ def test_in_process_run_writes_the_run_folder(tmp_path):
     assert summary['recording_gaps'] == {}
     # every step on every topic, in order; only a start-up re-send of step 0 may repeat
     from fda_bringup.bag import read_bag
-    from fda_plant.topics import FINAL_STEP_OFFSET
+    from fda_ros.topics import FINAL_STEP_OFFSET
     bag = read_bag(out / 'bag')
     (_, truth), = bag.pop('ground_truth')     # the failure schedule, once
     assert list(truth.onsets) == [20, 100]
@@ -92,7 +92,7 @@ def test_read_only_parameters_reject_updates(tmp_path):
 
 
 def test_node_without_scenario_fails_clearly():
-    from fda_plant.errors import FdaError
+    from fda_core.errors import FdaError
     from fda_plant.plant_node import PlantNode
     rclpy.init(args=[])
     try:
@@ -132,9 +132,9 @@ def test_nodes_in_one_executor_raise_the_emergency_on_diagnostics(tmp_path):
     4.1.2.1 leaves the controllable region and the regulator says so, as ERROR."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from fda_diagnosis.detector_node import DetectorNode
-    from fda_plant.executor import make_executor
+    from fda_ros.executor import make_executor
     from fda_plant.plant_node import PlantNode
-    from fda_plant.ros_common import RELIABLE
+    from fda_ros.ros_common import RELIABLE
     from fda_regulator.regulator_node import RegulatorNode
     from rclpy.node import Node
 

@@ -25,7 +25,7 @@ from fda_bringup.run import resolve_scenario  # noqa: E402
 from fda_bringup.simulate import simulate  # noqa: E402
 from fda_plant.scenario import load_scenario  # noqa: E402
 from fda_msgs.msg import PlantOutput  # noqa: E402
-from fda_plant.topics import DIAGNOSIS_STATUS, PLANT_OUTPUT, REGULATOR_STATE  # noqa: E402
+from fda_ros.topics import DIAGNOSIS_STATUS, PLANT_OUTPUT, REGULATOR_STATE  # noqa: E402
 
 # (scenario, law override, steps): the steps reach past the text's last event of the scenario
 CASES = (

@@ -29,7 +29,7 @@ def test_recorder_finalizes_on_signal(tmp_path, sig):
             proc.kill()
     assert proc.returncode == 0, out
     assert (bag / 'metadata.yaml').is_file()
-    from fda_plant.topics import TYPES
+    from fda_ros.topics import TYPES
     assert set(read_bag(bag)) == set(TYPES)
 
 

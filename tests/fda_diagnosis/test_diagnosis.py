@@ -3,9 +3,10 @@ import pathlib
 
 import numpy as np
 import pytest
-from fda_diagnosis.diagnosis import (ANTICIPATED, FALSE_ALARM, NOMINAL, UNANTICIPATED, Diagnoser,
-                                     Signatures, evaluation_due)
-from fda_plant.errors import ScenarioError
+from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NOMINAL,
+                            STATUS_UNANTICIPATED)
+from fda_diagnosis.diagnosis import Diagnoser, Signatures, evaluation_due
+from fda_core.errors import ScenarioError
 from fda_plant.scenario import load_bank, parse_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -30,9 +31,9 @@ def test_alarm_is_unanticipated_until_the_signature_matches_then_anticipated():
     residual = [0.0] * 20 + [0.3] * 40
     out = feed(d, residual, lambda k: [0.1, 0.3], [k >= 24 for k in range(60)])
     status = [o.status for o in out]
-    assert status[:24] == [NOMINAL] * 24
-    assert status[24] == UNANTICIPATED          # window still holds pre-failure samples
-    first = next(k for k, o in enumerate(out) if o.status == ANTICIPATED)
+    assert status[:24] == [STATUS_NOMINAL] * 24
+    assert status[24] == STATUS_UNANTICIPATED          # window still holds pre-failure samples
+    first = next(k for k, o in enumerate(out) if o.status == STATUS_ANTICIPATED)
     assert first == 29 and out[first].matched == 'pf2'   # the first full window of pf2
     np.testing.assert_allclose(out[40].scores, [10 * 0.2 ** 2, 0.0], atol=1e-12)
 
@@ -41,7 +42,7 @@ def test_best_match_under_its_own_threshold_wins():
     d = Diagnoser(names=['a', 'b'], thresholds=[1.0, 1e-12], window=5)
     out = feed(d, [0.3] * 10, lambda k: [0.31, 0.3001], [True] * 10)
     # b fits better but is over its (tight) threshold; a is under its own
-    assert out[-1].status == ANTICIPATED and out[-1].matched == 'a'
+    assert out[-1].status == STATUS_ANTICIPATED and out[-1].matched == 'a'
 
 
 def test_quiet_windows_revoke_the_alarm_false_alarm_then_nominal():
@@ -49,22 +50,22 @@ def test_quiet_windows_revoke_the_alarm_false_alarm_then_nominal():
     alarms = [4 <= k < 10 for k in range(40)]   # a burst
     out = feed(d, [0.0] * 40, lambda k: [0.5], alarms)
     status = [o.status for o in out]
-    assert status[4] == UNANTICIPATED
-    assert status[14] == UNANTICIPATED    # first quiet evaluation: not yet
-    assert status[19] == FALSE_ALARM      # second: the double check
-    assert status[24] == NOMINAL
+    assert status[4] == STATUS_UNANTICIPATED
+    assert status[14] == STATUS_UNANTICIPATED    # first quiet evaluation: not yet
+    assert status[19] == STATUS_FALSE_ALARM      # second: the double check
+    assert status[24] == STATUS_NOMINAL
 
 
 def test_a_quiet_residual_the_matched_model_explains_keeps_it():
     d = Diagnoser(names=['pf1'], thresholds=[1e-4], window=5, confirm_windows=2)
     out = feed(d, [0.01] * 60, lambda k: [0.01], [k < 20 for k in range(60)])
-    assert {o.status for o in out[10:]} == {ANTICIPATED}
+    assert {o.status for o in out[10:]} == {STATUS_ANTICIPATED}
 
 
 def test_without_the_bank_every_alarm_is_unanticipated():
     d = Diagnoser(names=['pf1'], thresholds=[1.0], window=5, use_bank=False)
     out = feed(d, [0.3] * 20, lambda k: [0.3], [True] * 20)
-    assert {o.status for o in out[4:]} == {UNANTICIPATED}
+    assert {o.status for o in out[4:]} == {STATUS_UNANTICIPATED}
 
 
 def test_expression_signature_is_evaluated_one_step_back():

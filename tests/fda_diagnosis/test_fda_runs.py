@@ -9,9 +9,10 @@ import pathlib
 
 import numpy as np
 import pytest
+from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NOMINAL,
+                            STATUS_UNANTICIPATED)
 from fda_bringup.simulate import compute_saving, simulate
-from fda_diagnosis.diagnosis import (ANTICIPATED, FALSE_ALARM, NOMINAL, UNANTICIPATED,
-                                     status_changes)
+from fda_diagnosis.diagnosis import status_changes
 from fda_plant.scenario import load_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -36,17 +37,17 @@ def test_6_2_1_1_unanticipated_then_post_failure_1_then_unanticipated_after_430(
     s, out = run('s6_2_1_1_anticipated_then_combined')
     changes = timeline(out)
     alarm = out['first_alarm_step']
-    assert changes[0] == (0, NOMINAL, '')
-    assert changes[1] == (alarm, UNANTICIPATED, '')      # before any signature can match
+    assert changes[0] == (0, STATUS_NOMINAL, '')
+    assert changes[1] == (alarm, STATUS_UNANTICIPATED, '')      # before any signature can match
     # text: "Approximately 10 to 15 time steps later [after the alarm], the fault diagnosis
     # process recognizes that the failure situation matches with the anticipated failure 1"
     k, status, model = changes[2]
-    assert status == ANTICIPATED and model == 'post_failure_1' and k - alarm <= 15
+    assert status == STATUS_ANTICIPATED and model == 'post_failure_1' and k - alarm <= 15
     # text: at 430 "the second failure occurs ... the system status is diagnosed and changes
     # to the unanticipated condition" (f1 + f2 matches no bank model): (6.1) is evaluated every
     # 5 steps, so the first evaluation whose window holds y(431) comes by 435
     k, status, model = changes[3]
-    assert status == UNANTICIPATED and 430 < k <= 435
+    assert status == STATUS_UNANTICIPATED and 430 < k <= 435
     assert len(changes) == 4
     assert np.all(np.abs(out['y']) < s.output_limit)
     # the pre-stored action (6.4) drives the plant while anticipated, the regulator otherwise
@@ -76,16 +77,16 @@ def test_6_2_1_3_larger_threshold_bounces_between_post_failure_2_and_unanticipat
     # times after time step 550"
     s, out = run('s6_2_1_3_threshold_1e-4')
     late = [(k, st, m) for k, st, m in timeline(out) if k > 550]
-    to_pf2 = [c for c in late if c[1] == ANTICIPATED and c[2] == 'post_failure_2']
+    to_pf2 = [c for c in late if c[1] == STATUS_ANTICIPATED and c[2] == 'post_failure_2']
     assert len(to_pf2) == 3                                      # "three times"
-    assert {c[1] for c in late} <= {ANTICIPATED, UNANTICIPATED}
+    assert {c[1] for c in late} <= {STATUS_ANTICIPATED, STATUS_UNANTICIPATED}
     assert np.all(np.abs(out['y']) < s.output_limit)
 
 
 @pytest.mark.parametrize('name', ['s6_2_1_1_anticipated_then_combined'])
 def test_no_false_alarm_status_without_noise(name):
     _, out = run(name)
-    assert not np.any(out['status'] == FALSE_ALARM)
+    assert not np.any(out['status'] == STATUS_FALSE_ALARM)
 
 
 # Scenarios where an anticipated failure is followed by an unanticipated one, with the text's
@@ -120,7 +121,7 @@ LATE_BY_THE_ONSET = pytest.mark.xfail(strict=True, raises=AssertionError, reason
 def _recognized(name, model):
     s, out = cached_run(name)
     changes = timeline(out)
-    recognized = [k for k, st, m in changes if st == ANTICIPATED and m == model]
+    recognized = [k for k, st, m in changes if st == STATUS_ANTICIPATED and m == model]
     assert recognized, changes
     assert np.all(np.abs(out['y']) < s.output_limit)
     return s, out, changes, recognized[0]
@@ -152,7 +153,7 @@ def test_6_2_unanticipated_after_the_second_failure_when_the_text_says(
     second = max(f.onset for f in s.failures)
     # anticipated from the recognition until the second failure, then unanticipated
     after = [c for c in changes if c[0] > recognized]
-    assert after and after[0][1] == UNANTICIPATED, changes
+    assert after and after[0][1] == STATUS_UNANTICIPATED, changes
     assert second < after[0][0] <= unanticipated_by, (second, after[0])
 
 
@@ -160,11 +161,12 @@ def test_6_2_2_2_slow_incipient_failure_is_recognized_near_step_300():
     # text: "can not be sure of the actual failure situation until the time step almost
     # reaches 300 ... some diagnostic oscillation before time step 290"
     s, out = run('s6_2_2_2_nn_slow_incipient_then_abrupt')
-    settled = [k for k, st, m in timeline(out) if st == ANTICIPATED and m == 'post_failure_2']
+    settled = [k for k, st, m in timeline(out)
+               if st == STATUS_ANTICIPATED and m == 'post_failure_2']
     last_before_601 = [k for k in settled if k < 601][-1]
     # settled between the end of the oscillation (290) and "almost 300", +-5 (figure readings)
     assert 285 <= last_before_601 <= 305
-    assert np.all(out['status'][last_before_601:601] == ANTICIPATED)
+    assert np.all(out['status'][last_before_601:601] == STATUS_ANTICIPATED)
     assert np.all(np.abs(out['y']) < s.output_limit)
 
 
@@ -174,6 +176,7 @@ def test_6_3_every_noise_burst_ends_in_a_false_alarm_then_nominal():
     for start, end, _ in s.noise_bursts:
         burst = [c for c in changes if start <= c[0] <= end + 40]
         kinds = [c[1] for c in burst]
-        assert kinds[:1] == [UNANTICIPATED] and kinds[-2:] == [FALSE_ALARM, NOMINAL], burst
-    assert out['status'][-1] == NOMINAL
+        assert kinds[:1] == [STATUS_UNANTICIPATED], burst
+        assert kinds[-2:] == [STATUS_FALSE_ALARM, STATUS_NOMINAL], burst
+    assert out['status'][-1] == STATUS_NOMINAL
     assert np.all(out['source'][-50:] == 0)     # no post-failure action left engaged

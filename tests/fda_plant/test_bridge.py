@@ -4,8 +4,8 @@ import time
 
 import numpy as np
 import pytest
+from fda_core.codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
 from fda_plant.bridge import BridgeConfig, MotorBridge
-from fda_plant.loop import COMMANDED, HELD, NO_COMMAND, SAFE
 from fda_plant.motor import RPM, DcMotorParams
 
 JOINT = 'motor_joint'
@@ -108,23 +108,23 @@ def test_deadline_misses_duplicates_and_late_commands():
     b.on_joint_state([JOINT], [0.0], 0.00)              # step 0
     b.on_joint_state([JOINT], [0.0], 0.01)              # no command yet: step 0 again
     assert b.step == 0 and b.counters.resent_first == 1
-    assert b.command_mode == NO_COMMAND and b.release_first(0.011) is None
+    assert b.command_mode == MODE_NO_COMMAND and b.release_first(0.011) is None
     # the answer to y(0) is held: it goes out right after the next sample, y(0) once more,
     # at the start of a driver period, so the sample after is y(1) one period later
     assert b.command(4.0, 0.012, step=0) is None and b.command_step == -1
     assert b.command(4.0, 0.013, step=0) is None        # re-sent: still held
     b.on_joint_state([JOINT], [0.0], 0.02)
-    assert b.step == 0 and b.counters.resent_first == 2 and b.command_mode == NO_COMMAND
+    assert b.step == 0 and b.counters.resent_first == 2 and b.command_mode == MODE_NO_COMMAND
     assert b.release_first(0.0201) == 4.0 and b.release_first(0.0202) is None
     assert b.command(4.0, 0.022, step=0) == 4.0 and b.counters.duplicate_commands == 1
     b.on_joint_state([JOINT], [0.0], 0.03)              # step 1: step 0 was answered
-    assert b.step == 1 and b.command_mode == COMMANDED and b.counters.deadline_misses == 0
+    assert b.step == 1 and b.command_mode == MODE_COMMANDED and b.counters.deadline_misses == 0
     b.command(5.0, 0.035, step=1)
     assert b.command_step == 1
     b.on_joint_state([JOINT], [0.0], 0.04)              # step 2: step 1 was answered
     assert b.counters.deadline_misses == 0
     b.on_joint_state([JOINT], [0.0], 0.05)              # step 3: step 2's command missing
-    assert b.counters.deadline_misses == 1 and b.command_mode == HELD
+    assert b.counters.deadline_misses == 1 and b.command_mode == MODE_HELD
     assert b.command(9.0, 0.051, step=1) == 5.0         # a re-sent step-1 command: ignored
     assert b.counters.duplicate_commands == 2
     assert b.command(7.0, 0.052, step=2) == 7.0         # late, still applied
@@ -148,9 +148,10 @@ def test_bridge_node_drives_the_driver_node_and_goes_stale_without_it():
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from fda_msgs.msg import ControlCommand, PlantOutput
     from fda_plant.bridge_node import BridgeNode
-    from fda_plant.executor import make_executor
-    from fda_plant.motor_driver_node import DRIVER_QOS, MotorDriverNode
-    from fda_plant.ros_common import RELIABLE
+    from fda_ros.executor import make_executor
+    from fda_plant.motor_driver_node import MotorDriverNode
+    from fda_ros.ros_common import DRIVER_QOS
+    from fda_ros.ros_common import RELIABLE
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
@@ -242,9 +243,9 @@ def test_a_flood_of_absurd_commands_never_reaches_the_driver_outside_the_limits(
     rclpy = pytest.importorskip('rclpy')
     from fda_msgs.msg import ControlCommand, PlantOutput
     from fda_plant.bridge_node import BridgeNode
-    from fda_plant.executor import make_executor
-    from fda_plant.motor_driver_node import DRIVER_QOS
-    from fda_plant.ros_common import RELIABLE
+    from fda_ros.executor import make_executor
+    from fda_ros.ros_common import DRIVER_QOS
+    from fda_ros.ros_common import RELIABLE
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -305,11 +306,11 @@ def test_commands_that_stop_give_the_safe_command_until_they_return():
     assert b.lost_command(0.061) == 0.0 and b.command_lost   # the end of a run, say
     assert b.lost_command(0.071) == 0.0 and b.counters.command_losses == 1
     b.on_joint_state([JOINT], [0.0], 0.075)             # (fresh data, so not stale)
-    assert b.command_mode == SAFE and b.counters.safe_samples == 1
+    assert b.command_mode == MODE_SAFE and b.counters.safe_samples == 1
     assert b.command(24.0, 0.08, step=1) == 24.0        # commands return: applied again
     assert not b.command_lost and b.counters.command_recoveries == 1
     b.on_joint_state([JOINT], [0.0], 0.085)
-    assert b.command_mode == COMMANDED and b.counters.safe_samples == 1
+    assert b.command_mode == MODE_COMMANDED and b.counters.safe_samples == 1
     with pytest.raises(ValueError):
         BridgeConfig(command_timeout_periods=0)
 
@@ -318,9 +319,10 @@ def test_bridge_node_stops_the_motor_when_commands_stop_and_when_it_closes():
     rclpy = pytest.importorskip('rclpy')
     from fda_msgs.msg import ControlCommand, PlantOutput
     from fda_plant.bridge_node import BridgeNode
-    from fda_plant.executor import make_executor
-    from fda_plant.motor_driver_node import DRIVER_QOS, MotorDriverNode
-    from fda_plant.ros_common import RELIABLE
+    from fda_ros.executor import make_executor
+    from fda_plant.motor_driver_node import MotorDriverNode
+    from fda_ros.ros_common import DRIVER_QOS
+    from fda_ros.ros_common import RELIABLE
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 

@@ -203,8 +203,9 @@ def test_5000_step_run_is_fast():
 
 def test_driver_node_publishes_joint_states_and_follows_the_command():
     rclpy = pytest.importorskip('rclpy')
-    from fda_plant.executor import make_executor
-    from fda_plant.motor_driver_node import DRIVER_QOS, MotorDriverNode
+    from fda_ros.executor import make_executor
+    from fda_plant.motor_driver_node import MotorDriverNode
+    from fda_ros.ros_common import DRIVER_QOS
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -250,7 +251,7 @@ def test_driver_node_publishes_joint_states_and_follows_the_command():
 
 def test_driver_node_rejects_an_unknown_experiment():
     rclpy = pytest.importorskip('rclpy')
-    from fda_plant.errors import FdaError
+    from fda_core.errors import FdaError
     from fda_plant.motor_driver_node import MotorDriverNode
     rclpy.init(args=['--ros-args', '-p', 'experiment:=5'])
     try:

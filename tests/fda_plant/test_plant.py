@@ -2,9 +2,9 @@ import math
 
 import numpy as np
 import pytest
-from fda_plant.expr import compile_expression
+from fda_core.expr import compile_expression
 from fda_plant.loop import PlantLoop
-from fda_plant.models import ExpressionModel, NarmaPlant
+from fda_core.models import ExpressionModel, NarmaPlant
 from fda_plant.plant import Failure, SimulatedPlant
 from fda_plant.profiles import FailureProfile
 from fda_plant.reference import filtered_reference

@@ -1,7 +1,7 @@
 import pathlib
 
 import pytest
-from fda_plant.errors import ScenarioError
+from fda_core.errors import ScenarioError
 from fda_plant.scenario import dump_scenario, load_scenario, parse_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]

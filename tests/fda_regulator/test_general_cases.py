@@ -271,7 +271,7 @@ def test_4_4_4_false_alarm_keeps_tracking():
 
 
 def test_nn_artifact_that_does_not_fit_the_plant_is_refused(tmp_path):
-    from fda_plant.errors import ScenarioError
+    from fda_core.errors import ScenarioError
     with pytest.raises(ScenarioError, match='regulator.nominal_model') as info:
         run('s4_4_1_abrupt', **{'regulator.nominal_model': 'mimo_nominal_model'})
     assert 's4_4_1_abrupt.yaml' in str(info.value)
@@ -299,8 +299,8 @@ def test_the_regulator_trains_on_the_command_the_plant_applied():
 def test_an_nn_controller_reading_past_inputs_is_refused(tmp_path):
     import json
 
-    from fda_regulator.nn_models import MODELS_DIR
-    from fda_regulator.nominal import NnNominalController
+    from fda_core.nn_models import MODELS_DIR
+    from fda_core.nominal import NnNominalController
     data = json.loads((MODELS_DIR / 'case4_nominal_controller.json').read_text())
     data['inputs'][1] = 'u(k-1)'
     path = tmp_path / 'c.json'

@@ -1,6 +1,6 @@
 import pytest
-from fda_regulator.laws import (CorrectiveLaw, CorrectiveParams, first_law_target, sat,
-                                sliding_surface)
+from fda_regulator.laws import CorrectiveLaw, CorrectiveParams, sat
+from fda_core.sliding import first_law_target, sliding_surface
 
 A, DT = 10.0, 0.01
 

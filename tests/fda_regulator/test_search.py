@@ -1,9 +1,10 @@
 """Gradient search of u(k) (3.10)-(3.15) and the input maps it moves u(k) through."""
 import numpy as np
 import pytest
-from fda_plant.expr import compile_expression
+from fda_core.expr import compile_expression
 from fda_plant.scenario import SearchSpec
-from fda_regulator.search import InputMap, inequality_holds, search_control
+from fda_core.input_map import InputMap
+from fda_regulator.search import inequality_holds, search_control
 
 
 def spec(**changes):

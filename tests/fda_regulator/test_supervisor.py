@@ -4,9 +4,10 @@ import pathlib
 
 import numpy as np
 import pytest
+from fda_core.codes import SOURCE_REGULATOR
 from fda_bringup.simulate import simulate
 from fda_plant.scenario import SupervisorSpec, load_scenario
-from fda_regulator.regulator import REGULATOR, Regulator
+from fda_regulator.regulator import Regulator
 from fda_regulator.supervisor import EstimatorSupervisor, InnovationTest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -81,9 +82,9 @@ def test_an_estimator_with_nan_weights_restarts_on_its_window_and_keeps_control(
     d = decisions[300]
     # the same step: a fresh network fitted on the window drives, no NaN reaches the plant
     assert d.estimator_restarts == 1 and 'not finite at step 300' in d.restart_reason
-    assert d.source == REGULATOR and not d.estimator_fallback
+    assert d.source == SOURCE_REGULATOR and not d.estimator_fallback
     assert all(np.all(np.isfinite(x.u)) for x in decisions)
-    assert all(x.source == REGULATOR for x in decisions[300:])
+    assert all(x.source == SOURCE_REGULATOR for x in decisions[300:])
     # and it keeps tracking: within a tenth of the reference's amplitude (1) from 350 on
     y_desired = np.array([x.y_desired_next for x in decisions])     # y_d(k+1)
     err = np.abs(y_desired[349:] - y[350:])

@@ -8,19 +8,20 @@
   <license>Apache-2.0</license>
 
   <exec_depend>fda_msgs</exec_depend>
+  <exec_depend>fda_core</exec_depend>
+  <exec_depend>fda_ros</exec_depend>
   <exec_depend>fda_plant</exec_depend>
-  <exec_depend>fda_regulator</exec_depend>
   <exec_depend>fda_diagnosis</exec_depend>
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>fda_regulator</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>       <!-- bench: the LM fits against least_squares -->
-  <exec_depend>python3-torch</exec_depend>       <!-- bench: the numpy estimator against torch -->
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>  <!-- the run's plots -->
-  <exec_depend>python3-pil</exec_depend>         <!-- the report's palette-encoded figures -->
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-mcap-ros2</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- the bags: pip packages (requirements/python.txt), no rosdep key in every distribution -->
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2</exec_depend>

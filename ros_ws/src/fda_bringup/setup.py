@@ -21,13 +21,12 @@ setup(
     maintainer_email='fda-maintainers@example.com',
     description=(
         'Runs of the FDA graph: recorder to MCAP bags, in-process and multi-process runs, '
-        'summaries, benchmarks.'),
+        'summaries, the offline lock-step run and bag replay.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'recorder = fda_bringup.recorder_node:main',
             'run = fda_bringup.run:main',
-            'bench = fda_bringup.bench:main',
             'relay = fda_bringup.relay_node:main',
         ],
     },

@@ -8,10 +8,11 @@
   <license>Apache-2.0</license>
 
   <exec_depend>fda_msgs</exec_depend>
+  <exec_depend>fda_core</exec_depend>
+  <exec_depend>fda_ros</exec_depend>
   <exec_depend>fda_plant</exec_depend>
-  <exec_depend>fda_regulator</exec_depend>  <!-- the nominal models ny(k) of (6.1) and the NN bank models -->
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <export>

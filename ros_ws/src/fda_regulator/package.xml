@@ -8,13 +8,13 @@
   <license>Apache-2.0</license>
 
   <exec_depend>fda_msgs</exec_depend>
+  <exec_depend>fda_core</exec_depend>
+  <exec_depend>fda_ros</exec_depend>
   <exec_depend>fda_plant</exec_depend>
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-torch</exec_depend>  <!-- training only (train_models); pip: torch==2.13.0, CPU -->
-  <exec_depend>python3-yaml</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -10,7 +10,7 @@ import pathlib
 import struct
 from typing import Iterable, Mapping
 
-from fda_plant.topics import FINAL_STEP_OFFSET
+from fda_ros.topics import FINAL_STEP_OFFSET
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 

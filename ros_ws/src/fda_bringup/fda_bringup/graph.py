@@ -119,7 +119,7 @@ def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
     detector); the stale alarm and the command watchdog after max(5, 0.3 s) periods, since this
     kind of VM pauses for 50-60 ms at times."""
     import math
-    from fda_plant.motor_driver_node import COMMANDS, JOINT_STATES
+    from fda_ros.topics import COMMANDS, JOINT_STATES
     rate = 1.0 / scenario.period
     params = {'motor_bridge': {'ros__parameters': {
         'period': float(scenario.period), 'units': 'rpm', 'rate_limit': 5000.0,
@@ -140,8 +140,8 @@ def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
                 diagnosis: bool = False, hardware=None) -> dict:
     """ROS params YAML content (``--ros-args --params-file``) for every node of a run;
     ``hardware``: the params of :func:`hardware_params` (the bridge replaces the plant)."""
-    from fda_plant.motor_driver_node import COMMANDS, JOINT_STATES
-    from fda_plant.topics import DIAGNOSIS_STATUS, PLANT_TRUTH, TYPES
+    from fda_ros.topics import COMMANDS, JOINT_STATES
+    from fda_ros.topics import DIAGNOSIS_STATUS, PLANT_TRUTH, TYPES
     # detector, regulator (+ diagnosis) (+ recorder) listen to plant/output
     plant_subscribers = 2 + (1 if diagnosis else 0) + (1 if bag else 0)
     params = {
@@ -179,8 +179,8 @@ def merge_ros_params(params: dict, path) -> dict:
     """``params`` (node -> ros__parameters) with a user's ROS params YAML ``path`` over it,
     node by node and parameter by parameter: e.g. a real driver's joint name and topics for
     ``motor_bridge``. Raises FdaError naming the file on anything but that layout."""
-    from fda_plant.errors import FdaError
-    from fda_plant.ros_common import read_params_file
+    from fda_core.errors import FdaError
+    from fda_ros.ros_common import read_params_file
     user = read_params_file(str(path))   # unreadable, not YAML, not that layout: FdaError
     merged = {name: {'ros__parameters': dict(node['ros__parameters'])}
               for name, node in params.items()}

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import sys
 
-from fda_plant.errors import FdaError
-from fda_plant.ros_common import Param, declare, health_reporter, run_node, subscription
+from fda_core.errors import FdaError
+from fda_ros.ros_common import Param, declare, health_reporter, run_node, subscription
 from fda_plant.scenario import load_scenario
-from fda_plant.topics import GROUND_TRUTH, GROUND_TRUTH_TYPE, QUEUE_DEPTH, TYPES
+from fda_ros.topics import GROUND_TRUTH, GROUND_TRUTH_TYPE, QUEUE_DEPTH, TYPES
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import sys
 import time
 
-from fda_plant.errors import FdaError
-from fda_plant.ros_common import (Param, command_qos, declare, health_reporter, publisher,
-                                  run_node, subscription)
+from fda_core.errors import FdaError
+from fda_ros.ros_common import (Param, command_qos, declare, health_reporter, publisher, run_node,
+                                subscription)
 from rclpy.node import Node
 
 from .bag import message_class

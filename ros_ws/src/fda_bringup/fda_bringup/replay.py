@@ -13,7 +13,7 @@ import pathlib
 import sys
 import time
 
-from fda_plant.errors import FdaError
+from fda_core.errors import FdaError
 
 from .bag import BagReadError, read_raw, step_of
 
@@ -93,8 +93,8 @@ class Replay:
 
 def run(args) -> int:
     import rclpy
-    from fda_plant.executor import make_executor
-    from fda_plant.ros_common import RELIABLE, check_dds_profile, publisher, subscription
+    from fda_ros.executor import make_executor
+    from fda_ros.ros_common import RELIABLE, check_dds_profile, publisher, subscription
     from rclpy.node import Node
 
     from .bag import message_class
@@ -183,7 +183,7 @@ def run(args) -> int:
 
 
 def _type_of(topic: str) -> str:
-    from fda_plant.topics import TYPES
+    from fda_ros.topics import TYPES
     return TYPES[topic]
 
 

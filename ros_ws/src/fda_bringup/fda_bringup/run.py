@@ -14,8 +14,8 @@ import subprocess
 import sys
 import time
 
-from fda_plant.errors import FdaError, ScenarioError
-from fda_plant.scenario import LAWS, MODES, dump_scenario, load_scenario
+from fda_core.errors import FdaError, ScenarioError
+from fda_plant.scenario import LAWS, MODES, dump_scenario, load_params_file, load_scenario
 
 from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_ros_params, node_command,
                     node_params, write_params)
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
 
 
 def execute(args: argparse.Namespace) -> int:
-    from fda_plant.ros_common import check_dds_profile
+    from fda_ros.ros_common import check_dds_profile
     check_dds_profile()
     overrides = {k: v for k, v in (('regulator.law', args.law), ('seed', args.seed),
                                    ('steps', args.steps), ('mode', args.mode)) if v is not None}
@@ -119,8 +119,7 @@ def execute(args: argparse.Namespace) -> int:
         overrides['diagnosis.use_bank'] = False
     sources = {}
     if args.params:
-        from .tune import read_params
-        from_file = read_params(args.params)
+        from_file = load_params_file(args.params)
         # an error in a field the params file set names the params file
         sources = {k: str(args.params) for k in from_file if k not in overrides}
         overrides = {**from_file, **overrides}
@@ -253,7 +252,7 @@ def _node_class(name: str):
 
 def run_in_process(params_file: pathlib.Path, timeout: float, *, nodes=None) -> int:
     """All ``nodes`` (NodeSpecs; default: the simulated graph without the diagnosis) in this
-    process, one executor (see fda_plant.executor)."""
+    process, one executor (see fda_ros.executor)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -280,8 +279,8 @@ def run_in_process(params_file: pathlib.Path, timeout: float, *, nodes=None) -> 
 def spin_until_recorded(nodes, recorder, timeout: float) -> bool:
     """Spin ``nodes`` in one executor until ``recorder`` has every step; False on timeout."""
     import rclpy
-    from fda_plant.executor import make_executor
-    from fda_plant.ros_common import freeze_heap
+    from fda_ros.executor import make_executor
+    from fda_ros.ros_common import freeze_heap
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)

@@ -4,13 +4,14 @@ the same y and u bit for bit; use this for tuning, tests and batch studies."""
 from __future__ import annotations
 
 import numpy as np
+from fda_core.codes import MEASUREMENT_OK, STATUS_UNANTICIPATED
 from fda_diagnosis.detectors import scenario_detector
-from fda_diagnosis.diagnosis import UNANTICIPATED, DiagnosisCore
+from fda_diagnosis.diagnosis import DiagnosisCore
 from fda_plant.build import make_plant, make_reference
 from fda_plant.loop import PlantLoop
 from fda_plant.scenario import Scenario
-from fda_plant.sensors import MEASUREMENT_OK, measurement_status
-from fda_regulator.nominal import NominalPredictor
+from fda_plant.sensors import measurement_status
+from fda_core.nominal import NominalPredictor
 from fda_regulator.regulator import Regulator
 
 
@@ -150,8 +151,8 @@ def compute_saving(scenario: Scenario, *, repeats: int = 7) -> dict:
         return {'compute_saving_vs_unanticipated': None}
     t_bank, t_base = (np.min(t, axis=0)[first:] for t in times)
     # steps the diagnosis handed to the on-line regulator (UNANTICIPATED), warm-up included
-    online = with_bank['status'][first:-1] == UNANTICIPATED
-    online_base = without['status'][first:-1] == UNANTICIPATED
+    online = with_bank['status'][first:-1] == STATUS_UNANTICIPATED
+    online_base = without['status'][first:-1] == STATUS_UNANTICIPATED
     steps, base_steps = int(np.count_nonzero(online)), int(np.count_nonzero(online_base))
 
     def saving(cost, base):

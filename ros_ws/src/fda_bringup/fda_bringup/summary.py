@@ -6,11 +6,11 @@ import math
 import pathlib
 
 import numpy as np
-from fda_plant.codes import SOURCE_REGULATOR, STATUS_ANTICIPATED, STATUS_NAMES
-from fda_plant.errors import FdaError
+from fda_core.codes import SOURCE_REGULATOR, STATUS_ANTICIPATED, STATUS_NAMES
+from fda_core.errors import FdaError
 from fda_plant.scenario import Scenario
-from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT, PLANT_TRUTH,
-                              REGULATOR_STATE)
+from fda_ros.topics import (COMMAND, DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT, PLANT_TRUTH,
+                            REGULATOR_STATE)
 
 from .bag import read_bag
 

@@ -4,15 +4,17 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+from fda_core.codes import MEASUREMENT_OK
 from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_plant.build import make_reference
-from fda_plant.ros_common import (SCENARIO, Answer, declare, health_reporter, node_scenario,
-                                  publisher, run_node, sample_subscription, stamp)
-from fda_plant.topics import FAULT_STATUS, PLANT_OUTPUT
-from fda_regulator.nominal import NominalPredictor
+from fda_plant.scenario import load_scenario
+from fda_ros.ros_common import (SCENARIO, Answer, declare, health_reporter, scenario_path,
+                                publisher, run_node, sample_subscription, stamp)
+from fda_ros.topics import FAULT_STATUS, PLANT_OUTPUT
+from fda_core.nominal import NominalPredictor
 from rclpy.node import Node
 
-from .detectors import MEASUREMENT_OK, measurement_status, scenario_detector
+from .detectors import measurement_status, scenario_detector
 
 PARAMS = (SCENARIO,)
 
@@ -23,7 +25,7 @@ class DetectorNode(Node):
     def __init__(self) -> None:
         super().__init__('detector', start_parameter_services=False)
         p = declare(self, PARAMS)
-        scenario = node_scenario(p)
+        scenario = load_scenario(scenario_path(p))
         self.detector = scenario_detector(scenario)
         self.y_desired = make_reference(scenario)
         # (6.1) compares y(k) with the nominal model's ny(k) instead of y_d(k)

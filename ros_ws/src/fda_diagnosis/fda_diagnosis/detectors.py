@@ -7,8 +7,8 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from fda_plant.sensors import (MEASUREMENT_NON_FINITE, MEASUREMENT_OK,  # noqa: F401 (re-export)
-                               MEASUREMENT_OUT_OF_RANGE, measurement_status)
+from fda_core.codes import MEASUREMENT_NON_FINITE, MEASUREMENT_OK
+from fda_plant.sensors import measurement_status
 
 
 @dataclass(frozen=True)

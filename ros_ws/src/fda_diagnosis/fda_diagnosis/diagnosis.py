@@ -6,11 +6,8 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from fda_plant.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NAMES,  # noqa: F401
-                             STATUS_NOMINAL, STATUS_UNANTICIPATED)
-
-NOMINAL, ANTICIPATED = STATUS_NOMINAL, STATUS_ANTICIPATED  # DiagnosisStatus constants
-UNANTICIPATED, FALSE_ALARM = STATUS_UNANTICIPATED, STATUS_FALSE_ALARM
+from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NOMINAL,
+                            STATUS_UNANTICIPATED)
 
 
 def status_changes(status, matched) -> list:
@@ -53,8 +50,8 @@ class Signatures:
 
     def __init__(self, entries, n_inputs: int, *, n_outputs: int = 1,
                  bank_path: str = '<bank>') -> None:
-        from fda_plant.errors import ExpressionError, FdaError, ScenarioError
-        from fda_plant.expr import compile_expression
+        from fda_core.errors import ExpressionError, FdaError, ScenarioError
+        from fda_core.expr import compile_expression
         self.names = [e.name for e in entries]
         self._models = []
         self.input_expressions = []
@@ -65,7 +62,7 @@ class Signatures:
                 continue
             field_name = f'bank[{i}].signature_model'
             try:
-                from fda_regulator.nn_models import load_model
+                from fda_core.nn_models import load_model
                 net = load_model(e.signature_model, kind='post_failure_model')
                 inputs = [compile_expression(name) for name in net.inputs]
             except (OSError, ValueError, FdaError) as err:
@@ -132,7 +129,7 @@ class Diagnoser:
         self.confirm_windows = int(confirm_windows)
         self.use_bank = use_bank and bool(self.names)
         self._sq = deque(maxlen=self.window)   # (r - pf_i)^2 per step, shape (n_models,)
-        self.status = NOMINAL
+        self.status = STATUS_NOMINAL
         self.matched = ''
         self._quiet = 0
 
@@ -168,20 +165,20 @@ class Diagnoser:
                 if under.size:
                     match = int(under[np.argmin(scores[under])])
             if match >= 0:
-                self.status, self.matched = ANTICIPATED, self.names[match]
+                self.status, self.matched = STATUS_ANTICIPATED, self.names[match]
             else:
-                self.status, self.matched = UNANTICIPATED, ''
+                self.status, self.matched = STATUS_UNANTICIPATED, ''
             return
-        if self.status == FALSE_ALARM:
-            self.status, self.matched = NOMINAL, ''
-        elif self.status == ANTICIPATED and self._explains(self.matched, scores):
+        if self.status == STATUS_FALSE_ALARM:
+            self.status, self.matched = STATUS_NOMINAL, ''
+        elif self.status == STATUS_ANTICIPATED and self._explains(self.matched, scores):
             # a quiet residual that the matched model still explains (its signature is small
             # here too, e.g. 1 - exp(-0.7 |y(k) - y(k-1)|) on a flat stretch) revokes nothing
             self._quiet = 0
-        elif self.status in (ANTICIPATED, UNANTICIPATED):
+        elif self.status in (STATUS_ANTICIPATED, STATUS_UNANTICIPATED):
             self._quiet += 1
             if self._quiet >= self.confirm_windows:
-                self.status, self.matched, self._quiet = FALSE_ALARM, '', 0
+                self.status, self.matched, self._quiet = STATUS_FALSE_ALARM, '', 0
 
 
 class DiagnosisCore:
@@ -196,11 +193,11 @@ class DiagnosisCore:
     """
 
     def __init__(self, scenario) -> None:
-        from fda_plant.history import SignalHistory
+        from fda_core.history import SignalHistory
         spec = scenario.diagnosis
         model = scenario.model()
         if len(model.controlled_outputs) != 1:
-            from fda_plant.errors import ScenarioError
+            from fda_core.errors import ScenarioError
             raise ScenarioError('the post-failure bank diagnoses single-output plants (the '
                                 "text's banks); this plant has "
                                 f'{len(model.controlled_outputs)} controlled outputs',

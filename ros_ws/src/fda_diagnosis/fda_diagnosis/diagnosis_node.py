@@ -6,20 +6,22 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
+from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NAMES, STATUS_NOMINAL,
+                            STATUS_UNANTICIPATED)
 from fda_msgs.msg import DiagnosisStatus, FaultStatus, PlantOutput
-from fda_plant.ros_common import (SCENARIO, Answer, declare, health_reporter, node_scenario,
-                                  publisher, run_node, sample_subscription, stamp, subscription)
-from fda_plant.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
+from fda_plant.scenario import load_scenario
+from fda_ros.ros_common import (SCENARIO, Answer, declare, health_reporter, scenario_path,
+                                publisher, run_node, sample_subscription, stamp, subscription)
+from fda_ros.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
-from .diagnosis import (ANTICIPATED, FALSE_ALARM, NOMINAL, STATUS_NAMES, UNANTICIPATED,
-                        DiagnosisCore)
+from .diagnosis import DiagnosisCore
 
 PARAMS = (SCENARIO,)
 # /diagnostics level of each status: a recognized failure is a warning (it is handled by its
 # pre-stored action), an unanticipated one an error (the on-line regulator is fighting it)
-LEVELS = {NOMINAL: DiagnosticStatus.OK, FALSE_ALARM: DiagnosticStatus.OK,
-          ANTICIPATED: DiagnosticStatus.WARN, UNANTICIPATED: DiagnosticStatus.ERROR}
+LEVELS = {STATUS_NOMINAL: DiagnosticStatus.OK, STATUS_FALSE_ALARM: DiagnosticStatus.OK,
+          STATUS_ANTICIPATED: DiagnosticStatus.WARN, STATUS_UNANTICIPATED: DiagnosticStatus.ERROR}
 
 
 class DiagnosisNode(Node):
@@ -28,7 +30,7 @@ class DiagnosisNode(Node):
     def __init__(self) -> None:
         super().__init__('diagnosis', start_parameter_services=False)
         p = declare(self, PARAMS)
-        self.scenario = node_scenario(p)
+        self.scenario = load_scenario(scenario_path(p))
         self.core = DiagnosisCore(self.scenario)
         self.next_step = 0
         self.skipped = 0

@@ -23,13 +23,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .bridge import SAFE, UNITS, BridgeConfig, MotorBridge
-from .errors import FdaError
-from .motor_driver_node import COMMANDS, DRIVER_QOS, JOINT_STATES
-from .ros_common import (RELIABLE, Param, declare, health_reporter, publisher, run_node,
-                         subscription)
-from .safety import PendingCommands
-from .topics import COMMAND, PLANT_OUTPUT
-from .verified import VerifiedSubscription, command_sources
+from fda_core.errors import FdaError
+from fda_ros.ros_common import (DRIVER_QOS, RELIABLE, Param, declare, health_reporter, publisher,
+                                run_node, subscription)
+from .safety import CommandSources, PendingCommands
+from fda_ros.topics import COMMAND, COMMANDS, JOINT_STATES, PLANT_OUTPUT
+from fda_ros.verified import VerifiedSubscription, node_of_gid, qualified_node_name
 
 _DEFAULTS = BridgeConfig()
 _INT64_MAX = 2 ** 63 - 1
@@ -101,8 +100,8 @@ class BridgeNode(Node):
         self.command_sub = VerifiedSubscription(self, ControlCommand, COMMAND, self.on_command,
                                                 RELIABLE)
         self.add_waitable(self.command_sub)
-        self.sources = command_sources(self, p['command_publisher'],
-                                       self.command_sub.topic_name)
+        self.sources = CommandSources(qualified_node_name(self, p['command_publisher']),
+                                      node_of_gid(self, self.command_sub.topic_name))
         self.pending = PendingCommands(self.sources, timeout=p['verify_timeout'])
         self._driver_listens = False
         self._state_topic = self.state_sub.topic_name

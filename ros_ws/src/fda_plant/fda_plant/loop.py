@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
+from fda_core.codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
 from .plant import SimulatedPlant
 from .safety import SAFE_COMMANDS
 
@@ -13,7 +13,6 @@ from .safety import SAFE_COMMANDS
 # (the initial sample); the regulator's command for step k-1; in real time, the last applied
 # input held because the command came late; the safe command, after commands were lost for
 # more than ``loss_periods`` periods.
-NO_COMMAND, COMMANDED, HELD, SAFE = MODE_NO_COMMAND, MODE_COMMANDED, MODE_HELD, MODE_SAFE
 
 
 @dataclass(frozen=True)
@@ -30,7 +29,7 @@ class Sample:
     failure_output: np.ndarray  # true f(k) added to y(k), ground truth for scoring
     y_true: np.ndarray          # noise-free y(k)
     active_failures: tuple      # names of the failures acting on y(k)
-    command_mode: int = NO_COMMAND  # NO_COMMAND, COMMANDED, HELD or SAFE
+    command_mode: int = MODE_NO_COMMAND  # NO_COMMAND, COMMANDED, HELD or SAFE
     safe_steps: int = 0         # steps the safe command was applied so far
 
 
@@ -79,7 +78,7 @@ class PlantLoop:
         self._pending: tuple[int, np.ndarray] | None = None
         self._held = plant.clip(np.zeros(plant.model.n_inputs))
         self._last_commanded = self._held
-        self._last = self._sample(np.zeros(plant.model.n_inputs), -1, NO_COMMAND)
+        self._last = self._sample(np.zeros(plant.model.n_inputs), -1, MODE_NO_COMMAND)
 
     @property
     def step(self) -> int:
@@ -137,8 +136,8 @@ class PlantLoop:
             return self._advance(u, step)
         self.deadline_misses += 1
         if self._silent():
-            return self._advance(self.safe_command(), -1, SAFE)
-        return self._advance(self._held, -1, HELD)
+            return self._advance(self.safe_command(), -1, MODE_SAFE)
+        return self._advance(self._held, -1, MODE_HELD)
 
     def on_silent_period(self) -> Sample | None:
         """Lock-step: one more period passed without the command for the current step.
@@ -146,7 +145,7 @@ class PlantLoop:
         if self.realtime or self.done:
             return None
         if self._silent():
-            return self._advance(self.safe_command(), -1, SAFE)
+            return self._advance(self.safe_command(), -1, MODE_SAFE)
         return None
 
     def safe_command(self) -> np.ndarray:
@@ -162,17 +161,17 @@ class PlantLoop:
         self.silent_periods += 1
         return self.silent_periods > self.loss_periods
 
-    def _advance(self, u, command_step: int, mode: int = COMMANDED) -> Sample:
+    def _advance(self, u, command_step: int, mode: int = MODE_COMMANDED) -> Sample:
         applied = self.plant.clip(u)
         self._held = applied
-        if mode == COMMANDED:
+        if mode == MODE_COMMANDED:
             self._commanded = True
             self._last_commanded = applied
             self.silent_periods = 0
             if self.in_safe:
                 self.resumes += 1
             self.in_safe = False
-        elif mode == SAFE:
+        elif mode == MODE_SAFE:
             if not self.in_safe:
                 self.losses += 1
             self.in_safe = True

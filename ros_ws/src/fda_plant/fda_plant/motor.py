@@ -412,7 +412,7 @@ def excitation_voltage(k: int, volts_per_unit: float = DSP_VOLTS) -> float:
 class BrakeLoad:
     """One dynamometer load of a scenario: ``profile(k) * fraction(k)`` of the rated load.
 
-    ``fraction`` is an :class:`fda_plant.expr.Expression` of k (the dial setting, a fraction of
+    ``fraction`` is an :class:`fda_core.expr.Expression` of k (the dial setting, a fraction of
     ``DcMotorParams.rated_load``); ``profile`` the failure time profile (abrupt U(k - T) or
     incipient) that switches it on.
     """
@@ -507,7 +507,7 @@ class MotorPlant:
 
 
 def _no_signals(kind, channel, lag):
-    from .errors import ExpressionError
+    from fda_core.errors import ExpressionError
     raise ExpressionError('a brake load is a function of k only')
 
 

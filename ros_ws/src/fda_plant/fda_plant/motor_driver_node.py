@@ -17,21 +17,14 @@ import math
 import sys
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .motor import RPM, DcMotor, DcMotorParams, experiment_load
-from .ros_common import Param, declare, health_reporter, publisher, run_node, stamp, subscription
+from fda_ros.ros_common import (DRIVER_QOS, Param, declare, health_reporter, publisher, run_node,
+                                stamp, subscription)
+from fda_ros.topics import COMMANDS, JOINT_STATES
 
-JOINT_STATES = 'joint_states'
-COMMANDS = 'voltage_controller/commands'
-
-# What joint_state_broadcaster and forward_command_controller use: reliable, keep last 10,
-# volatile (the system default QoS).
-DRIVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
 
 _DEFAULTS = DcMotorParams()
 PARAMS = (
@@ -130,7 +123,7 @@ def scenario_motor(path: str, *, rate: float):
     """The simulated motor plant of the scenario file ``path`` (a dc_motor plant), sampled at
     ``rate`` Hz. Raises FdaError naming the file when it is not one."""
     from .build import make_plant
-    from .errors import FdaError
+    from fda_core.errors import FdaError
     from .scenario import load_scenario
     scenario = load_scenario(path)
     if scenario.plant_model != 'dc_motor':

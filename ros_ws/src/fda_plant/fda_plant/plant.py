@@ -7,9 +7,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import ExpressionError
-from .expr import Expression
-from .models import history_rows
+from fda_core.errors import ExpressionError
+from fda_core.expr import Expression
+from fda_core.models import history_rows
 from .profiles import FailureProfile
 from .sensors import apply_sensor_faults
 
@@ -32,7 +32,7 @@ class SimulatedPlant:
 
     Parameters
     ----------
-    model : nominal model (see :mod:`fda_plant.models`)
+    model : nominal model (see :mod:`fda_core.models`)
     failures : failure modes of (4.5)
     y_initial : array_like, shape (history, n_outputs)
         y(0), y(-1), ... (plant units); missing rows are zero.

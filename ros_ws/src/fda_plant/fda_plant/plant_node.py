@@ -21,12 +21,13 @@ from rclpy.node import Node
 
 from .build import make_plant
 from .loop import PlantLoop, Sample
-from .ros_common import (SCENARIO, Param, command_qos, declare, health_reporter, node_scenario,
-                         publisher, run_node, stamp)
-from .safety import SAFE_COMMANDS, PendingCommands
+from fda_ros.ros_common import (SCENARIO, Param, command_qos, declare, health_reporter,
+                                scenario_path, publisher, run_node, stamp)
+from .safety import SAFE_COMMANDS, CommandSources, PendingCommands
+from .scenario import load_scenario
 from .scenario import MODES
-from .topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
-from .verified import VerifiedSubscription, command_sources
+from fda_ros.topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
+from fda_ros.verified import VerifiedSubscription, node_of_gid, qualified_node_name
 
 PARAMS = (
     SCENARIO,
@@ -64,7 +65,7 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__('plant', start_parameter_services=False)
         p = declare(self, PARAMS)
-        scenario = node_scenario(p)
+        scenario = load_scenario(scenario_path(p))
         mode = p['mode'] or scenario.mode
         self.period = p['period'] or scenario.period
         self.loop = PlantLoop(make_plant(scenario), steps=scenario.steps,
@@ -95,8 +96,8 @@ class PlantNode(Node):
                 deadline=self.on_deadline_missed, liveliness=self.on_liveliness,
                 use_default_callbacks=False))
         self.add_waitable(self.command_sub)
-        self.sources = command_sources(self, p['command_publisher'],
-                                       self.command_sub.topic_name)
+        self.sources = CommandSources(qualified_node_name(self, p['command_publisher']),
+                                      node_of_gid(self, self.command_sub.topic_name))
         self.pending = PendingCommands(self.sources, timeout=p['verify_timeout'])
         self.watch = {'deadline_missed': 0, 'liveliness_changes': 0, 'alive': 0,
                       'late': False, 'startup_missed': False, 'publishers': 0}

@@ -5,7 +5,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .expr import Expression, evaluate_series
+from fda_core.expr import Expression, evaluate_series
 
 
 def filtered_reference(r: Expression, a: Sequence[float], steps: int,

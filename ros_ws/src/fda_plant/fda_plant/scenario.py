@@ -2,7 +2,7 @@
 detector, steps, seed). Loading validates every field and names the file and the field on error.
 
 The schema is documented field by field in docs/scenarios.md. YAML is read with the safe loader
-and expressions are compiled by :mod:`fda_plant.expr`: a scenario never executes code.
+and expressions are compiled by :mod:`fda_core.expr`: a scenario never executes code.
 """
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from .errors import ExpressionError, ScenarioError
-from .expr import Expression, compile_expression, evaluate_series
-from .models import LINEAR_IN_CONTROL, MODELS, history_rows, make_model
+from fda_core.errors import ExpressionError, FdaError, ScenarioError
+from fda_core.expr import Expression, compile_expression, evaluate_series
+from fda_core.models import LINEAR_IN_CONTROL, MODELS, history_rows, make_model
 from .profiles import PROFILES, FailureProfile
 from .sensors import KINDS as SENSOR_FAULT_KINDS
 from .sensors import SensorFault
@@ -197,7 +197,7 @@ class Scenario:
         return float(self.plant_params.get('dt', 0.01))
 
     def model(self):
-        """The nominal plant model (see :mod:`fda_plant.models`)."""
+        """The nominal plant model (see :mod:`fda_core.models`)."""
         return make_model(self.plant_model, self.plant_params, equations=self.plant_equations,
                           n_inputs=self.plant_inputs)
 
@@ -971,3 +971,50 @@ def _plant_equations(plant: dict, model: str, f: _Fields) -> tuple:
 def dump_scenario(scenario: Scenario) -> str:
     """YAML text of the resolved scenario (defaults and overrides applied)."""
     return yaml.safe_dump(scenario.raw, sort_keys=False)
+
+
+def load_params_file(path: str | pathlib.Path) -> dict:
+    """A params file for ``scripts/run.sh --params``: a YAML mapping of dotted scenario fields
+    to scalars, e.g. ``{detector.threshold: 7.0e-05, diagnosis.window: 10}``.
+
+    Raises
+    ------
+    fda_core.errors.FdaError
+        One line naming the file: unreadable, not YAML, not such a mapping, an unknown field.
+    """
+    path = pathlib.Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as err:
+        raise FdaError(f'{path}: cannot read the params file: '
+                       f'{getattr(err, "strerror", None) or err}') from err
+    try:
+        data = yaml.load(text, Loader=StrictLoader)  # noqa: S506 (a SafeLoader subclass)
+    except (yaml.YAMLError, ValueError, RecursionError) as err:
+        raise FdaError(f'{path}: not valid YAML: '
+                       f'{" ".join(str(getattr(err, "problem", err)).split())}') from err
+    if data is None:
+        raise FdaError(f'{path}: empty file; a params file is a mapping of dotted scenario '
+                       'fields to values, e.g. "detector.threshold: 7.0e-05"')
+    if not isinstance(data, dict):
+        raise FdaError(f'{path}: a params file is a mapping of dotted scenario fields to '
+                       f'values, e.g. "detector.threshold: 7.0e-05"')
+    for key, value in data.items():
+        if not isinstance(key, str) or not _known_field(key, DEFAULTS):
+            raise FdaError(f'{path}: {key!r} is not a scenario field')
+        if not isinstance(value, (bool, int, float, str, type(None))):
+            raise FdaError(f'{path}: {key}: expected a single value, got {type(value).__name__}')
+    return dict(data)
+
+
+def _known_field(dotted: str, defaults: dict) -> bool:
+    node = defaults
+    for part in dotted.split('.'):
+        if not isinstance(node, dict):
+            return False
+        if not node:            # a free-form mapping such as plant.params
+            return bool(part)
+        if part not in node:
+            return False
+        node = node[part]
+    return not isinstance(node, dict) or not node

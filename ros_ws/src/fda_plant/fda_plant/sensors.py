@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .codes import MEASUREMENT_NON_FINITE, MEASUREMENT_OK, MEASUREMENT_OUT_OF_RANGE
+from fda_core.codes import MEASUREMENT_NON_FINITE, MEASUREMENT_OK, MEASUREMENT_OUT_OF_RANGE
 
 KINDS = ('nan', 'inf', '-inf', 'value')
 _VALUES = {'nan': math.nan, 'inf': math.inf, '-inf': -math.inf}

@@ -121,8 +121,8 @@ class LmbrOptions:
         'matlab') and mu *= max(1/3, 1 - (2 rho - 1)^3), nu = 2; a failed trial gives mu *= nu, nu
         *= 2 (nu starts at 2 every call). Fewer failed trials and longer steps: at fixed alpha,
         beta it reaches a lower F per evaluation (the case-4 comparison with scipy's MINPACK in
-        ``fda_bringup.bench``); 'matlab' stays the default (trainbr's, and as robust in closed loop
-        on all but one case-4 scenario). 'scaled_gain_ratio': the same gain-ratio rule on
+        ``fda_experiments.bench``); 'matlab' stays the default (trainbr's, and as robust in closed
+        loop on all but one case-4 scenario). 'scaled_gain_ratio': the same gain-ratio rule on
         Marquardt's (1963) scaled damping, the step solving (beta J^T J + alpha I + mu D) dw = beta
         J^T e + alpha w with D = diag(beta J^T J + alpha I) at the current point, so that mu is
         dimensionless, relative to each parameter's own curvature (MINPACK lmder's ``mode=1``
@@ -131,8 +131,8 @@ class LmbrOptions:
         case-4 windows). The columns of J differ by decades (output bias against the hidden weights
         of small inputs), and a scalar mu damps the well-determined ones too much whenever it
         protects the poorly determined ones: at equal evaluations this one reaches a lower F than
-        scipy's MINPACK on most case-4 windows (``fda_bringup.bench regulator``), and s4_4_1 runs
-        with it (docs/scenarios.md).
+        scipy's MINPACK on most case-4 windows (``fda_experiments.bench regulator``), and s4_4_1
+        runs with it (docs/scenarios.md).
     mu_tau : float
         'gain_ratio' and 'scaled_gain_ratio': mu starts (at the first fit, after a restart,
         after mu_max, or at every call with ``reset_mu``) at mu_tau * max diag(beta J^T J +

@@ -15,23 +15,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from fda_plant.build import make_reference
-from fda_plant.codes import (SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR,
-                             STATUS_ANTICIPATED, STATUS_UNANTICIPATED)
-from fda_plant.history import SignalHistory
+from fda_core.codes import (MEASUREMENT_OK, SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR,
+                            STATUS_ANTICIPATED, STATUS_UNANTICIPATED)
+from fda_core.history import SignalHistory
 from fda_plant.scenario import Scenario
-from fda_plant.sensors import MEASUREMENT_OK, measurement_status
+from fda_plant.sensors import measurement_status
 
 from .estimator import OnlineMlp
-from .laws import CorrectiveLaw, CorrectiveParams, first_law_target, sliding_surface
+from .laws import CorrectiveLaw, CorrectiveParams
 from .lmbr import LmbrOptions, WindowEstimator
-from fda_plant.errors import FdaError, ScenarioError
+from fda_core.errors import FdaError, ScenarioError
 
-from .nominal import NnNominalController, make_nominal
-from .search import InputMap, search_control
-from .supervisor import RESTART_SEED_STRIDE, EstimatorSupervisor, PatternWindow
+from fda_core.nominal import NnNominalController, make_nominal
+from fda_core.input_map import InputMap
+from .search import search_control
+from fda_core.sliding import first_law_target, sliding_surface
+from .supervisor import (RESTART_SEED_STRIDE, EstimatorSupervisor, PatternWindow)
 
 # ControlCommand source constants
-NOMINAL, POST_FAILURE, REGULATOR = SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR
 
 
 @dataclass
@@ -92,7 +93,7 @@ class Regulator:
         self.output_range = scenario.output_range
         self.sensor_fault_steps = 0
         self._clean_steps = depth
-        self._last_source = NOMINAL
+        self._last_source = SOURCE_NOMINAL
         # estimator divergence (non-finite numbers, u(k) beyond the actuator limits
         # divergence_steps steps in a row, the innovation test): a restart on the recent
         # window; with no restart left, the nominal controller (latched)
@@ -396,20 +397,20 @@ class Regulator:
 
         self.nominal_model.begin(k, self.history.sampler(0))
         decision = Decision(step=k, u=np.zeros(self.model.n_inputs), y_desired_next=yd_next,
-                            source=NOMINAL, law='nominal', compute_time=0.0,
+                            source=SOURCE_NOMINAL, law='nominal', compute_time=0.0,
                             sliding_surface=surface)
         if status == STATUS_ANTICIPATED and action is None:
             raise ScenarioError(f'the diagnosis names bank model {matched!r}, which the '
                                 'regulator does not know', path=self.scenario.diagnosis.bank_path)
         if action is not None:
             u = action(yd_next, yd)
-            decision.source, decision.law = POST_FAILURE, f'post_failure:{matched}'
+            decision.source, decision.law = SOURCE_POST_FAILURE, f'post_failure:{matched}'
         elif self.estimators is None or self.fallback_reason:
             u = self.nominal.command(yd_next, yd, free_gain=self._free_gain())
         else:
             u = self._accommodate(k, y, yd, yd_next, surface, decision)
         u = np.asarray(u, dtype=float)
-        if decision.source == REGULATOR:
+        if decision.source == SOURCE_REGULATOR:
             why = self.supervisor.check_command(u)
             if why:
                 self._restart_estimators(k, why)
@@ -420,7 +421,7 @@ class Regulator:
                            dtype=float)
             if not _all_finite(u):
                 u = self.history.u[0].copy()
-            decision.source, decision.law = NOMINAL, 'nominal'
+            decision.source, decision.law = SOURCE_NOMINAL, 'nominal'
         decision.estimator_fallback = bool(self.fallback_reason)
         decision.fallback_reason = self.fallback_reason
         decision.estimator_restarts = self.supervisor.restarts
@@ -545,7 +546,7 @@ class Regulator:
             return u_nominal
         estimates = held_estimate.tolist()
         decision.estimator_error = errors
-        decision.source = REGULATOR
+        decision.source = SOURCE_REGULATOR
         decision.law = self.law
         controlled = self.controlled
         if self.law == 'search':
@@ -577,7 +578,7 @@ class Regulator:
         action = self.post_failure_actions.get(self._recognized)
         if action is None:
             return u_nominal
-        decision.source, decision.law = POST_FAILURE, f'post_failure:{self._recognized}'
+        decision.source, decision.law = SOURCE_POST_FAILURE, f'post_failure:{self._recognized}'
         return action(yd_next, yd)
 
     def _supervised_estimate(self, k: int, errors: list):

@@ -4,13 +4,13 @@ from __future__ import annotations
 import sys
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from fda_msgs.msg import (ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput,
-                          RegulatorState)
-from fda_plant.ros_common import (SCENARIO, Answer, Param, command_qos, declare,
-                                  diagnostic_status, health_reporter, node_scenario, publisher,
-                                  run_node, sample_subscription, stamp, subscription)
-from fda_plant.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
-                              REGULATOR_STATE)
+from fda_msgs.msg import ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput, RegulatorState
+from fda_plant.scenario import load_scenario
+from fda_ros.ros_common import (SCENARIO, Answer, Param, command_qos, declare, diagnostic_status,
+                                health_reporter, scenario_path, publisher, run_node,
+                                sample_subscription, stamp, subscription)
+from fda_ros.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
+                            REGULATOR_STATE)
 from rclpy.node import Node
 
 from .regulator import Decision, Regulator
@@ -30,7 +30,7 @@ class RegulatorNode(Node):
     def __init__(self) -> None:
         super().__init__('regulator', start_parameter_services=False)
         p = declare(self, PARAMS)
-        scenario = node_scenario(p)
+        scenario = load_scenario(scenario_path(p))
         self.regulator = Regulator(scenario)
         self.steps = scenario.steps
         self.wait_for_status = p['wait_for_fault_status']
