@@ -14,7 +14,7 @@ import sys
 
 import rclpy
 from fda_msgs.msg import ControlCommand, PlantOutput
-from fda_ros.ros_common import RELIABLE, command_qos
+from fda_ros.qos import RELIABLE, command_qos
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 

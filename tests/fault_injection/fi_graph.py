@@ -45,7 +45,7 @@ class Probe:
     def __init__(self, name: str = 'probe', *, topics: dict | None = None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from fda_msgs.msg import PlantOutput
-        from fda_ros.ros_common import RELIABLE
+        from fda_ros.qos import RELIABLE
         from rclpy.node import Node
         self.node = Node(name, start_parameter_services=False)
         self.outputs: list = []          # PlantOutput in arrival order

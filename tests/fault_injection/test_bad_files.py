@@ -281,7 +281,7 @@ NODE_CASES = [
 def test_bad_node_params_file(tmp_path, fault_ledger, case, body, field):
     # the node's main() in-process, as `plant --ros-args --params-file FILE` calls it
     from fda_plant.plant_node import PlantNode
-    from fda_ros.ros_common import run_node
+    from fda_ros.node_main import run_node
     path = _node_params(tmp_path, body)
     previous = signal.getsignal(signal.SIGINT)
     try:

@@ -226,7 +226,7 @@ def _spin_graph(tmp_path, text: str) -> dict:
     from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput, RegulatorState
     from fda_ros.executor import make_executor
     from fda_plant.plant_node import PlantNode
-    from fda_ros.ros_common import RELIABLE
+    from fda_ros.qos import RELIABLE
     from fda_regulator.regulator_node import RegulatorNode
     from rclpy.node import Node
     scenario = tmp_path / 'graph.yaml'

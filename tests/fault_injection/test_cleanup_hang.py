@@ -7,7 +7,7 @@ import textwrap
 HANGING_NODE = textwrap.dedent('''
     import sys
     from rclpy.node import Node
-    from fda_ros.ros_common import run_node
+    from fda_ros.node_main import run_node
 
     class HangsInClose(Node):
         def __init__(self):
@@ -26,7 +26,7 @@ HANGING_NODE = textwrap.dedent('''
 DONE_NODE = textwrap.dedent('''
     import signal, sys, time
     from rclpy.node import Node
-    from fda_ros.ros_common import run_node
+    from fda_ros.node_main import run_node
 
     class Done(Node):
         def __init__(self):

@@ -14,7 +14,7 @@ class SilentRegulator:
     """Named 'regulator': answers y(k) with u = 0.3 + 0.001 k, except while k is in SILENT."""
 
     def __init__(self) -> None:
-        from fda_ros.ros_common import RELIABLE, command_qos
+        from fda_ros.qos import RELIABLE, command_qos
         from rclpy.node import Node
         self.node = Node('regulator')
         self.pub = self.node.create_publisher(ControlCommand, 'regulator/command',

@@ -90,7 +90,7 @@ class RogueRegulator:
     VALUES = (math.nan, math.inf, -math.inf, 1e300, -1e300, 7.0, -3.0, 1.0)
 
     def __init__(self) -> None:
-        from fda_ros.ros_common import RELIABLE, command_qos
+        from fda_ros.qos import RELIABLE, command_qos
         from rclpy.node import Node
         self.node = Node('regulator')
         self.pub = self.node.create_publisher(ControlCommand, 'regulator/command',
@@ -142,8 +142,8 @@ def test_absurd_commands_of_the_regulator_never_reach_the_actuator(tmp_path, fau
 def test_the_motor_bridge_rejects_a_foreign_publisher_too(fault_ledger):
     from fda_plant.bridge_node import BridgeNode
     from fda_plant.motor_driver_node import MotorDriverNode
-    from fda_ros.ros_common import DRIVER_QOS
-    from fda_ros.ros_common import RELIABLE, command_qos
+    from fda_ros.qos import DRIVER_QOS
+    from fda_ros.qos import RELIABLE, command_qos
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
     with InProcess(['-p', 'motor_driver:noise_std_rpm:=0.0', '-p', 'motor_driver:rate:=20.0',

@@ -122,7 +122,7 @@ def test_random_banks_load_or_fail_cleanly(tmp_path_factory, data):
 @given(st.binary(max_size=300) | st.text(max_size=300).map(str.encode))
 def test_random_bytes_are_refused_by_every_file_reader(tmp_path_factory, content):
     from fda_plant.scenario import load_params_file as read_params
-    from fda_ros.ros_common import read_params_file
+    from fda_ros.parameters import read_params_file
     from fda_plant.scenario import load_scenario
     from fda_core.nn_models import load_model
     path = tmp_path_factory.mktemp('bytes') / 'file.yaml'

@@ -134,7 +134,7 @@ def test_nodes_in_one_executor_raise_the_emergency_on_diagnostics(tmp_path):
     from fda_diagnosis.detector_node import DetectorNode
     from fda_ros.executor import make_executor
     from fda_plant.plant_node import PlantNode
-    from fda_ros.ros_common import RELIABLE
+    from fda_ros.qos import RELIABLE
     from fda_regulator.regulator_node import RegulatorNode
     from rclpy.node import Node
 

@@ -150,8 +150,8 @@ def test_bridge_node_drives_the_driver_node_and_goes_stale_without_it():
     from fda_plant.bridge_node import BridgeNode
     from fda_ros.executor import make_executor
     from fda_plant.motor_driver_node import MotorDriverNode
-    from fda_ros.ros_common import DRIVER_QOS
-    from fda_ros.ros_common import RELIABLE
+    from fda_ros.qos import DRIVER_QOS
+    from fda_ros.qos import RELIABLE
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 
@@ -244,8 +244,8 @@ def test_a_flood_of_absurd_commands_never_reaches_the_driver_outside_the_limits(
     from fda_msgs.msg import ControlCommand, PlantOutput
     from fda_plant.bridge_node import BridgeNode
     from fda_ros.executor import make_executor
-    from fda_ros.ros_common import DRIVER_QOS
-    from fda_ros.ros_common import RELIABLE
+    from fda_ros.qos import DRIVER_QOS
+    from fda_ros.qos import RELIABLE
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -321,8 +321,8 @@ def test_bridge_node_stops_the_motor_when_commands_stop_and_when_it_closes():
     from fda_plant.bridge_node import BridgeNode
     from fda_ros.executor import make_executor
     from fda_plant.motor_driver_node import MotorDriverNode
-    from fda_ros.ros_common import DRIVER_QOS
-    from fda_ros.ros_common import RELIABLE
+    from fda_ros.qos import DRIVER_QOS
+    from fda_ros.qos import RELIABLE
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
 

@@ -205,7 +205,7 @@ def test_driver_node_publishes_joint_states_and_follows_the_command():
     rclpy = pytest.importorskip('rclpy')
     from fda_ros.executor import make_executor
     from fda_plant.motor_driver_node import MotorDriverNode
-    from fda_ros.ros_common import DRIVER_QOS
+    from fda_ros.qos import DRIVER_QOS
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray

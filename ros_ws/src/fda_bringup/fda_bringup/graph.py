@@ -180,7 +180,7 @@ def merge_ros_params(params: dict, path) -> dict:
     node by node and parameter by parameter: e.g. a real driver's joint name and topics for
     ``motor_bridge``. Raises FdaError naming the file on anything but that layout."""
     from fda_core.errors import FdaError
-    from fda_ros.ros_common import read_params_file
+    from fda_ros.parameters import read_params_file
     user = read_params_file(str(path))   # unreadable, not YAML, not that layout: FdaError
     merged = {name: {'ros__parameters': dict(node['ros__parameters'])}
               for name, node in params.items()}

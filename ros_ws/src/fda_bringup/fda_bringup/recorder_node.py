@@ -11,7 +11,10 @@ from __future__ import annotations
 import sys
 
 from fda_core.errors import FdaError
-from fda_ros.ros_common import Param, declare, health_reporter, run_node, subscription
+from fda_ros.endpoints import subscription
+from fda_ros.health import health_reporter
+from fda_ros.node_main import run_node
+from fda_ros.parameters import Param, declare
 from fda_plant.scenario import load_scenario
 from fda_ros.topics import GROUND_TRUTH, GROUND_TRUTH_TYPE, QUEUE_DEPTH, TYPES
 from rclpy.node import Node

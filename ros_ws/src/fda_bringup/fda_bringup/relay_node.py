@@ -11,8 +11,11 @@ import sys
 import time
 
 from fda_core.errors import FdaError
-from fda_ros.ros_common import (Param, command_qos, declare, health_reporter, publisher, run_node,
-                                subscription)
+from fda_ros.endpoints import publisher, subscription
+from fda_ros.health import health_reporter
+from fda_ros.node_main import run_node
+from fda_ros.parameters import Param, declare
+from fda_ros.qos import command_qos
 from rclpy.node import Node
 
 from .bag import message_class

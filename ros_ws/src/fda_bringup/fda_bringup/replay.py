@@ -94,7 +94,9 @@ class Replay:
 def run(args) -> int:
     import rclpy
     from fda_ros.executor import make_executor
-    from fda_ros.ros_common import RELIABLE, check_dds_profile, publisher, subscription
+    from fda_ros.endpoints import publisher, subscription
+    from fda_ros.node_main import check_dds_profile
+    from fda_ros.qos import RELIABLE
     from rclpy.node import Node
 
     from .bag import message_class

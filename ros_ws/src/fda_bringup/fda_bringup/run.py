@@ -111,7 +111,7 @@ def main(argv=None) -> int:
 
 
 def execute(args: argparse.Namespace) -> int:
-    from fda_ros.ros_common import check_dds_profile
+    from fda_ros.node_main import check_dds_profile
     check_dds_profile()
     overrides = {k: v for k, v in (('regulator.law', args.law), ('seed', args.seed),
                                    ('steps', args.steps), ('mode', args.mode)) if v is not None}
@@ -280,7 +280,7 @@ def spin_until_recorded(nodes, recorder, timeout: float) -> bool:
     """Spin ``nodes`` in one executor until ``recorder`` has every step; False on timeout."""
     import rclpy
     from fda_ros.executor import make_executor
-    from fda_ros.ros_common import freeze_heap
+    from fda_ros.node_main import freeze_heap
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)

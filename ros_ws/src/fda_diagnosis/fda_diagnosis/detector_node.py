@@ -8,8 +8,10 @@ from fda_core.codes import MEASUREMENT_OK
 from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_plant.build import make_reference
 from fda_plant.scenario import load_scenario
-from fda_ros.ros_common import (SCENARIO, Answer, declare, health_reporter, scenario_path,
-                                publisher, run_node, sample_subscription, stamp)
+from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp
+from fda_ros.health import health_reporter
+from fda_ros.node_main import run_node
+from fda_ros.parameters import SCENARIO, declare, declare_scenario_fields, scenario_path
 from fda_ros.topics import FAULT_STATUS, PLANT_OUTPUT
 from fda_core.nominal import NominalPredictor
 from rclpy.node import Node
@@ -23,9 +25,11 @@ class DetectorNode(Node):
     """Thin wrapper of :mod:`fda_diagnosis.detectors`; one status per plant step."""
 
     def __init__(self) -> None:
-        super().__init__('detector', start_parameter_services=False)
+        super().__init__('detector')
         p = declare(self, PARAMS)
         scenario = load_scenario(scenario_path(p))
+        declare_scenario_fields(self, scenario.raw['detector'], scenario=scenario.path,
+                                block='detector')
         self.detector = scenario_detector(scenario)
         self.y_desired = make_reference(scenario)
         # (6.1) compares y(k) with the nominal model's ny(k) instead of y_d(k)

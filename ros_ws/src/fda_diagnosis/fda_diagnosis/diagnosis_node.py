@@ -10,8 +10,10 @@ from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NAMES
                             STATUS_UNANTICIPATED)
 from fda_msgs.msg import DiagnosisStatus, FaultStatus, PlantOutput
 from fda_plant.scenario import load_scenario
-from fda_ros.ros_common import (SCENARIO, Answer, declare, health_reporter, scenario_path,
-                                publisher, run_node, sample_subscription, stamp, subscription)
+from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, subscription
+from fda_ros.health import health_reporter
+from fda_ros.node_main import run_node
+from fda_ros.parameters import SCENARIO, declare, declare_scenario_fields, scenario_path
 from fda_ros.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
@@ -28,9 +30,11 @@ class DiagnosisNode(Node):
     """Thin wrapper of :class:`fda_diagnosis.diagnosis.DiagnosisCore`; steps in order."""
 
     def __init__(self) -> None:
-        super().__init__('diagnosis', start_parameter_services=False)
+        super().__init__('diagnosis')
         p = declare(self, PARAMS)
         self.scenario = load_scenario(scenario_path(p))
+        declare_scenario_fields(self, self.scenario.raw['diagnosis'],
+                                scenario=self.scenario.path, block='diagnosis')
         self.core = DiagnosisCore(self.scenario)
         self.next_step = 0
         self.skipped = 0

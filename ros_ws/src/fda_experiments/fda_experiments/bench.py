@@ -676,7 +676,7 @@ def _estimator_step_times(spec, samples: int):
 
 
 def main(argv=None) -> int:
-    from fda_ros.ros_common import check_dds_profile
+    from fda_ros.node_main import check_dds_profile
     check_dds_profile()
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ['_pong']:

@@ -372,7 +372,8 @@ def identify_bag(bag, *, margin: float = MARGIN, provenance: dict | None = None)
 # -- the ROS run -------------------------------------------------------------------------------
 def _excitation_node(scale: float):
     from fda_msgs.msg import ControlCommand, PlantOutput
-    from fda_ros.ros_common import command_qos, publisher, subscription
+    from fda_ros.endpoints import publisher, subscription
+    from fda_ros.qos import command_qos
     from fda_ros.topics import COMMAND, PLANT_OUTPUT
     from rclpy.node import Node
 

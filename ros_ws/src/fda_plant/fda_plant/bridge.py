@@ -24,7 +24,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from . import loop
+from fda_core.codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
+
 from .motor import RPM
 
 UNITS = ('rpm', 'rad_s')
@@ -206,7 +207,7 @@ class MotorBridge:
         else:
             self.step += 1
         c.samples += 1
-        c.safe_samples += self.command_mode == loop.SAFE
+        c.safe_samples += self.command_mode == MODE_SAFE
         self.value = w / RPM if self.config.units == 'rpm' else float(w)
         return self.value
 
@@ -319,10 +320,10 @@ class MotorBridge:
         safe command is out, COMMANDED when the previous step's command came in time, else
         HELD (the last voltage sent went on acting)."""
         if not self._commanded:
-            return loop.NO_COMMAND
+            return MODE_NO_COMMAND
         if self._safe:
-            return loop.SAFE
-        return loop.COMMANDED if self.command_step == self.step - 1 else loop.HELD
+            return MODE_SAFE
+        return MODE_COMMANDED if self.command_step == self.step - 1 else MODE_HELD
 
     def shutdown_command(self) -> float:
         """What goes out when the bridge stops (V): 0 V clamped to the limits, whatever

@@ -24,8 +24,11 @@ from std_msgs.msg import Float64MultiArray
 
 from .bridge import SAFE, UNITS, BridgeConfig, MotorBridge
 from fda_core.errors import FdaError
-from fda_ros.ros_common import (DRIVER_QOS, RELIABLE, Param, declare, health_reporter, publisher,
-                                run_node, subscription)
+from fda_ros.endpoints import publisher, subscription
+from fda_ros.health import health_reporter
+from fda_ros.node_main import run_node
+from fda_ros.parameters import Param, declare
+from fda_ros.qos import DRIVER_QOS, RELIABLE
 from .safety import CommandSources, PendingCommands
 from fda_ros.topics import COMMAND, COMMANDS, JOINT_STATES, PLANT_OUTPUT
 from fda_ros.verified import VerifiedSubscription, node_of_gid, qualified_node_name

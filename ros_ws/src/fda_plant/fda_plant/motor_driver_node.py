@@ -21,8 +21,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .motor import RPM, DcMotor, DcMotorParams, experiment_load
-from fda_ros.ros_common import (DRIVER_QOS, Param, declare, health_reporter, publisher, run_node,
-                                stamp, subscription)
+from fda_ros.endpoints import publisher, stamp, subscription
+from fda_ros.health import health_reporter
+from fda_ros.node_main import run_node
+from fda_ros.parameters import Param, declare
+from fda_ros.qos import DRIVER_QOS
 from fda_ros.topics import COMMANDS, JOINT_STATES
 
 

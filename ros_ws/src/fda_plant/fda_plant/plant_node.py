@@ -21,13 +21,19 @@ from rclpy.node import Node
 
 from .build import make_plant
 from .loop import PlantLoop, Sample
-from fda_ros.ros_common import (SCENARIO, Param, command_qos, declare, health_reporter,
-                                scenario_path, publisher, run_node, stamp)
+from fda_ros.endpoints import publisher, stamp
+from fda_ros.health import health_reporter
+from fda_ros.node_main import run_node
+from fda_ros.parameters import Param, SCENARIO, declare, declare_scenario_fields, scenario_path
+from fda_ros.qos import command_qos
 from .safety import SAFE_COMMANDS, CommandSources, PendingCommands
 from .scenario import load_scenario
 from .scenario import MODES
 from fda_ros.topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
 from fda_ros.verified import VerifiedSubscription, node_of_gid, qualified_node_name
+
+# the scenario blocks the plant runs on besides plant: (read-only parameters, prefixed)
+PLANT_BLOCKS = ('failures', 'sensor_faults', 'noise')
 
 PARAMS = (
     SCENARIO,
@@ -63,9 +69,13 @@ class PlantNode(Node):
     """Thin wrapper of :class:`fda_plant.loop.PlantLoop`."""
 
     def __init__(self) -> None:
-        super().__init__('plant', start_parameter_services=False)
+        super().__init__('plant')
         p = declare(self, PARAMS)
         scenario = load_scenario(scenario_path(p))
+        declare_scenario_fields(self, scenario.raw['plant'], scenario=scenario.path,
+                                block='plant')
+        declare_scenario_fields(self, {key: scenario.raw[key] for key in PLANT_BLOCKS},
+                                scenario=scenario.path)
         mode = p['mode'] or scenario.mode
         self.period = p['period'] or scenario.period
         self.loop = PlantLoop(make_plant(scenario), steps=scenario.steps,

@@ -6,9 +6,11 @@ import sys
 from diagnostic_msgs.msg import DiagnosticStatus
 from fda_msgs.msg import ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput, RegulatorState
 from fda_plant.scenario import load_scenario
-from fda_ros.ros_common import (SCENARIO, Answer, Param, command_qos, declare, diagnostic_status,
-                                health_reporter, scenario_path, publisher, run_node,
-                                sample_subscription, stamp, subscription)
+from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, subscription
+from fda_ros.health import diagnostic_status, health_reporter
+from fda_ros.node_main import run_node
+from fda_ros.parameters import Param, SCENARIO, declare, declare_scenario_fields, scenario_path
+from fda_ros.qos import command_qos
 from fda_ros.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
                             REGULATOR_STATE)
 from rclpy.node import Node
@@ -28,9 +30,13 @@ class RegulatorNode(Node):
     """Thin wrapper of :class:`fda_regulator.regulator.Regulator`."""
 
     def __init__(self) -> None:
-        super().__init__('regulator', start_parameter_services=False)
+        super().__init__('regulator')
         p = declare(self, PARAMS)
         scenario = load_scenario(scenario_path(p))
+        declare_scenario_fields(self, scenario.raw['regulator'], scenario=scenario.path,
+                                block='regulator')
+        declare_scenario_fields(self, {'reference': scenario.raw['reference']},
+                                scenario=scenario.path)
         self.regulator = Regulator(scenario)
         self.steps = scenario.steps
         self.wait_for_status = p['wait_for_fault_status']
@@ -206,7 +212,7 @@ class RegulatorNode(Node):
             self.publish_diagnostics()
 
     def _health(self) -> tuple:
-        """/diagnostics (through ros_common.health_reporter): ERROR in an emergency (an
+        """/diagnostics (through fda_ros.health.health_reporter): ERROR in an emergency (an
         estimator divergence with no restart left is one), WARN while a sensor fault holds the
         command or once the estimator has restarted, else OK."""
         reg = self.regulator

@@ -1,4 +1,4 @@
-"""Node-side helpers (fda_ros.ros_common): the answer to re-sent samples, on real DDS."""
+"""fda_ros.endpoints: the answer to re-sent samples, on real DDS."""
 import time
 
 import pytest
@@ -15,7 +15,7 @@ class FakePublisher:
 
 
 def test_answer_repeats_only_for_a_copy_received_after_it_went_out():
-    from fda_ros.ros_common import Answer
+    from fda_ros.endpoints import Answer
     pub = FakePublisher()
     answer = Answer(pub)
     assert not answer.repeat(None) and pub.sent == []      # nothing answered yet
@@ -36,7 +36,7 @@ def _spin_until(executor, done, timeout, what):
 
 def _regulator():
     from fda_msgs.msg import ControlCommand
-    from fda_ros.ros_common import command_qos
+    from fda_ros.qos import command_qos
     from fda_regulator.regulator_node import RegulatorNode
     return RegulatorNode(), ControlCommand, 'regulator/command', command_qos()
 
@@ -44,7 +44,7 @@ def _regulator():
 def _detector():
     from fda_diagnosis.detector_node import DetectorNode
     from fda_msgs.msg import FaultStatus
-    from fda_ros.ros_common import RELIABLE
+    from fda_ros.qos import RELIABLE
     return DetectorNode(), FaultStatus, 'diagnosis/fault_status', RELIABLE
 
 
@@ -59,7 +59,7 @@ def test_a_backlog_of_re_sent_samples_gets_one_answer_and_a_later_re_send_anothe
     # have been lost.
     from fda_msgs.msg import FaultStatus, PlantOutput
     from fda_ros.executor import make_executor
-    from fda_ros.ros_common import RELIABLE
+    from fda_ros.qos import RELIABLE
     from rclpy.node import Node
     from rclpy.serialization import serialize_message
 
