@@ -9,17 +9,23 @@ import functools
 import pathlib
 import struct
 from typing import Iterable, Mapping
+import importlib
+import warnings
 
 from fda_ros.topics import FINAL_STEP_OFFSET
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from ament_index_python.packages import get_package_share_directory
+from mcap.reader import NonSeekingReader
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.serialization import deserialize_message, serialize_message
 
 MSG_PACKAGE = 'fda_msgs'
 
 
 def msg_dir() -> pathlib.Path:
     """Folder of the installed fda_msgs .msg files."""
-    from ament_index_python.packages import get_package_share_directory
     return pathlib.Path(get_package_share_directory(MSG_PACKAGE)) / 'msg'
 
 
@@ -142,7 +148,6 @@ def read_bag(path: str | pathlib.Path) -> dict:
     class: fields the bag's type lacks keep their defaults, fields the installed type lacks
     are dropped, and a :class:`BagSchemaWarning` says which.
     """
-    from rclpy.serialization import deserialize_message
     out: dict = {}
     with Reader(pathlib.Path(path)) as reader:
         decoders = {}
@@ -169,10 +174,7 @@ def _upgrader(topic: str, msgtype: str, embedded: str):
         return None
     if installed == embedded:
         return None
-    import warnings
 
-    from mcap.records import Schema
-    from mcap_ros2.decoder import DecoderFactory
     cls = message_class(msgtype)
     schema = Schema(id=1, name=msgtype, encoding='ros2msg', data=embedded.encode())
     decode = DecoderFactory().decoder_for('cdr', schema)
@@ -225,7 +227,6 @@ def _full_type(name: str) -> str:
 
 def message_class(msgtype: str):
     """The generated Python class of ``pkg/msg/Name``."""
-    import importlib
     package, _, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{package}.msg'), name)
 
@@ -272,7 +273,6 @@ def _upgraded(messages: list, types: dict, schemas: dict) -> list:
     upgrade = {topic: _upgrader(topic, types[topic], schemas.get(topic, '')) for topic in types}
     if not any(upgrade.values()):
         return messages
-    from rclpy.serialization import serialize_message
     return [(topic, t, bytes(serialize_message(upgrade[topic](raw))) if upgrade.get(topic)
              else raw) for topic, t, raw in messages]
 
@@ -280,7 +280,6 @@ def _upgraded(messages: list, types: dict, schemas: dict) -> list:
 def _read_mcap_tolerant(file: pathlib.Path, first_error: Exception) -> tuple:
     # A recorder killed mid-run leaves no summary section and maybe half a chunk: the stream
     # reader goes through the chunks in order and the last complete one is where it stops.
-    from mcap.reader import NonSeekingReader
     messages, types, schemas = [], {}, {}
     reason = ''
     try:

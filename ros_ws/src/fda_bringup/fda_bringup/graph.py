@@ -5,8 +5,13 @@ import os
 import pathlib
 import shutil
 from dataclasses import dataclass
+import math
 
 import yaml
+from ament_index_python.packages import get_package_prefix
+from fda_core.errors import FdaError
+from fda_ros.parameters import read_params_file
+from fda_ros.topics import COMMANDS, DIAGNOSIS_STATUS, JOINT_STATES, PLANT_TRUTH, TYPES
 
 
 @dataclass(frozen=True)
@@ -118,8 +123,6 @@ def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
     Hz: the nominal controller's first step to speed must pass, or the start-up lag trips the
     detector); the stale alarm and the command watchdog after max(5, 0.3 s) periods, since this
     kind of VM pauses for 50-60 ms at times."""
-    import math
-    from fda_ros.topics import COMMANDS, JOINT_STATES
     rate = 1.0 / scenario.period
     params = {'motor_bridge': {'ros__parameters': {
         'period': float(scenario.period), 'units': 'rpm', 'rate_limit': 5000.0,
@@ -140,8 +143,6 @@ def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
                 diagnosis: bool = False, hardware=None) -> dict:
     """ROS params YAML content (``--ros-args --params-file``) for every node of a run;
     ``hardware``: the params of :func:`hardware_params` (the bridge replaces the plant)."""
-    from fda_ros.topics import COMMANDS, JOINT_STATES
-    from fda_ros.topics import DIAGNOSIS_STATUS, PLANT_TRUTH, TYPES
     # detector, regulator (+ diagnosis) (+ recorder) listen to plant/output
     plant_subscribers = 2 + (1 if diagnosis else 0) + (1 if bag else 0)
     params = {
@@ -179,8 +180,6 @@ def merge_ros_params(params: dict, path) -> dict:
     """``params`` (node -> ros__parameters) with a user's ROS params YAML ``path`` over it,
     node by node and parameter by parameter: e.g. a real driver's joint name and topics for
     ``motor_bridge``. Raises FdaError naming the file on anything but that layout."""
-    from fda_core.errors import FdaError
-    from fda_ros.parameters import read_params_file
     user = read_params_file(str(path))   # unreadable, not YAML, not that layout: FdaError
     merged = {name: {'ros__parameters': dict(node['ros__parameters'])}
               for name, node in params.items()}
@@ -201,6 +200,5 @@ def node_command(spec: NodeSpec, params_file: str) -> list[str]:
     ros_args = ['--ros-args', '--params-file', params_file]
     if shutil.which('ros2') and os.environ.get('FDA_NO_ROS2_RUN') != '1':
         return ['ros2', 'run', spec.package, spec.executable] + ros_args
-    from ament_index_python.packages import get_package_prefix
     exe = pathlib.Path(get_package_prefix(spec.package)) / 'lib' / spec.package / spec.executable
     return [str(exe)] + ros_args

@@ -21,6 +21,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag import BagRecorder, RunCompletion, message_class, step_of
+from diagnostic_msgs.msg import DiagnosticStatus
+from fda_msgs.msg import FailureSchedule
+from rclpy.serialization import serialize_message
 
 BATCH_PERIOD = 0.002  # s
 EXTRA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
@@ -43,7 +46,6 @@ PARAMS = (
 
 def failure_schedule(scenario):
     """The FailureSchedule message (ground truth) of ``scenario``."""
-    from fda_msgs.msg import FailureSchedule
     f = scenario.failures
     return FailureSchedule(
         scenario=scenario.name, names=[x.name for x in f], onsets=[x.onset for x in f],
@@ -76,7 +78,6 @@ class RecorderNode(Node):
         self.finished = False
         self._clock = self.get_clock()
         if schedule is not None:
-            from rclpy.serialization import serialize_message
             schedule.header.stamp = self._clock.now().to_msg()
             self.recorder.write(GROUND_TRUTH, self._clock.now().nanoseconds,
                                 serialize_message(schedule))
@@ -99,7 +100,6 @@ class RecorderNode(Node):
         self.get_logger().debug(f'bag: {self.recorder.committed} messages committed')
 
     def _health(self) -> tuple:
-        from diagnostic_msgs.msg import DiagnosticStatus
         missing = self.completion.missing() if self.completion else {}
         return DiagnosticStatus.OK, f'{self.recorder.count} messages in {self.recorder.path}', {
             'messages': self.recorder.count,

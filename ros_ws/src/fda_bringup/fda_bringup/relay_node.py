@@ -20,6 +20,7 @@ from rclpy.node import Node
 
 from .bag import message_class
 from .relay import DelayLine, RelaySchedule
+from diagnostic_msgs.msg import DiagnosticStatus
 
 PARAMS = (
     Param('type', 'fda_msgs/msg/ControlCommand', 'message type of the relayed topic'),
@@ -67,7 +68,6 @@ class RelayNode(Node):
         self.pub.publish(raw)
 
     def _health(self) -> tuple:
-        from diagnostic_msgs.msg import DiagnosticStatus
         c = self.schedule.counts
         return DiagnosticStatus.OK, (f'{c.received} in, {c.dropped} dropped, {c.delayed} '
                                      f'delayed, {c.forwarded} forwarded'), vars(c)

@@ -15,7 +15,17 @@ import time
 
 from fda_core.errors import FdaError
 
-from .bag import BagReadError, read_raw, step_of
+from .bag import BagReadError, message_class, read_raw, step_of
+from fda_diagnosis.detector_node import DetectorNode
+from fda_diagnosis.diagnosis_node import DiagnosisNode
+from fda_ros.endpoints import publisher, subscription
+from fda_ros.executor import make_executor
+from fda_ros.node_main import check_dds_profile
+from fda_ros.qos import RELIABLE
+from fda_ros.topics import TYPES
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+import rclpy
 
 DEFAULT_TOPICS = ('plant/output',)
 
@@ -92,14 +102,7 @@ class Replay:
 
 
 def run(args) -> int:
-    import rclpy
-    from fda_ros.executor import make_executor
-    from fda_ros.endpoints import publisher, subscription
-    from fda_ros.node_main import check_dds_profile
-    from fda_ros.qos import RELIABLE
-    from rclpy.node import Node
 
-    from .bag import message_class
     check_dds_profile()
     replay = Replay(args.bag, args.topics)
     if replay.note:
@@ -185,7 +188,6 @@ def run(args) -> int:
 
 
 def _type_of(topic: str) -> str:
-    from fda_ros.topics import TYPES
     return TYPES[topic]
 
 
@@ -205,10 +207,8 @@ def _live_params(args) -> list:
 
 
 def _live_nodes(args, recorded_status: bool) -> list:
-    from fda_diagnosis.detector_node import DetectorNode
     nodes = [DetectorNode()]
     if recorded_status:
-        from fda_diagnosis.diagnosis_node import DiagnosisNode
         nodes.append(DiagnosisNode())
     return nodes
 
@@ -216,9 +216,7 @@ def _live_nodes(args, recorded_status: bool) -> list:
 def _compare(replay: Replay, live: dict, topic: str) -> int:
     """Compare the live nodes' answers with the recorded ones, step by step: the status and
     matched model of the diagnosis, or the alarm and metric of the detector."""
-    from rclpy.serialization import deserialize_message
 
-    from .bag import message_class
     diagnosis = topic == 'diagnosis/status'
     cls = message_class(_type_of(topic))
     recorded = {}

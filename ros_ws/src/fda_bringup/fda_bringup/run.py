@@ -20,6 +20,22 @@ from fda_plant.scenario import LAWS, MODES, dump_scenario, load_params_file, loa
 from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_ros_params, node_command,
                     node_params, write_params)
 from .summary import plot_run, run_arrays, summarize, table, write_summary
+from .recorder_node import RecorderNode
+from .simulate import compute_saving
+from fda_diagnosis.detector_node import DetectorNode
+from fda_diagnosis.detectors import scenario_detector
+from fda_diagnosis.diagnosis import DiagnosisCore, replay_signatures
+from fda_diagnosis.diagnosis_node import DiagnosisNode
+from fda_plant.bridge_node import BridgeNode
+from fda_plant.build import make_plant
+from fda_plant.motor_driver_node import MotorDriverNode
+from fda_plant.plant_node import PlantNode
+from fda_regulator.regulator import Regulator
+from fda_regulator.regulator_node import RegulatorNode
+from fda_ros.executor import make_executor
+from fda_ros.node_main import check_dds_profile, freeze_heap
+from rclpy.executors import ExternalShutdownException
+import rclpy
 
 
 def scenario_dirs() -> list[pathlib.Path]:
@@ -111,7 +127,6 @@ def main(argv=None) -> int:
 
 
 def execute(args: argparse.Namespace) -> int:
-    from fda_ros.node_main import check_dds_profile
     check_dds_profile()
     overrides = {k: v for k, v in (('regulator.law', args.law), ('seed', args.seed),
                                    ('steps', args.steps), ('mode', args.mode)) if v is not None}
@@ -190,14 +205,12 @@ def execute(args: argparse.Namespace) -> int:
     baseline = None
     if diagnosis and scenario.diagnosis.use_bank and not args.no_saving:
         # the cost the bank saves, against the same scenario with every alarm unanticipated
-        from .simulate import compute_saving
         baseline = compute_saving(scenario)
     summary = summarize(scenario, arrays, mode=scenario.mode, wall_s=wall,
                         bag=str(bag), baseline=baseline)
     write_summary(run_dir / 'summary.json', summary)
     if not args.no_plots and len(arrays['step']):
         if arrays['diagnosed']:
-            from fda_diagnosis.diagnosis import replay_signatures
             arrays['signatures'] = replay_signatures(scenario, arrays['y'], arrays['u_applied'])
         plot_run(arrays, summary, run_dir / 'plots')
     print(table(summary))
@@ -213,39 +226,28 @@ def preflight(scenario) -> None:
     """Build every node's core once, before the run folder exists: what the scenario file only
     names (NN model files, bank controllers) is read here, so a bad one is an error of the
     user's scenario file (exit code 2) rather than of a node started from the run folder."""
-    from fda_diagnosis.detectors import scenario_detector
-    from fda_plant.build import make_plant
-    from fda_regulator.regulator import Regulator
     make_plant(scenario)
     scenario_detector(scenario)
     Regulator(scenario)
     if scenario.diagnosis.enabled:
-        from fda_diagnosis.diagnosis import DiagnosisCore
         DiagnosisCore(scenario)
 
 
 def _node_class(name: str):
     """The Node class of graph node ``name`` (see :data:`fda_bringup.graph.NODES`)."""
     if name == 'recorder':
-        from .recorder_node import RecorderNode
         return RecorderNode
     if name == 'detector':
-        from fda_diagnosis.detector_node import DetectorNode
         return DetectorNode
     if name == 'diagnosis':
-        from fda_diagnosis.diagnosis_node import DiagnosisNode
         return DiagnosisNode
     if name == 'regulator':
-        from fda_regulator.regulator_node import RegulatorNode
         return RegulatorNode
     if name == 'plant':
-        from fda_plant.plant_node import PlantNode
         return PlantNode
     if name == 'motor_bridge':
-        from fda_plant.bridge_node import BridgeNode
         return BridgeNode
     if name == 'motor_driver':
-        from fda_plant.motor_driver_node import MotorDriverNode
         return MotorDriverNode
     raise ValueError(f'unknown node {name!r}')
 
@@ -253,8 +255,6 @@ def _node_class(name: str):
 def run_in_process(params_file: pathlib.Path, timeout: float, *, nodes=None) -> int:
     """All ``nodes`` (NodeSpecs; default: the simulated graph without the diagnosis) in this
     process, one executor (see fda_ros.executor)."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
 
     specs = graph_nodes(diagnosis=False) if nodes is None else nodes
     rclpy.init(args=['--ros-args', '--params-file', str(params_file)])
@@ -278,9 +278,6 @@ def run_in_process(params_file: pathlib.Path, timeout: float, *, nodes=None) -> 
 
 def spin_until_recorded(nodes, recorder, timeout: float) -> bool:
     """Spin ``nodes`` in one executor until ``recorder`` has every step; False on timeout."""
-    import rclpy
-    from fda_ros.executor import make_executor
-    from fda_ros.node_main import freeze_heap
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)

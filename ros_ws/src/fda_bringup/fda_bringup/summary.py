@@ -13,6 +13,8 @@ from fda_ros.topics import (COMMAND, DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPU
                             REGULATOR_STATE)
 
 from .bag import read_bag
+from fda_diagnosis.diagnosis import status_changes
+from fda_plant.motor import stopped
 
 
 def run_arrays(bag_path: str | pathlib.Path) -> dict:
@@ -177,7 +179,6 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
 def _motor_figures(y, yd, first_fault) -> dict:
     """Chapter V: steps from the first load on where the motor stood while it should turn
     (:func:`fda_plant.motor.stopped`), and the first of them."""
-    from fda_plant.motor import stopped
     start = 0 if first_fault is None else first_fault + 1
     mask = stopped(y[start:, 0], yd[start:, 0])
     first = _first(mask)
@@ -218,7 +219,6 @@ def _regulator_figures(arrays: dict) -> dict:
 def _diagnosis_figures(scenario: Scenario, arrays: dict, baseline: dict | None) -> dict:
     """The multiple-model FDA's figures: status over time and what it saved (section 6.2)."""
     status, matched = arrays['status'], arrays['matched']
-    from fda_diagnosis.diagnosis import status_changes
     timeline = [[k, STATUS_NAMES[s], m] for k, s, m in status_changes(status, matched)]
     fractions = {name: round(float(np.mean(status == i)), 4) for i, name in
                  enumerate(STATUS_NAMES)}

@@ -3,17 +3,73 @@ from __future__ import annotations
 
 import re
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
-from .models import history_rows
 
-from .sliding import first_law_target
+from .config import Fields
+from .models import LINEAR_IN_CONTROL, history_rows
+from .sliding import (first_law_target)
+from .errors import FdaError, ScenarioError
+from .expr import compile_expression
+from .history import SignalHistory
+from .input_map import InputMap
+from .nn_models import load_model
 
 # the laws NominalController computes from an analytic model (regulator.nominal 'nn' is
 # NnNominalController's)
 ANALYTIC_NOMINAL_LAWS = ('deadbeat', 'sliding')
 # NN controller inputs that take Desire(k): y*(k+1), or y1*(k+1), y2*(k+1) ... per output
 _TARGET = re.compile(r'^y([1-9][0-9]?)?\*\(k\+1\)$')
+
+
+NOMINAL_LAWS = ANALYTIC_NOMINAL_LAWS + ('nn',)
+# the regulator block's keys read here (the regulator package adds its own)
+NOMINAL_DEFAULTS = {'nominal': 'deadbeat', 'a': 10.0, 'nominal_model': 'analytic',
+                    'nominal_controller': None}
+
+
+@dataclass(frozen=True)
+class NominalSpec:
+    """The nominal controller and the nominal model N^y of a run: the keys ``nominal``, ``a``,
+    ``nominal_model`` and ``nominal_controller`` of the scenario's ``regulator`` block. The
+    regulator controls with them; the detector's ny(k) (6.1) and the diagnosis predict with
+    the same N^y."""
+
+    law: str          # 'deadbeat' (4.3), 'sliding' ((3.30) without estimator, (4.9)), 'nn'
+    a: float          # slope of the sliding surface (3.1) (1/s)
+    model: str        # 'analytic' (the plant's F, G) or an NN model file/name (cases 3, 4)
+    controller: str   # NN controller file/name of law 'nn'; '' otherwise
+
+    @classmethod
+    def from_mapping(cls, block: dict | None, f: Fields, *, plant_model: str) -> 'NominalSpec':
+        """From the scenario's ``regulator`` block (its other keys are the regulator
+        package's), for a plant of model ``plant_model``."""
+        block = {**NOMINAL_DEFAULTS, **f.part(block, 'regulator')}
+        law = f.choice(block['nominal'], 'regulator.nominal', NOMINAL_LAWS)
+        a = f.number(block['a'], 'regulator.a', positive=True)
+        linear = plant_model in LINEAR_IN_CONTROL
+        model = f.string(block['nominal_model'], 'regulator.nominal_model')
+        controller = block['nominal_controller']
+        if law == 'nn':
+            if controller is None:
+                raise f.error('regulator.nominal_controller', "nominal 'nn' needs an NN "
+                              'controller file or packaged name')
+            f.string(controller, 'regulator.nominal_controller')
+        elif controller is not None:
+            raise f.error('regulator.nominal_controller', "used only with nominal: nn")
+        if not linear and law != 'nn':
+            raise f.error('regulator.nominal', f"a {plant_model!r} plant is not linear in "
+                          "control: its nominal controller must be 'nn' (an off-line NN "
+                          'controller)')
+        if law == 'nn' and model == 'analytic':
+            raise f.error('regulator.nominal_model', "nominal: nn needs an NN nominal model too "
+                          '(the analytic F, G belong to the analytic controllers)')
+        if not linear and model == 'analytic':
+            raise f.error('regulator.nominal_model', f"a {plant_model!r} plant needs an NN "
+                          'nominal model (a file or packaged name); analytic F, G exist for '
+                          'linear-in-control models only')
+        return cls(law=law, a=a, model=model, controller=controller or '')
 
 
 class NominalController:
@@ -130,9 +186,7 @@ class NnNominalModel:
     """
 
     def __init__(self, net, n_inputs: int) -> None:
-        from .expr import compile_expression
 
-        from .input_map import InputMap
         self.net = net
         self.input_expressions = tuple(compile_expression(name) for name in net.inputs)
         self.inputs = InputMap(self.input_expressions, n_inputs)
@@ -141,7 +195,6 @@ class NnNominalModel:
     def load(cls, name: str, *, n_outputs: int, n_inputs: int) -> 'NnNominalModel':
         """Load the model file or packaged model ``name``; refuse one whose outputs do not
         match the plant."""
-        from .nn_models import load_model
         net = load_model(name, kind='nominal_model')
         if net.layers[-1] != n_outputs:
             raise ValueError(f'{name}: the model has {net.layers[-1]} outputs, the plant '
@@ -178,7 +231,6 @@ class NnNominalController:
 
     def __init__(self, net, *, n_outputs: int, y_initial=(), a: float = 10.0,
                  dt: float = 0.01) -> None:
-        from .expr import compile_expression
         self.net = net
         self.a, self.dt = a, dt
         self.controlled = list(range(n_outputs))
@@ -203,12 +255,10 @@ class NnNominalController:
              dt: float = 0.01, kind: str = 'nominal_controller') -> 'NnNominalController':
         """Load the controller file or packaged controller ``name`` (of ``kind``); refuse one
         that does not match the plant."""
-        from .nn_models import load_model
         net = load_model(name, kind=kind)
         if net.layers[-1] != n_inputs:
             raise ValueError(f'{name}: the controller has {net.layers[-1]} outputs, the plant '
                              f'{n_inputs} inputs')
-        from .expr import compile_expression
         for name_ in net.inputs:
             if not _TARGET.match(name_) and compile_expression(name_).max_lag['u'] >= 0:
                 raise ValueError(f'{name}: controller input {name_!r}: only past outputs and '
@@ -254,7 +304,6 @@ def make_nominal(scenario, model=None):
     """The nominal controller and nominal model N^y of ``scenario``: analytic for a
     linear-in-control plant, or the off-line NN files it names. A file that does not fit is a
     :class:`fda_core.errors.ScenarioError` naming the scenario and the field."""
-    from .errors import FdaError, ScenarioError
     model = model or scenario.model()
     nu, ny = model.n_inputs, model.n_outputs
     try:
@@ -291,7 +340,6 @@ class NominalPredictor:
     """
 
     def __init__(self, scenario) -> None:
-        from .history import SignalHistory
         model = scenario.model()
         self.controller, self.model = make_nominal(scenario, model)
         lags = [max(e.max_lag['y'], e.max_lag['u'])

@@ -32,10 +32,25 @@ import math
 import os
 import pathlib
 import sys
+import subprocess
 
 import numpy as np
 import yaml
 from fda_plant.motor import DSP_VOLTS, excitation_voltage
+from fda_bringup.bag import BagReadError, read_bag
+from fda_bringup.graph import merge_ros_params, write_params as write_ros_params
+from fda_bringup.recorder_node import RecorderNode
+from fda_bringup.run import close_nodes, spin_until_recorded
+from fda_bringup.summary import run_arrays
+from fda_core.errors import FdaError
+from fda_msgs.msg import ControlCommand, PlantOutput
+from fda_plant.bridge_node import BridgeNode
+from fda_plant.motor_driver_node import MotorDriverNode
+from fda_ros.endpoints import publisher, subscription
+from fda_ros.qos import command_qos
+from fda_ros.topics import COMMAND, PLANT_OUTPUT
+from rclpy.node import Node
+import rclpy
 
 WINDOW = 5          # samples of the time-shifting evaluation window (chapter V)
 MARGIN = 1.5        # suggested threshold = MARGIN x the largest nominal windowed residual
@@ -318,7 +333,6 @@ def bag_arrays(bag) -> tuple:
     fda_bringup.bag.BagReadError
         If the bag cannot be read or holds no plant output.
     """
-    from fda_bringup.bag import BagReadError, read_bag
     path = pathlib.Path(bag)
     if (path / 'bag').is_dir():
         path = path / 'bag'
@@ -371,11 +385,6 @@ def identify_bag(bag, *, margin: float = MARGIN, provenance: dict | None = None)
 
 # -- the ROS run -------------------------------------------------------------------------------
 def _excitation_node(scale: float):
-    from fda_msgs.msg import ControlCommand, PlantOutput
-    from fda_ros.endpoints import publisher, subscription
-    from fda_ros.qos import command_qos
-    from fda_ros.topics import COMMAND, PLANT_OUTPUT
-    from rclpy.node import Node
 
     class ExcitationNode(Node):
         """Answers every plant/output sample k with a ControlCommand of V(k) (5.4)."""
@@ -435,14 +444,6 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     pathlib.Path
         The bag folder.
     """
-    import rclpy
-    from fda_plant.bridge_node import BridgeNode
-    from fda_core.errors import FdaError
-    from fda_plant.motor_driver_node import MotorDriverNode
-
-    from fda_bringup.recorder_node import RecorderNode
-    from fda_bringup.run import close_nodes, spin_until_recorded
-
     out = pathlib.Path(out_dir)
     bag = out / 'bag'
     if bag.exists():
@@ -451,7 +452,6 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     period = 1.0 / rate
     # this VM pauses 50-60 ms at times: keep the stale alarm well above that
     stale = max(5, math.ceil(0.3 * rate))
-    from fda_bringup.graph import merge_ros_params, write_params as write_ros_params
     params = {
         'recorder': {'ros__parameters': {'bag': str(bag.resolve()), 'steps': int(steps),
                                          'topics': ['plant/output', 'regulator/command']}},
@@ -512,10 +512,7 @@ def run_nominal_check(out_dir, run_params, *, steps: int, driver: bool = True,
     model on the fault-free motor, through the bridge (``run.sh --hardware``: with ``driver``
     the simulated one, else the user's), for ``steps`` samples in real time. Returns
     :func:`tracking_threshold` of the run, with ``run`` its folder."""
-    import subprocess
-    from fda_core.errors import FdaError
 
-    from fda_bringup.summary import run_arrays
     out = pathlib.Path(out_dir)
     params = yaml.safe_load(pathlib.Path(run_params).read_text())
     params['seed'] = int(seed)
@@ -613,9 +610,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def main(argv=None) -> int:
-    from fda_core.errors import FdaError
 
-    from fda_bringup.bag import BagReadError
     args = parse_args(argv)
     try:
         if args.steps < WINDOW + 2 or not args.rate > 0:

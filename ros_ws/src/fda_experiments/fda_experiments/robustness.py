@@ -25,8 +25,13 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
+import warnings
 
 import numpy as np
+from fda_bringup.run import resolve_scenario, scenario_dirs
+from fda_bringup.simulate import simulate
+from fda_core.models import LINEAR_IN_CONTROL
+from fda_plant.scenario import load_scenario
 
 KERNELS = ('default', 'Sandybridge', 'Prescott')
 SEEDS = 20
@@ -44,10 +49,7 @@ def documented_combinations() -> list[tuple[str, str]]:
     scenarios that run the nominal controller by default on a linear-in-control plant (§4.1,
     chapter V) document the first law (3.30) and the corrective law (3.51)-(3.56); the others
     their own law (the search of cases 2-4, the laws of chapter VI)."""
-    from fda_core.models import LINEAR_IN_CONTROL
-    from fda_plant.scenario import load_scenario
 
-    from fda_bringup.run import scenario_dirs
     combinations = []
     for path in sorted(scenario_dirs()[0].glob('s*.yaml')):
         scenario = load_scenario(path)
@@ -78,12 +80,6 @@ def blas_core() -> str:
 def run_one(task: tuple[str, str, int]) -> dict:
     """One run of ``(scenario, law, seed)``: bounded, first step out of bounds, RMS error
     after the first fault (bounded runs), estimator restarts."""
-    import warnings
-
-    from fda_plant.scenario import load_scenario
-
-    from fda_bringup.run import resolve_scenario
-    from fda_bringup.simulate import simulate
     name, law, seed = task
     scenario = load_scenario(resolve_scenario(name),
                              overrides={'seed': seed, 'regulator.law': law})

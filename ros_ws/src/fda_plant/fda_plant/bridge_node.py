@@ -32,6 +32,7 @@ from fda_ros.qos import DRIVER_QOS, RELIABLE
 from .safety import CommandSources, PendingCommands
 from fda_ros.topics import COMMAND, COMMANDS, JOINT_STATES, PLANT_OUTPUT
 from fda_ros.verified import VerifiedSubscription, node_of_gid, qualified_node_name
+from diagnostic_msgs.msg import DiagnosticStatus
 
 _DEFAULTS = BridgeConfig()
 _INT64_MAX = 2 ** 63 - 1
@@ -233,7 +234,6 @@ class BridgeNode(Node):
         self.driver_pub.publish(self._cmd)
 
     def _health(self) -> tuple:
-        from diagnostic_msgs.msg import DiagnosticStatus
         b = self.bridge
         c = b.counters
         speed = 'no sample' if b.value is None else f'{b.value:.1f} {b.config.units}'

@@ -6,6 +6,7 @@ import numpy as np
 from .plant import Failure, SimulatedPlant
 from .reference import filtered_reference
 from .scenario import Scenario
+from .motor import BrakeLoad, DcMotorParams, MotorPlant
 
 
 def make_plant(scenario: Scenario):
@@ -14,7 +15,6 @@ def make_plant(scenario: Scenario):
     (:class:`fda_plant.motor.MotorPlant`)."""
     model = scenario.model()
     if scenario.plant_model == 'dc_motor':
-        from .motor import BrakeLoad, DcMotorParams, MotorPlant
         params = DcMotorParams(dt=scenario.dt, **scenario.motor)
         loads = [BrakeLoad(name=f.name, profile=f.time_profile(), fraction=f.expression)
                  for f in scenario.failures]

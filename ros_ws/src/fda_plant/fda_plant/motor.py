@@ -19,8 +19,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+import dataclasses
 
 import numpy as np
+from .sensors import apply_sensor_faults
+from fda_core.errors import ExpressionError
 
 RPM = 2.0 * math.pi / 60.0   # rad/s per rpm
 COUNTER_BITS = 24            # DS1102 encoder interface counter
@@ -450,7 +453,6 @@ class MotorPlant:
     def __init__(self, *, model, params: DcMotorParams = DcMotorParams(), loads=(),
                  noise_std: float = 0.0, u_limits=(-90.0, 90.0), seed: int = 0,
                  sensor_faults=()) -> None:
-        import dataclasses
         self.model = model
         self.params = dataclasses.replace(params, noise_std_rpm=float(noise_std))
         self.u_limits = (float(u_limits[0]), float(u_limits[1]))
@@ -473,7 +475,6 @@ class MotorPlant:
     def measure(self):
         """Measured speed (rpm), shape (1,); what a faulty sensor reports during an injected
         sensor fault (:mod:`fda_plant.sensors`)."""
-        from .sensors import apply_sensor_faults
         return apply_sensor_faults(np.array([self.motor.measure() / RPM]), self.k,
                                    self.sensor_faults)
 
@@ -507,7 +508,6 @@ class MotorPlant:
 
 
 def _no_signals(kind, channel, lag):
-    from fda_core.errors import ExpressionError
     raise ExpressionError('a brake load is a function of k only')
 
 

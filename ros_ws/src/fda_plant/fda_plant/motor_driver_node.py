@@ -27,6 +27,10 @@ from fda_ros.node_main import run_node
 from fda_ros.parameters import Param, declare
 from fda_ros.qos import DRIVER_QOS
 from fda_ros.topics import COMMANDS, JOINT_STATES
+from .build import make_plant
+from .scenario import load_scenario
+from diagnostic_msgs.msg import DiagnosticStatus
+from fda_core.errors import FdaError
 
 
 _DEFAULTS = DcMotorParams()
@@ -109,7 +113,6 @@ class MotorDriverNode(Node):
         self.state_pub.publish(msg)
 
     def _health(self) -> tuple:
-        from diagnostic_msgs.msg import DiagnosticStatus
         motor = self.motor
         level = DiagnosticStatus.WARN if self.ignored else DiagnosticStatus.OK
         message = (f'{self.velocity / RPM:.0f} rpm at {motor.voltage:.1f} V, brake '
@@ -125,9 +128,6 @@ class MotorDriverNode(Node):
 def scenario_motor(path: str, *, rate: float):
     """The simulated motor plant of the scenario file ``path`` (a dc_motor plant), sampled at
     ``rate`` Hz. Raises FdaError naming the file when it is not one."""
-    from .build import make_plant
-    from fda_core.errors import FdaError
-    from .scenario import load_scenario
     scenario = load_scenario(path)
     if scenario.plant_model != 'dc_motor':
         raise FdaError(f'{path}: plant.model is {scenario.plant_model!r}; the motor driver '

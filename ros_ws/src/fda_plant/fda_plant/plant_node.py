@@ -30,7 +30,8 @@ from .safety import SAFE_COMMANDS, CommandSources, PendingCommands
 from .scenario import load_scenario
 from .scenario import MODES
 from fda_ros.topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
-from fda_ros.verified import VerifiedSubscription, node_of_gid, qualified_node_name
+from fda_ros.verified import (VerifiedSubscription, node_of_gid, qualified_node_name)
+from diagnostic_msgs.msg import DiagnosticStatus
 
 # the scenario blocks the plant runs on besides plant: (read-only parameters, prefixed)
 PLANT_BLOCKS = ('failures', 'sensor_faults', 'noise')
@@ -127,7 +128,6 @@ class PlantNode(Node):
                                + (f' at {1.0 / self.period:g} Hz' if mode == 'realtime' else ''))
 
     def _health(self) -> tuple:
-        from diagnostic_msgs.msg import DiagnosticStatus
         sample = self.loop.last_sample
         misses = self.loop.deadline_misses
         clipped = self.loop.plant.state_clipped
@@ -243,7 +243,6 @@ class PlantNode(Node):
             self._publish_watch()
 
     def _watch_health(self) -> tuple:
-        from diagnostic_msgs.msg import DiagnosticStatus
         loop, src, w = self.loop, self.sources, self.watch
         if loop.in_safe:
             level, message = DiagnosticStatus.ERROR, (

@@ -2,13 +2,13 @@
 checks of ROS params files (one error naming the file and the field)."""
 from __future__ import annotations
 
-import pathlib
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import yaml
 
-from fda_core.errors import FdaError, ParameterError
+from fda_core.config import load_yaml
+from fda_core.errors import FdaError, ParameterError, ScenarioError
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.exceptions import ParameterException
@@ -182,24 +182,11 @@ def read_params_file(path: str) -> dict:
         Unreadable, not UTF-8, not YAML, or not such a mapping.
     """
     try:
-        data = pathlib.Path(path).read_bytes()
-    except OSError as err:
-        raise FdaError(f'{path}: cannot read the params file: {err.strerror}') from err
-    try:
-        text = data.decode('utf-8')
-    except UnicodeDecodeError as err:
-        raise FdaError(f'{path}: not a UTF-8 text file (byte {err.start})') from err
-    try:
-        content = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' (line {mark.line + 1})' if mark else ''
-        raise FdaError(f'{path}: not valid YAML{where}: '
-                       f'{" ".join(str(getattr(err, "problem", err)).split())}') from err
-    except (ValueError, RecursionError) as err:
-        raise FdaError(f'{path}: not a usable YAML file: {err}') from err
-    if content is None:
-        raise FdaError(f'{path}: empty params file')
+        content = load_yaml(path, what=' the params file')
+    except ScenarioError as err:
+        if err.reason == 'empty file':
+            raise FdaError(f'{path}: empty params file') from err
+        raise
 
     def walk(node, where: str) -> None:
         if not isinstance(node, dict) or not node:
