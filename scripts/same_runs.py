@@ -29,7 +29,7 @@ PACKAGES = ('fda_core', 'fda_ros', 'fda_plant', 'fda_diagnosis', 'fda_regulator'
 COMPARED = ('y', 'u', 'status', 'source')
 # where the lock-step core lives, newest layout first: a layout change adds its location here
 SIMULATE = ('fda_bringup.simulate',)
-LOAD = ('fda_plant.scenario',)
+LOAD = ('fda_bringup.scenario', 'fda_plant.scenario')
 
 
 def _first(modules: tuple[str, ...], name: str):

@@ -64,8 +64,8 @@ def test_lockstep_is_bit_for_bit_the_same_in_and_across_processes(tmp_path):
     np.testing.assert_array_equal(a['metric'], b['metric'])
     np.testing.assert_array_equal(a['estimator_output'], b['estimator_output'])
     # and the offline core gives the very same numbers
+    from fda_bringup.scenario import load_scenario
     from fda_bringup.simulate import simulate
-    from fda_plant.scenario import load_scenario
     offline = simulate(load_scenario(scenario))
     np.testing.assert_array_equal(offline['y'], a['y'])
     np.testing.assert_array_equal(offline['u'], a['u'])
@@ -160,23 +160,23 @@ def test_each_case_2_to_4_scenario_runs_briefly(tmp_path, index, name):
     run_sh('--scenario', name, '--law', law, '--steps', '120', '--out', str(out), '--no-plots')
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['law'] == law and summary['steps'] == 120
-    from fda_plant.scenario import load_scenario
+    from fda_bringup.scenario import load_scenario
     s = load_scenario(out / 'scenario.yaml')
     # the alarm: where it is forced (4.4.4), there; without noise after the first failure's
     # onset T (a tracking detector sees a failure first in y(T + 1)); with noise (4.2.3) the
     # noise itself may raise it earlier (test_general_cases.py,
     # test_4_2_3_threshold_sits_above_the_fault_free_loop); within the run in any case
     alarm = summary['first_alarm_step']
-    if s.forced_alarm_step >= 0:
-        assert alarm == s.forced_alarm_step
-    elif s.noise_std == 0:
+    if s.detector.forced_alarm_step >= 0:
+        assert alarm == s.detector.forced_alarm_step
+    elif s.noise.std == 0:
         assert min(f.onset for f in s.failures) < alarm <= 120
     else:
         assert 0 < alarm <= 120
     if law == 'search':
         # the search runs, and never past its cap (regulator.search.max_iterations)
         assert summary['search_steps'] > 0
-        assert 0 <= summary['search_iterations_max'] <= s.search.max_iterations
+        assert 0 <= summary['search_iterations_max'] <= s.regulator.search.max_iterations
         assert summary['bounded'] is True
 
 

@@ -15,11 +15,11 @@ import pathlib
 
 import numpy as np
 import pytest
+from fda_bringup.scenario import parse_scenario
+from fda_bringup.simulate import simulate
 from fda_core.codes import (MEASUREMENT_NON_FINITE, MEASUREMENT_OK, MEASUREMENT_OUT_OF_RANGE,
                             SOURCE_NOMINAL, SOURCE_REGULATOR)
-from fda_bringup.simulate import simulate
 from fda_diagnosis.detectors import TrackingMseDetector
-from fda_plant.scenario import parse_scenario
 from fda_regulator.regulator import Regulator
 
 # Case 1 (4.1) with an abrupt failure at 50 and the first law (3.30): from the alarm on the
@@ -74,7 +74,7 @@ def test_detector_flags_a_sensor_fault_not_a_plant_failure():
 @pytest.mark.parametrize('duration', [1, 50])
 def test_regulator_holds_and_never_trains_on_bad_samples(duration, fault_ledger):
     scenario = _scenario('nan', None, duration)
-    regulator = Regulator(scenario)
+    regulator = Regulator(scenario.regulator_setup)
     out = simulate(parse_scenario(BASE))   # the same run without the sensor fault
     weights_before = None
     nan_out = 0
@@ -102,7 +102,7 @@ def test_regulator_holds_and_never_trains_on_bad_samples(duration, fault_ledger)
 def test_estimator_never_sees_the_bad_samples():
     # train-step count: the estimator is trained on exactly the steps with a clean pattern
     scenario = _scenario('inf', None, 50)
-    regulator = Regulator(scenario)
+    regulator = Regulator(scenario.regulator_setup)
     calls = []
     out = simulate(parse_scenario(BASE))
     for k in range(260):
@@ -183,13 +183,13 @@ def test_diverging_estimator_falls_back_to_the_nominal_controller(fault_ledger, 
                         'supervisor: {max_restarts: 3}').replace(
         'divergence_steps: 3}', 'divergence_steps: 3}, supervisor: {max_restarts: 3}')
     scenario = parse_scenario(text)
-    regulator = Regulator(scenario)
+    regulator = Regulator(scenario.regulator_setup)
     clean = simulate(parse_scenario(BASE))
     from fda_plant.build import make_plant
     from fda_plant.loop import PlantLoop
-    loop = PlantLoop(make_plant(scenario), steps=scenario.steps, realtime=False)
+    loop = PlantLoop(make_plant(scenario.plant_setup), steps=scenario.run.steps, realtime=False)
     sample, decisions = loop.last_sample, []
-    for k in range(scenario.steps):
+    for k in range(scenario.run.steps):
         d = regulator.decide(k, sample.y, k >= (clean['first_alarm_step'] if not extra else 5))
         decisions.append(d)
         sample = loop.on_command(k, d.u)
@@ -224,10 +224,10 @@ def _spin_graph(tmp_path, text: str) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
     from fda_diagnosis.detector_node import DetectorNode
     from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput, RegulatorState
-    from fda_ros.executor import make_executor
     from fda_plant.plant_node import PlantNode
-    from fda_ros.qos import RELIABLE
     from fda_regulator.regulator_node import RegulatorNode
+    from fda_ros.executor import make_executor
+    from fda_ros.qos import RELIABLE
     from rclpy.node import Node
     scenario = tmp_path / 'graph.yaml'
     scenario.write_text(text)

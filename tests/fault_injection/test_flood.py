@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
-from fi_graph import InProcess, Probe, finite_within, python_script, write_scenario  # noqa: E402
 from fda_msgs.msg import ControlCommand, PlantOutput  # noqa: E402
+from fi_graph import InProcess, Probe, finite_within, python_script, write_scenario  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
 
@@ -19,11 +19,12 @@ HERE = pathlib.Path(__file__).resolve().parent
 @pytest.mark.parametrize('kind,qos', [('both', 'graph'), ('plausible', 'default')])
 def test_a_flooding_foreign_publisher_changes_nothing(tmp_path, kind, qos, fault_ledger):
     from diagnostic_msgs.msg import DiagnosticStatus
+    from fda_bringup.scenario import load_scenario
     from fda_bringup.simulate import simulate
     from fda_diagnosis.detector_node import DetectorNode
     from fda_plant.plant_node import PlantNode
-    from fda_plant.scenario import load_scenario
     from fda_regulator.regulator_node import RegulatorNode
+
     # under a flood of ~6,000 commands/s the plant's reader takes each one, and a lock-step
     # step waits behind them (0.15 s alone on 2 cores, up to 0.5 s inside the suite): 60 steps
     # hold the claim (every u applied is the configured regulator's) at a fraction of the time
@@ -142,8 +143,7 @@ def test_absurd_commands_of_the_regulator_never_reach_the_actuator(tmp_path, fau
 def test_the_motor_bridge_rejects_a_foreign_publisher_too(fault_ledger):
     from fda_plant.bridge_node import BridgeNode
     from fda_plant.motor_driver_node import MotorDriverNode
-    from fda_ros.qos import DRIVER_QOS
-    from fda_ros.qos import RELIABLE, command_qos
+    from fda_ros.qos import DRIVER_QOS, RELIABLE, command_qos
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray
     with InProcess(['-p', 'motor_driver:noise_std_rpm:=0.0', '-p', 'motor_driver:rate:=20.0',

@@ -15,9 +15,10 @@ import pathlib
 import numpy as np
 import pytest
 import yaml
+from fda_bringup.scenario import DEFAULTS, parse_scenario
+from fda_core.bank import BANK_DEFAULTS, load_bank
 from fda_core.errors import FdaError
 from fda_core.expr import FUNCTIONS, compile_expression
-from fda_plant.scenario import DEFAULTS, load_bank, parse_scenario
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -33,6 +34,12 @@ FLOATS = st.floats(allow_nan=True, allow_infinity=True) | st.sampled_from(
     [0.0, -0.0, 1e308, -1e308, 5e-324, 1e-5, 0.5, -1.0, 1e6])
 SCALARS = (st.none() | st.booleans() | st.integers(-2 ** 70, 2 ** 70) | FLOATS
            | st.text(max_size=12) | st.sampled_from(EXPRESSIONS))
+
+
+def siso_bank(path):
+    """The bank file reader as a SISO run's diagnosis calls it."""
+    return load_bank(path, n_outputs=1, n_inputs=1,
+                     default_threshold=BANK_DEFAULTS['threshold'])
 
 
 def _field_names(mapping, prefix='') -> list:
@@ -91,8 +98,8 @@ def test_mutated_shipped_scenarios_parse_or_fail_cleanly(path, changes):
             value = 5000   # a long run is valid, only slow: the budget is bounded
         _set(raw, dotted, value)
     scenario = _parse(_dump(raw), path=str(path))
-    if scenario is not None and scenario.steps <= 5000:
-        from fda_bringup.run import preflight   # NN model and bank files, every node's core
+    if scenario is not None and scenario.run.steps <= 5000:
+        from fda_bringup.run import preflight  # NN model and bank files, every node's core
         try:
             preflight(scenario)
         except FdaError as err:
@@ -113,7 +120,7 @@ def test_random_banks_load_or_fail_cleanly(tmp_path_factory, data):
     path = tmp_path_factory.mktemp('bank') / 'bank.yaml'
     path.write_text(_dump(data))
     try:
-        load_bank(path)
+        siso_bank(path)
     except FdaError as err:
         assert str(path) in str(err)
 
@@ -121,13 +128,13 @@ def test_random_banks_load_or_fail_cleanly(tmp_path_factory, data):
 @FUZZ
 @given(st.binary(max_size=300) | st.text(max_size=300).map(str.encode))
 def test_random_bytes_are_refused_by_every_file_reader(tmp_path_factory, content):
-    from fda_plant.scenario import load_params_file as read_params
-    from fda_ros.parameters import read_params_file
-    from fda_plant.scenario import load_scenario
+    from fda_bringup.scenario import load_params_file as read_params
+    from fda_bringup.scenario import load_scenario
     from fda_core.nn_models import load_model
+    from fda_ros.parameters import read_params_file
     path = tmp_path_factory.mktemp('bytes') / 'file.yaml'
     path.write_bytes(content)
-    for reader in (load_scenario, load_bank, read_params, read_params_file, load_model):
+    for reader in (load_scenario, siso_bank, read_params, read_params_file, load_model):
         try:
             reader(str(path) if reader in (read_params_file, load_model) else path)
         except FdaError as err:
@@ -347,10 +354,9 @@ def test_plant_applies_only_finite_commands_within_its_limits(nodes, commands):
 @given(st.lists(st.tuples(st.lists(st.booleans(), max_size=2), ARRAYS, OFFSETS, ARRAYS,
                           ARRAYS), min_size=1, max_size=8))
 def test_motor_bridge_and_driver_handlers_never_send_non_finite_voltages(nodes, messages):
+    from fda_msgs.msg import ControlCommand
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
-
-    from fda_msgs.msg import ControlCommand
     bridge, driver = nodes['bridge'], nodes['driver']
     joint = bridge.bridge.config.joint
     for names, velocity, offset, u, data in messages:

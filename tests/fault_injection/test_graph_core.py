@@ -4,18 +4,18 @@ import math
 
 import numpy as np
 import pytest
-from fda_core.codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
 from fda_bringup.relay import DelayLine, RelaySchedule
+from fda_bringup.scenario import load_scenario
+from fda_core.codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
 from fda_plant.build import make_plant
 from fda_plant.loop import PlantLoop
 from fda_plant.safety import CommandSources, PendingCommands
-from fda_plant.scenario import load_scenario
 
 
 def _plant(tmp_path, u_max=2.0):
     path = tmp_path / 's.yaml'
     path.write_text(f'steps: 200\nplant: {{u_limits: [-{u_max}, {u_max}]}}\n')
-    return make_plant(load_scenario(path))
+    return make_plant(load_scenario(path).plant_setup)
 
 
 @pytest.mark.parametrize('safe', ['zero', 'hold'])

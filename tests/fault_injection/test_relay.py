@@ -9,8 +9,8 @@ import pytest
 import yaml
 
 rclpy = pytest.importorskip('rclpy')
-from fi_graph import InProcess, Probe, finite_within, write_scenario  # noqa: E402
 from fda_msgs.msg import PlantOutput  # noqa: E402
+from fi_graph import InProcess, Probe, finite_within, write_scenario  # noqa: E402
 
 COMMAND_RAW = 'regulator/command_raw'
 OUTPUT_RAW = 'plant/output_raw'
@@ -68,8 +68,8 @@ def _run(args, steps):
 @pytest.mark.parametrize('topic,drop', [('command', 0.10), ('command', 0.01), ('output', 0.10)])
 def test_lockstep_through_a_lossy_relay_gives_the_fault_free_run_exactly(
         tmp_path, topic, drop, fault_ledger):
+    from fda_bringup.scenario import load_scenario
     from fda_bringup.simulate import simulate
-    from fda_plant.scenario import load_scenario
     steps = 150
     scenario = write_scenario(tmp_path, steps=steps)
     args = _graph(tmp_path, scenario, topic=topic, drop=drop, seed=_dropping_seed(drop),

@@ -132,10 +132,10 @@ def test_nodes_in_one_executor_raise_the_emergency_on_diagnostics(tmp_path):
     4.1.2.1 leaves the controllable region and the regulator says so, as ERROR."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from fda_diagnosis.detector_node import DetectorNode
-    from fda_ros.executor import make_executor
     from fda_plant.plant_node import PlantNode
-    from fda_ros.qos import RELIABLE
     from fda_regulator.regulator_node import RegulatorNode
+    from fda_ros.executor import make_executor
+    from fda_ros.qos import RELIABLE
     from rclpy.node import Node
 
     scenario = tmp_path / 's.yaml'
@@ -176,8 +176,8 @@ def test_mimo_case_4_in_process_matches_the_offline_core_bit_for_bit(tmp_path):
     # LM estimator, gradient search; the graph must give exactly the offline core's numbers
     import pathlib
 
+    from fda_bringup.scenario import load_scenario
     from fda_bringup.simulate import simulate
-    from fda_plant.scenario import load_scenario
     root = pathlib.Path(__file__).resolve().parents[2]
     out = tmp_path / 'run'
     assert run_main(['--scenario', 's4_4_3_mimo', '--steps', '160', '--out', str(out),
@@ -231,8 +231,8 @@ def test_mm_fda_6_2_1_1_with_all_nodes_in_one_process(tmp_path):
     # the graph gives the offline core's statuses step for step
     import pathlib
 
+    from fda_bringup.scenario import load_scenario
     from fda_bringup.simulate import simulate
-    from fda_plant.scenario import load_scenario
     root = pathlib.Path(__file__).resolve().parents[2]
     offline = simulate(load_scenario(root / 'scenarios' /
                                      's6_2_1_1_anticipated_then_combined.yaml'))

@@ -22,8 +22,8 @@ rclpy = pytest.importorskip('rclpy')
 from fda_bringup.bag import read_bag  # noqa: E402
 from fda_bringup.run import main as run_main  # noqa: E402
 from fda_bringup.run import resolve_scenario  # noqa: E402
+from fda_bringup.scenario import load_scenario  # noqa: E402
 from fda_bringup.simulate import simulate  # noqa: E402
-from fda_plant.scenario import load_scenario  # noqa: E402
 from fda_msgs.msg import PlantOutput  # noqa: E402
 from fda_ros.topics import DIAGNOSIS_STATUS, PLANT_OUTPUT, REGULATOR_STATE  # noqa: E402
 
@@ -74,12 +74,12 @@ def lockstep():
             scenario = load_scenario(resolve_scenario(name), overrides=overrides)
             out = simulate(scenario)
             cache[name, law] = {
-                'bounded': bool(np.all(np.abs(out['y']) < scenario.output_limit)),
+                'bounded': bool(np.all(np.abs(out['y']) < scenario.plant.output_limit)),
                 'status': {k: (int(s), m) for k, (s, m) in
                            enumerate(zip(out['status'], out['matched']))},
                 'source': dict(enumerate(int(s) for s in out['source'])),
                 'diagnosed': scenario.diagnosis.enabled,
-                'evaluation_period': scenario.detector_every}
+                'evaluation_period': scenario.detector.every}
         return cache[name, law]
     return reference
 

@@ -4,9 +4,9 @@ import pytest
 
 pytest.importorskip('rclpy')
 from fda_bringup.bag import BagRecorder  # noqa: E402
+from fda_bringup.scenario import parse_scenario  # noqa: E402
 from fda_bringup.summary import run_arrays, summarize  # noqa: E402
 from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput  # noqa: E402
-from fda_plant.scenario import parse_scenario  # noqa: E402
 from fda_ros.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, TYPES  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 

@@ -3,13 +3,16 @@ import pathlib
 
 import numpy as np
 import pytest
+from fda_bringup.scenario import parse_scenario
+from fda_core.bank import BANK_DEFAULTS, load_bank
 from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NOMINAL,
                             STATUS_UNANTICIPATED)
-from fda_diagnosis.diagnosis import Diagnoser, Signatures, evaluation_due
 from fda_core.errors import ScenarioError
-from fda_plant.scenario import load_bank, parse_scenario
+from fda_diagnosis.diagnosis import Diagnoser, Signatures, evaluation_due
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
+# the text's banks are SISO; entries without a threshold take the diagnosis default
+SISO = {'n_outputs': 1, 'n_inputs': 1, 'default_threshold': BANK_DEFAULTS['threshold']}
 
 
 def feed(diagnoser, residuals, signatures, alarms, every=5):
@@ -69,7 +72,7 @@ def test_without_the_bank_every_alarm_is_unanticipated():
 
 
 def test_expression_signature_is_evaluated_one_step_back():
-    bank = load_bank(ROOT / 'scenarios' / 'banks' / 'case1_6_3.yaml')
+    bank = load_bank(ROOT / 'scenarios' / 'banks' / 'case1_6_3.yaml', **SISO)
     sig = Signatures(bank, 1)
     y = {0: 0.5, 1: 0.4, 2: 0.2}   # lag -> y(k - lag) as seen at k
 
@@ -103,7 +106,7 @@ def test_bad_bank_files_name_the_file_and_field(tmp_path, text, message):
     path = tmp_path / 'bank.yaml'
     path.write_text(text)
     with pytest.raises(ScenarioError, match=message) as info:
-        load_bank(path)
+        load_bank(path, **SISO)
     assert str(path) in str(info.value)
 
 
@@ -113,9 +116,9 @@ def test_scenario_diagnosis_fields(tmp_path):
             'diagnosis: {enabled: true, bank: bank.yaml}\n'
             'failures: [{T: 5, expression: "0.1*y(k)", bank_model: pf}]\n')
     (tmp_path / 's.yaml').write_text(text)
-    from fda_plant.scenario import load_scenario
+    from fda_bringup.scenario import load_scenario
     s = load_scenario(tmp_path / 's.yaml')
-    assert s.diagnosis.enabled and s.diagnosis.bank[0].name == 'pf'
+    assert s.diagnosis.enabled and s.diagnosis.bank.entries[0].name == 'pf'
     assert s.raw['diagnosis']['bank'] == str(tmp_path / 'bank.yaml')  # found from anywhere
     with pytest.raises(ScenarioError, match='residual_mse'):
         parse_scenario(text.replace('residual_mse', 'tracking_mse'), path=str(tmp_path / 'x'))
@@ -129,7 +132,7 @@ def test_scenario_diagnosis_fields(tmp_path):
 def test_signatures_see_the_step_index_of_the_sample_they_predict(tmp_path):
     bank = tmp_path / 'bank.yaml'
     bank.write_text('bank: [{name: late, signature: "y(k)*(k > 100)"}]\n')
-    sig = Signatures(load_bank(bank), 1)
+    sig = Signatures(load_bank(bank, **SISO), 1)
 
     def sampler(kind, channel, lag):
         return 2.0
@@ -144,8 +147,8 @@ def test_a_multi_output_plant_is_refused_by_the_diagnosis(tmp_path):
     (tmp_path / 's.yaml').write_text(
         'plant: {model: three_tank}\ndetector: {type: residual_mse}\n'
         'diagnosis: {enabled: true, bank: bank.yaml}\n')
-    from fda_plant.scenario import load_scenario
+    from fda_bringup.scenario import load_scenario
     s = load_scenario(tmp_path / 's.yaml')   # y2 of a 3-output plant is fine in the bank
     with pytest.raises(ScenarioError, match='single-output') as info:
-        DiagnosisCore(s)
+        DiagnosisCore(s.detection_setup)
     assert info.value.field == 'diagnosis.enabled'

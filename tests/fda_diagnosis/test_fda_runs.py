@@ -9,11 +9,11 @@ import pathlib
 
 import numpy as np
 import pytest
+from fda_bringup.scenario import load_scenario
+from fda_bringup.simulate import compute_saving, simulate
 from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NOMINAL,
                             STATUS_UNANTICIPATED)
-from fda_bringup.simulate import compute_saving, simulate
 from fda_diagnosis.diagnosis import status_changes
-from fda_plant.scenario import load_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
@@ -49,7 +49,7 @@ def test_6_2_1_1_unanticipated_then_post_failure_1_then_unanticipated_after_430(
     k, status, model = changes[3]
     assert status == STATUS_UNANTICIPATED and 430 < k <= 435
     assert len(changes) == 4
-    assert np.all(np.abs(out['y']) < s.output_limit)
+    assert np.all(np.abs(out['y']) < s.plant.output_limit)
     # the pre-stored action (6.4) drives the plant while anticipated, the regulator otherwise
     assert np.all(out['source'][changes[2][0]:changes[3][0]] == 1)
     assert np.all(out['source'][changes[3][0]:] == 2)
@@ -80,7 +80,7 @@ def test_6_2_1_3_larger_threshold_bounces_between_post_failure_2_and_unanticipat
     to_pf2 = [c for c in late if c[1] == STATUS_ANTICIPATED and c[2] == 'post_failure_2']
     assert len(to_pf2) == 3                                      # "three times"
     assert {c[1] for c in late} <= {STATUS_ANTICIPATED, STATUS_UNANTICIPATED}
-    assert np.all(np.abs(out['y']) < s.output_limit)
+    assert np.all(np.abs(out['y']) < s.plant.output_limit)
 
 
 @pytest.mark.parametrize('name', ['s6_2_1_1_anticipated_then_combined'])
@@ -123,7 +123,7 @@ def _recognized(name, model):
     changes = timeline(out)
     recognized = [k for k, st, m in changes if st == STATUS_ANTICIPATED and m == model]
     assert recognized, changes
-    assert np.all(np.abs(out['y']) < s.output_limit)
+    assert np.all(np.abs(out['y']) < s.plant.output_limit)
     return s, out, changes, recognized[0]
 
 
@@ -167,13 +167,13 @@ def test_6_2_2_2_slow_incipient_failure_is_recognized_near_step_300():
     # settled between the end of the oscillation (290) and "almost 300", +-5 (figure readings)
     assert 285 <= last_before_601 <= 305
     assert np.all(out['status'][last_before_601:601] == STATUS_ANTICIPATED)
-    assert np.all(np.abs(out['y']) < s.output_limit)
+    assert np.all(np.abs(out['y']) < s.plant.output_limit)
 
 
 def test_6_3_every_noise_burst_ends_in_a_false_alarm_then_nominal():
     s, out = run('s6_3_false_alarm_noise_bursts')
     changes = timeline(out)
-    for start, end, _ in s.noise_bursts:
+    for start, end, _ in s.noise.bursts:
         burst = [c for c in changes if start <= c[0] <= end + 40]
         kinds = [c[1] for c in burst]
         assert kinds[:1] == [STATUS_UNANTICIPATED], burst

@@ -16,8 +16,8 @@ from fda_bringup.run import main as run_main  # noqa: E402
 from fda_bringup.summary import run_arrays  # noqa: E402
 from fda_diagnosis.detectors import TrackingMseDetector, make_detector  # noqa: E402
 from fda_diagnosis.diagnosis import DiagnosisCore, Diagnoser, evaluation_due  # noqa: E402
-from fda_plant.scenario import load_params_file, load_scenario  # noqa: E402
-from fda_core.nominal import NominalPredictor  # noqa: E402
+from fda_bringup.scenario import load_params_file, load_scenario  # noqa: E402
+from fda_diagnosis.detectors import nominal_predictor  # noqa: E402
 
 S1 = 's6_2_1_1_anticipated_then_combined'
 S3 = 's6_3_false_alarm_noise_bursts'
@@ -80,13 +80,13 @@ def test_a_key_given_twice_is_refused():
 
 def _sequential(scenario, y, u_previous):
     """Status and matched model of every step from the nodes' own cores, in order."""
-    predictor = NominalPredictor(scenario)
-    channels = list(scenario.model().controlled_outputs)
-    detector = make_detector(kind=scenario.detector_type, window=scenario.detector_window,
-                             threshold=scenario.detector_threshold,
-                             evaluate_every=scenario.detector_every,
-                             forced_alarm_step=scenario.forced_alarm_step)
-    core = DiagnosisCore(scenario)
+    predictor = nominal_predictor(scenario.detection_setup)
+    channels = list(scenario.plant.make_model().controlled_outputs)
+    detector = make_detector(kind=scenario.detector.type, window=scenario.detector.window,
+                             threshold=scenario.detector.threshold,
+                             evaluate_every=scenario.detector.every,
+                             forced_alarm_step=scenario.detector.forced_alarm_step)
+    core = DiagnosisCore(scenario.detection_setup)
     status, matched = [], []
     for k in range(y.shape[0]):
         ny = predictor.update(y[k], u_previous[k])
@@ -342,7 +342,7 @@ def test_params_file_flags_win_and_bad_files_are_refused(tmp_path, capsys):
                      '--in-process', '--no-plots']) == 0
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['steps'] == 30 and summary['seed'] == 3
-    assert load_scenario(out / 'scenario.yaml').detector_threshold == 1e-4
+    assert load_scenario(out / 'scenario.yaml').detector.threshold == 1e-4
     capsys.readouterr()
     for i, text in enumerate(['- a list\n', 'nope.field: 1\n', 'detector.window: [1, 2]\n',
                               'detector: {window: 3}\n', 'a: [unclosed\n', '']):

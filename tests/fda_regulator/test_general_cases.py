@@ -8,8 +8,8 @@ import pathlib
 
 import numpy as np
 import pytest
+from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
-from fda_plant.scenario import load_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'scenarios'
@@ -36,7 +36,7 @@ def rms_after_fault(out, scenario):
 
 
 def bounded(out, scenario):
-    return bool(np.all(np.abs(out['y']) < scenario.output_limit))
+    return bool(np.all(np.abs(out['y']) < scenario.plant.output_limit))
 
 
 def _window_rms(j):
@@ -104,7 +104,7 @@ def test_search_reports_iterations_and_the_inequality():
     s, out = run('s4_2_2_abrupt')
     searched = out['searched']
     iterations = out['search_iterations'][searched]
-    assert iterations.max() <= s.search.max_iterations
+    assert iterations.max() <= s.regulator.search.max_iterations
     # once tracking again the inequality (3.8)/(3.9) holds on almost every step
     late = searched & (np.arange(len(searched)) > 150)
     assert np.mean(out['inequality_held'][late]) > 0.95
@@ -199,11 +199,11 @@ def _oracle_4_4_2(scenario, y_desired, u_before, start):
     y(k+1) = -u^2 - 6u + g(k), g = 0.05 (k/20) y(k)^2 + U(k - 171) 0.6 y(k) y(k-1), monotone
     in u on [-1.5, 1.5] (derivative -2u - 6 < 0), so Desire(k) is solved exactly:
     u = -3 + sqrt(9 - (Desire - g)). Returns y and whether every u stayed in the limits."""
-    a, dt = scenario.sliding_a, scenario.dt
-    low, high = scenario.u_limits
+    a, dt = scenario.regulator.nominal.a, scenario.plant.dt
+    low, high = scenario.plant.u_limits
     assert start >= 25
     y, reachable = [0.0], True                      # y(0) = y(-1) = 0 (y_initial: [])
-    for k in range(scenario.steps):
+    for k in range(scenario.run.steps):
         y_k, y_1 = y[k], (y[k - 1] if k else 0.0)
         u = float(u_before[k])
         if k >= start:
@@ -224,14 +224,14 @@ def test_4_4_2_oracle_bound_of_the_first_searched_step():
     yd, y_nominal = nominal['y_desired'][:, 0], nominal['y'][:, 0]
     u_nominal = nominal['u'][:, 0]
     # the re-implementation is the plant the core simulates: it replays the nominal run
-    replay, _ = _oracle_4_4_2(s, yd, u_nominal, start=s.steps)
+    replay, _ = _oracle_4_4_2(s, yd, u_nominal, start=s.run.steps)
     np.testing.assert_allclose(replay, y_nominal, rtol=1e-12, atol=1e-12)
     # the regulator's first searched step: the alarm (the failure at 25 shows in y(26)) plus
     # the warm-up samples, the first of which is fy(alarm) itself (as in 4.2.1)
     _, out = cached_run('s4_4_2_abrupt')
     assert out['first_alarm_step'] == 26
     first_searched = int(np.flatnonzero(out['searched'])[0])
-    assert first_searched == 26 + s.estimator.warmup - 1 == 32
+    assert first_searched == 26 + s.regulator.estimator.warmup - 1 == 32
     first = min(f.onset for f in s.failures)
     base = rms_after_fault(nominal, s)
     ratio = {}
@@ -241,7 +241,7 @@ def test_4_4_2_oracle_bound_of_the_first_searched_step():
         # hand calculation: y(k+1) = Desire(k) gives e(k+1) = e(k) / (1 + a dt), so
         # e(k) = e(start) (1 + a dt)^-(k - start) from start on; before start the nominal run's
         e = yd - y
-        decay = (1.0 + s.sliding_a * s.dt) ** -np.arange(len(e) - start)
+        decay = (1.0 + s.regulator.nominal.a * s.plant.dt) ** -np.arange(len(e) - start)
         np.testing.assert_allclose(e[:start + 1], (yd - y_nominal)[:start + 1], atol=1e-12)
         np.testing.assert_allclose(e[start:], e[start] * decay, rtol=1e-9, atol=1e-12)
         ratio[start] = base / math.sqrt(float(np.mean(e[first + 1:] ** 2)))
@@ -284,7 +284,7 @@ def test_the_regulator_trains_on_the_command_the_plant_applied():
     # y(k) with what was applied, not with its own late command
     from fda_regulator.regulator import Regulator
     s = load_scenario(SCENARIOS / 's4_2_2_abrupt.yaml')
-    a, b = Regulator(s), Regulator(s)
+    a, b = Regulator(s.regulator_setup), Regulator(s.regulator_setup)
     ys = [0.0, 0.01, 0.03]
     for k, y in enumerate(ys[:2]):
         a.decide(k, [y], False)

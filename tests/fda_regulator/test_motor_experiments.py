@@ -7,9 +7,9 @@ import functools
 
 import numpy as np
 import pytest
+from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
 from fda_plant.motor import stopped
-from fda_plant.scenario import load_scenario
 
 EXPERIMENTS = ('s5_1_sinusoid', 's5_2_constant_1200rpm', 's5_3_constant_500rpm',
                's5_4_sinusoid_low_speed')
@@ -27,7 +27,7 @@ def run(repo_root, name: str, law: str, seed: int) -> dict:
             'largest_drop': float(np.max(yd[loaded] - y[loaded])),
             'stopped': int(np.count_nonzero(stopped(y[loaded], yd[loaded]))),
             'first_alarm': out['first_alarm_step'], 'onset': scenario.failures[0].onset,
-            'u': out['u'][:, 0], 'limits': scenario.u_limits}
+            'u': out['u'][:, 0], 'limits': scenario.plant.u_limits}
 
 
 @pytest.mark.parametrize('name', EXPERIMENTS)
@@ -83,8 +83,8 @@ def test_chapter_5_target_is_the_mean_of_every_10_residuals(repo_root):
     from fda_regulator.regulator import Regulator
     scenario = load_scenario(repo_root / 'scenarios' / 's5_2_constant_1200rpm.yaml',
                              overrides={'regulator.law': 'first', 'mode': 'lockstep'})
-    assert scenario.estimator.target_average == 10
-    reg = Regulator(scenario)
+    assert scenario.regulator.estimator.target_average == 10
+    reg = Regulator(scenario.regulator_setup)
     fy = np.arange(1.0, 26.0)              # fy(k) = 1, 2, ..., 25 (rpm)
     targets = [float(reg._averaged_target(np.array([v]))[0]) for v in fy]
     # the first block: the mean so far; then each full block's mean, held for the next ten

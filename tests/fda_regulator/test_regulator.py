@@ -4,8 +4,8 @@ import pathlib
 
 import numpy as np
 import pytest
+from fda_bringup.scenario import load_scenario, parse_scenario
 from fda_bringup.simulate import simulate
-from fda_plant.scenario import load_scenario, parse_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SECTION_4_1 = sorted(p.stem for p in (ROOT / 'scenarios').glob('s4_1_[12]_*.yaml'))
@@ -51,7 +51,7 @@ def test_4_1_2_regulated_runs_stay_bounded_over_five_seeds(name):
         for law in ('first', 'corrective'):
             s = load_scenario(path, overrides={'regulator.law': law, 'seed': seed})
             out = simulate(s)
-            assert np.all(np.abs(out['y']) < s.output_limit), (law, seed)
+            assert np.all(np.abs(out['y']) < s.plant.output_limit), (law, seed)
 
 
 # The step |y| first reaches the output limit under nominal control, from the text: 4.1.2.1
@@ -65,7 +65,7 @@ def test_4_1_2_regulated_runs_stay_bounded_over_five_seeds(name):
 def test_4_1_2_nominal_only_goes_unbounded(name, leaves):
     s = load_scenario(ROOT / 'scenarios' / f'{name}.yaml', overrides={'regulator.law': 'nominal'})
     y = simulate(s)['y'][:, 0]
-    out_of_bounds = np.flatnonzero(np.abs(y) >= s.output_limit)
+    out_of_bounds = np.flatnonzero(np.abs(y) >= s.plant.output_limit)
     assert out_of_bounds.size, 'bounded under nominal control'
     first = int(out_of_bounds[0])
     if leaves is None:
@@ -115,6 +115,6 @@ def test_4_1_5_noisy_runs_stay_bounded_over_five_seeds(name):
     for seed in range(5):
         for law in ('first', 'corrective'):
             s = load_scenario(path, overrides={'regulator.law': law, 'seed': seed})
-            assert s.noise_std == pytest.approx(0.02)
+            assert s.noise.std == pytest.approx(0.02)
             out = simulate(s)
-            assert np.all(np.abs(out['y']) < s.output_limit), (law, seed)
+            assert np.all(np.abs(out['y']) < s.plant.output_limit), (law, seed)

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 from fda_core.expr import compile_expression
-from fda_plant.scenario import SearchSpec
 from fda_core.input_map import InputMap
 from fda_regulator.search import inequality_holds, search_control
+from fda_regulator.spec import SearchSpec
 
 
 def spec(**changes):

@@ -4,10 +4,11 @@ import pathlib
 
 import numpy as np
 import pytest
-from fda_core.codes import SOURCE_REGULATOR
+from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
-from fda_plant.scenario import SupervisorSpec, load_scenario
+from fda_core.codes import SOURCE_REGULATOR
 from fda_regulator.regulator import Regulator
+from fda_regulator.spec import SupervisorSpec
 from fda_regulator.supervisor import EstimatorSupervisor, InnovationTest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -57,10 +58,10 @@ def _poisoned_run(name, law, poison_step, steps):
     scenario = load_scenario(ROOT / 'scenarios' / f'{name}.yaml',
                              overrides={'regulator.law': law, 'steps': steps})
     clean = simulate(scenario)   # for its alarm step
-    regulator = Regulator(scenario)
-    loop = PlantLoop(make_plant(scenario), steps=scenario.steps, realtime=False)
+    regulator = Regulator(scenario.regulator_setup)
+    loop = PlantLoop(make_plant(scenario.plant_setup), steps=scenario.run.steps, realtime=False)
     sample, decisions, y = loop.last_sample, [], [loop.last_sample.y]
-    for k in range(scenario.steps):
+    for k in range(scenario.run.steps):
         if k == poison_step:
             net = regulator.estimators[0]
             if hasattr(net, 'network'):         # the LM window estimator

@@ -1,11 +1,11 @@
 """The FDA node graph of a run: its nodes, their ROS parameters, and how to start them."""
 from __future__ import annotations
 
+import math
 import os
 import pathlib
 import shutil
 from dataclasses import dataclass
-import math
 
 import yaml
 from ament_index_python.packages import get_package_prefix
@@ -123,10 +123,10 @@ def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
     Hz: the nominal controller's first step to speed must pass, or the start-up lag trips the
     detector); the stale alarm and the command watchdog after max(5, 0.3 s) periods, since this
     kind of VM pauses for 50-60 ms at times."""
-    rate = 1.0 / scenario.period
+    rate = 1.0 / scenario.run.period
     params = {'motor_bridge': {'ros__parameters': {
-        'period': float(scenario.period), 'units': 'rpm', 'rate_limit': 5000.0,
-        'v_min': float(scenario.u_limits[0]), 'v_max': float(scenario.u_limits[1]),
+        'period': float(scenario.run.period), 'units': 'rpm', 'rate_limit': 5000.0,
+        'v_min': float(scenario.plant.u_limits[0]), 'v_max': float(scenario.plant.u_limits[1]),
         'stale_periods': max(5, math.ceil(0.3 * rate)),
         'command_timeout_periods': max(5, math.ceil(0.3 * rate)),
         'joint_states_topic': JOINT_STATES, 'command_topic': COMMANDS}}}

@@ -10,20 +10,20 @@ from __future__ import annotations
 
 import sys
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from fda_core.errors import FdaError
+from fda_msgs.msg import FailureSchedule
 from fda_ros.endpoints import subscription
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import Param, declare
-from fda_plant.scenario import load_scenario
 from fda_ros.topics import GROUND_TRUTH, GROUND_TRUTH_TYPE, QUEUE_DEPTH, TYPES
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 
 from .bag import BagRecorder, RunCompletion, message_class, step_of
-from diagnostic_msgs.msg import DiagnosticStatus
-from fda_msgs.msg import FailureSchedule
-from rclpy.serialization import serialize_message
+from .scenario import load_scenario
 
 BATCH_PERIOD = 0.002  # s
 EXTRA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
@@ -48,7 +48,7 @@ def failure_schedule(scenario):
     """The FailureSchedule message (ground truth) of ``scenario``."""
     f = scenario.failures
     return FailureSchedule(
-        scenario=scenario.name, names=[x.name for x in f], onsets=[x.onset for x in f],
+        scenario=scenario.run.name, names=[x.name for x in f], onsets=[x.onset for x in f],
         profiles=[x.profile for x in f], alphas=[float(x.alpha) for x in f],
         origins=[-1 if x.origin is None else x.origin for x in f],
         expressions=[x.expression.source for x in f], channels=[x.channel for x in f],

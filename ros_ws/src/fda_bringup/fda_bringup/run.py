@@ -14,14 +14,9 @@ import subprocess
 import sys
 import time
 
+import rclpy
+from fda_core.config import MODES
 from fda_core.errors import FdaError, ScenarioError
-from fda_plant.scenario import LAWS, MODES, dump_scenario, load_params_file, load_scenario
-
-from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_ros_params, node_command,
-                    node_params, write_params)
-from .summary import plot_run, run_arrays, summarize, table, write_summary
-from .recorder_node import RecorderNode
-from .simulate import compute_saving
 from fda_diagnosis.detector_node import DetectorNode
 from fda_diagnosis.detectors import scenario_detector
 from fda_diagnosis.diagnosis import DiagnosisCore, replay_signatures
@@ -32,10 +27,17 @@ from fda_plant.motor_driver_node import MotorDriverNode
 from fda_plant.plant_node import PlantNode
 from fda_regulator.regulator import Regulator
 from fda_regulator.regulator_node import RegulatorNode
+from fda_regulator.spec import LAWS
 from fda_ros.executor import make_executor
 from fda_ros.node_main import check_dds_profile, freeze_heap
 from rclpy.executors import ExternalShutdownException
-import rclpy
+
+from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_ros_params, node_command,
+                    node_params, write_params)
+from .recorder_node import RecorderNode
+from .scenario import dump_scenario, load_params_file, load_scenario
+from .simulate import compute_saving
+from .summary import plot_run, run_arrays, summarize, table, write_summary
 
 
 def scenario_dirs() -> list[pathlib.Path]:
@@ -147,14 +149,15 @@ def execute(args: argparse.Namespace) -> int:
     elif args.no_driver:
         raise FdaError('--no-driver goes with --hardware')
     scenario = load_scenario(source, overrides=overrides, override_sources=sources)
-    if args.hardware and scenario.plant_model != 'dc_motor':
+    if args.hardware and scenario.plant.model != 'dc_motor':
         raise ScenarioError(f'--hardware drives a motor: plant.model is '
-                            f'{scenario.plant_model!r}, not dc_motor', path=str(source),
+                            f'{scenario.plant.model!r}, not dc_motor', path=str(source),
                             field='plant.model')
     preflight(scenario)
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
     root = pathlib.Path(os.environ.get('FDA_ROOT', '.'))
-    run_dir = pathlib.Path(args.out) if args.out else root / 'runs' / f'{scenario.name}-{stamp}'
+    run_dir = (pathlib.Path(args.out) if args.out
+               else root / 'runs' / f'{scenario.run.name}-{stamp}')
     if (run_dir / 'bag').exists():
         raise FdaError(f'{run_dir}/bag exists already: choose another --out')
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -167,13 +170,13 @@ def execute(args: argparse.Namespace) -> int:
         hardware = hardware_params(scenario, scenario_file=str(scenario_file.resolve()),
                                    driver=not args.no_driver)
     params = node_params(scenario_file=str(scenario_file.resolve()), bag=str(bag.resolve()),
-                         steps=scenario.steps, mode=scenario.mode, diagnosis=diagnosis,
+                         steps=scenario.run.steps, mode=scenario.run.mode, diagnosis=diagnosis,
                          hardware=hardware)
     if args.ros_params:
         params = merge_ros_params(params, args.ros_params)
     params_file = run_dir / 'params.yaml'
     write_params(params_file, params)
-    timeout = args.timeout or 60.0 + scenario.steps * max(scenario.period, 0.005) * 4
+    timeout = args.timeout or 60.0 + scenario.run.steps * max(scenario.run.period, 0.005) * 4
     how = 'processes' if args.processes else 'in-process'
     if args.hardware:
         driven = 'motor bridge' if args.no_driver else 'motor bridge + simulated driver'
@@ -182,7 +185,7 @@ def execute(args: argparse.Namespace) -> int:
                         driver=not args.no_driver)
     pinned = None
     # auto pins in real time only; a CPU named on the command line pins in lock-step too
-    if args.processes and (scenario.mode == 'realtime' or args.cpu_affinity != 'auto'):
+    if args.processes and (scenario.run.mode == 'realtime' or args.cpu_affinity != 'auto'):
         try:
             pinned = cpu_affinity(nodes, args.cpu_affinity)
         except ValueError as err:
@@ -190,8 +193,8 @@ def execute(args: argparse.Namespace) -> int:
         if pinned:
             path = sorted({c for n in nodes if n.command_path for c in pinned[n.name]})
             how += f', command path on CPU {",".join(map(str, path))}'
-    print(f'[run] {scenario.name}: {scenario.steps} steps, {scenario.mode}, {how}, '
-          f'law {scenario.law}, seed {scenario.seed} -> {run_dir}', flush=True)
+    print(f'[run] {scenario.run.name}: {scenario.run.steps} steps, {scenario.run.mode}, {how}, '
+          f'law {scenario.regulator.law}, seed {scenario.run.seed} -> {run_dir}', flush=True)
     start = time.monotonic()
     if args.processes:
         code = run_processes(params_file, run_dir, timeout, nodes=nodes, affinity=pinned)
@@ -206,17 +209,18 @@ def execute(args: argparse.Namespace) -> int:
     if diagnosis and scenario.diagnosis.use_bank and not args.no_saving:
         # the cost the bank saves, against the same scenario with every alarm unanticipated
         baseline = compute_saving(scenario)
-    summary = summarize(scenario, arrays, mode=scenario.mode, wall_s=wall,
+    summary = summarize(scenario, arrays, mode=scenario.run.mode, wall_s=wall,
                         bag=str(bag), baseline=baseline)
     write_summary(run_dir / 'summary.json', summary)
     if not args.no_plots and len(arrays['step']):
         if arrays['diagnosed']:
-            arrays['signatures'] = replay_signatures(scenario, arrays['y'], arrays['u_applied'])
+            arrays['signatures'] = replay_signatures(scenario.detection_setup, arrays['y'],
+                                                     arrays['u_applied'])
         plot_run(arrays, summary, run_dir / 'plots')
     print(table(summary))
     print(f'[run] wrote {run_dir}')
-    if summary['steps'] < scenario.steps:
-        print(f'[run] stopped early: {summary["steps"]} of {scenario.steps} steps',
+    if summary['steps'] < scenario.run.steps:
+        print(f'[run] stopped early: {summary["steps"]} of {scenario.run.steps} steps',
               file=sys.stderr)
         return code or 1
     return code
@@ -226,11 +230,11 @@ def preflight(scenario) -> None:
     """Build every node's core once, before the run folder exists: what the scenario file only
     names (NN model files, bank controllers) is read here, so a bad one is an error of the
     user's scenario file (exit code 2) rather than of a node started from the run folder."""
-    make_plant(scenario)
-    scenario_detector(scenario)
-    Regulator(scenario)
+    make_plant(scenario.plant_setup)
+    scenario_detector(scenario.detection_setup)
+    Regulator(scenario.regulator_setup)
     if scenario.diagnosis.enabled:
-        DiagnosisCore(scenario)
+        DiagnosisCore(scenario.detection_setup)
 
 
 def _node_class(name: str):

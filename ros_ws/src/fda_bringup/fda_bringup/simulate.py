@@ -3,16 +3,18 @@ same order (plant sample k -> detector -> regulator -> plant). A graph run of th
 the same y and u bit for bit; use this for tuning, tests and batch studies."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from fda_core.codes import MEASUREMENT_OK, STATUS_UNANTICIPATED
-from fda_diagnosis.detectors import scenario_detector
+from fda_diagnosis.detectors import nominal_predictor, scenario_detector
 from fda_diagnosis.diagnosis import DiagnosisCore
 from fda_plant.build import make_plant, make_reference
 from fda_plant.loop import PlantLoop
-from fda_plant.scenario import Scenario
 from fda_plant.sensors import measurement_status
-from fda_core.nominal import NominalPredictor
 from fda_regulator.regulator import Regulator
+
+from .scenario import Scenario
 
 
 def simulate(scenario: Scenario) -> dict:
@@ -22,17 +24,18 @@ def simulate(scenario: Scenario) -> dict:
     ``sliding_surface``, ``boundary_layer`` (N, ny; NaN where none), ``convergence_step``,
     ``estimator_start_step``, ``compute_time`` (N,) s, ``search_iterations``,
     ``inequality_held``, ``searched``, ``source`` (N,)."""
-    loop = PlantLoop(make_plant(scenario), steps=scenario.steps, realtime=False)
-    detector = scenario_detector(scenario)
-    y_desired = make_reference(scenario)
-    regulator = Regulator(scenario)
+    setup = scenario.detection_setup
+    loop = PlantLoop(make_plant(scenario.plant_setup), steps=scenario.run.steps, realtime=False)
+    detector = scenario_detector(setup)
+    y_desired = make_reference(setup)
+    regulator = Regulator(scenario.regulator_setup)
     # chapter VI: the detector compares y with the nominal model's ny(k) (6.1), and the
     # diagnosis picks the source of every step (Fig. 6.2)
-    residual = scenario.detector_type.startswith('residual')
-    predictor = NominalPredictor(scenario) if residual else None
-    diagnosis = DiagnosisCore(scenario) if scenario.diagnosis.enabled else None
+    residual = scenario.detector.type.startswith('residual')
+    predictor = nominal_predictor(setup) if residual else None
+    diagnosis = DiagnosisCore(setup) if scenario.diagnosis.enabled else None
     channels = regulator.controlled
-    n = scenario.steps
+    n = scenario.run.steps
     sample = loop.last_sample
     ny = sample.y.shape[0]
     out = {key: np.full((n + 1, ny), np.nan) for key in ('y', 'y_desired', 'failure_output')}
@@ -65,7 +68,7 @@ def simulate(scenario: Scenario) -> dict:
         out['y_desired'][k] = y_desired[k]
         reference = y_desired[k]
         if predictor is not None:  # as the detector node does
-            usable = measurement_status(sample.y, scenario.output_range) == MEASUREMENT_OK
+            usable = measurement_status(sample.y, scenario.plant.output_range) == MEASUREMENT_OK
             reference = predictor.update(sample.y, sample.u_applied, usable=usable)
         detection = detector.update(k, sample.y[channels], reference[channels])
         out['sensor_fault'][k] = detection.sensor_fault
@@ -132,10 +135,9 @@ def compute_saving(scenario: Scenario, *, repeats: int = 7) -> dict:
     regulator, warm-up included), ``step_saving_vs_unanticipated`` (1 - their ratio, exact) and
     ``baseline_bounded``.
     """
-    import dataclasses
-
+    no_bank = dataclasses.replace(scenario.diagnosis.bank, use_bank=False)
     baseline = dataclasses.replace(
-        scenario, diagnosis=dataclasses.replace(scenario.diagnosis, use_bank=False))
+        scenario, diagnosis=dataclasses.replace(scenario.diagnosis, bank=no_bank))
     pair = (scenario, baseline)
     runs, times = [None, None], [[], []]
     repeats = max(1, repeats)
@@ -168,5 +170,5 @@ def compute_saving(scenario: Scenario, *, repeats: int = 7) -> dict:
         'unanticipated_steps': steps,
         'unanticipated_steps_baseline': base_steps,
         'step_saving_vs_unanticipated': saving(steps, base_steps),
-        'baseline_bounded': bool(np.all(np.abs(without['y']) < scenario.output_limit)),
+        'baseline_bounded': bool(np.all(np.abs(without['y']) < scenario.plant.output_limit)),
     }

@@ -8,13 +8,13 @@ import pathlib
 import numpy as np
 from fda_core.codes import SOURCE_REGULATOR, STATUS_ANTICIPATED, STATUS_NAMES
 from fda_core.errors import FdaError
-from fda_plant.scenario import Scenario
+from fda_diagnosis.diagnosis import status_changes
+from fda_plant.motor import stopped
 from fda_ros.topics import (COMMAND, DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT, PLANT_TRUTH,
                             REGULATOR_STATE)
 
 from .bag import read_bag
-from fda_diagnosis.diagnosis import status_changes
-from fda_plant.motor import stopped
+from .scenario import Scenario
 
 
 def run_arrays(bag_path: str | pathlib.Path) -> dict:
@@ -131,6 +131,7 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
               bag: str, baseline: dict | None = None) -> dict:
     """summary.json of a run (key names are a contract: later capabilities add keys)."""
     y, yd = arrays['y'], arrays['y_desired']  # both indexed by step; NaN where not recorded
+    estimator = scenario.regulator.estimator
     err = yd - y
     sq = np.sum(err ** 2, axis=1)  # NaN on a step missing from the bag: left out below
     first_fault = min((f.onset for f in scenario.failures), default=None)
@@ -139,16 +140,17 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
     half = half[~np.isnan(half).any(axis=1)]
     span = arrays['span_s']
     # a motor bridge samples on past the run's N steps until the graph stops: N is the run
-    steps_done = min(int(arrays['step'][-1]), scenario.steps) if len(arrays['step']) else 0
+    steps_done = min(int(arrays['step'][-1]), scenario.run.steps) if len(arrays['step']) else 0
     recorded = y[~np.isnan(y).all(axis=1)]
-    out_of_bounds = ~(np.abs(y) < scenario.output_limit).all(axis=1) & ~np.isnan(y).all(axis=1)
+    inside = (np.abs(y) < scenario.plant.output_limit).all(axis=1)
+    out_of_bounds = ~inside & ~np.isnan(y).all(axis=1)
     return {
-        'scenario': scenario.name,
+        'scenario': scenario.run.name,
         'steps': steps_done,
-        'dt': scenario.dt,
+        'dt': scenario.plant.dt,
         'mode': mode,
-        'seed': scenario.seed,
-        'law': scenario.law,
+        'seed': scenario.run.seed,
+        'law': scenario.regulator.law,
         'faults': [{'T': f.onset, 'profile': f.profile, 'name': f.name,
                     'expression': f.expression.source} for f in scenario.failures],
         'first_alarm_step': arrays['first_alarm_step'] if arrays['first_alarm_step'] >= 0
@@ -157,17 +159,17 @@ def summarize(scenario: Scenario, arrays: dict, *, mode: str, wall_s: float,
         'rms_error': _rms(sq),
         'rms_error_after_first_fault': _rms(after) if first_fault is not None else None,
         'max_abs_error_last_half': float(np.max(np.abs(half))) if half.size else None,
-        'bounded': bool(np.all(np.abs(recorded) < scenario.output_limit)),
+        'bounded': bool(np.all(np.abs(recorded) < scenario.plant.output_limit)),
         'first_out_of_bounds_step': _first(out_of_bounds),
-        'output_limit': scenario.output_limit,
+        'output_limit': scenario.plant.output_limit,
         'deadline_misses': arrays['deadline_misses'],
         'late_ticks': arrays['late_ticks'],
         'safe_steps': arrays.get('safe_steps', 0),      # a recorded run's (none offline)
         'foreign_commands': arrays.get('foreign_commands', 0),
         'unverified_commands': arrays.get('unverified_commands', 0),
         'recording_gaps': arrays['recording_gaps'],
-        'window': scenario.estimator.window if scenario.estimator.type == 'lmbr' else None,
-        **(_motor_figures(y, yd, first_fault) if scenario.plant_model == 'dc_motor' else {}),
+        'window': estimator.window if estimator.type == 'lmbr' else None,
+        **(_motor_figures(y, yd, first_fault) if scenario.plant.model == 'dc_motor' else {}),
         **_regulator_figures(arrays),
         **(_diagnosis_figures(scenario, arrays, baseline) if arrays['diagnosed'] else {}),
         'wall_s': round(wall_s, 3),

@@ -8,13 +8,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import Fields
-from .models import LINEAR_IN_CONTROL, history_rows
-from .sliding import (first_law_target)
 from .errors import FdaError, ScenarioError
 from .expr import compile_expression
 from .history import SignalHistory
 from .input_map import InputMap
+from .models import LINEAR_IN_CONTROL, history_rows
 from .nn_models import load_model
+from .sliding import first_law_target
 
 # the laws NominalController computes from an analytic model (regulator.nominal 'nn' is
 # NnNominalController's)
@@ -300,32 +300,39 @@ class NnNominalController:
         return self.net.predict(x)
 
 
-def make_nominal(scenario, model=None):
-    """The nominal controller and nominal model N^y of ``scenario``: analytic for a
-    linear-in-control plant, or the off-line NN files it names. A file that does not fit is a
-    :class:`fda_core.errors.ScenarioError` naming the scenario and the field."""
-    model = model or scenario.model()
+def make_nominal(nominal: NominalSpec, *, model, y_initial, dt: float, path: str):
+    """The nominal controller and nominal model N^y of ``nominal``: analytic for a
+    linear-in-control plant, or the off-line NN files it names.
+
+    Parameters
+    ----------
+    nominal : NominalSpec
+    model : the plant's nominal model (:mod:`fda_core.models`)
+    y_initial : array_like
+        y(0), y(-1), ... as the plant starts (plant units).
+    dt : float
+        Sampling period (s).
+    path : str
+        The scenario file, named by the error of a model file that does not fit
+        (:class:`fda_core.errors.ScenarioError`, with the field).
+    """
     nu, ny = model.n_inputs, model.n_outputs
     try:
-        if scenario.nominal_law == 'nn':
-            controller = NnNominalController.load(
-                scenario.nominal_controller, n_outputs=ny, n_inputs=nu,
-                y_initial=scenario.y_initial, a=scenario.sliding_a, dt=scenario.dt)
+        if nominal.law == 'nn':
+            controller = NnNominalController.load(nominal.controller, n_outputs=ny, n_inputs=nu,
+                                                  y_initial=y_initial, a=nominal.a, dt=dt)
         else:
-            controller = NominalController(model, scenario.y_initial, law=scenario.nominal_law,
-                                           a=scenario.sliding_a, dt=scenario.dt)
+            controller = NominalController(model, y_initial, law=nominal.law, a=nominal.a,
+                                           dt=dt)
     except (OSError, ValueError, FdaError) as err:
-        raise ScenarioError(str(err), path=scenario.path,
-                            field='regulator.nominal_controller') from err
+        raise ScenarioError(str(err), path=path, field='regulator.nominal_controller') from err
     try:
-        if scenario.nominal_model == 'analytic':
+        if nominal.model == 'analytic':
             nominal_model = AnalyticNominalModel(controller)
         else:
-            nominal_model = NnNominalModel.load(scenario.nominal_model, n_outputs=ny,
-                                                n_inputs=nu)
+            nominal_model = NnNominalModel.load(nominal.model, n_outputs=ny, n_inputs=nu)
     except (OSError, ValueError, FdaError) as err:
-        raise ScenarioError(str(err), path=scenario.path,
-                            field='regulator.nominal_model') from err
+        raise ScenarioError(str(err), path=path, field='regulator.nominal_model') from err
     return controller, nominal_model
 
 
@@ -334,18 +341,16 @@ class NominalPredictor:
     so that y(k) - ny(k) is the failure output the detector (6.1) and the diagnosis (6.2)
     compare; the same N^y the regulator uses.
 
-    Parameters
-    ----------
-    scenario : :class:`fda_plant.scenario.Scenario`
+    Parameters are those of :func:`make_nominal`.
     """
 
-    def __init__(self, scenario) -> None:
-        model = scenario.model()
-        self.controller, self.model = make_nominal(scenario, model)
+    def __init__(self, nominal: NominalSpec, *, model, y_initial, dt: float, path: str) -> None:
+        self.controller, self.model = make_nominal(nominal, model=model, y_initial=y_initial,
+                                                   dt=dt, path=path)
         lags = [max(e.max_lag['y'], e.max_lag['u'])
                 for e in getattr(self.model, 'input_expressions', ())]
         self.history = SignalHistory(2 + max([model.output_lags] + lags), model.n_outputs,
-                                     model.n_inputs, scenario.y_initial)
+                                     model.n_inputs, y_initial)
         self._started = False
 
     def update(self, y, u_previous, *, usable: bool = True) -> np.ndarray:

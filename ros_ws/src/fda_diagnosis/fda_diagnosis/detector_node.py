@@ -7,16 +7,15 @@ import numpy as np
 from fda_core.codes import MEASUREMENT_OK
 from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_plant.build import make_reference
-from fda_plant.scenario import load_scenario
 from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, declare, declare_scenario_fields, scenario_path
 from fda_ros.topics import FAULT_STATUS, PLANT_OUTPUT
-from fda_core.nominal import NominalPredictor
 from rclpy.node import Node
 
-from .detectors import measurement_status, scenario_detector
+from .detectors import measurement_status, nominal_predictor, scenario_detector
+from .spec import DetectionSetup
 
 PARAMS = (SCENARIO,)
 
@@ -27,25 +26,25 @@ class DetectorNode(Node):
     def __init__(self) -> None:
         super().__init__('detector')
         p = declare(self, PARAMS)
-        scenario = load_scenario(scenario_path(p))
-        declare_scenario_fields(self, scenario.raw['detector'], scenario=scenario.path,
+        setup = DetectionSetup.load(scenario_path(p))
+        declare_scenario_fields(self, setup.raw['detector'], scenario=setup.run.path,
                                 block='detector')
-        self.detector = scenario_detector(scenario)
-        self.y_desired = make_reference(scenario)
+        self.detector = scenario_detector(setup)
+        self.y_desired = make_reference(setup)
         # (6.1) compares y(k) with the nominal model's ny(k) instead of y_d(k)
-        residual = scenario.detector_type.startswith('residual')
-        self.predictor = NominalPredictor(scenario) if residual else None
+        residual = setup.detector.type.startswith('residual')
+        self.predictor = nominal_predictor(setup) if residual else None
         # (3.57) over the controlled outputs (tanks 1 and 2 of the three-tank benchmark)
-        model = scenario.model()
+        model = setup.plant.make_model()
         self.channels = list(model.controlled_outputs)
         self.shape = (model.n_outputs, model.n_inputs)
-        self.output_range = scenario.output_range
-        self.steps = scenario.steps
+        self.output_range = setup.plant.output_range
+        self.steps = setup.run.steps
         self.malformed = 0  # samples of the wrong shape, or with a non-finite u(k-1): dropped
         self.next_step = 0
         self._msg = FaultStatus()
-        self._msg.threshold = scenario.detector_threshold
-        self._msg.window = scenario.detector_window
+        self._msg.threshold = setup.detector.threshold
+        self._msg.window = setup.detector.window
         self._msg.detector = self.detector.name
         self.status_pub = publisher(self, FaultStatus, FAULT_STATUS)
         self._answer = Answer(self.status_pub)

@@ -8,7 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from fda_core.codes import MEASUREMENT_NON_FINITE, MEASUREMENT_OK
+from fda_core.nominal import NominalPredictor
 from fda_plant.sensors import measurement_status
+
+from .spec import DetectionSetup
 
 
 @dataclass(frozen=True)
@@ -145,20 +148,25 @@ class TrackingMseDetector:
         return self._forced(step)
 
 
-def scenario_detector(scenario):
-    """The detector a scenario describes (its ``detector`` block and ``plant.output_range``)."""
-    return make_detector(kind=scenario.detector_type, window=scenario.detector_window,
-                         threshold=scenario.detector_threshold,
-                         evaluate_every=scenario.detector_every,
-                         forced_alarm_step=scenario.forced_alarm_step,
-                         output_range=scenario.output_range,
-                         start_step=scenario.detector_start_step)
+def scenario_detector(setup: DetectionSetup):
+    """The detector of ``setup`` (its ``detector`` block and ``plant.output_range``)."""
+    spec = setup.detector
+    return make_detector(kind=spec.type, window=spec.window, threshold=spec.threshold,
+                         evaluate_every=spec.every, forced_alarm_step=spec.forced_alarm_step,
+                         output_range=setup.plant.output_range, start_step=spec.start_step)
+
+
+def nominal_predictor(setup: DetectionSetup) -> NominalPredictor:
+    """ny(k) of (6.1) for ``setup``: the nominal model N^y the regulator uses too."""
+    return NominalPredictor(setup.nominal, model=setup.plant.make_model(),
+                            y_initial=setup.plant.y_initial, dt=setup.plant.dt,
+                            path=setup.run.path)
 
 
 def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: int,
                   forced_alarm_step: int = -1, output_range: tuple | None = None,
                   start_step: int = 0):
-    """Detector named ``kind`` (see fda_plant.scenario.DETECTORS); ``output_range`` (plant
+    """Detector named ``kind`` (see fda_diagnosis.spec.DETECTORS); ``output_range`` (plant
     units): the sensor's range, beyond which a sample is a sensor fault; ``start_step``: the
     first step evaluated."""
     if kind in ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs'):

@@ -9,6 +9,8 @@ import numpy as np
 from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NOMINAL,
                             STATUS_UNANTICIPATED)
 
+from .spec import DetectionSetup
+
 
 def status_changes(status, matched) -> list:
     """(step, status, matched model) at step 0 and at every change of a recorded status
@@ -43,7 +45,7 @@ class Signatures:
 
     Parameters
     ----------
-    entries : sequence of :class:`fda_plant.scenario.BankEntry`
+    entries : sequence of :class:`fda_core.bank.BankEntry`
     n_inputs : int
         Plant inputs.
     """
@@ -187,33 +189,33 @@ class DiagnosisCore:
 
     Parameters
     ----------
-    scenario : :class:`fda_plant.scenario.Scenario`
+    setup : :class:`fda_diagnosis.spec.DetectionSetup`
         Its ``diagnosis`` block and detector schedule; the bank diagnoses output 0 (the text's
         banks are SISO).
     """
 
-    def __init__(self, scenario) -> None:
+    def __init__(self, setup: DetectionSetup) -> None:
         from fda_core.history import SignalHistory
-        spec = scenario.diagnosis
-        model = scenario.model()
+        spec = setup.diagnosis
+        model = setup.plant.make_model()
         if len(model.controlled_outputs) != 1:
             from fda_core.errors import ScenarioError
             raise ScenarioError('the post-failure bank diagnoses single-output plants (the '
                                 "text's banks); this plant has "
                                 f'{len(model.controlled_outputs)} controlled outputs',
-                                path=scenario.path, field='diagnosis.enabled')
-        self.signatures = Signatures(spec.bank, model.n_inputs, n_outputs=model.n_outputs,
-                                     bank_path=spec.bank_path)
+                                path=setup.run.path, field='diagnosis.enabled')
+        self.signatures = Signatures(spec.bank.entries, model.n_inputs,
+                                     n_outputs=model.n_outputs, bank_path=spec.bank.path)
         lags = [max(e.max_lag['y'], e.max_lag['u']) for e in self.signatures.input_expressions]
         self.history = SignalHistory(3 + max([0] + lags), model.n_outputs, model.n_inputs,
-                                     scenario.y_initial)
+                                     setup.plant.y_initial)
         self.diagnoser = Diagnoser(names=self.signatures.names,
-                                   thresholds=[e.threshold for e in spec.bank],
+                                   thresholds=[e.threshold for e in spec.bank.entries],
                                    window=spec.window, confirm_windows=spec.confirm_windows,
                                    use_bank=spec.use_bank)
-        self.window = scenario.detector_window
-        self.every = scenario.detector_every
-        self.forced_alarm_step = scenario.forced_alarm_step
+        self.window = setup.detector.window
+        self.every = setup.detector.every
+        self.forced_alarm_step = setup.detector.forced_alarm_step
         self.channel = model.controlled_outputs[0]
 
     @property
@@ -255,11 +257,11 @@ class DiagnosisCore:
         return self.signatures.evaluate(self.history.sampler(1), k=k - 1).tolist()
 
 
-def replay_signatures(scenario, y, u_applied) -> np.ndarray:
+def replay_signatures(setup: DetectionSetup, y, u_applied) -> np.ndarray:
     """pf_i(k) of every bank model along a recorded run: ``y`` (N+1, ny) and the applied
     ``u_applied`` (N, nu), u(k-1) of each sample k >= 1. Shape (N+1, n_models); NaN where a
     row of the record is missing."""
-    core = DiagnosisCore(scenario)
+    core = DiagnosisCore(setup)
     n = y.shape[0]
     out = np.full((n, len(core.names)), np.nan)
     zero = np.zeros(u_applied.shape[1] if u_applied.ndim == 2 else 1)

@@ -9,7 +9,6 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NAMES, STATUS_NOMINAL,
                             STATUS_UNANTICIPATED)
 from fda_msgs.msg import DiagnosisStatus, FaultStatus, PlantOutput
-from fda_plant.scenario import load_scenario
 from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, subscription
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
@@ -18,6 +17,7 @@ from fda_ros.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
 from .diagnosis import DiagnosisCore
+from .spec import DetectionSetup
 
 PARAMS = (SCENARIO,)
 # /diagnostics level of each status: a recognized failure is a warning (it is handled by its
@@ -32,10 +32,10 @@ class DiagnosisNode(Node):
     def __init__(self) -> None:
         super().__init__('diagnosis')
         p = declare(self, PARAMS)
-        self.scenario = load_scenario(scenario_path(p))
-        declare_scenario_fields(self, self.scenario.raw['diagnosis'],
-                                scenario=self.scenario.path, block='diagnosis')
-        self.core = DiagnosisCore(self.scenario)
+        self.setup = DetectionSetup.load(scenario_path(p))
+        declare_scenario_fields(self, self.setup.raw['diagnosis'],
+                                scenario=self.setup.run.path, block='diagnosis')
+        self.core = DiagnosisCore(self.setup)
         self.next_step = 0
         self.skipped = 0
         self.malformed = 0
@@ -46,13 +46,13 @@ class DiagnosisNode(Node):
         self.status_pub = publisher(self, DiagnosisStatus, DIAGNOSIS_STATUS)
         self._answer = Answer(self.status_pub)
         self.publish_diagnostics = health_reporter(self, self._health, name='FDA status',
-                                                   hardware_id=self.scenario.name)
+                                                   hardware_id=self.setup.run.name)
         sample_subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
         subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
 
     def on_output(self, msg: PlantOutput, *, received_ns: int | None = None) -> None:
         """Take y(k). ``received_ns``: when DDS received it (system clock, ns), if known."""
-        if msg.step > self.scenario.steps:
+        if msg.step > self.setup.run.steps:
             self.malformed += 1   # not a step of this run: only a broken publisher sends it
             return
         if msg.step < self.next_step:
@@ -63,7 +63,7 @@ class DiagnosisNode(Node):
         self.try_step()
 
     def on_status(self, msg: FaultStatus) -> None:
-        if msg.step > self.scenario.steps:
+        if msg.step > self.setup.run.steps:
             self.malformed += 1
             return
         if msg.step >= self.next_step:

@@ -267,7 +267,7 @@ def bench_tune(args) -> None:
     import math
 
     import numpy as np
-    from fda_plant.scenario import load_scenario
+    from fda_bringup.scenario import load_scenario
 
     from . import tune
     from fda_bringup.run import resolve_scenario
@@ -277,7 +277,7 @@ def bench_tune(args) -> None:
     u_previous = np.vstack([np.zeros((1, run['u'].shape[1])), run['u']])
     onsets, names, models = tune.failures_of(scenario)
     start = time.perf_counter()
-    rec = tune.prepare(scenario, run['y'], u_previous, label=scenario.name, onsets=onsets,
+    rec = tune.prepare(scenario, run['y'], u_previous, label=scenario.run.name, onsets=onsets,
                        failure_names=names, bank_models=models)
     prep_s = time.perf_counter() - start
     recorded = rec.steps
@@ -292,7 +292,7 @@ def bench_tune(args) -> None:
         'four detector windows 3, 5, 10, 20 (every = window)': [
             f'detector.threshold=1e-5:1e-3:log:{per}', 'detector.window=3,5,10,20'],
     }
-    print(f'tune replay scorer, {scenario.name} ({len(rec.names)}-model bank): {args.steps} '
+    print(f'tune replay scorer, {scenario.run.name} ({len(rec.names)}-model bank): {args.steps} '
           f'steps (the {recorded}-step offline run repeated) x {args.points} grid points, one '
           f'process, best of {args.repeats}')
     for label, specs in grids.items():
@@ -315,7 +315,7 @@ def bench_tune(args) -> None:
 
 def _bench_case1(args) -> None:
     import numpy as np
-    from fda_plant.scenario import load_scenario
+    from fda_bringup.scenario import load_scenario
 
     from fda_bringup.run import resolve_scenario
     from fda_bringup.simulate import simulate
@@ -333,7 +333,7 @@ def _bench_case1(args) -> None:
                 corrective_p99.append(p99)
             print(f'  {law:10s} p50 {p50:7.1f} us  p99 {p99:7.1f} us  (steps {start}..'
                   f'{args.steps - 1})')
-    est = load_scenario(path).estimator
+    est = load_scenario(path).regulator.estimator
     numpy_us, torch_us = _estimator_step_times(est, args.samples)
     print(f'estimator {"-".join(map(str, est.layers))}, {est.steps_per_sample} back-propagation '
           f'steps per sample: numpy p50 {np.percentile(numpy_us, 50):.1f} us, plain torch p50 '
@@ -370,7 +370,7 @@ def _case4_compute(path, steps: int | None, runs: int):
     """Per-step compute of the 4.4.1 run (``runs`` identical runs); every window fit of the
     first run, recorded."""
     import numpy as np
-    from fda_plant.scenario import load_scenario
+    from fda_bringup.scenario import load_scenario
     from fda_regulator.lmbr import WindowEstimator
 
     from fda_bringup.simulate import simulate
@@ -398,7 +398,7 @@ def _case4_compute(path, steps: int | None, runs: int):
     outs += [simulate(scenario) for _ in range(runs - 1)]
     out = outs[0]
     same = all(np.array_equal(out['u'], other['u']) for other in outs[1:])
-    n = scenario.steps
+    n = scenario.run.steps
     alarm = max(out['first_alarm_step'], 0)
     searched = out['searched']
     us = np.median([o['compute_time'] for o in outs], axis=0) * 1e6
@@ -587,20 +587,20 @@ def _case4_memory(path, steps: int, *, steady: bool) -> bool:
     from fda_diagnosis.detectors import scenario_detector
     from fda_plant.build import make_plant, make_reference
     from fda_plant.loop import PlantLoop
-    from fda_plant.scenario import load_scenario
+    from fda_bringup.scenario import load_scenario
     from fda_regulator.regulator import Regulator
     begun = time.perf_counter()
     warmup = min(2000, steps // 2)
     s = load_scenario(path, overrides={'steps': steps})
-    plant = make_plant(s)
-    loop = PlantLoop(plant, steps=s.steps, realtime=False)
-    detector = scenario_detector(s)
-    y_desired = make_reference(s)
-    regulator = Regulator(s)
+    plant = make_plant(s.plant_setup)
+    loop = PlantLoop(plant, steps=s.run.steps, realtime=False)
+    detector = scenario_detector(s.detection_setup)
+    y_desired = make_reference(s.detection_setup)
+    regulator = Regulator(s.regulator_setup)
     channels = regulator.controlled
     sample = loop.last_sample
     peak, searched, first_over = 0.0, 0, -1
-    limit = s.output_limit
+    limit = s.plant.output_limit
     rss0 = start = 0.0
     for k in range(steps):
         if k == warmup:

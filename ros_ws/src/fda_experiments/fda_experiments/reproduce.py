@@ -45,7 +45,7 @@ from typing import Callable
 import numpy as np
 from fda_core.codes import (SOURCE_POST_FAILURE, STATUS_ANTICIPATED, STATUS_FALSE_ALARM,
                             STATUS_NOMINAL, STATUS_UNANTICIPATED)
-from fda_plant.scenario import Scenario, load_scenario
+from fda_bringup.scenario import Scenario, load_scenario
 
 from .reproduction_inputs import inputs_digest
 from fda_bringup.run import resolve_scenario
@@ -185,7 +185,7 @@ class Context:
             The resolved scenario and the per-step arrays of the run.
         """
         scenario = self.scenario(name, law=law, seed=seed, overrides=overrides)
-        key = (name, scenario.law, scenario.seed, scenario.steps,
+        key = (name, scenario.regulator.law, scenario.run.seed, scenario.run.steps,
                tuple(sorted((overrides or {}).items())))
         if key not in self._runs:
             out = graph_run(scenario, overrides) if self.graph else simulate(scenario)
@@ -216,11 +216,11 @@ def graph_run(scenario: Scenario, overrides: dict | None = None) -> dict:
     from fda_bringup.summary import run_arrays
     with tempfile.TemporaryDirectory(prefix='fda-reproduce-') as tmp:
         folder = pathlib.Path(tmp) / 'run'
-        argv = ['--scenario', scenario.path, '--out', str(folder), '--in-process',
-                '--no-plots', '--law', scenario.law, '--seed', str(scenario.seed),
-                '--steps', str(scenario.steps)]
+        argv = ['--scenario', scenario.run.path, '--out', str(folder), '--in-process',
+                '--no-plots', '--law', scenario.regulator.law, '--seed', str(scenario.run.seed),
+                '--steps', str(scenario.run.steps)]
         if overrides:
-            from fda_plant.scenario import dump_scenario
+            from fda_bringup.scenario import dump_scenario
             resolved = pathlib.Path(tmp) / 'scenario.yaml'
             resolved.write_text(dump_scenario(scenario))
             argv[1] = str(resolved)
@@ -230,7 +230,7 @@ def graph_run(scenario: Scenario, overrides: dict | None = None) -> dict:
             code = execute(parse_args(argv))  # the nodes' log lines go to the log file
         if code != 0:
             tail = ' / '.join(log.read_text(errors='replace').splitlines()[-5:])
-            raise RuntimeError(f'graph run of {scenario.name} exited with {code}: {tail}')
+            raise RuntimeError(f'graph run of {scenario.run.name} exited with {code}: {tail}')
         arrays = run_arrays(folder / 'bag')
     out = dict(arrays)
     out['source'] = arrays['regulator_source']
@@ -239,7 +239,8 @@ def graph_run(scenario: Scenario, overrides: dict | None = None) -> dict:
     out['residual'] = arrays['y'][:, 0] - arrays['nominal_prediction'][:, 0]
     if arrays['diagnosed']:
         from fda_diagnosis.diagnosis import replay_signatures
-        out['signatures'] = replay_signatures(scenario, arrays['y'], arrays['u_applied'])
+        out['signatures'] = replay_signatures(scenario.detection_setup, arrays['y'],
+                                              arrays['u_applied'])
     return out
 
 
@@ -290,7 +291,7 @@ def plot_arrays(scenario: Scenario, out: dict) -> dict:
     arrays = dict(out)
     n = len(out['y'])
     arrays.setdefault('step', np.arange(n))
-    arrays.setdefault('threshold', scenario.detector_threshold)
+    arrays.setdefault('threshold', scenario.detector.threshold)
     arrays.setdefault('diagnosed', scenario.diagnosis.enabled)
     if 'nominal_prediction' not in arrays:
         # (6.1) compares y with ny(k); simulate() keeps the residual y - ny of the first output
@@ -368,7 +369,7 @@ def _rms(out: dict, scenario: Scenario, start: int | None = None,
 def _first_unbounded(out: dict, scenario: Scenario) -> int | None:
     """First step k with |y_i(k)| >= the scenario's output limit, or None."""
     y = out['y']
-    outside = ~(np.abs(y) < scenario.output_limit).all(axis=1) & np.isfinite(y).any(axis=1)
+    outside = ~(np.abs(y) < scenario.plant.output_limit).all(axis=1) & np.isfinite(y).any(axis=1)
     idx = np.flatnonzero(outside)
     return int(idx[0]) if idx.size else None
 
@@ -425,9 +426,9 @@ def diverges(low: int, high: int):
         s, out = ctx.run(exp.scenario, law=exp.law)
         k = _first_unbounded(out, s)
         if k is None:
-            return Verdict(f'bounded (|y| < {s.output_limit:g} throughout; band {low}{DASH}'
+            return Verdict(f'bounded (|y| < {s.plant.output_limit:g} throughout; band {low}{DASH}'
                            f'{high})', FAIL)
-        return Verdict(f'|y| >= {s.output_limit:g} from step {k} (band {low}{DASH}{high})',
+        return Verdict(f'|y| >= {s.plant.output_limit:g} from step {k} (band {low}{DASH}{high})',
                        _result(low <= k <= high))
     return check
 
@@ -571,7 +572,7 @@ def incipient_settling(text_step: int, text_alpha: float):
         s = ctx.scenario(exp.scenario, law=exp.law)
         f = next(f for f in s.failures if f.profile == 'incipient')
         beta = f.time_profile()
-        settled = next((k for k in range(f.onset, s.steps + 1) if beta(k) >= 0.99), None)
+        settled = next((k for k in range(f.onset, s.run.steps + 1) if beta(k) >= 0.99), None)
         origin = f.onset if f.origin is None else f.origin
         implied = math.log(100.0) / (text_step - origin)
         text = (f'the scenario\'s profile (alpha = {f.alpha:g}) reaches 99 % at step {settled} '
@@ -611,7 +612,7 @@ def tanks_drop():
     """Section 4.1.3, nominal: tanks 1 and 2 end (last 50 steps) below their initial level."""
     def check(ctx: Context, exp: Experiment) -> Verdict:
         s, out = ctx.run(exp.scenario, law=exp.law)
-        initial = np.asarray(s.y_initial[0], dtype=float)[:2]
+        initial = np.asarray(s.plant.y_initial[0], dtype=float)[:2]
         end = out['y'][-50:, :2].mean(axis=0)
         return Verdict(f'tanks 1, 2 over the last 50 steps: {end[0]:.3f}, {end[1]:.3f} m '
                        f'(initial {initial[0]:g}, {initial[1]:g} m; needs below)',
@@ -630,7 +631,7 @@ def tanks_held(tolerance: float = 0.01):
             target = out['y_desired'][-50:, :2].mean(axis=0)
             ends.extend(end.tolist())
             targets.extend(target.tolist())
-            low, high = s.u_limits
+            low, high = s.plant.u_limits
             ok &= bool(np.all(np.abs(end - target) <= tolerance))
             ok &= bool(low <= out['u'].min() and out['u'].max() <= high)
             ok &= out['emergency'] is None
@@ -649,14 +650,15 @@ def false_alarm(max_rms: float, *, searched: bool = False):
         got, ok = [], True
         for seed in ctx.seeds:
             s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            forced = s.forced_alarm_step
+            forced = s.detector.forced_alarm_step
             ok &= out['first_alarm_step'] == forced and _estimator_start(out) == forced
             if searched:
                 ok &= bool(np.any(out['searched']))
             got.append(_rms(out, s, start=forced))
             ok &= got[-1] < max_rms
         s, out = ctx.run(exp.scenario, law=exp.law)
-        return Verdict(f'alarm forced at {s.forced_alarm_step}: estimator learning from step '
+        return Verdict(f'alarm forced at {s.detector.forced_alarm_step}: estimator learning from '
+                       'step '
                        f'{_estimator_start(out)}, regulator in control from '
                        f'{_regulator_start(out)}; RMS error after the alarm {_span(got)} '
                        f'({_seeds(ctx)}; needs < {max_rms:g})', _result(ok))
@@ -671,7 +673,7 @@ def search_after_window(text_step: int):
         alarm, onset = out['first_alarm_step'], _first_fault(s)
         searched = np.flatnonzero(out['searched'])
         start = int(searched[0]) if searched.size else None
-        warmup = s.estimator.warmup or s.estimator.window
+        warmup = s.regulator.estimator.warmup or s.regulator.estimator.window
         bounded = sum(_bounded(ctx.run(exp.scenario, law=exp.law, seed=k)[1], s)
                       for k in ctx.seeds)
         ok = (0 <= alarm - onset <= 2 and start is not None and start - alarm + 1 == warmup
@@ -739,7 +741,7 @@ def loses_control_on_some_seeds():
         for variant in (None, TRAINBR_FIRST_FITS):
             runs = [ctx.run(exp.scenario, law=exp.law, seed=seed, overrides=variant)
                     for seed in ctx.seeds]
-            counts.append([s.seed for s, out in runs if not _bounded(out, s)])
+            counts.append([s.run.seed for s, out in runs if not _bounded(out, s)])
         n = len(ctx.seeds)
         text = (f'unbounded on {len(counts[0])} of {n} seeds ({_seeds(ctx)}), with trainbr\'s '
                 f'first fits on {len(counts[1])} of {n} (needs at least one)')
@@ -777,7 +779,7 @@ def recovers_within(steps: int, tolerance: float):
             delays.append(f'{back - onset} steps after {onset}' if back is not None
                           else f'not after {onset}')
             took.append(math.inf if back is None else back - onset)
-        window = s.estimator.window
+        window = s.regulator.estimator.window
         bounded = _bounded(out, s)
         weak = float(err[100:171].max()) < 0.1 and float(err[260:].max()) < 0.2
         text = (f'back within {tolerance:g} of y_d: {", ".join(delays)} (needs <= {steps}; '
@@ -887,8 +889,8 @@ def _earliest_clean_evaluation(scenario: Scenario, onset: int) -> int:
     """The first detector evaluation (6.1), every ``detector_every`` steps from the first full
     window, whose diagnosis window (6.2) of omega_fdiag samples holds only samples the failure
     acts on (y(onset + 1) on): before it, samples from before the onset are in the window."""
-    first = scenario.detector_start_step + scenario.detector_window - 1
-    every = scenario.detector_every
+    first = scenario.detector.start_step + scenario.detector.window - 1
+    every = scenario.detector.every
     need = onset + scenario.diagnosis.window
     return first + max(0, math.ceil((need - first) / every)) * every
 
@@ -962,7 +964,7 @@ def instability_onset(text_variance: float, factor: float = 4.0):
     of the text's either way. The text states a tendency over tests it does not list, and a
     doubling sweep over a few seeds places the onset only to within a factor of 2."""
     def check(ctx: Context, exp: Experiment) -> Verdict:
-        variance = ctx.scenario(exp.scenario, law=exp.law).noise_std ** 2
+        variance = ctx.scenario(exp.scenario, law=exp.law).noise.std ** 2
         seen, onset = [], None
         while variance <= factor * text_variance * (1 + 1e-9) and onset is None:
             lost = 0
@@ -1082,7 +1084,7 @@ def false_alarm_bursts(grace: int = 40):
     def check(ctx: Context, exp: Experiment) -> Verdict:
         s, out = ctx.run(exp.scenario, law=exp.law)
         timeline, ok, seen = _timeline(out), _bounded(out, s), []
-        for start, end, _ in s.noise_bursts:
+        for start, end, _ in s.noise.bursts:
             burst = [c for c in timeline if start <= c[0] <= end + grace]
             kinds = [c[1] for c in burst]
             ok &= (kinds[:1] == [STATUS_UNANTICIPATED]
@@ -1794,7 +1796,7 @@ def write_report(path: pathlib.Path, results: list[dict], *, wall_s: float, opti
                           for f in figures)
         if exp.plot_from and links:
             links = f'{links} (of {exp.plot_from})'
-        law = exp.law or load_scenario(resolve_scenario(exp.scenario)).law
+        law = exp.law or load_scenario(resolve_scenario(exp.scenario)).regulator.law
         result = {PASS: 'pass', FAIL: '**FAIL**', DEVIATION: 'known deviation'}[r['status']]
         cells = [f'**{exp.id}**: {exp.title} (`{exp.scenario}`)',
                  f'§{exp.section}, {exp.figures.replace("-", DASH)}', law, exp.claim,

@@ -24,14 +24,14 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from fda_bringup.run import resolve_scenario, scenario_dirs
+from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
 from fda_core.models import LINEAR_IN_CONTROL
-from fda_plant.scenario import load_scenario
 
 KERNELS = ('default', 'Sandybridge', 'Prescott')
 SEEDS = 20
@@ -53,13 +53,14 @@ def documented_combinations() -> list[tuple[str, str]]:
     combinations = []
     for path in sorted(scenario_dirs()[0].glob('s*.yaml')):
         scenario = load_scenario(path)
-        if not (scenario.failures or scenario.noise_bursts or scenario.forced_alarm_step >= 0):
+        if not (scenario.failures or scenario.noise.bursts
+                or scenario.detector.forced_alarm_step >= 0):
             continue   # nothing that raises an alarm: nothing to accommodate
-        case_1 = (scenario.plant_model in LINEAR_IN_CONTROL
-                  and scenario.nominal_model == 'analytic')
-        laws = ('first', 'corrective') if scenario.law == 'nominal' and case_1 else (
-            (scenario.law,) if scenario.law != 'nominal' else ())
-        combinations += [(scenario.name, law) for law in laws]
+        case_1 = (scenario.plant.model in LINEAR_IN_CONTROL
+                  and scenario.regulator.nominal.model == 'analytic')
+        laws = ('first', 'corrective') if scenario.regulator.law == 'nominal' and case_1 else (
+            (scenario.regulator.law,) if scenario.regulator.law != 'nominal' else ())
+        combinations += [(scenario.run.name, law) for law in laws]
     return combinations
 
 
@@ -87,7 +88,7 @@ def run_one(task: tuple[str, str, int]) -> dict:
         warnings.simplefilter('ignore')   # a diverging run overflows on its way out
         out = simulate(scenario)
     y, error = out['y'], out['y_desired'] - out['y']
-    inside = np.all(np.abs(y) < scenario.output_limit, axis=1)
+    inside = np.all(np.abs(y) < scenario.plant.output_limit, axis=1)
     first = min((f.onset for f in scenario.failures), default=0)
     bounded = bool(inside.all())
     rms = math.sqrt(float(np.mean(np.sum(error[first + 1:] ** 2, axis=1)))) if bounded else None

@@ -227,9 +227,9 @@ class Recording:
 
 def scenario_setting(scenario) -> Setting:
     """The detector + diagnosis setting a scenario runs with."""
-    return Setting(det_threshold=float(scenario.detector_threshold),
-                   det_window=int(scenario.detector_window),
-                   det_every=int(scenario.detector_every),
+    return Setting(det_threshold=float(scenario.detector.threshold),
+                   det_window=int(scenario.detector.window),
+                   det_every=int(scenario.detector.every),
                    diag_window=int(scenario.diagnosis.window), diag_threshold=math.nan,
                    confirm=int(scenario.diagnosis.confirm_windows))
 
@@ -241,7 +241,7 @@ def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
 
     Parameters
     ----------
-    scenario : :class:`fda_plant.scenario.Scenario`
+    scenario : :class:`fda_bringup.scenario.Scenario`
         The run's scenario (``detector.type: residual_mse``).
     y : ndarray, shape (n, n_outputs)
         y(0) ... y(n - 1).
@@ -254,16 +254,17 @@ def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
     truth_source : str
         Where the ground truth came from, for the report.
     """
+    from fda_diagnosis.detectors import nominal_predictor
     from fda_diagnosis.diagnosis import DiagnosisCore, replay_signatures
-    from fda_core.nominal import NominalPredictor
-    if scenario.detector_type != 'residual_mse':
-        raise TuneError(f'{label}: the run\'s detector is {scenario.detector_type}; tuning '
+    if scenario.detector.type != 'residual_mse':
+        raise TuneError(f'{label}: the run\'s detector is {scenario.detector.type}; tuning '
                         'replays the residual detector (6.1) of chapter VI (residual_mse)')
     y = np.asarray(y, dtype=float)
     u_previous = np.asarray(u_previous, dtype=float)
     n = y.shape[0]
-    predictor = NominalPredictor(scenario)
-    model = scenario.model()
+    setup = scenario.detection_setup
+    predictor = nominal_predictor(setup)
+    model = scenario.plant.make_model()
     channels = list(model.controlled_outputs)
     ny = np.empty_like(y)
     det_sq = np.empty(n)
@@ -272,13 +273,13 @@ def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
         err = ny[k][channels] - y[k][channels]
         sq = float(np.dot(err, err))
         det_sq[k] = sq if math.isfinite(sq) else math.inf
-    core = DiagnosisCore(scenario)
+    core = DiagnosisCore(setup)
     names = list(core.names)
-    signatures = replay_signatures(scenario, y, u_previous[1:])
+    signatures = replay_signatures(setup, y, u_previous[1:])
     residual = y[:, core.channel] - ny[:, core.channel]
     diag_sq = (residual[:, None] - signatures) ** 2
     diag_sq = np.where(np.isfinite(diag_sq), diag_sq, np.inf)
-    thresholds = np.array([e.threshold for e in scenario.diagnosis.bank], dtype=float)
+    thresholds = np.array([e.threshold for e in scenario.diagnosis.bank.entries], dtype=float)
     keep = [i for i, t in enumerate(onsets) if int(t) < n]
     notes = []
     if len(keep) < len(onsets):
@@ -288,7 +289,8 @@ def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
         label=label, det_sq=det_sq, diag_sq=np.ascontiguousarray(diag_sq), names=names,
         bank_thresholds=thresholds.reshape(len(names)),
         use_bank=bool(scenario.diagnosis.use_bank and names),
-        forced_alarm_step=int(scenario.forced_alarm_step), defaults=scenario_setting(scenario),
+        forced_alarm_step=int(scenario.detector.forced_alarm_step),
+        defaults=scenario_setting(scenario),
         onsets=np.array([int(onsets[i]) for i in keep], dtype=np.int64),
         failure_names=[failure_names[i] for i in keep],
         bank_models=[bank_models[i] for i in keep], truth_source=truth_source, notes=notes,
@@ -325,7 +327,7 @@ def load_recording(arg: str) -> Recording:
 
 
 def _load_recording(arg: str) -> Recording:
-    from fda_plant.scenario import load_scenario
+    from fda_bringup.scenario import load_scenario
     source, run_dir = resolve_bag(arg)
     topics, note = read_topics(source)
     outputs = _by_step(topics.get(PLANT_OUTPUT, []))

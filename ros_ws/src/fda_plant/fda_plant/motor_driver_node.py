@@ -16,22 +16,21 @@ from __future__ import annotations
 import math
 import sys
 
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-
-from .motor import RPM, DcMotor, DcMotorParams, experiment_load
+from diagnostic_msgs.msg import DiagnosticStatus
+from fda_core.errors import FdaError
 from fda_ros.endpoints import publisher, stamp, subscription
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import Param, declare
 from fda_ros.qos import DRIVER_QOS
 from fda_ros.topics import COMMANDS, JOINT_STATES
-from .build import make_plant
-from .scenario import load_scenario
-from diagnostic_msgs.msg import DiagnosticStatus
-from fda_core.errors import FdaError
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
+from .build import make_plant
+from .motor import RPM, DcMotor, DcMotorParams, experiment_load
+from .spec import PlantSetup
 
 _DEFAULTS = DcMotorParams()
 PARAMS = (
@@ -128,14 +127,14 @@ class MotorDriverNode(Node):
 def scenario_motor(path: str, *, rate: float):
     """The simulated motor plant of the scenario file ``path`` (a dc_motor plant), sampled at
     ``rate`` Hz. Raises FdaError naming the file when it is not one."""
-    scenario = load_scenario(path)
-    if scenario.plant_model != 'dc_motor':
-        raise FdaError(f'{path}: plant.model is {scenario.plant_model!r}; the motor driver '
+    setup = PlantSetup.load(path)
+    if setup.plant.model != 'dc_motor':
+        raise FdaError(f'{path}: plant.model is {setup.plant.model!r}; the motor driver '
                        'simulates dc_motor plants only')
-    if abs(scenario.dt * rate - 1.0) > 1e-9:
-        raise FdaError(f'{path}: plant.params.dt {scenario.dt:g} s does not match the driver '
+    if abs(setup.plant.dt * rate - 1.0) > 1e-9:
+        raise FdaError(f'{path}: plant.params.dt {setup.plant.dt:g} s does not match the driver '
                        f'rate {rate:g} Hz')
-    return make_plant(scenario)
+    return make_plant(setup)
 
 
 def main(args=None) -> None:

@@ -15,23 +15,23 @@ import math
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticStatus
+from fda_core.config import MODES
 from fda_msgs.msg import ControlCommand, PlantOutput, PlantTruth
+from fda_ros.endpoints import publisher, stamp
+from fda_ros.health import health_reporter
+from fda_ros.node_main import run_node
+from fda_ros.parameters import SCENARIO, Param, declare, declare_scenario_fields, scenario_path
+from fda_ros.qos import command_qos
+from fda_ros.topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
+from fda_ros.verified import VerifiedSubscription, node_of_gid, qualified_node_name
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 
 from .build import make_plant
 from .loop import PlantLoop, Sample
-from fda_ros.endpoints import publisher, stamp
-from fda_ros.health import health_reporter
-from fda_ros.node_main import run_node
-from fda_ros.parameters import Param, SCENARIO, declare, declare_scenario_fields, scenario_path
-from fda_ros.qos import command_qos
 from .safety import SAFE_COMMANDS, CommandSources, PendingCommands
-from .scenario import load_scenario
-from .scenario import MODES
-from fda_ros.topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
-from fda_ros.verified import (VerifiedSubscription, node_of_gid, qualified_node_name)
-from diagnostic_msgs.msg import DiagnosticStatus
+from .spec import PlantSetup
 
 # the scenario blocks the plant runs on besides plant: (read-only parameters, prefixed)
 PLANT_BLOCKS = ('failures', 'sensor_faults', 'noise')
@@ -72,17 +72,17 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__('plant')
         p = declare(self, PARAMS)
-        scenario = load_scenario(scenario_path(p))
-        declare_scenario_fields(self, scenario.raw['plant'], scenario=scenario.path,
+        setup = PlantSetup.load(scenario_path(p))
+        declare_scenario_fields(self, setup.raw['plant'], scenario=setup.run.path,
                                 block='plant')
-        declare_scenario_fields(self, {key: scenario.raw[key] for key in PLANT_BLOCKS},
-                                scenario=scenario.path)
-        mode = p['mode'] or scenario.mode
-        self.period = p['period'] or scenario.period
-        self.loop = PlantLoop(make_plant(scenario), steps=scenario.steps,
+        declare_scenario_fields(self, {key: setup.raw[key] for key in PLANT_BLOCKS},
+                                scenario=setup.run.path)
+        mode = p['mode'] or setup.run.mode
+        self.period = p['period'] or setup.run.period
+        self.loop = PlantLoop(make_plant(setup), steps=setup.run.steps,
                               realtime=mode == 'realtime', period=self.period,
                               loss_periods=p['command_loss_periods'], safe=p['safe_command'])
-        self.dt = scenario.dt
+        self.dt = setup.plant.dt
         self.expected_subscribers = p['expected_subscribers']
         self.resend_timeout = p['resend_timeout']
         self.linger = p['linger']
@@ -124,7 +124,7 @@ class PlantNode(Node):
             hardware_id=self.sources.allowed)
         self._tick = None
         self._t0 = None
-        self.get_logger().info(f'scenario {scenario.name}: {scenario.steps} steps, {mode}'
+        self.get_logger().info(f'scenario {setup.run.name}: {setup.run.steps} steps, {mode}'
                                + (f' at {1.0 / self.period:g} Hz' if mode == 'realtime' else ''))
 
     def _health(self) -> tuple:

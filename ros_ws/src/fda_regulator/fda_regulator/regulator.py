@@ -18,7 +18,6 @@ from fda_plant.build import make_reference
 from fda_core.codes import (MEASUREMENT_OK, SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR,
                             STATUS_ANTICIPATED, STATUS_UNANTICIPATED)
 from fda_core.history import SignalHistory
-from fda_plant.scenario import Scenario
 from fda_plant.sensors import measurement_status
 
 from .estimator import OnlineMlp
@@ -31,6 +30,7 @@ from fda_core.input_map import InputMap
 from .search import search_control
 from fda_core.sliding import first_law_target, sliding_surface
 from .supervisor import (RESTART_SEED_STRIDE, EstimatorSupervisor, PatternWindow)
+from .spec import RegulatorSetup
 
 # ControlCommand source constants
 
@@ -71,35 +71,37 @@ class Regulator:
     a time-shifting window, and u(k) searched through the nominal model plus the estimator.
     """
 
-    def __init__(self, scenario: Scenario) -> None:
-        self.scenario = scenario
-        self.model = scenario.model()
-        self.a = scenario.sliding_a
-        self.dt = scenario.dt
+    def __init__(self, setup: RegulatorSetup) -> None:
+        self.setup = setup
+        self.model = setup.plant.make_model()
+        self.a = setup.regulator.nominal.a
+        self.dt = setup.plant.dt
         self.controlled = list(self.model.controlled_outputs)
         ny, nu = self.model.n_outputs, self.model.n_inputs
-        self.nominal, self.nominal_model = self._nominal_parts(scenario)
-        self.y_desired = make_reference(scenario)
-        self.law = scenario.law
-        self.estimator_spec = spec = scenario.estimator
+        self.nominal, self.nominal_model = make_nominal(
+            setup.regulator.nominal, model=self.model, y_initial=setup.plant.y_initial,
+            dt=setup.plant.dt, path=setup.run.path)
+        self.y_desired = make_reference(setup)
+        self.law = setup.regulator.law
+        self.estimator_spec = spec = setup.regulator.estimator
         lags = [max(e.max_lag['y'], e.max_lag['u'])
                 for group in spec.inputs for e in group]
         lags += [max(e.max_lag['y'], e.max_lag['u']) for e in self._model_inputs()]
         depth = 2 + max([0] + lags)
-        self.history = SignalHistory(depth, ny, nu, scenario.y_initial)
+        self.history = SignalHistory(depth, ny, nu, setup.plant.y_initial)
         self.depth = depth
         # sensor faults: a bad y(k) never enters the histories, and the estimator trains again
         # only once every sample of its training pattern is a real measurement
-        self.output_range = scenario.output_range
+        self.output_range = setup.plant.output_range
         self.sensor_fault_steps = 0
         self._clean_steps = depth
         self._last_source = SOURCE_NOMINAL
         # estimator divergence (non-finite numbers, u(k) beyond the actuator limits
         # divergence_steps steps in a row, the innovation test): a restart on the recent
         # window; with no restart left, the nominal controller (latched)
-        self.supervisor = EstimatorSupervisor(scenario.supervisor,
+        self.supervisor = EstimatorSupervisor(setup.regulator.supervisor,
                                               divergence_steps=spec.divergence_steps,
-                                              u_limits=scenario.u_limits)
+                                              u_limits=setup.plant.u_limits)
         self._patterns: list = []   # back-propagation: each network's recent patterns
         self.fallback_reason = ''
         self.fallback_step = -1
@@ -116,16 +118,16 @@ class Regulator:
         self._block_target = None       # the last block's mean fy, the training target
         self._first_block = True        # the first block is not full yet: the mean so far
         self._zero_jacobian = np.zeros((len(self.controlled), nu))
-        self.u_limits = scenario.u_limits
-        self.surface_bound = scenario.emergency_surface_bound
-        self.saturation_steps = scenario.emergency_saturation_steps
+        self.u_limits = setup.plant.u_limits
+        self.surface_bound = setup.regulator.emergency.surface_bound
+        self.saturation_steps = setup.regulator.emergency.saturation_steps
         self._saturated_run = 0
         self.emergency_reason = ''      # latched once set
         self.emergency_step = -1
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
         self._action_controllers = []
         self._recognized = ''       # the bank model of the last ANTICIPATED status (chapter VI)
-        self.post_failure_actions = self._post_failure_actions(scenario)
+        self.post_failure_actions = self._post_failure_actions(setup)
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -147,27 +149,25 @@ class Regulator:
             net.train(x, target)
         net.predict(x)
 
-    def _nominal_parts(self, scenario: Scenario):
-        return make_nominal(scenario, self.model)
-
-    def _post_failure_actions(self, scenario: Scenario) -> dict:
+    def _post_failure_actions(self, setup: RegulatorSetup) -> dict:
         """The pre-stored control action of every bank model (section 6.1), by name."""
-        diagnosis = scenario.diagnosis
-        if not diagnosis.enabled:
+        bank = setup.bank
+        if not bank.enabled:
             return {}
         actions = {}
-        for entry in diagnosis.bank:
+        for entry in bank.entries:
             if entry.action == 'compensate':
                 actions[entry.name] = self._compensating_action(entry.signature)
             else:
                 try:
                     controller = NnNominalController.load(
                         entry.action_controller, n_outputs=self.model.n_outputs,
-                        n_inputs=self.model.n_inputs, y_initial=scenario.y_initial,
-                        a=scenario.sliding_a, dt=scenario.dt, kind='post_failure_controller')
+                        n_inputs=self.model.n_inputs, y_initial=setup.plant.y_initial,
+                        a=setup.regulator.nominal.a, dt=setup.plant.dt,
+                        kind='post_failure_controller')
                 except (OSError, ValueError, FdaError) as err:
-                    index = diagnosis.bank.index(entry)
-                    raise ScenarioError(str(err), path=diagnosis.bank_path,
+                    index = bank.entries.index(entry)
+                    raise ScenarioError(str(err), path=bank.path,
                                         field=f'bank[{index}].action_controller') from err
                 actions[entry.name] = self._controller_action(controller)
         return actions
@@ -216,17 +216,17 @@ class Regulator:
         return [OnlineMlp(layers=spec.layers, learning_rate=spec.learning_rate,
                           steps_per_sample=spec.steps_per_sample, seed=seed + i,
                           activation=spec.activation,
-                          error_limit=2.0 * self.scenario.output_limit)
+                          error_limit=2.0 * self.setup.plant.output_limit)
                 for i in range(n_nets)]
 
     def _start_estimator(self, step: int, y: np.ndarray) -> None:
         spec = self.estimator_spec
-        self.estimators = self._new_estimators(self.scenario.seed)
+        self.estimators = self._new_estimators(self.setup.run.seed)
         self._patterns = ([PatternWindow(spec.window) for _ in self.estimators]
                           if spec.type == 'backprop' else [])
         self.supervisor.start()
         if self.law == 'corrective':
-            c = self.scenario.corrective
+            c = self.setup.regulator.corrective
             self.corrective = []
             for channel in self.controlled:
                 # Section 4.1.3: the failure can at most drain the tank, so the level bounds it.
@@ -327,7 +327,7 @@ class Regulator:
             self._diverge(k, why)
             return False
         supervisor.restarted(k, why)
-        fresh = self._new_estimators(self.scenario.seed
+        fresh = self._new_estimators(self.setup.run.seed
                                      + RESTART_SEED_STRIDE * supervisor.restarts)
         fits = supervisor.spec.restart_fits
         for i, net in enumerate(fresh):
@@ -401,7 +401,7 @@ class Regulator:
                             sliding_surface=surface)
         if status == STATUS_ANTICIPATED and action is None:
             raise ScenarioError(f'the diagnosis names bank model {matched!r}, which the '
-                                'regulator does not know', path=self.scenario.diagnosis.bank_path)
+                                'regulator does not know', path=self.setup.bank.path)
         if action is not None:
             u = action(yd_next, yd)
             decision.source, decision.law = SOURCE_POST_FAILURE, f'post_failure:{matched}'
@@ -625,7 +625,7 @@ class Regulator:
                 return n_hat + nfy, dn + dnf                            # (3.14), (3.15)
             return n_hat[controlled] + nfy, dn[controlled] + dnf
 
-        spec = self.scenario.search
+        spec = self.setup.regulator.search
         if spec.start == 'compensated':
             # the nominal controller aimed at Desire(k) - nfy(k+1), nfy taken at u(k-1): the
             # case-1 law (3.30) as a starting point; the search corrects for nfy's u-dependence

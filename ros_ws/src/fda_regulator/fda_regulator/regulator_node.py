@@ -5,17 +5,17 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from fda_msgs.msg import ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput, RegulatorState
-from fda_plant.scenario import load_scenario
 from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, subscription
 from fda_ros.health import diagnostic_status, health_reporter
 from fda_ros.node_main import run_node
-from fda_ros.parameters import Param, SCENARIO, declare, declare_scenario_fields, scenario_path
+from fda_ros.parameters import SCENARIO, Param, declare, declare_scenario_fields, scenario_path
 from fda_ros.qos import command_qos
 from fda_ros.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
                             REGULATOR_STATE)
 from rclpy.node import Node
 
 from .regulator import Decision, Regulator
+from .spec import RegulatorSetup
 
 PARAMS = (
     SCENARIO,
@@ -32,20 +32,20 @@ class RegulatorNode(Node):
     def __init__(self) -> None:
         super().__init__('regulator')
         p = declare(self, PARAMS)
-        scenario = load_scenario(scenario_path(p))
-        declare_scenario_fields(self, scenario.raw['regulator'], scenario=scenario.path,
+        setup = RegulatorSetup.load(scenario_path(p))
+        declare_scenario_fields(self, setup.raw['regulator'], scenario=setup.run.path,
                                 block='regulator')
-        declare_scenario_fields(self, {'reference': scenario.raw['reference']},
-                                scenario=scenario.path)
-        self.regulator = Regulator(scenario)
-        self.steps = scenario.steps
+        declare_scenario_fields(self, {'reference': setup.raw['reference']},
+                                scenario=setup.run.path)
+        self.regulator = Regulator(setup)
+        self.steps = setup.run.steps
         self.wait_for_status = p['wait_for_fault_status']
         self.next_step = 0
         self._outputs: dict[int, PlantOutput] = {}
         self._alarms: dict[int, bool] = {}
         self._newest_alarm = (-1, False)    # (step, alarm) of the newest fault status
         # chapter VI: the diagnosis of step k picks the source (it implies the fault status)
-        self.diagnosed = scenario.diagnosis.enabled
+        self.diagnosed = setup.bank.enabled
         self._diagnoses: dict[int, tuple] = {}
         self._newest_diagnosis = (-1, 0, '')   # (step, status, matched) of the newest one in
         self._last_diagnosis = (0, '')
@@ -63,7 +63,7 @@ class RegulatorNode(Node):
         self.malformed = 0  # samples not of the plant's shape, or past the run: dropped
         self._shape = (self.regulator.model.n_outputs, self.regulator.model.n_inputs)
         self.publish_diagnostics = health_reporter(self, self._health, name='regulator',
-                                                   hardware_id=scenario.name)
+                                                   hardware_id=setup.run.name)
         sample_subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
         self._health_subs = [subscription(self, FaultStatus, FAULT_STATUS, self.on_status)]
         if self.diagnosed:
@@ -245,7 +245,7 @@ class RegulatorNode(Node):
         """The regulator's health as one DiagnosticStatus (the regulator/emergency topic), the
         entry /diagnostics shows."""
         return diagnostic_status(self, self._health(), name='regulator',
-                                 hardware_id=self.regulator.scenario.name)
+                                 hardware_id=self.regulator.setup.run.name)
 
 
 def main(args=None) -> None:

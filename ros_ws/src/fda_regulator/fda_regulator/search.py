@@ -42,7 +42,7 @@ def search_control(predict: Callable[[np.ndarray], tuple], u0, *, desire, band, 
         Desire(k) = Ybar(k) (a + 1/dt)^-1, (3.10).
     band : array_like, shape (n_c,)
         |S(k)| (a + 1/dt)^-1, the half width of the interval of (3.8)/(3.9).
-    spec : :class:`fda_plant.scenario.SearchSpec`
+    spec : :class:`fda_regulator.spec.SearchSpec`
         Initial rate, its bounds, g, q, iteration limit, u tolerance: the input has converged
         when the next step would move it less than this.
     u_limits : (float, float)

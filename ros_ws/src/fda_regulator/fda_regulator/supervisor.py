@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+
 import numpy as np
 
 # The seed of restart r of estimator i is scenario seed + i + RESTART_SEED_STRIDE * r: far from
@@ -24,7 +25,7 @@ RESTART_SEED_STRIDE = 7919
 
 class InnovationTest:
     """|e(k)| against its running RMS, per controlled output, for the settings ``spec``
-    (:class:`fda_plant.scenario.SupervisorSpec`).
+    (:class:`fda_regulator.spec.SupervisorSpec`).
 
     The running mean of e(k)^2 starts as the plain mean of the first ``settle_samples``
     samples, then follows an exponential average of ``innovation_memory`` samples of

@@ -1,8 +1,8 @@
 import pathlib
 
 import pytest
+from fda_bringup.scenario import dump_scenario, load_scenario, parse_scenario
 from fda_core.errors import ScenarioError
-from fda_plant.scenario import dump_scenario, load_scenario, parse_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = sorted((ROOT / 'scenarios').glob('*.yaml'))
@@ -11,19 +11,19 @@ SCENARIOS = sorted((ROOT / 'scenarios').glob('*.yaml'))
 @pytest.mark.parametrize('path', SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_every_shipped_scenario_loads(path):
     scenario = load_scenario(path)
-    assert scenario.name == path.stem  # file named after the text's section it reproduces
-    assert scenario.steps > 0
+    assert scenario.run.name == path.stem  # file named after the text's section it reproduces
+    assert scenario.run.steps > 0
 
 
 def test_defaults_and_overrides():
     s = parse_scenario('steps: 10\n', overrides={'seed': 3, 'regulator.law': 'nominal'})
-    assert (s.steps, s.seed, s.law, s.mode) == (10, 3, 'nominal', 'lockstep')
-    assert s.dt == 0.01 and s.period == 0.01
-    assert s.detector_window == 5 and s.detector_threshold == 1e-5
+    assert (s.run.steps, s.run.seed, s.regulator.law, s.run.mode) == (10, 3, 'nominal', 'lockstep')
+    assert s.plant.dt == 0.01 and s.run.period == 0.01
+    assert s.detector.window == 5 and s.detector.threshold == 1e-5
 
 
 def test_exponent_without_a_dot_is_a_number():
-    assert parse_scenario('detector: {threshold: 1e-5}\n').detector_threshold == 1e-5
+    assert parse_scenario('detector: {threshold: 1e-5}\n').detector.threshold == 1e-5
 
 
 def test_resolved_scenario_has_every_default_filled_in():
@@ -38,7 +38,7 @@ def test_resolved_scenario_has_every_default_filled_in():
 
 def test_noise_variance_becomes_std():
     s = parse_scenario('noise: {variance: 4.0e-4}\n')
-    assert s.noise_std == pytest.approx(0.02)
+    assert s.noise.std == pytest.approx(0.02)
 
 
 def test_resolved_scenario_round_trips():
@@ -155,10 +155,11 @@ def test_search_law_takes_u_k_and_a_general_plant():
                        'regulator: {law: search, nominal: nn, nominal_model: m, '
                        'nominal_controller: c, estimator: {type: lmbr, layers: [3, 4, 2], '
                        'inputs: ["y1(k)", "y2(k)", "0.5*u1(k)"]}}\n')
-    model = s.model()
+    model = s.plant.make_model()
     assert (model.n_outputs, model.n_inputs, model.controlled_outputs) == (2, 2, (0, 1))
-    assert s.estimator.shared and s.estimator.warmup == s.estimator.window == 20
-    assert len(s.reference_r_per_output) == 2
+    estimator = s.regulator.estimator
+    assert estimator.shared and estimator.warmup == estimator.window == 20
+    assert len(s.reference.r_per_output) == 2
 
 
 @pytest.mark.parametrize('text, field, message', BAD, ids=[b[1] + ':' + b[2] for b in BAD])
