@@ -450,7 +450,7 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
         raise FdaError(f'{bag} exists already: choose another --out')
     out.mkdir(parents=True, exist_ok=True)
     period = 1.0 / rate
-    # this VM pauses 50-60 ms at times: keep the stale alarm well above that
+    # a loaded host pauses tens of ms at times: the stale alarm stays well above that
     stale = max(5, math.ceil(0.3 * rate))
     params = {
         'recorder': {'ros__parameters': {'bag': str(bag.resolve()), 'steps': int(steps),

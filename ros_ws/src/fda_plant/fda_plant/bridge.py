@@ -68,7 +68,7 @@ class BridgeConfig:
     period: float = 0.01
     stale_periods: int = 5
     safe_command: str = 'zero'
-    command_timeout_periods: int = 30   # 0.3 s at 100 Hz: above this VM's 50-60 ms pauses
+    command_timeout_periods: int = 30   # 0.3 s at 100 Hz: well above a loaded host's pauses
 
     def __post_init__(self) -> None:
         if not self.joint:
