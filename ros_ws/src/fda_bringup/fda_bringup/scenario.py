@@ -19,8 +19,7 @@ from fda_core.errors import FdaError, ScenarioError
 from fda_diagnosis.spec import (DETECTOR_DEFAULTS, DIAGNOSIS_DEFAULTS, DetectionSetup,
                                 DetectorSpec, DiagnosisSpec)
 from fda_plant.spec import (NOISE_DEFAULTS, PLANT_DEFAULTS, REFERENCE_DEFAULTS, NoiseSpec,
-                            PlantSetup, PlantSpec, ReferenceSpec, failures_from_mapping,
-                            sensor_faults_from_mapping)
+                            PlantSetup, PlantSpec, ReferenceSpec)
 from fda_regulator.spec import REGULATOR_DEFAULTS, RegulatorSetup, RegulatorSpec
 
 DEFAULTS: dict[str, Any] = {
@@ -105,13 +104,9 @@ def parse_scenario(text: str, *, path: str = '<scenario>',
 def compose(raw: dict, f: Fields) -> Scenario:
     """Every block of the (defaults-merged) mapping ``raw``, each by its owner; every resolved
     block goes back into ``raw``, so that the dumped scenario.yaml is fully resolved."""
-    run = RunSpec.from_mapping(raw, f)
-    plant = PlantSpec.from_mapping(raw, f)
+    plant_setup = PlantSetup.from_mapping(raw, f)
+    run, plant, failures = plant_setup.run, plant_setup.plant, plant_setup.failures
     model = plant.make_model()
-    failures = failures_from_mapping(raw, f, plant, model)
-    sensor_faults = sensor_faults_from_mapping(raw, f, model.n_outputs)
-    noise = NoiseSpec.from_mapping(raw, f)
-    reference = ReferenceSpec.from_mapping(raw, f, n_outputs=model.n_outputs, steps=run.steps)
     regulator = RegulatorSpec.from_mapping(raw, f, plant=plant)
     detector = DetectorSpec.from_mapping(raw, f, n_outputs=model.n_outputs)
     diagnosis = DiagnosisSpec.from_mapping(raw, f, detector=detector,
@@ -122,8 +117,9 @@ def compose(raw: dict, f: Fields) -> Scenario:
             raise f.error(f'failures[{i}].bank_model', f'{failure.bank_model!r} is not in the '
                           f'bank ({", ".join(sorted(known))})')
     return Scenario(run=run.with_dt(plant.dt, raw, f), plant=plant, failures=failures,
-                    sensor_faults=sensor_faults, noise=noise, reference=reference,
-                    regulator=regulator, detector=detector, diagnosis=diagnosis, raw=raw)
+                    sensor_faults=plant_setup.sensor_faults, noise=plant_setup.noise,
+                    reference=plant_setup.reference, regulator=regulator, detector=detector,
+                    diagnosis=diagnosis, raw=raw)
 
 
 def _override_source(field_name: str, sources: Mapping[str, str]) -> str | None:

@@ -11,7 +11,7 @@ from typing import Any
 from fda_core.bank import BANK_DEFAULTS, BankSpec
 from fda_core.config import MAX_STEPS, Fields, RunSpec, scenario_mapping
 from fda_core.nominal import NominalSpec
-from fda_plant.spec import PlantSpec, ReferenceSpec
+from fda_plant.spec import PlantSpec, ReferenceSpec, run_plant_reference
 
 DETECTORS = ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs')
 DETECTOR_DEFAULTS: dict[str, Any] = {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5,
@@ -112,11 +112,8 @@ class DetectionSetup:
     def load(cls, path: str | pathlib.Path) -> 'DetectionSetup':
         """The detection's blocks of the (resolved) scenario file ``path``."""
         raw, f = scenario_mapping(path)
-        run = RunSpec.from_mapping(raw, f)
-        plant = PlantSpec.from_mapping(raw, f)
+        run, plant, reference = run_plant_reference(raw, f)
         model = plant.make_model()
-        reference = ReferenceSpec.from_mapping(raw, f, n_outputs=model.n_outputs,
-                                               steps=run.steps)
         nominal = NominalSpec.from_mapping(raw.get('regulator'), f, plant_model=plant.model)
         detector = DetectorSpec.from_mapping(raw, f, n_outputs=model.n_outputs)
         diagnosis = DiagnosisSpec.from_mapping(raw, f, detector=detector,

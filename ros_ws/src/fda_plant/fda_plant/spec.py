@@ -345,6 +345,16 @@ class ReferenceSpec:
                 raise f.error(where, f'r({bad}) = {values[bad]} is not finite')
 
 
+def run_plant_reference(raw: dict, f: Fields) -> tuple:
+    """The run, plant and reference specs of the scenario mapping ``raw``: what every node's
+    setup starts from (the run's period still the file's; see RunSpec.with_dt)."""
+    run = RunSpec.from_mapping(raw, f)
+    plant = PlantSpec.from_mapping(raw, f)
+    reference = ReferenceSpec.from_mapping(raw, f, n_outputs=plant.make_model().n_outputs,
+                                           steps=run.steps)
+    return run, plant, reference
+
+
 @dataclass(frozen=True)
 class PlantSetup:
     """What the plant runs on: the run, the plant, its failures, sensor faults, noise and the
@@ -360,16 +370,11 @@ class PlantSetup:
 
     @classmethod
     def from_mapping(cls, raw: dict, f: Fields) -> 'PlantSetup':
-        run = RunSpec.from_mapping(raw, f)
-        plant = PlantSpec.from_mapping(raw, f)
-        nominal = plant.make_model()
-        failures = failures_from_mapping(raw, f, plant, nominal)
-        sensor_faults = sensor_faults_from_mapping(raw, f, nominal.n_outputs)
-        noise = NoiseSpec.from_mapping(raw, f)
-        reference = ReferenceSpec.from_mapping(raw, f, n_outputs=nominal.n_outputs,
-                                               steps=run.steps)
-        return cls(run=run, plant=plant, failures=failures, sensor_faults=sensor_faults,
-                   noise=noise, reference=reference, raw=raw)
+        run, plant, reference = run_plant_reference(raw, f)
+        model = plant.make_model()
+        return cls(run=run, plant=plant, failures=failures_from_mapping(raw, f, plant, model),
+                   sensor_faults=sensor_faults_from_mapping(raw, f, model.n_outputs),
+                   noise=NoiseSpec.from_mapping(raw, f), reference=reference, raw=raw)
 
     @classmethod
     def load(cls, path: str | pathlib.Path) -> 'PlantSetup':

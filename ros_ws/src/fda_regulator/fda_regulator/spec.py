@@ -12,7 +12,7 @@ from fda_core.bank import BankSpec
 from fda_core.config import Fields, RunSpec, scenario_mapping
 from fda_core.models import LINEAR_IN_CONTROL
 from fda_core.nominal import NOMINAL_DEFAULTS, NominalSpec
-from fda_plant.spec import PlantSpec, ReferenceSpec
+from fda_plant.spec import PlantSpec, ReferenceSpec, run_plant_reference
 
 LAWS = ('nominal', 'first', 'corrective', 'search')
 ESTIMATOR_TYPES = ('backprop', 'lmbr')
@@ -326,11 +326,8 @@ class RegulatorSetup:
     def load(cls, path: str | pathlib.Path) -> 'RegulatorSetup':
         """The regulator's blocks of the (resolved) scenario file ``path``."""
         raw, f = scenario_mapping(path)
-        run = RunSpec.from_mapping(raw, f)
-        plant = PlantSpec.from_mapping(raw, f)
+        run, plant, reference = run_plant_reference(raw, f)
         model = plant.make_model()
-        reference = ReferenceSpec.from_mapping(raw, f, n_outputs=model.n_outputs,
-                                               steps=run.steps)
         regulator = RegulatorSpec.from_mapping(raw, f, plant=plant)
         bank = BankSpec.from_mapping(raw.get('diagnosis'), f, n_outputs=model.n_outputs,
                                      n_inputs=model.n_inputs)
