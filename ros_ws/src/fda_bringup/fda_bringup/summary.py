@@ -27,99 +27,150 @@ def run_arrays(bag_path: str | pathlib.Path) -> dict:
     ``boundary_layer``, ``estimator_output``, ``estimator_error`` (N, ny).
     """
     topics = read_bag(bag_path)
-
-    def by_step(topic):
-        seen = {}
-        for _, msg in topics.get(topic, []):
-            seen.setdefault(int(msg.step), msg)  # a re-sent duplicate keeps the first copy
-        return seen
-
-    outputs = by_step(PLANT_OUTPUT)
+    outputs = _by_step(topics, PLANT_OUTPUT)
     if not outputs:
         raise FdaError(f'{bag_path}: the bag holds no plant output; see the nodes\' logs')
     last = max(outputs)
     n_out, n_cmd = last + 1, last
     ny = len(outputs[min(outputs)].y)
-    commands = by_step(COMMAND)
-    statuses = by_step(FAULT_STATUS)
-    states = by_step(REGULATOR_STATE)
-    truths = by_step(PLANT_TRUTH)
-    diagnoses = by_step(DIAGNOSIS_STATUS)
+    commands = _by_step(topics, COMMAND)
+    statuses = _by_step(topics, FAULT_STATUS)
+    states = _by_step(topics, REGULATOR_STATE)
+    truths = _by_step(topics, PLANT_TRUTH)
+    diagnoses = _by_step(topics, DIAGNOSIS_STATUS)
     nu = len(next(iter(commands.values())).u) if commands else 1
-
-    def column(msgs, length, field, width=None, dtype=float, fill=np.nan):
-        values = np.full((length,) if width is None else (length, width), fill, dtype=dtype)
-        for k, m in msgs.items():
-            if k < length:
-                v = getattr(m, field)
-                if width is None:
-                    values[k] = v
-                else:
-                    values[k, :len(v)] = list(v)
-        return values
-
     expected = {PLANT_OUTPUT: (outputs, n_out), FAULT_STATUS: (statuses, n_out),
                 COMMAND: (commands, n_cmd), REGULATOR_STATE: (states, n_cmd),
                 PLANT_TRUTH: (truths, n_out), DIAGNOSIS_STATUS: (diagnoses, n_out)}
     gaps = {topic: length - sum(1 for k in msgs if k < length)
             for topic, (msgs, length) in expected.items() if topic in topics}
-    # The loop's time span runs from the last copy of y(0) (start-up may re-send it) to y(N).
-    first_copy = [m for _, m in topics[PLANT_OUTPUT] if m.step == 0]
-    span = (_seconds(outputs[last].header.stamp) - _seconds(first_copy[-1].header.stamp)
+    span = _loop_span(topics[PLANT_OUTPUT], outputs[last])
+    reference, nominal_prediction = _reference_and_prediction(statuses, commands, n_out, ny)
+    return {
+        **_diagnosis_arrays(diagnoses, n_out),
+        'nominal_prediction': nominal_prediction,
+        'step': np.arange(n_out),
+        'y': _column(outputs, n_out, 'y', ny),
+        'span_s': span,
+        'u': _column(commands, n_cmd, 'u', nu),
+        'u_applied': _column(outputs, n_out, 'u_applied', nu)[1:],
+        'y_desired': reference,
+        **_detector_arrays(statuses, n_out),
+        **_regulator_arrays(states, n_cmd, ny),
+        'failure_output': _column(truths, n_out, 'failure_output', ny),
+        **_plant_counters(outputs[last]),
+        'recording_gaps': {t: g for t, g in gaps.items() if g},
+    }
+
+
+def _by_step(topics: dict, topic: str) -> dict:
+    """The messages of ``topic`` by their step index k; a re-sent duplicate keeps the first."""
+    seen = {}
+    for _, msg in topics.get(topic, []):
+        seen.setdefault(int(msg.step), msg)
+    return seen
+
+
+def _column(msgs: dict, length: int, field: str, width: int | None = None, dtype=float,
+            fill=np.nan) -> np.ndarray:
+    """Field ``field`` of the messages ``msgs`` (by step) as an array, (length,) or
+    (length, width); a step without a message keeps ``fill``, steps from ``length`` on are
+    left out."""
+    values = np.full((length,) if width is None else (length, width), fill, dtype=dtype)
+    for k, m in msgs.items():
+        if k < length:
+            v = getattr(m, field)
+            if width is None:
+                values[k] = v
+            else:
+                values[k, :len(v)] = list(v)
+    return values
+
+
+def _loop_span(output_messages: list, last_output) -> float:
+    """The loop's time span (s), from the last copy of y(0) (start-up may re-send it) to the
+    last output y(N); 0 if the bag holds no y(0)."""
+    first_copy = [m for _, m in output_messages if m.step == 0]
+    return (_seconds(last_output.header.stamp) - _seconds(first_copy[-1].header.stamp)
             if first_copy else 0.0)
-    first_status = statuses[min(statuses)] if statuses else None
-    last_status = statuses[max(statuses)] if statuses else None
-    last_state = states[max(states)] if states else None
-    reference = column(statuses, n_out, 'y_desired', ny)
+
+
+def _reference_and_prediction(statuses: dict, commands: dict, n_out: int,
+                              ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """The desired output y_d(k) and the nominal prediction ny(k), both (n_out, ny).
+
+    A tracking detector's status carries y_d(k) and there is no prediction (NaN). A residual
+    detector's status carries ny(k) instead, since (6.1) compares y with ny(k); y_d(k + 1) is
+    then read from the command of step k.
+    """
+    reference = _column(statuses, n_out, 'y_desired', ny)
     nominal_prediction = np.full((n_out, ny), np.nan)
+    first_status = statuses[min(statuses)] if statuses else None
     if first_status is not None and first_status.detector.startswith('residual'):
-        # (6.1) compares y with ny(k): the status carries ny, the commands carry y_d(k+1)
         nominal_prediction = reference
         reference = np.full((n_out, ny), np.nan)
         for k, m in commands.items():
             if k + 1 < n_out and len(m.y_desired) == ny:
                 reference[k + 1] = list(m.y_desired)
+    return reference, nominal_prediction
+
+
+def _diagnosis_arrays(diagnoses: dict, n_out: int) -> dict:
+    """The multiple-model diagnosis per step: status, matched bank model and model scores."""
     names = list(diagnoses[min(diagnoses)].model_names) if diagnoses else []
     return {
-        'status': column(diagnoses, n_out, 'status', dtype=int, fill=0),
+        'status': _column(diagnoses, n_out, 'status', dtype=int, fill=0),
         'matched': [diagnoses[k].matched_model if k in diagnoses else '' for k in range(n_out)],
         'model_names': names,
-        'model_scores': column(diagnoses, n_out, 'model_scores', len(names)),
+        'model_scores': _column(diagnoses, n_out, 'model_scores', len(names)),
         'diagnosed': bool(diagnoses),
-        'nominal_prediction': nominal_prediction,
-        'step': np.arange(n_out),
-        'y': column(outputs, n_out, 'y', ny),
-        'span_s': span,
-        'u': column(commands, n_cmd, 'u', nu),
-        'u_applied': column(outputs, n_out, 'u_applied', nu)[1:],
-        'y_desired': reference,
-        'alarm': column(statuses, n_out, 'alarm', dtype=bool, fill=False),
-        'metric': column(statuses, n_out, 'metric'),
+    }
+
+
+def _detector_arrays(statuses: dict, n_out: int) -> dict:
+    """The detector per step (alarm, metric) and its settings and first alarm."""
+    first_status = statuses[min(statuses)] if statuses else None
+    last_status = statuses[max(statuses)] if statuses else None
+    return {
+        'alarm': _column(statuses, n_out, 'alarm', dtype=bool, fill=False),
+        'metric': _column(statuses, n_out, 'metric'),
         'threshold': float(first_status.threshold) if first_status else math.nan,
         'window': int(first_status.window) if first_status else 0,
         'first_alarm_step': int(last_status.first_alarm_step) if last_status else -1,
-        'compute_time': column(states, n_cmd, 'compute_time'),
-        'regulator_source': column(states, n_cmd, 'source', dtype=int, fill=0),
-        'sliding_surface': column(states, n_cmd, 'sliding_surface', ny),
-        'boundary_layer': column(states, n_cmd, 'boundary_layer', ny),
-        'estimator_output': column(states, n_cmd, 'estimator_output', ny),
-        'estimator_error': column(states, n_cmd, 'estimator_error', ny),
-        'search_iterations': column(states, n_cmd, 'search_iterations', fill=0.0),
-        'inequality_held': column(states, n_cmd, 'inequality_held', dtype=bool, fill=False),
+    }
+
+
+def _regulator_arrays(states: dict, n_cmd: int, ny: int) -> dict:
+    """The regulator per command step: its source, the sliding surface, the failure estimator
+    and the gradient search, and the figures its last state carries."""
+    last_state = states[max(states)] if states else None
+    return {
+        'compute_time': _column(states, n_cmd, 'compute_time'),
+        'regulator_source': _column(states, n_cmd, 'source', dtype=int, fill=0),
+        'sliding_surface': _column(states, n_cmd, 'sliding_surface', ny),
+        'boundary_layer': _column(states, n_cmd, 'boundary_layer', ny),
+        'estimator_output': _column(states, n_cmd, 'estimator_output', ny),
+        'estimator_error': _column(states, n_cmd, 'estimator_error', ny),
+        'search_iterations': _column(states, n_cmd, 'search_iterations', fill=0.0),
+        'inequality_held': _column(states, n_cmd, 'inequality_held', dtype=bool, fill=False),
         'searched': np.array([k in states and states[k].law == 'search' for k in range(n_cmd)],
                              dtype=bool),
         'convergence_step': int(last_state.convergence_step) if last_state else -1,
-        'estimator_restarts': column(states, n_cmd, 'estimator_restarts', dtype=int, fill=0),
+        'estimator_restarts': _column(states, n_cmd, 'estimator_restarts', dtype=int, fill=0),
         'emergency': last_state.emergency_reason if last_state and last_state.emergency else None,
-        'failure_output': column(truths, n_out, 'failure_output', ny),
-        'deadline_misses': int(outputs[last].deadline_misses),
-        'late_ticks': int(outputs[last].late_ticks),
+    }
+
+
+def _plant_counters(last_output) -> dict:
+    """The run's counters the plant (or bridge) carries in its last output."""
+    return {
+        'deadline_misses': int(last_output.deadline_misses),
+        'late_ticks': int(last_output.late_ticks),
         # steps under the safe command; commands of other publishers, or of publishers the
         # graph never named, refused
-        'safe_steps': int(outputs[last].safe_steps),
-        'foreign_commands': int(outputs[last].foreign_commands),
-        'unverified_commands': int(outputs[last].unverified_commands),
-        'recording_gaps': {t: g for t, g in gaps.items() if g},
+        'safe_steps': int(last_output.safe_steps),
+        'foreign_commands': int(last_output.foreign_commands),
+        'unverified_commands': int(last_output.unverified_commands),
     }
 
 
@@ -282,18 +333,38 @@ def table(summary: dict) -> str:
 
 
 def plot_run(arrays: dict, summary: dict, folder: pathlib.Path) -> list[pathlib.Path]:
-    """plots/response.png, control.png, alarm.png; returns the written paths."""
+    """plots/response.png, control.png, alarm.png; returns the written paths.
+
+    With a failure estimator also sliding_surface.png, identification_error.png and
+    estimator.png; with the multiple-model diagnosis also status.png and signatures.png.
+    """
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
-    written = []
-    k = arrays['step']
-    y, yd, u = arrays['y'], arrays['y_desired'], arrays['u']
-    limit = summary['output_limit']
     title = f"{summary['scenario']} ({summary['law']})"
+    written = [_plot_response(arrays, summary, folder, title, plt),
+               _plot_control(arrays, folder, title, plt),
+               _plot_alarm(arrays, summary, folder, title, plt)]
+    if np.any(np.isfinite(arrays['estimator_output'])):
+        # one column per controlled output that has data (both outputs of the MIMO plant)
+        channels = [i for i in range(arrays['estimator_output'].shape[1])
+                    if np.any(np.isfinite(arrays['estimator_output'][:, i]))]
+        written.append(_plot_sliding_surface(arrays, channels, folder, title, plt))
+        written.append(_plot_identification_error(arrays, channels, folder, title, plt))
+        written.append(_plot_estimator(arrays, channels, folder, title, plt))
+    if arrays.get('diagnosed'):
+        written += _plot_diagnosis(arrays, summary, folder, title, plt)
+    return written
 
+
+def _plot_response(arrays: dict, summary: dict, folder: pathlib.Path, title: str,
+                   plt) -> pathlib.Path:
+    """response.png: y(k) (clipped to 10 output limits) against y_d(k), faults marked."""
+    k = arrays['step']
+    y, yd = arrays['y'], arrays['y_desired']
+    limit = summary['output_limit']
     fig, ax = plt.subplots(figsize=(9, 4))
     for i in range(y.shape[1] if y.ndim == 2 else 0):
         ax.plot(k, np.clip(y[:, i], -10 * limit, 10 * limit), lw=1, label=f'y{i + 1}(k)')
@@ -304,15 +375,24 @@ def plot_run(arrays: dict, summary: dict, folder: pathlib.Path) -> list[pathlib.
         ax.axvline(f['T'], color='grey', lw=0.8, ls=':')
     ax.set(xlabel='step k', ylabel='output', title=f'Response vs desired: {title}')
     ax.legend(loc='upper right')
-    written.append(_save(fig, folder / 'response.png'))
+    return _save(fig, folder / 'response.png')
 
+
+def _plot_control(arrays: dict, folder: pathlib.Path, title: str, plt) -> pathlib.Path:
+    """control.png: the control input u(k)."""
+    u = arrays['u']
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for i in range(u.shape[1] if u.ndim == 2 else 0):
         ax.plot(np.arange(len(u)), u[:, i], lw=1, label=f'u{i + 1}(k)')
     ax.set(xlabel='step k', ylabel='control input', title=f'Control input: {title}')
     ax.legend(loc='upper right')
-    written.append(_save(fig, folder / 'control.png'))
+    return _save(fig, folder / 'control.png')
 
+
+def _plot_alarm(arrays: dict, summary: dict, folder: pathlib.Path, title: str,
+                plt) -> pathlib.Path:
+    """alarm.png: the detection metric (log scale) against its threshold, first alarm marked."""
+    k = arrays['step']
     fig, ax = plt.subplots(figsize=(9, 3.5))
     metric = arrays['metric']
     ax.semilogy(k[:len(metric)], np.where(metric > 0, metric, np.nan), lw=1,
@@ -322,49 +402,58 @@ def plot_run(arrays: dict, summary: dict, folder: pathlib.Path) -> list[pathlib.
         ax.axvline(summary['first_alarm_step'], color='r', lw=0.8, ls=':', label='first alarm')
     ax.set(xlabel='step k', ylabel='metric', title=f'Alarm metric vs threshold: {title}')
     ax.legend(loc='lower right')
-    written.append(_save(fig, folder / 'alarm.png'))
+    return _save(fig, folder / 'alarm.png')
 
-    if np.any(np.isfinite(arrays['estimator_output'])):
-        ks = np.arange(len(arrays['sliding_surface']))
-        # one column per controlled output that has data (both outputs of the MIMO plant)
-        channels = [i for i in range(arrays['estimator_output'].shape[1])
-                    if np.any(np.isfinite(arrays['estimator_output'][:, i]))]
-        suffix = len(channels) > 1
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        for i in channels:
-            ax.plot(ks, arrays['sliding_surface'][:, i], lw=0.8,
-                    label=f'S{i + 1}(k)' if suffix else 'S(k)')
-            layer = arrays['boundary_layer'][:, i]
-            if np.any(np.isfinite(layer)):
-                ax.plot(ks, layer, 'r--', lw=0.8, label='+boundary layer')
-                ax.plot(ks, -layer, 'r--', lw=0.8, label='-boundary layer')
-        ax.set(xlabel='step k', ylabel='S (units/s)', title=f'Sliding surface: {title}')
+
+def _plot_sliding_surface(arrays: dict, channels: list[int], folder: pathlib.Path, title: str,
+                          plt) -> pathlib.Path:
+    """sliding_surface.png: S(k) of each output in ``channels``, with its boundary layer."""
+    ks = np.arange(len(arrays['sliding_surface']))
+    suffix = len(channels) > 1
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for i in channels:
+        ax.plot(ks, arrays['sliding_surface'][:, i], lw=0.8,
+                label=f'S{i + 1}(k)' if suffix else 'S(k)')
+        layer = arrays['boundary_layer'][:, i]
+        if np.any(np.isfinite(layer)):
+            ax.plot(ks, layer, 'r--', lw=0.8, label='+boundary layer')
+            ax.plot(ks, -layer, 'r--', lw=0.8, label='-boundary layer')
+    ax.set(xlabel='step k', ylabel='S (units/s)', title=f'Sliding surface: {title}')
+    ax.legend(loc='upper right')
+    return _save(fig, folder / 'sliding_surface.png')
+
+
+def _plot_identification_error(arrays: dict, channels: list[int], folder: pathlib.Path,
+                               title: str, plt) -> pathlib.Path:
+    """identification_error.png: fy - nfy of each output in ``channels``."""
+    ks = np.arange(len(arrays['sliding_surface']))
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for i in channels:
+        ax.plot(ks, arrays['estimator_error'][:, i], lw=0.8, label=f'output {i + 1}')
+    ax.set(xlabel='step k', ylabel='fy - nfy', title=f'Identification error: {title}')
+    ax.legend(loc='upper right')
+    return _save(fig, folder / 'identification_error.png')
+
+
+def _plot_estimator(arrays: dict, channels: list[int], folder: pathlib.Path, title: str,
+                    plt) -> pathlib.Path:
+    """estimator.png: the NN estimate nfy against the true failure output fy, one panel per
+    output in ``channels``."""
+    ks = np.arange(len(arrays['sliding_surface']))
+    suffix = len(channels) > 1
+    fig, axes = plt.subplots(len(channels), 1, figsize=(9, 3.5 * len(channels)),
+                             squeeze=False)
+    truth = arrays['failure_output']
+    for ax, i in zip(axes[:, 0], channels):
+        ax.plot(np.arange(len(truth)), truth[:, i], lw=1,
+                label=f'true failure output fy{i + 1}' if suffix else 'true failure output')
+        # the estimate made at k for the failure term that enters y(k+1)
+        ax.plot(ks + 1, arrays['estimator_output'][:, i], '--', lw=1,
+                label=f'NN estimate nfy{i + 1}' if suffix else 'NN estimate')
+        ax.set(xlabel='step k', ylabel='failure output',
+               title=f'Estimator vs true failure dynamics: {title}')
         ax.legend(loc='upper right')
-        written.append(_save(fig, folder / 'sliding_surface.png'))
-
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        for i in channels:
-            ax.plot(ks, arrays['estimator_error'][:, i], lw=0.8, label=f'output {i + 1}')
-        ax.set(xlabel='step k', ylabel='fy - nfy', title=f'Identification error: {title}')
-        ax.legend(loc='upper right')
-        written.append(_save(fig, folder / 'identification_error.png'))
-
-        fig, axes = plt.subplots(len(channels), 1, figsize=(9, 3.5 * len(channels)),
-                                 squeeze=False)
-        truth = arrays['failure_output']
-        for ax, i in zip(axes[:, 0], channels):
-            ax.plot(np.arange(len(truth)), truth[:, i], lw=1,
-                    label=f'true failure output fy{i + 1}' if suffix else 'true failure output')
-            # the estimate made at k for the failure term that enters y(k+1)
-            ax.plot(ks + 1, arrays['estimator_output'][:, i], '--', lw=1,
-                    label=f'NN estimate nfy{i + 1}' if suffix else 'NN estimate')
-            ax.set(xlabel='step k', ylabel='failure output',
-                   title=f'Estimator vs true failure dynamics: {title}')
-            ax.legend(loc='upper right')
-        written.append(_save(fig, folder / 'estimator.png'))
-    if arrays.get('diagnosed'):
-        written += _plot_diagnosis(arrays, summary, folder, title, plt)
-    return written
+    return _save(fig, folder / 'estimator.png')
 
 
 def _plot_diagnosis(arrays: dict, summary: dict, folder: pathlib.Path, title: str, plt) -> list:
