@@ -15,7 +15,8 @@ import sys
 import time
 
 from fda_core.errors import FdaError, ScenarioError
-from fda_plant.scenario import LAWS, MODES, dump_scenario, load_params_file, load_scenario
+from fda_plant.scenario import (LAWS, MODES, Scenario, dump_scenario, load_params_file,
+                                load_scenario)
 
 from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_ros_params, node_command,
                     node_params, write_params)
@@ -127,7 +128,44 @@ def main(argv=None) -> int:
 
 
 def execute(args: argparse.Namespace) -> int:
+    """Run the scenario ``args`` name through the node graph and write its run folder.
+
+    Returns the exit code: 0, 1 if the run failed or stopped early, 130 if interrupted; a bad
+    scenario, flag or ``--out`` raises :class:`FdaError`.
+    """
     check_dds_profile()
+    scenario, source = load_run_scenario(args)
+    preflight(scenario)
+    run_dir, params_file = write_run_folder(args, scenario, source)
+    bag = run_dir / 'bag'
+    timeout = args.timeout or 60.0 + scenario.steps * max(scenario.period, 0.005) * 4
+    nodes = graph_nodes(diagnosis=scenario.diagnosis.enabled, hardware=args.hardware,
+                        driver=not args.no_driver)
+    pinned, how = _placement(args, scenario, nodes)
+    print(f'[run] {scenario.name}: {scenario.steps} steps, {scenario.mode}, {how}, '
+          f'law {scenario.law}, seed {scenario.seed} -> {run_dir}', flush=True)
+    start = time.monotonic()
+    if args.processes:
+        code = run_processes(params_file, run_dir, timeout, nodes=nodes, affinity=pinned)
+    else:
+        code = run_in_process(params_file, timeout, nodes=nodes)
+    wall = time.monotonic() - start
+    if not (bag / 'metadata.yaml').exists():
+        print(f'error: the run left no finalized bag in {bag}', file=sys.stderr)
+        return code or 1
+    summary = write_results(args, scenario, run_dir, wall)
+    print(table(summary))
+    print(f'[run] wrote {run_dir}')
+    if summary['steps'] < scenario.steps:
+        print(f'[run] stopped early: {summary["steps"]} of {scenario.steps} steps',
+              file=sys.stderr)
+        return code or 1
+    return code
+
+
+def load_run_scenario(args: argparse.Namespace) -> tuple[Scenario, pathlib.Path]:
+    """The scenario ``args`` name with the overrides of the flags and the params file, and the
+    file it was read from; raises :class:`FdaError` for a flag the scenario cannot take."""
     overrides = {k: v for k, v in (('regulator.law', args.law), ('seed', args.seed),
                                    ('steps', args.steps), ('mode', args.mode)) if v is not None}
     if args.no_bank:
@@ -151,7 +189,14 @@ def execute(args: argparse.Namespace) -> int:
         raise ScenarioError(f'--hardware drives a motor: plant.model is '
                             f'{scenario.plant_model!r}, not dc_motor', path=str(source),
                             field='plant.model')
-    preflight(scenario)
+    return scenario, source
+
+
+def write_run_folder(args: argparse.Namespace, scenario: Scenario,
+                     source: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
+    """Create the run folder (``--out`` or runs/<scenario>-<time>) with scenario.yaml (the
+    resolved scenario) and params.yaml (every node's ROS parameters); returns the folder and
+    params.yaml. Raises :class:`FdaError` if the folder holds a bag already."""
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S-%f')
     root = pathlib.Path(os.environ.get('FDA_ROOT', '.'))
     run_dir = pathlib.Path(args.out) if args.out else root / 'runs' / f'{scenario.name}-{stamp}'
@@ -161,25 +206,27 @@ def execute(args: argparse.Namespace) -> int:
     scenario_file = run_dir / 'scenario.yaml'
     scenario_file.write_text(f'# resolved from {source}\n' + dump_scenario(scenario))
     bag = run_dir / 'bag'
-    diagnosis = scenario.diagnosis.enabled
     hardware = None
     if args.hardware:
         hardware = hardware_params(scenario, scenario_file=str(scenario_file.resolve()),
                                    driver=not args.no_driver)
     params = node_params(scenario_file=str(scenario_file.resolve()), bag=str(bag.resolve()),
-                         steps=scenario.steps, mode=scenario.mode, diagnosis=diagnosis,
-                         hardware=hardware)
+                         steps=scenario.steps, mode=scenario.mode,
+                         diagnosis=scenario.diagnosis.enabled, hardware=hardware)
     if args.ros_params:
         params = merge_ros_params(params, args.ros_params)
     params_file = run_dir / 'params.yaml'
     write_params(params_file, params)
-    timeout = args.timeout or 60.0 + scenario.steps * max(scenario.period, 0.005) * 4
+    return run_dir, params_file
+
+
+def _placement(args: argparse.Namespace, scenario: Scenario, nodes) -> tuple[dict | None, str]:
+    """Where the nodes run: the CPUs each process is pinned to (None: not pinned) and the
+    words the start line says it with."""
     how = 'processes' if args.processes else 'in-process'
     if args.hardware:
         driven = 'motor bridge' if args.no_driver else 'motor bridge + simulated driver'
         how += f', hardware mode ({driven})'
-    nodes = graph_nodes(diagnosis=diagnosis, hardware=args.hardware,
-                        driver=not args.no_driver)
     pinned = None
     # auto pins in real time only; a CPU named on the command line pins in lock-step too
     if args.processes and (scenario.mode == 'realtime' or args.cpu_affinity != 'auto'):
@@ -190,20 +237,17 @@ def execute(args: argparse.Namespace) -> int:
         if pinned:
             path = sorted({c for n in nodes if n.command_path for c in pinned[n.name]})
             how += f', command path on CPU {",".join(map(str, path))}'
-    print(f'[run] {scenario.name}: {scenario.steps} steps, {scenario.mode}, {how}, '
-          f'law {scenario.law}, seed {scenario.seed} -> {run_dir}', flush=True)
-    start = time.monotonic()
-    if args.processes:
-        code = run_processes(params_file, run_dir, timeout, nodes=nodes, affinity=pinned)
-    else:
-        code = run_in_process(params_file, timeout, nodes=nodes)
-    wall = time.monotonic() - start
-    if not (bag / 'metadata.yaml').exists():
-        print(f'error: the run left no finalized bag in {bag}', file=sys.stderr)
-        return code or 1
+    return pinned, how
+
+
+def write_results(args: argparse.Namespace, scenario: Scenario, run_dir: pathlib.Path,
+                  wall: float) -> dict:
+    """summary.json and plots/*.png of the finished run in ``run_dir`` (``wall``: its wall
+    time, s); returns the summary."""
+    bag = run_dir / 'bag'
     arrays = run_arrays(bag)
     baseline = None
-    if diagnosis and scenario.diagnosis.use_bank and not args.no_saving:
+    if scenario.diagnosis.enabled and scenario.diagnosis.use_bank and not args.no_saving:
         # the cost the bank saves, against the same scenario with every alarm unanticipated
         baseline = compute_saving(scenario)
     summary = summarize(scenario, arrays, mode=scenario.mode, wall_s=wall,
@@ -213,13 +257,7 @@ def execute(args: argparse.Namespace) -> int:
         if arrays['diagnosed']:
             arrays['signatures'] = replay_signatures(scenario, arrays['y'], arrays['u_applied'])
         plot_run(arrays, summary, run_dir / 'plots')
-    print(table(summary))
-    print(f'[run] wrote {run_dir}')
-    if summary['steps'] < scenario.steps:
-        print(f'[run] stopped early: {summary["steps"]} of {scenario.steps} steps',
-              file=sys.stderr)
-        return code or 1
-    return code
+    return summary
 
 
 def preflight(scenario) -> None:
