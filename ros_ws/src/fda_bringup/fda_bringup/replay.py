@@ -102,7 +102,9 @@ class Replay:
 
 
 def run(args) -> int:
-
+    """Republish the bag's topics into the live graph (lock-step or timed), optionally with the
+    live nodes and the comparison; returns the exit code (0; 1 if stuck, timed out or
+    different from the recording; 130 if interrupted)."""
     check_dds_profile()
     replay = Replay(args.bag, args.topics)
     if replay.note:
@@ -118,66 +120,34 @@ def run(args) -> int:
         nodes.append(node)
         pubs = {t: publisher(node, message_class(replay.types[t]), args.remaps.get(t, t),
                              RELIABLE) for t in replay.topics}
-        answered: dict[str, int] = {t: -1 for t in awaits}
         compared = 'diagnosis/status' if recorded_status else 'diagnosis/fault_status'
         if args.compare and compared not in awaits:
             awaits.append(compared)
-            answered[compared] = -1
-        live: dict[int, object] = {}
-
-        def on_answer(topic):
-            def cb(raw) -> None:
-                k = step_of(raw)
-                answered[topic] = max(answered[topic], k)
-                if args.compare and topic == compared:
-                    live[k] = raw
-            return cb
+        answers = Answers(awaits, compared if args.compare else None)
         if args.lockstep:
             for t in awaits:
-                subscription(node, message_class(_type_of(t)), t, on_answer(t), raw=True)
+                subscription(node, message_class(_type_of(t)), t, answers.callback(t), raw=True)
         if args.live:
             nodes += _live_nodes(args, recorded_status)
         executor = make_executor()
         for n in nodes:
             executor.add_node(n)
-        deadline = time.monotonic() + args.timeout
         # every live consumer must be listening before the first sample (a reliable,
         # transient-local publisher then never loses one)
         wanted = 1 if args.lockstep or args.live else 0
-        while any(p.get_subscription_count() < wanted for p in pubs.values()):
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                print('error: no subscriber for the replayed topics', file=sys.stderr)
-                return 1
-        count = 0
+        if not _await_subscribers(executor, pubs, wanted, time.monotonic() + args.timeout):
+            print('error: no subscriber for the replayed topics', file=sys.stderr)
+            return 1
         if args.lockstep:
-            for k, items in steps:
-                for topic, raw in items:
-                    pubs[topic].publish(raw)
-                    count += 1
-                deadline = time.monotonic() + args.timeout   # per step: answered or stuck
-                while any(answered[t] < k for t in awaits):
-                    executor.spin_once(timeout_sec=0.05)
-                    if time.monotonic() > deadline:
-                        print(f'error: step {k} not answered on {awaits} in time',
-                              file=sys.stderr)
-                        return 1
+            count = _publish_in_lockstep(executor, pubs, steps, answers, awaits, args.timeout)
+            if count is None:
+                return 1
         else:
-            t0 = replay.messages[0][1] if replay.messages else 0
-            start = time.monotonic()
-            for topic, ts, raw in replay.messages:
-                due = start + (ts - t0) * 1e-9 / args.rate
-                while time.monotonic() < due:
-                    executor.spin_once(timeout_sec=max(0.0, min(0.01, due - time.monotonic())))
-                pubs[topic].publish(raw)
-                count += 1
-            end = time.monotonic() + 0.5
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
+            count = _publish_timed(executor, pubs, replay.messages, args.rate)
         print(f'[replay] republished {count} messages of {", ".join(replay.topics)}'
               + (' in lock-step' if args.lockstep else f' at {args.rate:g}x'))
         if args.compare:
-            return _compare(replay, live, compared)
+            return _compare(replay, answers.live, compared)
         return 0
     except KeyboardInterrupt:
         return 130
@@ -185,6 +155,72 @@ def run(args) -> int:
         for n in reversed(nodes):
             n.destroy_node()
         rclpy.try_shutdown()
+
+
+class Answers:
+    """The last step each awaited topic has answered (-1: none yet) and, when a topic is
+    compared, its live messages (raw CDR) by step."""
+
+    def __init__(self, awaits: list[str], compared: str | None) -> None:
+        self.answered: dict[str, int] = {t: -1 for t in awaits}
+        self.compared = compared
+        self.live: dict[int, object] = {}
+
+    def callback(self, topic: str):
+        """The raw-message callback of the subscription to ``topic``."""
+        def cb(raw) -> None:
+            k = step_of(raw)
+            self.answered[topic] = max(self.answered[topic], k)
+            if topic == self.compared:
+                self.live[k] = raw
+        return cb
+
+
+def _await_subscribers(executor, pubs: dict, wanted: int, deadline: float) -> bool:
+    """Spin until every publisher of ``pubs`` has ``wanted`` subscribers; False if the
+    monotonic ``deadline`` (s) passes first."""
+    while any(p.get_subscription_count() < wanted for p in pubs.values()):
+        executor.spin_once(timeout_sec=0.05)
+        if time.monotonic() > deadline:
+            return False
+    return True
+
+
+def _publish_in_lockstep(executor, pubs: dict, steps: list, answers: Answers,
+                         awaits: list[str], timeout: float) -> int | None:
+    """Publish step k (``steps`` of :meth:`Replay.by_step`) once every topic of ``awaits``
+    answered step k-1; the number of messages published, None (after an error line) if a step
+    is not answered within ``timeout`` s."""
+    count = 0
+    for k, items in steps:
+        for topic, raw in items:
+            pubs[topic].publish(raw)
+            count += 1
+        deadline = time.monotonic() + timeout   # per step: answered or stuck
+        while any(answers.answered[t] < k for t in awaits):
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                print(f'error: step {k} not answered on {awaits} in time', file=sys.stderr)
+                return None
+    return count
+
+
+def _publish_timed(executor, pubs: dict, messages: list, rate: float) -> int:
+    """Publish ``messages`` ((topic, stamp ns, raw)) at their recorded pace divided by
+    ``rate``, then spin 0.5 s for the answers; the number of messages published."""
+    count = 0
+    t0 = messages[0][1] if messages else 0
+    start = time.monotonic()
+    for topic, ts, raw in messages:
+        due = start + (ts - t0) * 1e-9 / rate
+        while time.monotonic() < due:
+            executor.spin_once(timeout_sec=max(0.0, min(0.01, due - time.monotonic())))
+        pubs[topic].publish(raw)
+        count += 1
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+    return count
 
 
 def _type_of(topic: str) -> str:
