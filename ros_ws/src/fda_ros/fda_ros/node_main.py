@@ -2,6 +2,7 @@
 deadline."""
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 import signal
@@ -13,6 +14,7 @@ from fda_core.errors import FdaError
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from .executor import make_executor
 from .parameters import check_params_files, params_file_of, params_files, read_params_file
@@ -65,26 +67,15 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
     exit, which tears the DDS participant down too; with ``args`` given (in-process callers)
     it is cleared on return.
     """
-    try:
-        check_dds_profile()
-    except FdaError as err:
-        print(f'error: {err}', file=sys.stderr)
-        return 2
     argv = sys.argv if args is None else list(args)
     try:
+        check_dds_profile()
         for path in params_files(argv):
             read_params_file(path)
+        _init_rclpy(args, last_words)
     except FdaError as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
-    try:
-        if last_words:
-            from rclpy.signals import SignalHandlerOptions
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-            signal.signal(signal.SIGTERM, _interrupt)
-        else:
-            rclpy.init(args=args)
     except _rclpy.RCLError as err:  # e.g. a --params-file rcl cannot parse: it names the file
         print(f'error: {" ".join(str(err).split())}', file=sys.stderr)
         return 2
@@ -93,16 +84,7 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
     try:
         node = factory()
         check_params_files(argv, node)
-        # One executor for the node's life: rclpy.spin_once(node) adds and removes the node on
-        # every call, which costs more than the callbacks of a lock-step step.
-        executor = make_executor(batch_period=batch_period)
-        executor.add_node(node)
-        cpus = sorted(os.sched_getaffinity(0))
-        if len(cpus) < (os.cpu_count() or len(cpus)):   # scripts/run.sh --cpu-affinity
-            node.get_logger().info(f'pinned to CPU {",".join(map(str, cpus))}')
-        freeze_heap()
-        while rclpy.ok() and not getattr(node, 'finished', False):
-            executor.spin_once(timeout_sec=0.1)
+        _spin_until_finished(node, batch_period)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:
@@ -115,22 +97,57 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
         print(f'error: {where}{err}', file=sys.stderr)
         code = 2
     finally:
-        # A second Ctrl-C (the terminal's, then the launcher's) must not cut the cleanup short:
-        # the recorder finalizes its bag here.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        previous = signal.signal(signal.SIGALRM, signal.SIG_DFL)
-        pending = signal.alarm(max(1, int(cleanup_timeout)))
-        try:
+        with _cleanup_deadline(cleanup_timeout, keep_armed=args is None):
             if node is not None:
                 close = getattr(node, 'close', None)
                 if close is not None:
                     close()
                 node.destroy_node()
             rclpy.try_shutdown()
-        finally:
-            if args is not None:   # an in-process caller (tests) gets its own SIGALRM back
-                signal.alarm(0)
-                signal.signal(signal.SIGALRM, previous)
-                if pending:
-                    signal.alarm(pending)
     return code
+
+
+def _init_rclpy(args, last_words: bool) -> None:
+    """rclpy.init(args); with ``last_words``, Python's SIGINT/SIGTERM handlers instead of
+    rclpy's, so that the context outlives the interrupt until ``close()`` has published."""
+    if last_words:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, _interrupt)
+    else:
+        rclpy.init(args=args)
+
+
+def _spin_until_finished(node: Node, batch_period: float) -> None:
+    """Spin ``node`` until it is ``finished`` or the context shuts down."""
+    # One executor for the node's life: rclpy.spin_once(node) adds and removes the node on
+    # every call, which costs more than the callbacks of a lock-step step.
+    executor = make_executor(batch_period=batch_period)
+    executor.add_node(node)
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < (os.cpu_count() or len(cpus)):   # scripts/run.sh --cpu-affinity
+        node.get_logger().info(f'pinned to CPU {",".join(map(str, cpus))}')
+    freeze_heap()
+    while rclpy.ok() and not getattr(node, 'finished', False):
+        executor.spin_once(timeout_sec=0.1)
+
+
+@contextlib.contextmanager
+def _cleanup_deadline(cleanup_timeout: int, *, keep_armed: bool):
+    """The cleanup inside runs with SIGINT ignored and SIGALRM, at its default action, armed
+    ``cleanup_timeout`` s ahead (see :func:`run_node`). ``keep_armed``: the alarm stays armed
+    after the block (a node's own main, through the interpreter's exit); otherwise the caller's
+    SIGALRM handler and pending alarm are restored."""
+    # A second Ctrl-C (the terminal's, then the launcher's) must not cut the cleanup short:
+    # the recorder finalizes its bag here.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    pending = signal.alarm(max(1, int(cleanup_timeout)))
+    try:
+        yield
+    finally:
+        if not keep_armed:   # an in-process caller (tests) gets its own SIGALRM back
+            signal.alarm(0)
+            signal.signal(signal.SIGALRM, previous)
+            if pending:
+                signal.alarm(pending)
