@@ -770,21 +770,14 @@ def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
     rng_train, rng_test, *rng_regions = _rngs(seed, name, 2 + len(c['regions']) + 1)
     torch_seed = int(rng_regions.pop().integers(2 ** 62))
     box = _box(c, len(c['inputs']))
-    n_y = len(c['inputs']) - model.n_outputs
     search = c['search']
     f_net, f_config, f_sha256 = failure if failure is not None else (None, None, None)
     if f_net is not None and f_net.training.get('model_sha256') != model_sha256:
         raise TrainingSpecError(f'{f_net.name} was trained on another {model.name} file; '
                                 'retrain it', field=f'artifacts.{name}.failure_model')
-
-    def dataset(rng, region_box, n):
-        Xc = _uniform(rng, region_box, n)
-        U, ok = search_inputs(model, Xc[:, :n_y], Xc[:, n_y:], margin=float(search['margin']),
-                              iterations=int(search['iterations']),
-                              tolerance=float(search['tolerance']), failure=f_net)
-        return Xc, U, ok
-
-    Xc, U, ok = dataset(rng_train, box, c['samples'])
+    plant = ControllerPlant(model, model_config, len(c['inputs']) - model.n_outputs, search,
+                            f_net, f_config)
+    Xc, U, ok = plant.samples(rng_train, box, c['samples'])
     x_min, x_max = box[:, 0], box[:, 1]
     u_min, u_max = U[ok].min(axis=0), U[ok].max(axis=0)
     weights, biases, info = fit_mlp(_normalize(Xc[ok], x_min, x_max),
@@ -803,45 +796,91 @@ def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
     record['search'].update({'dropped': int(np.sum(~ok)), 'kept': int(np.sum(ok))})
     data = _artifact(name, c, weights, biases, x_min, x_max, u_min, u_max, record)
     ctl = model_from_dict(data, source=name)
-    m_inputs = model_config['inputs']
-    y_cols = [j for j, n in enumerate(m_inputs) if _signal(n)[0] == 'y']
-    u_cols = [j for j, n in enumerate(m_inputs) if _signal(n)[0] == 'u']
-    nn_plant = _through(model, f_net)[0]
+    record.update(_controller_errors(ctl, plant, c, box, (Xc, U, ok), rng_test, rng_regions))
+    record['closed_loop'] = plant.closed_loop_figures(ctl, c['closed_loop'])
+    return data
 
-    def figures(Xs, Us, oks):
-        u_nn = ctl.predict_batch(Xs)
-        Xm = np.empty((len(Xs), len(m_inputs)))
-        Xm[:, y_cols] = Xs[:, :n_y]
-        Xm[:, u_cols] = u_nn
-        plant = evaluate_equations(model_config['equations'], m_inputs, Xm)
-        if f_net is not None:
-            plant = plant + evaluate_equations(f_config['equations'], m_inputs, Xm)
+
+class ControllerPlant:
+    """The plant an NN controller is trained through and checked on.
+
+    The search (:func:`search_inputs`) inverts the NN ``model`` (plus the NN post-failure
+    ``failure`` model for a post-failure controller); the errors are taken both through the
+    equations of the true plant (the nominal equations, plus the failure equations) and through
+    the NN plant. A controller's input rows are [y part (n_y columns), targets y*(k+1)].
+    """
+
+    def __init__(self, model: NnModel, model_config: Mapping[str, Any], n_y: int,
+                 search: Mapping[str, Any], failure: NnModel | None = None,
+                 failure_config: Mapping[str, Any] | None = None) -> None:
+        self.model, self.model_config, self.n_y, self.search = model, model_config, n_y, search
+        self.failure, self.failure_config = failure, failure_config
+        self.m_inputs = model_config['inputs']
+        self.y_cols = [j for j, n in enumerate(self.m_inputs) if _signal(n)[0] == 'y']
+        self.u_cols = [j for j, n in enumerate(self.m_inputs) if _signal(n)[0] == 'u']
+        self.nn_plant = _through(model, failure)[0]
+
+    def samples(self, rng: np.random.Generator, region_box: np.ndarray, n: int):
+        """``n`` controller inputs drawn uniformly in ``region_box`` (n_in, 2), the control
+        inputs the search found for them (n, n_u) and whether it solved each (n,)."""
+        search = self.search
+        Xc = _uniform(rng, region_box, n)
+        U, ok = search_inputs(self.model, Xc[:, :self.n_y], Xc[:, self.n_y:],
+                              margin=float(search['margin']),
+                              iterations=int(search['iterations']),
+                              tolerance=float(search['tolerance']), failure=self.failure)
+        return Xc, U, ok
+
+    def errors(self, controller: NnModel, Xs: np.ndarray, Us: np.ndarray,
+               oks: np.ndarray) -> tuple:
+        """Over the solved samples ``oks``: rmse and max |error| of the controller's u against
+        the searched ``Us``, of the true plant's output under that u against the targets, and
+        of the NN plant's output against the targets (six per-output lists)."""
+        n_y = self.n_y
+        u_nn = controller.predict_batch(Xs)
+        Xm = np.empty((len(Xs), len(self.m_inputs)))
+        Xm[:, self.y_cols] = Xs[:, :n_y]
+        Xm[:, self.u_cols] = u_nn
+        plant = evaluate_equations(self.model_config['equations'], self.m_inputs, Xm)
+        if self.failure is not None:
+            plant = plant + evaluate_equations(self.failure_config['equations'], self.m_inputs,
+                                               Xm)
         u_rmse, u_max = _errors(u_nn[oks], Us[oks])
         t_rmse, t_max = _errors(plant[oks], Xs[oks, n_y:])
-        m_rmse, m_max = _errors(nn_plant(Xm)[oks], Xs[oks, n_y:])
+        m_rmse, m_max = _errors(self.nn_plant(Xm)[oks], Xs[oks, n_y:])
         return u_rmse, u_max, t_rmse, t_max, m_rmse, m_max
 
-    record['train_rmse'], record['train_max_abs'] = figures(Xc, U, ok)[:2]
-    X_test, U_test, ok_test = dataset(rng_test, box, c['test_samples'])
-    (record['test_rmse'], record['test_max_abs'], record['test_target_rmse'],
-     record['test_target_max_abs'], record['test_model_target_rmse'],
-     record['test_model_target_max_abs']) = figures(X_test, U_test, ok_test)
-    record['test_dropped'] = int(np.sum(~ok_test))
-    record['regions'] = []
-    for bound, rng in zip(c['regions'], rng_regions):
-        Xr, Ur, okr = dataset(rng, _region_box(box, float(bound)), c['test_samples'])
-        u_rmse, u_max, t_rmse, t_max, _, _ = figures(Xr, Ur, okr)
-        record['regions'].append({'bound': float(bound), 'rmse': u_rmse, 'max_abs': u_max,
-                                  'target_rmse': t_rmse, 'target_max_abs': t_max})
-    if f_net is None:
-        record['closed_loop'] = closed_loop(ctl, model_config['equations'], c['closed_loop'])
-    else:
+    def closed_loop_figures(self, controller: NnModel, config: Mapping[str, Any]) -> dict:
+        """:func:`closed_loop` of ``controller`` on the true plant's equations."""
+        if self.failure is None:
+            return closed_loop(controller, self.model_config['equations'], config)
         # The true plant under failure: the nominal equations plus the failure equations.
-        plant = [f'({a}) + ({b})' for a, b in zip(model_config['equations'],
-                                                  f_config['equations'])]
-        record['closed_loop'] = closed_loop(ctl, plant, c['closed_loop'])
-        record['closed_loop']['plant'] = plant
-    return data
+        plant = [f'({a}) + ({b})' for a, b in zip(self.model_config['equations'],
+                                                  self.failure_config['equations'])]
+        figures = closed_loop(controller, plant, config)
+        figures['plant'] = plant
+        return figures
+
+
+def _controller_errors(ctl: NnModel, plant: ControllerPlant, c: Mapping[str, Any],
+                       box: np.ndarray, train: tuple, rng_test: np.random.Generator,
+                       rng_regions: Sequence[np.random.Generator]) -> dict:
+    """The error figures of a controller's record: on its training samples ``train`` (Xc, U,
+    ok), on fresh test samples of its box and on those of each of its regions."""
+    figures = {}
+    figures['train_rmse'], figures['train_max_abs'] = plant.errors(ctl, *train)[:2]
+    X_test, U_test, ok_test = plant.samples(rng_test, box, c['test_samples'])
+    (figures['test_rmse'], figures['test_max_abs'], figures['test_target_rmse'],
+     figures['test_target_max_abs'], figures['test_model_target_rmse'],
+     figures['test_model_target_max_abs']) = plant.errors(ctl, X_test, U_test, ok_test)
+    figures['test_dropped'] = int(np.sum(~ok_test))
+    figures['regions'] = []
+    for bound, rng in zip(c['regions'], rng_regions):
+        Xr, Ur, okr = plant.samples(rng, _region_box(box, float(bound)), c['test_samples'])
+        u_rmse, u_max, t_rmse, t_max, _, _ = plant.errors(ctl, Xr, Ur, okr)
+        figures['regions'].append({'bound': float(bound), 'rmse': u_rmse, 'max_abs': u_max,
+                                   'target_rmse': t_rmse, 'target_max_abs': t_max})
+    return figures
 
 
 def _set_torch_state(threads: int):
@@ -887,54 +926,20 @@ def train_artifacts(out_dir=MODELS_DIR, *, spec_path=SPEC_PATH, seed: int | None
         configs = {n: _merge(cfg, overrides) for n, cfg in configs.items()}
         _check_all(configs, f'{spec["path"]} + overrides')
     seed = spec['seed'] if seed is None else int(seed)
-    wanted = list(configs) if not only else list(dict.fromkeys(only))
-    unknown = [n for n in wanted if n not in configs]
-    if unknown:
-        raise TrainingSpecError(f'unknown artifact {unknown[0]!r}; known: '
-                                f'{", ".join(configs)}', path=spec['path'])
+    wanted = _selection(configs, only, spec['path'])
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     search_dirs = [out_dir] + [Path(d) for d in model_dirs]
-    for n in wanted:                    # grows while it is walked: dependencies of dependencies
-        for dep in _dependencies(configs[n]):
-            if (dep not in wanted
-                    and not any((d / f'{dep}.json').is_file() for d in search_dirs)):
-                log(f'[train] {n} needs {dep}, which has no file yet: training it too')
-                wanted.append(dep)
+    _add_dependencies(wanted, configs, search_dirs, log)
     # Dependencies first: KINDS lists nominal models, nominal controllers, post-failure models
     # (of a nominal model) and post-failure controllers (through both).
     order = [n for kind in KINDS for n in wanted if configs[n]['kind'] == kind]
     saved = _set_torch_state(threads)
     results = {}
-
-    def trained(dep):
-        """The NnModel of a dependency and the sha256 of its file."""
-        if dep in results:
-            text = format_model_json(results[dep]['data'])
-            net = model_from_dict(results[dep]['data'], source=dep)
-        else:
-            path = next(d / f'{dep}.json' for d in search_dirs if (d / f'{dep}.json').is_file())
-            text = path.read_text(encoding='utf-8')
-            net = load_model(path, kind=configs[dep]['kind'], layers=configs[dep]['layers'])
-        return net, hashlib.sha256(text.encode('utf-8')).hexdigest()
-
     try:
         for n in order:
-            c = configs[n]
             start = time.perf_counter()
-            if c['kind'] == 'nominal_model':
-                data = train_model(n, c, seed)
-            else:
-                model, sha = trained(c['model'])
-                if c['kind'] == 'post_failure_model':
-                    data = train_post_failure_model(n, c, seed, model, configs[c['model']], sha)
-                else:
-                    failure = None
-                    if c['kind'] == 'post_failure_controller':
-                        f_net, f_sha = trained(c['failure_model'])
-                        failure = (f_net, configs[c['failure_model']], f_sha)
-                    data = train_controller(n, c, seed, model, configs[c['model']], sha,
-                                            failure)
+            data = _train_artifact(n, configs, seed, results, search_dirs)
             seconds = time.perf_counter() - start
             path = out_dir / f'{n}.json'
             _write(path, format_model_json(data))
@@ -945,6 +950,59 @@ def train_artifacts(out_dir=MODELS_DIR, *, spec_path=SPEC_PATH, seed: int | None
         torch.set_num_threads(saved[0])
         torch.use_deterministic_algorithms(saved[1])
     return results
+
+
+def _selection(configs: Mapping[str, dict], only: Sequence[str] | None, where: str) -> list:
+    """The names ``only`` selects (all by default, each once), checked to be artifacts."""
+    wanted = list(configs) if not only else list(dict.fromkeys(only))
+    unknown = [n for n in wanted if n not in configs]
+    if unknown:
+        raise TrainingSpecError(f'unknown artifact {unknown[0]!r}; known: '
+                                f'{", ".join(configs)}', path=where)
+    return wanted
+
+
+def _add_dependencies(wanted: list, configs: Mapping[str, dict], search_dirs: Sequence[Path],
+                      log: Callable[[str], None]) -> None:
+    """Append to ``wanted`` every artifact it is trained through that has no file in
+    ``search_dirs`` yet, the dependencies of those too."""
+    for n in wanted:                    # grows while it is walked: dependencies of dependencies
+        for dep in _dependencies(configs[n]):
+            if (dep not in wanted
+                    and not any((d / f'{dep}.json').is_file() for d in search_dirs)):
+                log(f'[train] {n} needs {dep}, which has no file yet: training it too')
+                wanted.append(dep)
+
+
+def _trained(dep: str, configs: Mapping[str, dict], results: Mapping[str, dict],
+             search_dirs: Sequence[Path]) -> tuple[NnModel, str]:
+    """The NnModel of dependency ``dep`` and the sha256 of its file: the one trained in this
+    call if any, else the first file in ``search_dirs``."""
+    if dep in results:
+        text = format_model_json(results[dep]['data'])
+        net = model_from_dict(results[dep]['data'], source=dep)
+    else:
+        path = next(d / f'{dep}.json' for d in search_dirs if (d / f'{dep}.json').is_file())
+        text = path.read_text(encoding='utf-8')
+        net = load_model(path, kind=configs[dep]['kind'], layers=configs[dep]['layers'])
+    return net, hashlib.sha256(text.encode('utf-8')).hexdigest()
+
+
+def _train_artifact(name: str, configs: Mapping[str, dict], seed: int,
+                    results: Mapping[str, dict], search_dirs: Sequence[Path]) -> dict:
+    """Train artifact ``name`` by its kind, through the dependencies it names (see
+    :func:`_trained`); returns the content of its file."""
+    c = configs[name]
+    if c['kind'] == 'nominal_model':
+        return train_model(name, c, seed)
+    model, sha = _trained(c['model'], configs, results, search_dirs)
+    if c['kind'] == 'post_failure_model':
+        return train_post_failure_model(name, c, seed, model, configs[c['model']], sha)
+    failure = None
+    if c['kind'] == 'post_failure_controller':
+        f_net, f_sha = _trained(c['failure_model'], configs, results, search_dirs)
+        failure = (f_net, configs[c['failure_model']], f_sha)
+    return train_controller(name, c, seed, model, configs[c['model']], sha, failure)
 
 
 def _write(path: Path, text: str) -> None:
