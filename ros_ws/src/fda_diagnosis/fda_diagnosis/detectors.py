@@ -3,6 +3,7 @@ range: the tracking error y_d - y of (3.57), or the residual ny - y of (6.1)."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -21,6 +22,7 @@ class Detection:
     first_alarm_step: int   # -1 while no alarm has fired
     measurement: int = MEASUREMENT_OK  # class of y(k) (fda_plant.sensors MEASUREMENT_*)
     sensor_fault_steps: int = 0        # bad measurements so far (count)
+    error: float = math.nan            # y(k)'s term of the window sum; NaN: left out of it
 
     @property
     def sensor_fault(self) -> bool:
@@ -90,25 +92,36 @@ class TrackingMseDetector:
         of the window and the last decision holds. A residual (6.1) keeps it, since ny(k) is
         predicted from the input the plant really applied."""
         if step < self.start_step:
-            self._last = dataclasses.replace(self._last, step=step)
+            self._last = dataclasses.replace(self._last, step=step, error=math.nan)
             return self._forced(step)
+        measurement, error = self.window_term(y, y_desired, input_held=input_held)
+        if math.isnan(error):
+            return self._hold(step, measurement)
+        return self._take(step, error)
+
+    def window_term(self, y, y_desired, *, input_held: bool = False) -> tuple[int, float]:
+        """(class of y(k), its term of the window sum): the squared (or absolute) error summed
+        over the outputs, inf when not finite; NaN when the sample is left out of the window
+        (a sensor fault, no usable comparison, or a held input of a tracking detector)."""
         if self.output_range is not None:
             measurement = measurement_status(y, self.output_range)
             if measurement == MEASUREMENT_OK and len(y) != len(y_desired):
                 measurement = MEASUREMENT_NON_FINITE  # not a sample of these outputs
             if measurement != MEASUREMENT_OK:
-                return self._hold(step, measurement)
+                return measurement, math.nan
             if not np.all(np.isfinite(np.asarray(y_desired, dtype=float))):
                 # no usable comparison (a nominal prediction still made from a bad sample)
-                return self._hold(step, MEASUREMENT_OK)
+                return MEASUREMENT_OK, math.nan
         if input_held and not self.residual:
-            return self._hold(step, MEASUREMENT_OK)
+            return MEASUREMENT_OK, math.nan
         err = np.asarray(y_desired, dtype=float) - np.asarray(y, dtype=float)
         sq = float(np.abs(err).sum()) if self.absolute else float(np.dot(err, err))
-        if not np.isfinite(sq):
-            sq = float('inf')
+        return MEASUREMENT_OK, sq if math.isfinite(sq) else math.inf
+
+    def _take(self, step: int, error: float) -> Detection:
+        """Step k whose term entered the window: evaluate when due, else hold."""
         # Recomputing the window sum from the deque keeps it exact (no drift of a running sum).
-        self._sq.append(sq)
+        self._sq.append(error)
         self._count += 1
         last = self._last
         full = len(self._sq) == self.window
@@ -120,11 +133,11 @@ class TrackingMseDetector:
             if alarm and first < 0:
                 first = step
             self._last = Detection(step=step, alarm=alarm, metric=metric, first_alarm_step=first,
-                                   sensor_fault_steps=self.sensor_fault_steps)
+                                   sensor_fault_steps=self.sensor_fault_steps, error=error)
         else:
             self._last = Detection(step=step, alarm=last.alarm, metric=last.metric,
                                    first_alarm_step=last.first_alarm_step,
-                                   sensor_fault_steps=self.sensor_fault_steps)
+                                   sensor_fault_steps=self.sensor_fault_steps, error=error)
         return self._forced(step)
 
     def _forced(self, step: int) -> Detection:
@@ -141,7 +154,8 @@ class TrackingMseDetector:
         if measurement != MEASUREMENT_OK:
             self.sensor_fault_steps += 1
         self._last = dataclasses.replace(self._last, step=step, measurement=measurement,
-                                         sensor_fault_steps=self.sensor_fault_steps)
+                                         sensor_fault_steps=self.sensor_fault_steps,
+                                         error=math.nan)
         return self._forced(step)
 
 
@@ -171,3 +185,65 @@ def make_detector(*, kind: str, window: int, threshold: float, evaluate_every: i
                                    absolute=kind.endswith('_abs'), output_range=output_range,
                                    start_step=start_step)
     raise ValueError(f'unknown detector {kind!r}')
+
+
+# -- the same detector over a recorded series, for many settings at once ----------------------
+
+def sequential_sum(values: np.ndarray, ends: np.ndarray, window: int) -> np.ndarray:
+    """sum(values[e - window + 1 : e + 1]) for every e in ``ends``, added in order from the
+    oldest term, as the detector's ``sum(deque)`` does (bit for bit)."""
+    acc = values[ends - window + 1].copy()
+    for j in range(1, window):
+        acc += values[ends - window + 1 + j]
+    return acc
+
+
+if sum([1e16, 1.0, -1e16]) != 0.0:   # pragma: no cover - Python >= 3.12 compensates sum()
+    def sequential_sum(values, ends, window):  # noqa: F811
+        return np.array([sum(values[e - window + 1:e + 1].tolist()) for e in ends])
+
+
+def detector_evaluations(terms, *, window: int, every: int) -> tuple[np.ndarray, np.ndarray]:
+    """The steps at which :class:`TrackingMseDetector` evaluates, and its metric there, over a
+    recorded series of window terms (``Detection.error`` of every step: NaN where the sample
+    was left out). The window fills from the terms that entered it, and the first evaluation
+    is at the first full window, then every ``every`` terms."""
+    terms = np.asarray(terms, dtype=float)
+    entered = np.flatnonzero(~np.isnan(terms))
+    ends = np.arange(window - 1, entered.size, every, dtype=np.int64)
+    if ends.size == 0:
+        return ends, np.zeros(0)
+    return entered[ends], sequential_sum(terms[entered], ends, window) / window
+
+
+def held_alarms(steps, metric, thresholds, at, *,
+                forced_alarm_step: int = -1) -> tuple[np.ndarray, np.ndarray]:
+    """The detector's alarm (len(thresholds), len(at)) and metric (len(at),) at the steps
+    ``at``, from its evaluations (``steps``, ``metric``: :func:`detector_evaluations`): the
+    last evaluation's decision holds; an injected alarm at ``forced_alarm_step`` holds until
+    the next evaluation after it. Metric NaN and no alarm before the first evaluation."""
+    at = np.asarray(at, dtype=np.int64)
+    thresholds = np.asarray(thresholds, dtype=float)
+    last = np.searchsorted(steps, at, side='right') - 1
+    evaluated = last >= 0
+    held = np.full(at.size, np.nan)
+    since = np.full(at.size, -1, dtype=np.int64)
+    held[evaluated] = metric[last[evaluated]]
+    since[evaluated] = steps[last[evaluated]]
+    alarm = held[None, :] > thresholds[:, None]
+    if forced_alarm_step >= 0:
+        alarm |= ((forced_alarm_step <= at) & (forced_alarm_step >= since))[None, :]
+    return alarm, held
+
+
+def first_alarm_steps(steps, metric, thresholds, *, forced_alarm_step: int = -1,
+                      n: int) -> np.ndarray:
+    """``first_alarm_step`` after steps 0 ... n - 1 for every threshold (-1: none)."""
+    above = np.asarray(metric)[None, :] > np.asarray(thresholds, dtype=float)[:, None]
+    first = np.full(above.shape[0], -1, dtype=np.int64)
+    if above.size:
+        hit = above.any(axis=1)
+        first[hit] = np.asarray(steps)[np.argmax(above[hit], axis=1)]
+    if 0 <= forced_alarm_step < n:
+        first = np.where((first < 0) | (first > forced_alarm_step), forced_alarm_step, first)
+    return first
