@@ -6,8 +6,12 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NOMINAL,
-                            STATUS_UNANTICIPATED)
+from fda_core.codes import (MEASUREMENT_OK, STATUS_ANTICIPATED, STATUS_FALSE_ALARM,
+                            STATUS_NOMINAL, STATUS_UNANTICIPATED)
+from fda_core.errors import ExpressionError, FdaError, ScenarioError
+from fda_core.expr import compile_expression
+from fda_core.history import SignalHistory
+from fda_core.nn_models import load_model
 
 
 def status_changes(status, matched) -> list:
@@ -24,6 +28,22 @@ def evaluation_due(step: int, *, window: int, every: int) -> bool:
     """True at the steps a windowed detector evaluates: the first full window (k = omega - 1),
     then every ``every`` steps (chapter VI's (6.1): every omega steps)."""
     return step >= window - 1 and (step - window + 1) % every == 0
+
+
+def evaluation_steps(n: int, window: int, every: int, forced: int = -1) -> np.ndarray:
+    """The steps < n at which :func:`evaluation_due` holds, and the injected alarm's step
+    ``forced`` (if in range): where :class:`DiagnosisCore` decides the status."""
+    steps = np.arange(window - 1, n, every, dtype=np.int64)
+    if 0 <= forced < n:
+        steps = np.union1d(steps, [forced])
+    return steps
+
+
+def signature_errors(residual, signatures) -> np.ndarray:
+    """(r(k) - pf_i(k))^2 of every bank model, inf where not finite: one row of the window of
+    (6.2)."""
+    sq = (residual - np.asarray(signatures, dtype=float)) ** 2
+    return np.where(np.isfinite(sq), sq, np.inf)
 
 
 @dataclass(frozen=True)
@@ -50,8 +70,6 @@ class Signatures:
 
     def __init__(self, entries, n_inputs: int, *, n_outputs: int = 1,
                  bank_path: str = '<bank>') -> None:
-        from fda_core.errors import ExpressionError, FdaError, ScenarioError
-        from fda_core.expr import compile_expression
         self.names = [e.name for e in entries]
         self._models = []
         self.input_expressions = []
@@ -62,7 +80,6 @@ class Signatures:
                 continue
             field_name = f'bank[{i}].signature_model'
             try:
-                from fda_core.nn_models import load_model
                 net = load_model(e.signature_model, kind='post_failure_model')
                 inputs = [compile_expression(name) for name in net.inputs]
             except (OSError, ValueError, FdaError) as err:
@@ -137,8 +154,7 @@ class Diagnoser:
                alarm: bool) -> Diagnosis:
         """Take the residual r(k) = y(k) - ny(k) and the signatures pf_i(k) of step k; decide
         the status when ``evaluate`` (the detector evaluated at k, with ``alarm``)."""
-        sq = (residual - np.asarray(signatures, dtype=float)) ** 2
-        self._sq.append(np.where(np.isfinite(sq), sq, np.inf))
+        self._sq.append(signature_errors(residual, signatures))
         scores = np.sum(self._sq, axis=0) if self._sq else np.zeros(len(self.names))
         if evaluate:
             self._decide(alarm, scores)
@@ -181,6 +197,116 @@ class Diagnoser:
                 self.status, self.matched, self._quiet = STATUS_FALSE_ALARM, '', 0
 
 
+# -- the same status logic over a recorded series, for many settings at once -----------------
+
+def window_scores(rows: np.ndarray, ends: np.ndarray, window: int) -> np.ndarray:
+    """The Diagnoser's ``np.sum(deque, axis=0)`` of the ``window`` rows up to each row index
+    of ``ends`` (>= window - 1), (len(ends), n_models): a gather of the windows, summed in the
+    same order."""
+    out = np.empty((ends.size, rows.shape[1]))
+    block = max(1, 2_000_000 // max(1, window * rows.shape[1]))
+    offsets = np.arange(window) - window + 1
+    for i in range(0, ends.size, block):
+        idx = ends[i:i + block, None] + offsets
+        out[i:i + block] = np.sum(rows[idx], axis=1)
+    return out
+
+
+def alarm_outcomes(rows, pushed, steps, *, window: int, thresholds,
+                   use_bank: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What an alarm at each of ``steps`` decides, for one diagnosis window and thresholds:
+    (under (len(steps), n_models): score under its threshold; status; matched bank index,
+    -1 if none). ``rows`` (n, n_models): :func:`signature_errors` of every step, ``pushed``
+    (n,): the row entered the window (the sample was usable); ``steps`` are pushed steps."""
+    taken = np.flatnonzero(pushed)
+    ends = np.searchsorted(taken, steps)          # row index of each step among the taken
+    m = rows.shape[1]
+    full = ends >= window - 1
+    scores = np.full((steps.size, m), np.inf)
+    if m and full.any():
+        scores[full] = window_scores(np.ascontiguousarray(rows[taken]), ends[full], window)
+    under = scores < np.asarray(thresholds, dtype=float)
+    has = under.any(axis=1) & full & use_bank
+    best = (np.argmin(np.where(under, scores, np.inf), axis=1) if m
+            else np.zeros(steps.size, dtype=np.int64))
+    status = np.where(has, STATUS_ANTICIPATED, STATUS_UNANTICIPATED)
+    return under, status, np.where(has, best, -1)
+
+
+def decide_series(rows, pushed, steps, alarm, *, windows, thresholds, confirm,
+                  use_bank: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """:class:`Diagnoser` over a recorded series for many settings at once: the status and
+    matched bank index (-1: none) at each evaluation step, (n_settings, len(steps)).
+
+    ``rows`` (n, n_models) and ``pushed`` (n,) as in :func:`alarm_outcomes`; ``steps`` the
+    evaluation steps (pushed ones, ascending); ``alarm`` (n_settings, len(steps)) the
+    detector's alarm there; per setting its diagnosis ``windows``, ``thresholds``
+    (n_settings, n_models) and ``confirm`` windows. Bit for bit the Diagnoser's decisions:
+    the same sums in the same order."""
+    rows = np.asarray(rows, dtype=float)
+    steps = np.asarray(steps, dtype=np.int64)
+    thresholds = np.asarray(thresholds, dtype=float).reshape(len(windows), rows.shape[1])
+    use_bank = use_bank and rows.shape[1] > 0
+    pairs: dict = {}
+    for w, t in zip(windows, thresholds):
+        pairs.setdefault((int(w), tuple(t.tolist())), len(pairs))
+    pair = np.array([pairs[(int(w), tuple(t.tolist()))] for w, t in zip(windows, thresholds)],
+                    dtype=np.int64)
+    under = np.zeros((len(pairs), steps.size, max(rows.shape[1], 1)), dtype=bool)
+    on_alarm = np.empty((len(pairs), steps.size), dtype=np.int64)
+    on_alarm_model = np.empty((len(pairs), steps.size), dtype=np.int64)
+    for (w, t), j in pairs.items():
+        u, on_alarm[j], on_alarm_model[j] = alarm_outcomes(
+            rows, pushed, steps, window=w, thresholds=np.array(t), use_bank=use_bank)
+        under[j, :, :u.shape[1]] = u
+    return status_logic(np.asarray(alarm, dtype=bool), pair, under, on_alarm, on_alarm_model,
+                        np.asarray(confirm, dtype=np.int64))
+
+
+def status_logic(alarm, pair, under, on_alarm, on_alarm_model, confirm):
+    """Fig. 6.2 at every evaluation, vectorized over settings (axis 0): the rules of
+    ``Diagnoser.update`` at its evaluations.
+
+    ``alarm`` (g, e) the detector's decisions; ``pair`` (g,) each setting's (diagnosis window,
+    thresholds) pair, indexing ``under`` (p, e, m) (score under its model's threshold),
+    ``on_alarm`` (p, e) and ``on_alarm_model`` (p, e) (the status and model an alarm gives);
+    ``confirm`` (g,) the quiet evaluations that revoke an alarm.
+    """
+    g, e = alarm.shape
+    status = np.empty((g, e), dtype=np.int8)
+    matched = np.empty((g, e), dtype=np.int16)
+    st = np.full(g, STATUS_NOMINAL, dtype=np.int64)
+    mt = np.full(g, -1, dtype=np.int64)
+    quiet = np.zeros(g, dtype=np.int64)
+    for j in range(e):
+        a = alarm[:, j]
+        explains = under[pair, j, np.maximum(mt, 0)]
+        was_fa, was_ant = st == STATUS_FALSE_ALARM, st == STATUS_ANTICIPATED
+        counts = (was_ant & ~explains) | (st == STATUS_UNANTICIPATED)
+        q = np.where(counts, quiet + 1, np.where(was_ant & explains, 0, quiet))
+        flip = counts & (q >= confirm)
+        quiet_st = np.where(was_fa, STATUS_NOMINAL, np.where(flip, STATUS_FALSE_ALARM, st))
+        quiet_mt = np.where(was_fa | flip, -1, mt)
+        st = np.where(a, on_alarm[pair, j], quiet_st)
+        mt = np.where(a, on_alarm_model[pair, j], quiet_mt)
+        quiet = np.where(a | flip, 0, q)
+        status[:, j] = st
+        matched[:, j] = mt
+    return status, matched
+
+
+def held_statuses(steps, status, matched, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The status and matched index of every step 0 ... n - 1, (n_settings, n), from those
+    decided at ``steps``: each holds until the next decision; NOMINAL before the first."""
+    idx = np.searchsorted(steps, np.arange(n), side='right') - 1
+    held = np.full((status.shape[0], n), STATUS_NOMINAL, dtype=np.int8)
+    held_matched = np.full((status.shape[0], n), -1, dtype=np.int16)
+    ok = idx >= 0
+    held[:, ok] = status[:, idx[ok]]
+    held_matched[:, ok] = matched[:, idx[ok]]
+    return held, held_matched
+
+
 class DiagnosisCore:
     """The diagnosis of one run, step by step: the history of y and u, the bank's signatures,
     and the :class:`Diagnoser`; what the diagnosis node and the offline run both call.
@@ -193,11 +319,9 @@ class DiagnosisCore:
     """
 
     def __init__(self, scenario) -> None:
-        from fda_core.history import SignalHistory
         spec = scenario.diagnosis
         model = scenario.model()
         if len(model.controlled_outputs) != 1:
-            from fda_core.errors import ScenarioError
             raise ScenarioError('the post-failure bank diagnoses single-output plants (the '
                                 "text's banks); this plant has "
                                 f'{len(model.controlled_outputs)} controlled outputs',
@@ -224,12 +348,35 @@ class DiagnosisCore:
              usable: bool = True) -> Diagnosis:
         """Take y(k), the applied u(k-1), ny(k) and the detector's alarm of step k.
         ``usable`` False (the detector's sensor fault), or a sample of the wrong shape or not
-        finite: the status holds, and the history keeps y(k-1) in y(k)'s place, so no
-        signature is computed from it."""
+        finite: the status holds (see :meth:`observe`). The status is decided at the steps of
+        the detector's schedule (:func:`evaluation_due`) and at the injected alarm's step."""
+        terms = self.observe(k, y=y, u_previous=u_previous,
+                             nominal_prediction=nominal_prediction, usable=usable)
+        if terms is None:
+            return self.diagnoser.hold(k)
+        due = evaluation_due(k, window=self.window, every=self.every) or \
+            k == self.forced_alarm_step
+        residual, signatures = terms
+        return self.diagnoser.update(k, residual=residual, signatures=signatures, evaluate=due,
+                                     alarm=alarm)
+
+    def take(self, k: int, *, y, u_previous, status) -> Diagnosis:
+        """:meth:`step` after the detection stage: ``status`` is its output of step k, a
+        :class:`fda_diagnosis.stage.StageOutput` or the FaultStatus message carrying it (its
+        ``y_desired``, ``alarm`` and ``measurement``)."""
+        return self.step(k, y=y, u_previous=u_previous, nominal_prediction=status.y_desired,
+                         alarm=status.alarm, usable=status.measurement == MEASUREMENT_OK)
+
+    def observe(self, k: int, *, y, u_previous, nominal_prediction,
+                usable: bool = True) -> tuple[float, np.ndarray] | None:
+        """Push y(k) and u(k-1) into the history; (r(k), pf_i(k)) of a usable sample, else
+        None: the history keeps y(k-1) in y(k)'s place, so no signature is computed from
+        it."""
         y = np.asarray(y, dtype=float)
         u_previous = np.asarray(u_previous, dtype=float)
         nominal_prediction = np.asarray(nominal_prediction, dtype=float)
         last_y, last_u = self.history.y[0], self.history.u[0]
+        self._k = k
         if not (usable and y.shape == last_y.shape and nominal_prediction.shape == last_y.shape
                 and u_previous.shape == last_u.shape and np.all(np.isfinite(y))
                 and np.all(np.isfinite(u_previous))
@@ -237,17 +384,11 @@ class DiagnosisCore:
             self.history.push_input(u_previous if u_previous.shape == last_u.shape
                                     and np.all(np.isfinite(u_previous)) else last_u.copy())
             self.history.push_output(last_y.copy())
-            self._k = k
-            return self.diagnoser.hold(k)
+            return None
         self.history.push_input(u_previous)
         self.history.push_output(y)
         residual = float(y[self.channel]) - float(nominal_prediction[self.channel])
-        signatures = self.signatures.evaluate(self.history.sampler(1), k=k - 1)
-        self._k = k
-        due = evaluation_due(k, window=self.window, every=self.every) or \
-            k == self.forced_alarm_step
-        return self.diagnoser.update(k, residual=residual, signatures=signatures, evaluate=due,
-                                     alarm=alarm)
+        return residual, self.signatures.evaluate(self.history.sampler(1), k=k - 1)
 
     def signature_values(self, k: int | None = None) -> list:
         """pf_i(k) of the last step taken (or of step ``k``), bank order (for plots)."""
