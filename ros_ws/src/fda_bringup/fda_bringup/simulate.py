@@ -3,16 +3,19 @@ same order (plant sample k -> detector -> regulator -> plant). A graph run of th
 the same y and u bit for bit; use this for tuning, tests and batch studies."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
-from fda_core.codes import MEASUREMENT_OK, STATUS_UNANTICIPATED
-from fda_diagnosis.detectors import scenario_detector
+from fda_core.codes import MODE_HELD, STATUS_UNANTICIPATED
 from fda_diagnosis.diagnosis import DiagnosisCore
-from fda_plant.build import make_plant, make_reference
+from fda_diagnosis.stage import DetectionStage
+from fda_plant.build import make_plant
 from fda_plant.loop import PlantLoop
 from fda_plant.scenario import Scenario
-from fda_plant.sensors import measurement_status
-from fda_core.nominal import NominalPredictor
 from fda_regulator.regulator import Regulator
+
+# what simulate() records of the regulator's decision of every step k < N, (N, ny) each
+DECISION_VECTORS = ('estimator_output', 'estimator_error', 'sliding_surface', 'boundary_layer')
 
 
 def simulate(scenario: Scenario) -> dict:
@@ -23,22 +26,56 @@ def simulate(scenario: Scenario) -> dict:
     ``estimator_start_step``, ``compute_time`` (N,) s, ``search_iterations``,
     ``inequality_held``, ``searched``, ``source`` (N,)."""
     loop = PlantLoop(make_plant(scenario), steps=scenario.steps, realtime=False)
-    detector = scenario_detector(scenario)
-    y_desired = make_reference(scenario)
+    stage = DetectionStage(scenario)
     regulator = Regulator(scenario)
-    # chapter VI: the detector compares y with the nominal model's ny(k) (6.1), and the
-    # diagnosis picks the source of every step (Fig. 6.2)
-    residual = scenario.detector_type.startswith('residual')
-    predictor = NominalPredictor(scenario) if residual else None
+    # chapter VI: the diagnosis picks the source of every step (Fig. 6.2)
     diagnosis = DiagnosisCore(scenario) if scenario.diagnosis.enabled else None
-    channels = regulator.controlled
+    channel = stage.channels[0]
     n = scenario.steps
     sample = loop.last_sample
-    ny = sample.y.shape[0]
+    out = _arrays(n, sample.y.shape[0], regulator.model.n_inputs, diagnosis)
+    for k in range(n + 1):
+        out['y'][k] = sample.y
+        out['failure_output'][k] = sample.failure_output
+        out['y_desired'][k] = stage.y_desired[k]
+        # as the detector node does; the plant's own samples are never malformed
+        status = stage.step(k, sample.y, sample.u_applied,
+                            input_held=sample.command_mode == MODE_HELD)
+        detection = status.detection
+        out['sensor_fault'][k] = detection.sensor_fault
+        out['alarm'][k] = detection.alarm
+        out['metric'][k] = detection.metric
+        d = None
+        if diagnosis is not None:
+            d = diagnosis.take(k, y=sample.y, u_previous=sample.u_applied, status=status)
+            out['status'][k], out['matched'][k] = d.status, d.matched
+            out['model_scores'][k] = d.scores
+            out['signatures'][k] = diagnosis.signature_values()
+            out['residual'][k] = sample.y[channel] - status.y_desired[channel]
+        if k == n:
+            break
+        if d is None:
+            decision = regulator.decide(k, sample.y, detection.first_alarm_step >= 0)
+        else:
+            decision = regulator.decide(k, sample.y, detection.alarm, status=d.status,
+                                        matched=d.matched)
+        _record_decision(out, k, decision)
+        sample = loop.on_command(k, decision.u)
+    out['first_alarm_step'] = detection.first_alarm_step
+    out['estimator_start_step'] = regulator.first_estimator_step
+    out['emergency_step'] = regulator.emergency_step
+    out['emergency'] = regulator.emergency_reason or None
+    out['convergence_step'] = (regulator.corrective[0].convergence_step
+                               if regulator.corrective else -1)
+    return out
+
+
+def _arrays(n: int, ny: int, nu: int, diagnosis) -> dict:
+    """The per-step arrays of :func:`simulate`, before the run."""
     out = {key: np.full((n + 1, ny), np.nan) for key in ('y', 'y_desired', 'failure_output')}
-    for key in ('estimator_output', 'estimator_error', 'sliding_surface', 'boundary_layer'):
+    for key in DECISION_VECTORS:
         out[key] = np.full((n, ny), np.nan)
-    out['u'] = np.zeros((n, regulator.model.n_inputs))
+    out['u'] = np.zeros((n, nu))
     out['alarm'] = np.zeros(n + 1, dtype=bool)
     out['metric'] = np.full(n + 1, np.nan)
     out['compute_time'] = np.zeros(n)
@@ -57,58 +94,24 @@ def simulate(scenario: Scenario) -> dict:
     out['model_scores'] = np.full((n + 1, n_bank), np.nan)
     out['signatures'] = np.full((n + 1, n_bank), np.nan)
     out['model_names'] = list(diagnosis.names) if diagnosis else []
-    # the detector sees the controlled outputs only (its node does the same)
-    detection = None
-    for k in range(n + 1):
-        out['y'][k] = sample.y
-        out['failure_output'][k] = sample.failure_output
-        out['y_desired'][k] = y_desired[k]
-        reference = y_desired[k]
-        if predictor is not None:  # as the detector node does
-            usable = measurement_status(sample.y, scenario.output_range) == MEASUREMENT_OK
-            reference = predictor.update(sample.y, sample.u_applied, usable=usable)
-        detection = detector.update(k, sample.y[channels], reference[channels])
-        out['sensor_fault'][k] = detection.sensor_fault
-        out['alarm'][k] = detection.alarm
-        out['metric'][k] = detection.metric
-        status = None
-        if diagnosis is not None:
-            d = diagnosis.step(k, y=sample.y, u_previous=sample.u_applied,
-                               nominal_prediction=reference, alarm=detection.alarm,
-                               usable=not detection.sensor_fault)
-            status, matched = d.status, d.matched
-            out['status'][k], out['matched'][k] = status, matched
-            out['model_scores'][k] = d.scores
-            out['signatures'][k] = diagnosis.signature_values()
-            out['residual'][k] = sample.y[channels[0]] - reference[channels[0]]
-        if k == n:
-            break
-        if status is None:
-            decision = regulator.decide(k, sample.y, detection.first_alarm_step >= 0)
-        else:
-            decision = regulator.decide(k, sample.y, detection.alarm, status=status,
-                                        matched=matched)
-        out['u'][k] = decision.u
-        out['compute_time'][k] = decision.compute_time
-        out['search_iterations'][k] = decision.search_iterations
-        out['inequality_held'][k] = decision.inequality_held
-        out['searched'][k] = decision.law == 'search'
-        out['source'][k] = decision.source
-        out['held'][k] = decision.sensor_fault
-        out['estimator_fallback'][k] = decision.estimator_fallback
-        out['estimator_restarts'][k] = decision.estimator_restarts
-        for key in ('estimator_output', 'estimator_error', 'sliding_surface', 'boundary_layer'):
-            values = getattr(decision, key)
-            if values:
-                out[key][k, :len(values)] = values
-        sample = loop.on_command(k, decision.u)
-    out['first_alarm_step'] = detection.first_alarm_step
-    out['estimator_start_step'] = regulator.first_estimator_step
-    out['emergency_step'] = regulator.emergency_step
-    out['emergency'] = regulator.emergency_reason or None
-    out['convergence_step'] = (regulator.corrective[0].convergence_step
-                               if regulator.corrective else -1)
     return out
+
+
+def _record_decision(out: dict, k: int, decision) -> None:
+    """The regulator's decision of step k into :func:`simulate`'s arrays."""
+    out['u'][k] = decision.u
+    out['compute_time'][k] = decision.compute_time
+    out['search_iterations'][k] = decision.search_iterations
+    out['inequality_held'][k] = decision.inequality_held
+    out['searched'][k] = decision.law == 'search'
+    out['source'][k] = decision.source
+    out['held'][k] = decision.sensor_fault
+    out['estimator_fallback'][k] = decision.estimator_fallback
+    out['estimator_restarts'][k] = decision.estimator_restarts
+    for key in DECISION_VECTORS:
+        values = getattr(decision, key)
+        if values:
+            out[key][k, :len(values)] = values
 
 
 def compute_saving(scenario: Scenario, *, repeats: int = 7) -> dict:
@@ -120,8 +123,8 @@ def compute_saving(scenario: Scenario, *, repeats: int = 7) -> dict:
     bit-identical every time, so step k does the same work in each of ``repeats`` repeats and
     its cost is the least of its timings (load and scheduling only ever add time); and the two
     runs alternate (bank, baseline, baseline, bank, ...), so a slow stretch of a shared machine
-    falls on both alike. Timed one after the other (three runs each) the saving came out -14 %
-    on one machine; alternated, 7 repeats, 0.33-0.40 on a loaded 2-core VM.
+    falls on both alike (timed one after the other, it falls on one of them and can flip the
+    sign of the saving).
 
     Returns the ``summary.json`` keys ``compute_saving_vs_unanticipated`` (1 - with / without,
     every step from the alarm on), ``online_compute_saving_vs_unanticipated`` (the same over
@@ -132,8 +135,6 @@ def compute_saving(scenario: Scenario, *, repeats: int = 7) -> dict:
     regulator, warm-up included), ``step_saving_vs_unanticipated`` (1 - their ratio, exact) and
     ``baseline_bounded``.
     """
-    import dataclasses
-
     baseline = dataclasses.replace(
         scenario, diagnosis=dataclasses.replace(scenario.diagnosis, use_bank=False))
     pair = (scenario, baseline)

@@ -3,53 +3,39 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
-from fda_core.codes import MEASUREMENT_OK
+from diagnostic_msgs.msg import DiagnosticStatus
 from fda_msgs.msg import FaultStatus, PlantOutput
-from fda_plant.build import make_reference
 from fda_plant.scenario import load_scenario
 from fda_ros.ros_common import (SCENARIO, Answer, declare, health_reporter, scenario_path,
                                 publisher, run_node, sample_subscription, stamp)
 from fda_ros.topics import FAULT_STATUS, PLANT_OUTPUT
-from fda_core.nominal import NominalPredictor
 from rclpy.node import Node
 
-from .detectors import measurement_status, scenario_detector
+from .stage import DetectionStage
 
 PARAMS = (SCENARIO,)
 
 
 class DetectorNode(Node):
-    """Thin wrapper of :mod:`fda_diagnosis.detectors`; one status per plant step."""
+    """Thin wrapper of :class:`fda_diagnosis.stage.DetectionStage`; one status per plant
+    step."""
 
     def __init__(self) -> None:
         super().__init__('detector', start_parameter_services=False)
         p = declare(self, PARAMS)
         scenario = load_scenario(scenario_path(p))
-        self.detector = scenario_detector(scenario)
-        self.y_desired = make_reference(scenario)
-        # (6.1) compares y(k) with the nominal model's ny(k) instead of y_d(k)
-        residual = scenario.detector_type.startswith('residual')
-        self.predictor = NominalPredictor(scenario) if residual else None
-        # (3.57) over the controlled outputs (tanks 1 and 2 of the three-tank benchmark)
-        model = scenario.model()
-        self.channels = list(model.controlled_outputs)
-        self.shape = (model.n_outputs, model.n_inputs)
-        self.output_range = scenario.output_range
-        self.steps = scenario.steps
-        self.malformed = 0  # samples of the wrong shape, or with a non-finite u(k-1): dropped
+        self.stage = DetectionStage(scenario)
         self.next_step = 0
         self._msg = FaultStatus()
         self._msg.threshold = scenario.detector_threshold
         self._msg.window = scenario.detector_window
-        self._msg.detector = self.detector.name
+        self._msg.detector = self.stage.detector.name
         self.status_pub = publisher(self, FaultStatus, FAULT_STATUS)
         self._answer = Answer(self.status_pub)
         health_reporter(self, self._health)
         sample_subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
 
     def _health(self) -> tuple:
-        from diagnostic_msgs.msg import DiagnosticStatus
         m = self._msg
         level = DiagnosticStatus.WARN if m.alarm or m.sensor_fault else DiagnosticStatus.OK
         what = 'alarm' if m.alarm else 'healthy'
@@ -58,7 +44,7 @@ class DetectorNode(Node):
         return level, what + f' at step {m.step}', {
             'step': m.step, 'metric': m.metric, 'threshold': m.threshold,
             'first_alarm_step': m.first_alarm_step, 'sensor_fault_steps': m.sensor_fault_steps,
-            'malformed_samples': self.malformed}
+            'malformed_samples': self.stage.malformed}
 
     def on_output(self, msg: PlantOutput, *, received_ns: int | None = None) -> None:
         """Take y(k). ``received_ns``: when DDS received it (system clock, ns), if known."""
@@ -67,40 +53,23 @@ class DetectorNode(Node):
             if msg.step == self.next_step - 1:
                 self._answer.repeat(received_ns)
             return
-        detection, y_desired = self.evaluate(msg.step, msg.y, msg.u_applied,
-                                             input_held=msg.command_mode == PlantOutput.HELD)
-        if detection is None:
+        result = self.stage.step(msg.step, msg.y, msg.u_applied,
+                                 input_held=msg.command_mode == PlantOutput.HELD)
+        if result is None:
             return
         self.next_step = msg.step + 1
+        detection = result.detection
         out = self._msg
         stamp(self, out.header)
         out.step = detection.step
         out.alarm = detection.alarm
         out.first_alarm_step = detection.first_alarm_step
         out.metric = detection.metric
-        out.y_desired = y_desired.tolist()
+        out.y_desired = result.y_desired.tolist()
         out.measurement = detection.measurement
         out.sensor_fault = detection.sensor_fault
         out.sensor_fault_steps = detection.sensor_fault_steps
         self._answer.publish(out)
-
-    def evaluate(self, k: int, y, u_applied, *, input_held: bool = False):
-        """The detection of step k from the sample's y(k) and u(k-1), and the y_d(k) (or ny(k))
-        it compared with; (None, None) for a malformed sample, which is dropped and counted
-        (only a broken publisher sends one: the plant's samples have the plant's shape).
-        ``input_held``: u(k-1) was held over a missed deadline (see the detector's update)."""
-        y = np.asarray(y, dtype=float)
-        u_applied = np.asarray(u_applied, dtype=float)
-        if (y.shape != (self.shape[0],) or u_applied.shape != (self.shape[1],)
-                or not np.all(np.isfinite(u_applied)) or k > self.steps):
-            self.malformed += 1
-            return None, None
-        y_desired = self.y_desired[k]
-        if self.predictor is not None:
-            usable = measurement_status(y, self.output_range) == MEASUREMENT_OK
-            y_desired = self.predictor.update(y, u_applied, usable=usable)
-        return self.detector.update(k, y[self.channels], y_desired[self.channels],
-                                    input_held=input_held), y_desired
 
 
 def main(args=None) -> None:

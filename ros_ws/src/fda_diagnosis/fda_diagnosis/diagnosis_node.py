@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NAMES, STATUS_NOMINAL,
                             STATUS_UNANTICIPATED)
@@ -85,10 +84,7 @@ class DiagnosisNode(Node):
             k = self.next_step
             output, status = self._outputs.pop(k), self._statuses.pop(k)
             previous = self._msg.status
-            d = self.core.step(k, y=np.asarray(output.y), u_previous=np.asarray(output.u_applied),
-                               nominal_prediction=np.asarray(status.y_desired),
-                               alarm=status.alarm,
-                               usable=status.measurement == FaultStatus.MEASUREMENT_OK)
+            d = self.core.take(k, y=output.y, u_previous=output.u_applied, status=status)
             self.next_step = k + 1
             out = self._msg
             stamp(self, out.header)
