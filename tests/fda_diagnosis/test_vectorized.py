@@ -6,10 +6,11 @@ import math
 import pathlib
 
 import numpy as np
-from fda_diagnosis.detectors import (detector_evaluations, first_alarm_steps, held_alarms,
-                                     make_detector)
-from fda_diagnosis.diagnosis import (DiagnosisCore, Diagnoser, decide_series, held_statuses,
-                                     signature_errors)
+from fda_diagnosis.detectors import (TrackingMseDetector, detector_evaluations,
+                                     first_alarm_steps, held_alarms, make_detector,
+                                     sequential_sum)
+from fda_diagnosis.diagnosis import (DiagnosisCore, Diagnoser, decide_series, evaluation_steps,
+                                     held_statuses, signature_errors, window_scores)
 from fda_diagnosis.stage import (DetectionStage, Setting, record_series, replay_series,
                                  step_statuses)
 from fda_plant.scenario import load_scenario
@@ -23,6 +24,26 @@ PROPERTY = settings(max_examples=200, deadline=None, derandomize=True, database=
 # the two forms add the same numbers in the same order: equal, up to this (relative)
 RTOL = 1e-13
 BAD = [math.nan, math.inf, -math.inf]
+
+
+def test_window_sums_are_the_detectors_and_the_diagnosers_bit_for_bit():
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal(3000) * 10.0 ** rng.integers(-6, 1, 3000)
+    for window, every in ((5, 5), (7, 1), (20, 3)):
+        detector = TrackingMseDetector(window=window, threshold=1.0, evaluate_every=every)
+        metrics = [detector.update(k, np.array([v]), np.array([0.0])).metric
+                   for k, v in enumerate(x)]
+        steps = evaluation_steps(x.size, window, every)
+        got = sequential_sum(x * x, steps, window) / window
+        assert np.array_equal(got, np.array(metrics)[steps])
+    for m in (1, 4):
+        sq = rng.random((600, m)) * 10.0 ** rng.integers(-9, 1, (600, 1))
+        diag = Diagnoser(names=[f'm{i}' for i in range(m)], thresholds=[1.0] * m, window=10)
+        scores = [diag.update(k, residual=0.0, signatures=-np.sqrt(row), evaluate=False,
+                              alarm=False).scores for k, row in enumerate(sq)]
+        steps = np.arange(9, 600)
+        want = np.array(scores)[steps]
+        assert np.array_equal(window_scores((0.0 + np.sqrt(sq)) ** 2, steps, 10), want)
 
 
 # -- the detector -----------------------------------------------------------------------------

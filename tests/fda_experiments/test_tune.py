@@ -143,26 +143,6 @@ def test_vectorized_replay_equals_the_sequential_diagnoser_on_recorded_runs(runs
         assert STATUS_ANTICIPATED in checked
 
 
-def test_window_sums_are_the_detectors_and_the_diagnosers_bit_for_bit():
-    rng = np.random.default_rng(7)
-    x = rng.standard_normal(3000) * 10.0 ** rng.integers(-6, 1, 3000)
-    for window, every in ((5, 5), (7, 1), (20, 3)):
-        detector = TrackingMseDetector(window=window, threshold=1.0, evaluate_every=every)
-        metrics = [detector.update(k, np.array([v]), np.array([0.0])).metric
-                   for k, v in enumerate(x)]
-        steps = tune.evaluation_steps(x.size, window, every)
-        got = tune._sequential_sum(x * x, steps, window) / window
-        assert np.array_equal(got, np.array(metrics)[steps])
-    for m in (1, 4):
-        sq = rng.random((600, m)) * 10.0 ** rng.integers(-9, 1, (600, 1))
-        diag = Diagnoser(names=[f'm{i}' for i in range(m)], thresholds=[1.0] * m, window=10)
-        scores = [diag.update(k, residual=0.0, signatures=-np.sqrt(row), evaluate=False,
-                              alarm=False).scores for k, row in enumerate(sq)]
-        steps = np.arange(9, 600)
-        want = np.array(scores)[steps]
-        assert np.array_equal(tune._window_scores((0.0 + np.sqrt(sq)) ** 2, steps, 10), want)
-
-
 def _synthetic(m: int, n: int = 1500, seed: int = 1):
     """A residual that is quiet, noisy, or follows one of ``m`` signatures by turns."""
     rng = np.random.default_rng(seed)
@@ -367,8 +347,8 @@ def test_a_truncated_bag_is_scored_up_to_its_last_complete_chunk(runs, tmp_path,
     mcap = next((cut / 'bag').glob('*.mcap'))
     data = mcap.read_bytes()
     # cut between the two onsets (125, 430), far from both: a bag that ends a few steps after
-    # an onset scores that failure as missed, and tune exits 1 (the run's message count per
-    # step varies a little, so a cut at 60 % of the bytes landed on 426-434)
+    # an onset scores that failure as missed, and tune exits 1; the bytes per step vary a
+    # little from run to run, so the cut keeps a wide margin to either onset
     mcap.write_bytes(data[:int(len(data) * 0.45)])
     messages, _, note = read_raw(cut)
     assert 0 < len(messages) and 'recovered' in note

@@ -5,13 +5,14 @@
 
 Each BAG is a run folder of scripts/run.sh, its bag/ folder or the .mcap file; the run folder's
 scenario.yaml gives the nominal model and the post-failure bank. Once per bag, from the recorded
-y(k) and the applied u(k-1) of plant/output: ny(k) recomputed with the nominal model
-(NominalPredictor, the detector node's own core), the residual r(k) = y(k) - ny(k) and the bank's
-signatures pf_i(k) (replay_signatures). Then, for every grid point, the windowed MSE detector
-(6.1) and the status logic of Fig. 6.2 (the Diagnoser's) replayed over the recorded data,
-vectorized over evaluation steps and grid points, on all cores. This is open-loop scoring: the
-recorded y and u stay what the recorded setting made them, while in a run the regulator follows
-the status. Re-run the chosen setting (params.yaml) with scripts/run.sh --params to confirm it.
+y(k) and the applied u(k-1) of plant/output: ny(k) recomputed with the nominal model, the
+residual r(k) = y(k) - ny(k) and the bank's signatures pf_i(k), by the nodes' own cores
+(DetectionStage, DiagnosisCore). Then, for every grid point, the windowed MSE detector (6.1) and
+the status logic of Fig. 6.2 replayed over the recorded data by their vectorized forms
+(fda_diagnosis.stage.replay_series), over evaluation steps and grid points, on all cores. This
+is open-loop scoring: the recorded y and u stay what the recorded setting made them, while in a
+run the regulator follows the status. Re-run the chosen setting (params.yaml) with
+scripts/run.sh --params to confirm it.
 
 Scores per grid point, over all bags: mean and max detection delay (first alarm at or after
 each onset T, minus T), missed detections (no alarm from T to the next onset or the end), false
@@ -49,9 +50,11 @@ import sys
 import time
 
 import numpy as np
-from fda_core.codes import (STATUS_ANTICIPATED, STATUS_FALSE_ALARM, STATUS_NOMINAL,
-                            STATUS_UNANTICIPATED)
+import yaml
+from fda_core.codes import STATUS_ANTICIPATED, STATUS_NOMINAL
 from fda_core.errors import FdaError
+from fda_diagnosis.stage import Series, Setting, record_series, replay_series, step_statuses
+from fda_plant.scenario import load_scenario
 from fda_ros.topics import DIAGNOSIS_STATUS, GROUND_TRUTH, PLANT_OUTPUT
 
 # Grid keys: dotted scenario field -> (type, Setting attribute).
@@ -160,18 +163,6 @@ def expand_grid(specs) -> tuple[list, list]:
     return keys, [dict(zip(keys, combo)) for combo in itertools.product(*lists)]
 
 
-@dataclasses.dataclass(frozen=True)
-class Setting:
-    """One detector + diagnosis setting as it applies to one bag."""
-
-    det_threshold: float
-    det_window: int
-    det_every: int
-    diag_window: int
-    diag_threshold: float   # NaN: every bank model keeps its own threshold
-    confirm: int
-
-
 def setting_for(point: dict, defaults: Setting) -> Setting:
     """A grid point on top of a bag's own setting. ``detector.evaluate_every`` not in the grid
     follows a gridded ``detector.window`` (chapter VI's (6.1): every omega_f steps)."""
@@ -197,9 +188,11 @@ def params_of(point: dict) -> dict:
 class Recording:
     """What the scorer needs of one recorded run; none of it depends on the grid.
 
-    ``det_sq`` (n,) is the detector's squared error of each step ((ny - y)^2 summed over the
-    controlled outputs, inf where not finite); ``diag_sq`` (n, n_models) the diagnoser's
-    (r - pf_i)^2 (inf where not finite); ``onsets`` and ``bank_models`` the ground truth.
+    ``det_sq`` (n,) is the detector's window term of each step ((ny - y)^2 summed over the
+    controlled outputs, inf where not finite, NaN where the sample was left out of the window);
+    ``diag_sq`` (n, n_models) the diagnoser's (r - pf_i)^2 (inf where not finite) and
+    ``pushed`` (n,) whether the diagnosis took that step's sample (None: every step);
+    ``onsets`` and ``bank_models`` the ground truth.
     """
 
     label: str
@@ -219,10 +212,19 @@ class Recording:
     recorded_matched: list | None = None
     own_thresholds: bool = False   # the bank file gives some models their own threshold
     diagnosis_threshold: float = 5e-6   # the scenario's diagnosis.threshold
+    pushed: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
         return int(self.det_sq.shape[0])
+
+    @property
+    def series(self) -> Series:
+        """The recording as :func:`fda_diagnosis.stage.replay_series` takes it."""
+        pushed = np.ones(self.steps, dtype=bool) if self.pushed is None else self.pushed
+        return Series(terms=self.det_sq, rows=self.diag_sq, pushed=pushed,
+                      bank_thresholds=self.bank_thresholds, use_bank=self.use_bank,
+                      forced_alarm_step=self.forced_alarm_step, names=self.names)
 
 
 def scenario_setting(scenario) -> Setting:
@@ -236,8 +238,9 @@ def scenario_setting(scenario) -> Setting:
 
 def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
             bank_models=(), truth_source: str = '') -> Recording:
-    """The grid-independent part of scoring one run: ny(k), the squared errors of the detector
-    and of the diagnoser, and the signatures, exactly as the nodes compute them.
+    """The grid-independent part of scoring one run: the window terms of the detector and of
+    the diagnoser (:func:`fda_diagnosis.stage.record_series`), exactly as the nodes compute
+    them.
 
     Parameters
     ----------
@@ -254,41 +257,24 @@ def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
     truth_source : str
         Where the ground truth came from, for the report.
     """
-    from fda_diagnosis.diagnosis import DiagnosisCore, replay_signatures
-    from fda_core.nominal import NominalPredictor
     if scenario.detector_type != 'residual_mse':
         raise TuneError(f'{label}: the run\'s detector is {scenario.detector_type}; tuning '
                         'replays the residual detector (6.1) of chapter VI (residual_mse)')
-    y = np.asarray(y, dtype=float)
-    u_previous = np.asarray(u_previous, dtype=float)
-    n = y.shape[0]
-    predictor = NominalPredictor(scenario)
-    model = scenario.model()
-    channels = list(model.controlled_outputs)
-    ny = np.empty_like(y)
-    det_sq = np.empty(n)
-    for k in range(n):   # the detector node's own computation, step by step
-        ny[k] = predictor.update(y[k], u_previous[k])
-        err = ny[k][channels] - y[k][channels]
-        sq = float(np.dot(err, err))
-        det_sq[k] = sq if math.isfinite(sq) else math.inf
-    core = DiagnosisCore(scenario)
-    names = list(core.names)
-    signatures = replay_signatures(scenario, y, u_previous[1:])
-    residual = y[:, core.channel] - ny[:, core.channel]
-    diag_sq = (residual[:, None] - signatures) ** 2
-    diag_sq = np.where(np.isfinite(diag_sq), diag_sq, np.inf)
-    thresholds = np.array([e.threshold for e in scenario.diagnosis.bank], dtype=float)
+    try:
+        series = record_series(scenario, y, u_previous)
+    except ValueError as err:
+        raise TuneError(f'{label}: {err}') from err
+    n, names = series.steps, series.names
+    thresholds = series.bank_thresholds
     keep = [i for i, t in enumerate(onsets) if int(t) < n]
     notes = []
     if len(keep) < len(onsets):
         notes.append(f'{len(onsets) - len(keep)} failure(s) after the last recorded step '
                      'left out')
     return Recording(
-        label=label, det_sq=det_sq, diag_sq=np.ascontiguousarray(diag_sq), names=names,
-        bank_thresholds=thresholds.reshape(len(names)),
-        use_bank=bool(scenario.diagnosis.use_bank and names),
-        forced_alarm_step=int(scenario.forced_alarm_step), defaults=scenario_setting(scenario),
+        label=label, det_sq=series.terms, diag_sq=series.rows, pushed=series.pushed,
+        names=names, bank_thresholds=thresholds, use_bank=series.use_bank,
+        forced_alarm_step=series.forced_alarm_step, defaults=scenario_setting(scenario),
         onsets=np.array([int(onsets[i]) for i in keep], dtype=np.int64),
         failure_names=[failure_names[i] for i in keep],
         bank_models=[bank_models[i] for i in keep], truth_source=truth_source, notes=notes,
@@ -325,7 +311,6 @@ def load_recording(arg: str) -> Recording:
 
 
 def _load_recording(arg: str) -> Recording:
-    from fda_plant.scenario import load_scenario
     source, run_dir = resolve_bag(arg)
     topics, note = read_topics(source)
     outputs = _by_step(topics.get(PLANT_OUTPUT, []))
@@ -413,159 +398,11 @@ def read_topics(path: pathlib.Path) -> tuple[dict, str]:
 
 # -- the vectorized replay --------------------------------------------------------------------
 
-def _sequential_sum(values: np.ndarray, ends: np.ndarray, window: int) -> np.ndarray:
-    """sum(values[e - window + 1 : e + 1]) for every e in ``ends``, added in order from the
-    oldest sample, as the detector's ``sum(deque)`` does (bit for bit)."""
-    acc = values[ends - window + 1].copy()
-    for j in range(1, window):
-        acc += values[ends - window + 1 + j]
-    return acc
-
-
-if sum([1e16, 1.0, -1e16]) != 0.0:   # pragma: no cover - Python >= 3.12 compensates sum()
-    def _sequential_sum(values, ends, window):  # noqa: F811
-        return np.array([sum(values[e - window + 1:e + 1].tolist()) for e in ends])
-
-
-def _window_scores(diag_sq: np.ndarray, ends: np.ndarray, window: int) -> np.ndarray:
-    """The Diagnoser's ``np.sum(deque, axis=0)`` of the last ``window`` rows at every step of
-    ``ends`` (>= window - 1): a gather of the windows, summed in the same order."""
-    out = np.empty((ends.size, diag_sq.shape[1]))
-    block = max(1, 2_000_000 // max(1, window * diag_sq.shape[1]))
-    offsets = np.arange(window) - window + 1
-    for i in range(0, ends.size, block):
-        idx = ends[i:i + block, None] + offsets
-        out[i:i + block] = np.sum(diag_sq[idx], axis=1)
-    return out
-
-
-@dataclasses.dataclass
-class Replay:
-    """Decisions of a group of grid points sharing a detector schedule, at its evaluations."""
-
-    points: np.ndarray     # indices into the settings list
-    steps: np.ndarray      # (n_eval,) evaluation steps
-    alarm: np.ndarray      # (n_points, n_eval) bool
-    status: np.ndarray     # (n_points, n_eval) int8, held until the next evaluation
-    matched: np.ndarray    # (n_points, n_eval) int16: bank index while ANTICIPATED, else -1
-
-
-def evaluation_steps(n: int, window: int, every: int, forced: int = -1) -> np.ndarray:
-    """Steps < n at which the detector evaluates (and the status is decided)."""
-    steps = np.arange(window - 1, n, every, dtype=np.int64)
-    if 0 <= forced < n:
-        steps = np.union1d(steps, [forced])
-    return steps
-
-
 def replay(rec: Recording, settings) -> list:
-    """Detector and Diagnoser decisions of every setting over one recording.
-
-    The windowed MSE (6.1) and the signature scores (6.2) are computed once per window at the
-    evaluation steps; the status logic of Fig. 6.2 then steps through the evaluations with
-    numpy state arrays over all settings of a detector schedule. It reproduces
-    :class:`fda_diagnosis.detectors.TrackingMseDetector` and
-    :class:`fda_diagnosis.diagnosis.Diagnoser` bit for bit (same sums in the same order).
-
-    Returns
-    -------
-    list of :class:`Replay`, one per detector schedule (window, evaluation period).
-    """
-    settings = list(settings)
-    n, m = rec.steps, len(rec.names)
-    groups: dict = {}
-    for i, s in enumerate(settings):
-        groups.setdefault((s.det_window, s.det_every), []).append(i)
-    out = []
-    for (window, every), members in groups.items():
-        members = np.array(members)
-        steps = evaluation_steps(n, window, every, rec.forced_alarm_step)
-        due = steps >= window - 1
-        due &= (steps - window + 1) % every == 0
-        metric = np.full(steps.size, np.nan)
-        if due.any():
-            metric[due] = _sequential_sum(rec.det_sq, steps[due], window) / window
-        thr = np.array([settings[i].det_threshold for i in members])
-        alarm = metric[None, :] > thr[:, None]
-        alarm[:, steps == rec.forced_alarm_step] = True
-        # signature scores per diagnosis window, at the evaluations with a full window
-        windows = sorted({settings[i].diag_window for i in members})
-        scores = np.full((len(windows), steps.size, m), np.inf)
-        full = np.zeros((len(windows), steps.size), dtype=bool)
-        for j, w in enumerate(windows):
-            full[j] = steps >= w - 1
-            if m and full[j].any():
-                scores[j, full[j]] = _window_scores(rec.diag_sq, steps[full[j]], w)
-        # the matching depends on the diagnosis window and thresholds only: once per pair
-
-        def key(i):      # NaN (each model its own threshold) as None: NaN != NaN
-            t = settings[i].diag_threshold
-            return settings[i].diag_window, None if math.isnan(t) else t
-        pairs: dict = {}
-        for i in members:
-            pairs.setdefault(key(i), len(pairs))
-        pair = np.array([pairs[key(i)] for i in members])
-        under = np.zeros((len(pairs), steps.size, max(m, 1)), dtype=bool)
-        on_alarm = np.full((len(pairs), steps.size), STATUS_UNANTICIPATED, dtype=np.int64)
-        on_alarm_model = np.full((len(pairs), steps.size), -1, dtype=np.int64)
-        for (w, threshold), u in pairs.items():
-            if not m:
-                continue
-            j = windows.index(w)
-            limit = rec.bank_thresholds if threshold is None else np.full(m, threshold)
-            under[u] = scores[j] < limit
-            has = under[u].any(axis=1) & full[j] & rec.use_bank
-            best = np.argmin(np.where(under[u], scores[j], np.inf), axis=1)
-            on_alarm[u] = np.where(has, STATUS_ANTICIPATED, STATUS_UNANTICIPATED)
-            on_alarm_model[u] = np.where(has, best, -1)
-        confirm = np.array([settings[i].confirm for i in members])
-        status, matched = _status_logic(alarm, pair, under, on_alarm, on_alarm_model, confirm)
-        out.append(Replay(points=members, steps=steps, alarm=alarm, status=status,
-                          matched=matched))
-    return out
-
-
-def _status_logic(alarm, pair, under, on_alarm, on_alarm_model, confirm):
-    """Fig. 6.2 at every evaluation, vectorized over settings (axis 0); mirrors
-    ``Diagnoser._decide``.
-
-    ``alarm`` (g, e) the detector's decisions; ``pair`` (g,) each setting's (diagnosis window,
-    thresholds) pair, indexing ``under`` (p, e, m) (score under its model's threshold),
-    ``on_alarm`` (p, e) and ``on_alarm_model`` (p, e) (the status and model an alarm gives);
-    ``confirm`` (g,) the quiet evaluations that revoke an alarm.
-    """
-    g, e = alarm.shape
-    status = np.empty((g, e), dtype=np.int8)
-    matched = np.empty((g, e), dtype=np.int16)
-    st = np.full(g, STATUS_NOMINAL, dtype=np.int64)
-    mt = np.full(g, -1, dtype=np.int64)
-    quiet = np.zeros(g, dtype=np.int64)
-    for j in range(e):
-        a = alarm[:, j]
-        explains = under[pair, j, np.maximum(mt, 0)]
-        was_fa, was_ant = st == STATUS_FALSE_ALARM, st == STATUS_ANTICIPATED
-        counts = (was_ant & ~explains) | (st == STATUS_UNANTICIPATED)
-        q = np.where(counts, quiet + 1, np.where(was_ant & explains, 0, quiet))
-        flip = counts & (q >= confirm)
-        quiet_st = np.where(was_fa, STATUS_NOMINAL, np.where(flip, STATUS_FALSE_ALARM, st))
-        quiet_mt = np.where(was_fa | flip, -1, mt)
-        st = np.where(a, on_alarm[pair, j], quiet_st)
-        mt = np.where(a, on_alarm_model[pair, j], quiet_mt)
-        quiet = np.where(a | flip, 0, q)
-        status[:, j] = st
-        matched[:, j] = mt
-    return status, matched
-
-
-def step_statuses(result: Replay, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The held status and matched index of every step 0 ... n - 1, (points, n)."""
-    idx = np.searchsorted(result.steps, np.arange(n), side='right') - 1
-    status = np.full((result.status.shape[0], n), STATUS_NOMINAL, dtype=np.int8)
-    matched = np.full((result.status.shape[0], n), -1, dtype=np.int16)
-    ok = idx >= 0
-    status[:, ok] = result.status[:, idx[ok]]
-    matched[:, ok] = result.matched[:, idx[ok]]
-    return status, matched
+    """Detection and diagnosis decisions of every setting over one recording
+    (:func:`fda_diagnosis.stage.replay_series`): list of
+    :class:`fda_diagnosis.stage.Replay`, one per detector schedule."""
+    return replay_series(rec.series, settings)
 
 
 # -- scores -----------------------------------------------------------------------------------
@@ -866,7 +703,6 @@ def plot_tradeoff(path: pathlib.Path, rows: list, front: list, chosen: int) -> N
 
 
 def write_params(path: pathlib.Path, params: dict, *, bags: list, why: str) -> None:
-    import yaml
     clean = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in params.items()}
     body = yaml.safe_dump(clean, sort_keys=False, default_flow_style=False) if clean else '{}\n'
     path.write_text('# chosen by scripts/tune.sh (open-loop replay) on:\n'
