@@ -39,6 +39,8 @@ def test_the_digest_covers_the_regulator_the_scenarios_and_the_models():
     # never run by the report
     assert f'{src}/fda_experiments/fda_experiments/bench.py' not in sources
     assert 'scenarios/s4_1_1_1_abrupt.yaml' in names
+    assert f'{src}/fda_experiments/fda_experiments/claims/chapter4.yaml' in names
+    assert f'{src}/fda_experiments/fda_experiments/reproduction_claims.py' in sources
     assert 'scenarios/banks/case1_6_3.yaml' in names
     assert f'{src}/fda_core/fda_core/networks/case3_nominal_model.json' in names
 

@@ -5,8 +5,11 @@ the text shows, measures the marker the text states (detection step, divergence 
 recognition delay, cost saving, "bounded", ...), judges it, regenerates the run's figures with
 the plotting of ``scripts/run.sh`` and writes a Markdown report with one row per check. Chapter
 V runs on the simulated motor and dynamometer, lock-step (its real-time hardware-mode graph is
-``scripts/run.sh --hardware``, timed by ``scripts/bench.sh motor``). The report records the
-digest of the code, scenarios and models it was generated from (``reproduction_inputs``);
+``scripts/run.sh --hardware``, timed by ``scripts/bench.sh motor``). The rows are data: each
+chapter's claims file (``fda_experiments/claims/chapter4.yaml`` ..., read by
+``reproduction_claims``) gives a row's scenario, law, the text's claim and its criterion, a
+check of :data:`CHECKS` below with its parameters. The report records the digest of the code,
+claims, scenarios and models it was generated from (``reproduction_inputs``);
 ``tests/fda_experiments/test_reproduction_current.py`` fails once the committed one is stale.
 
     scripts/reproduce.sh                  # full: docs/reproduction.md, docs/reproduction/<id>/
@@ -43,13 +46,20 @@ import time
 from typing import Callable
 
 import numpy as np
-from fda_core.codes import (SOURCE_POST_FAILURE, STATUS_ANTICIPATED, STATUS_FALSE_ALARM,
-                            STATUS_NOMINAL, STATUS_UNANTICIPATED)
-from fda_plant.scenario import Scenario, load_scenario
-
-from .reproduction_inputs import inputs_digest
+from fda_bringup.run import execute as execute_run
+from fda_bringup.run import parse_args as parse_run_args
 from fda_bringup.run import resolve_scenario
 from fda_bringup.simulate import compute_saving, simulate
+from fda_bringup.summary import plot_run, run_arrays, summarize
+from fda_core.codes import (SOURCE_POST_FAILURE, STATUS_ANTICIPATED, STATUS_FALSE_ALARM,
+                            STATUS_NOMINAL, STATUS_UNANTICIPATED)
+from fda_diagnosis.diagnosis import replay_signatures, status_changes
+from fda_plant.motor import STOPPED_RPM, stopped
+from fda_plant.scenario import Scenario, dump_scenario, load_scenario
+from fda_ros.domain import claim_ros_domain
+
+from .reproduction_claims import Experiment, load_claims
+from .reproduction_inputs import inputs_digest
 
 PASS, FAIL, DEVIATION = 'pass', 'fail', 'known deviation'
 STATUS = {STATUS_NOMINAL: 'NOMINAL', STATUS_ANTICIPATED: 'ANTICIPATED',
@@ -77,56 +87,6 @@ class Verdict:
 
     measured: str
     status: str
-
-
-@dataclasses.dataclass(frozen=True)
-class Experiment:
-    """One row of the report: a scenario under a law, the text's claim and its check.
-
-    Attributes
-    ----------
-    id : str
-        Unique name; the row's figures go to ``<out>/<id>/``.
-    title : str
-        What is checked, in a few words.
-    section : str
-        Section of the text.
-    figures : str
-        The text's figures of the experiment.
-    scenario : str
-        Scenario name (``scenarios/<name>.yaml``).
-    law : str or None
-        ``regulator.law`` override; None keeps the scenario's.
-    claim : str
-        The text's claim, quoted.
-    check : callable
-        ``check(ctx, experiment) -> Verdict``: measures from the runs of ``ctx`` and judges.
-    quick : bool
-        Part of the ``--quick`` subset.
-    quick_steps : int or None
-        Run length under ``--quick`` (shorter where the claim allows).
-    plot_from : str or None
-        Id of the row whose figures show this row's run (the same run): no figures of its own.
-    show : tuple of str
-        With ``plot_from``: the figures (file stems) to link; empty links them all.
-    note : str
-        Why a known deviation is one, or what a failure means; printed under the table when
-        the row does not pass.
-    """
-
-    id: str
-    title: str
-    section: str
-    figures: str
-    scenario: str
-    law: str | None
-    claim: str
-    check: Callable[['Context', 'Experiment'], Verdict]
-    quick: bool = False
-    quick_steps: int | None = None
-    plot_from: str | None = None
-    show: tuple = ()
-    note: str = ''
 
 
 class Context:
@@ -212,22 +172,19 @@ def graph_run(scenario: Scenario, overrides: dict | None = None) -> dict:
         ``run_arrays`` of the recorded bag plus the ``simulate()`` names the checks read:
         ``source``, ``estimator_start_step``, ``residual`` and ``signatures``.
     """
-    from fda_bringup.run import execute, parse_args
-    from fda_bringup.summary import run_arrays
     with tempfile.TemporaryDirectory(prefix='fda-reproduce-') as tmp:
         folder = pathlib.Path(tmp) / 'run'
         argv = ['--scenario', scenario.path, '--out', str(folder), '--in-process',
                 '--no-plots', '--law', scenario.law, '--seed', str(scenario.seed),
                 '--steps', str(scenario.steps)]
         if overrides:
-            from fda_plant.scenario import dump_scenario
             resolved = pathlib.Path(tmp) / 'scenario.yaml'
             resolved.write_text(dump_scenario(scenario))
             argv[1] = str(resolved)
         log = pathlib.Path(tmp) / 'graph.log'
         with open(log, 'w') as handle, _stderr_to(handle), \
                 contextlib.redirect_stdout(io.StringIO()):
-            code = execute(parse_args(argv))  # the nodes' log lines go to the log file
+            code = execute_run(parse_run_args(argv))  # the nodes' log lines go to the log file
         if code != 0:
             tail = ' / '.join(log.read_text(errors='replace').splitlines()[-5:])
             raise RuntimeError(f'graph run of {scenario.name} exited with {code}: {tail}')
@@ -238,7 +195,6 @@ def graph_run(scenario: Scenario, overrides: dict | None = None) -> dict:
     out['estimator_start_step'] = int(started[0]) if started.size else -1
     out['residual'] = arrays['y'][:, 0] - arrays['nominal_prediction'][:, 0]
     if arrays['diagnosed']:
-        from fda_diagnosis.diagnosis import replay_signatures
         out['signatures'] = replay_signatures(scenario, arrays['y'], arrays['u_applied'])
     return out
 
@@ -263,7 +219,6 @@ _DOMAIN_LOCK = None
 def _claim_domain() -> None:
     """Worker initializer of ``--graph --jobs N``: a ROS_DOMAIN_ID of this process's own."""
     global _DOMAIN_LOCK
-    from fda_ros.domain import claim_ros_domain
     domain, _DOMAIN_LOCK = claim_ros_domain()   # held for the life of the worker
     os.environ['ROS_DOMAIN_ID'] = str(domain)
 
@@ -326,7 +281,6 @@ def write_figures(scenario: Scenario, out: dict, folder: pathlib.Path, *,
     list of pathlib.Path
         The written files.
     """
-    from fda_bringup.summary import plot_run, summarize
     arrays = plot_arrays(scenario, out)
     summary = summarize(scenario, arrays, mode=mode, wall_s=0.0, bag='')
     if folder.exists():
@@ -339,7 +293,7 @@ def write_figures(scenario: Scenario, out: dict, folder: pathlib.Path, *,
 
 def _shrink_png(path: pathlib.Path) -> None:
     """Re-encode a plot with a 64-colour palette: a quarter of the size, the same lines."""
-    try:
+    try:   # Pillow is optional: without it a plot stays as matplotlib wrote it
         from PIL import Image
     except ImportError:
         return
@@ -405,7 +359,6 @@ def _seeds(ctx: Context) -> str:
 
 def _timeline(out: dict) -> list[tuple[int, int, str]]:
     """(step, status, matched model) at every change of the diagnosed status."""
-    from fda_diagnosis.diagnosis import status_changes
     return status_changes(out['status'], out['matched'])
 
 
@@ -419,90 +372,104 @@ def _result(ok: bool) -> str:
 
 # -- checks ------------------------------------------------------------------------------------
 
-def diverges(low: int, high: int):
+CHECKS: dict[str, Callable[..., Verdict]] = {}
+
+
+def criterion(check: Callable[..., Verdict]) -> Callable[..., Verdict]:
+    """Register ``check`` under its name, the name a claims file's ``criterion`` gives.
+
+    A check is ``check(ctx, experiment, **parameters) -> Verdict``: it measures the runs of
+    ``ctx`` for the row ``experiment`` and judges them. Its parameters are keyword-only and
+    annotated: the claims loader checks a file's values against them.
+    """
+    CHECKS[check.__name__] = check
+    return check
+
+
+@criterion
+def diverges(ctx: Context, exp: Experiment, *, low: int, high: int) -> Verdict:
     """Nominal control only: |y| leaves the output limit between steps ``low`` and ``high``."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        k = _first_unbounded(out, s)
-        if k is None:
-            return Verdict(f'bounded (|y| < {s.output_limit:g} throughout; band {low}{DASH}'
-                           f'{high})', FAIL)
-        return Verdict(f'|y| >= {s.output_limit:g} from step {k} (band {low}{DASH}{high})',
-                       _result(low <= k <= high))
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    k = _first_unbounded(out, s)
+    if k is None:
+        return Verdict(f'bounded (|y| < {s.output_limit:g} throughout; band {low}{DASH}'
+                       f'{high})', FAIL)
+    return Verdict(f'|y| >= {s.output_limit:g} from step {k} (band {low}{DASH}{high})',
+                   _result(low <= k <= high))
 
 
-def degrades_after_fault(min_rms: float):
+@criterion
+def degrades_after_fault(ctx: Context, exp: Experiment, *, min_rms: float) -> Verdict:
     """Nominal control only: exact tracking before the first fault, RMS >= ``min_rms`` after."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        first = _first_fault(s)
-        before = float(np.max(np.abs(out['y_desired'] - out['y'])[:first + 1]))
-        after = _rms(out, s)
-        ok = before < 1e-6 and after >= min_rms
-        return Verdict(f'max error up to step {first}: {before:.1g}; RMS error after the fault '
-                       f'{after:.3f} (needs < 1e-6 and >= {min_rms:g})', _result(ok))
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    first = _first_fault(s)
+    before = float(np.max(np.abs(out['y_desired'] - out['y'])[:first + 1]))
+    after = _rms(out, s)
+    ok = before < 1e-6 and after >= min_rms
+    return Verdict(f'max error up to step {first}: {before:.1g}; RMS error after the fault '
+                   f'{after:.3f} (needs < 1e-6 and >= {min_rms:g})', _result(ok))
 
 
-def beats_nominal(factor: float, *, better_than: str | None = None):
+@criterion
+def beats_nominal(ctx: Context, exp: Experiment, *, factor: float,
+                  better_than: str | None = None) -> Verdict:
     """Over the seeds: bounded, RMS after the first fault <= ``factor`` x nominal control's
     (or nominal control unbounded), and below law ``better_than``'s on every seed."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        got, base, other, ok = [], [], [], True
-        for seed in ctx.seeds:
-            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            sn, nominal = ctx.run(exp.scenario, law='nominal', seed=seed)
-            rms = _rms(out, s)
-            got.append(rms)
-            ok &= _bounded(out, s)
-            if _bounded(nominal, sn):
-                base.append(_rms(nominal, sn))
-                ok &= rms <= factor * base[-1]
-            if better_than:
-                so, o = ctx.run(exp.scenario, law=better_than, seed=seed)
-                other.append(_rms(o, so))
-                ok &= rms < other[-1]
-        reference = (f'nominal {_span(base)}' if base else 'nominal unbounded')
-        text = (f'RMS error after the first fault {_span(got)} ({_seeds(ctx)}), bounded; '
-                f'{reference} (needs <= {factor:g} x nominal')
+    got, base, other, ok = [], [], [], True
+    for seed in ctx.seeds:
+        s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+        sn, nominal = ctx.run(exp.scenario, law='nominal', seed=seed)
+        rms = _rms(out, s)
+        got.append(rms)
+        ok &= _bounded(out, s)
+        if _bounded(nominal, sn):
+            base.append(_rms(nominal, sn))
+            ok &= rms <= factor * base[-1]
         if better_than:
-            text += f' and below {better_than} {_span(other)} on every seed'
-        return Verdict(text + ')', _result(ok))
-    return check
+            so, o = ctx.run(exp.scenario, law=better_than, seed=seed)
+            other.append(_rms(o, so))
+            ok &= rms < other[-1]
+    reference = (f'nominal {_span(base)}' if base else 'nominal unbounded')
+    text = (f'RMS error after the first fault {_span(got)} ({_seeds(ctx)}), bounded; '
+            f'{reference} (needs <= {factor:g} x nominal')
+    if better_than:
+        text += f' and below {better_than} {_span(other)} on every seed'
+    return Verdict(text + ')', _result(ok))
 
 
-def bounded_over_seeds(*, max_rms: float | None = None, noise_free: str | None = None):
+@criterion
+def bounded_over_seeds(ctx: Context, exp: Experiment, *, max_rms: float | None = None,
+                       noise_free: str | None = None) -> Verdict:
     """Bounded on every seed; RMS after the first fault below ``max_rms``; with
     ``noise_free``, the RMS above that noise-free scenario's (same law, same seed)."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        got, clean, ok, bounded = [], [], True, 0
-        for seed in ctx.seeds:
-            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            rms = _rms(out, s)
-            got.append(rms)
-            bounded += _bounded(out, s)
-            if max_rms is not None:
-                ok &= rms < max_rms
-            if noise_free:
-                sc, o = ctx.run(noise_free, law=exp.law, seed=seed)
-                clean.append(_rms(o, sc))
-                ok &= rms > clean[-1]
-        n = len(ctx.seeds)
-        ok &= bounded == n
-        text = f'bounded on {bounded} of {n} seeds; RMS error after the first fault {_span(got)}'
-        needs = []
+    got, clean, ok, bounded = [], [], True, 0
+    for seed in ctx.seeds:
+        s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+        rms = _rms(out, s)
+        got.append(rms)
+        bounded += _bounded(out, s)
         if max_rms is not None:
-            needs.append(f'< {max_rms:g}')
+            ok &= rms < max_rms
         if noise_free:
-            text += f'; noise-free `{noise_free}` {_span(clean)}'
-            needs.append('above the noise-free RMS on every seed')
-        return Verdict(text + (f' (needs {" and ".join(needs)})' if needs else ''),
-                       _result(ok))
-    return check
+            sc, o = ctx.run(noise_free, law=exp.law, seed=seed)
+            clean.append(_rms(o, sc))
+            ok &= rms > clean[-1]
+    n = len(ctx.seeds)
+    ok &= bounded == n
+    text = f'bounded on {bounded} of {n} seeds; RMS error after the first fault {_span(got)}'
+    needs = []
+    if max_rms is not None:
+        needs.append(f'< {max_rms:g}')
+    if noise_free:
+        text += f'; noise-free `{noise_free}` {_span(clean)}'
+        needs.append('above the noise-free RMS on every seed')
+    return Verdict(text + (f' (needs {" and ".join(needs)})' if needs else ''),
+                   _result(ok))
 
 
-def tracks_where_nominal_diverges(fraction: float = 0.2, *, held_deviation: bool = False):
+@criterion
+def tracks_where_nominal_diverges(ctx: Context, exp: Experiment, *, fraction: float,
+                                  held_deviation: bool = False) -> Verdict:
     """Cases 3-4 where nominal control goes unbounded, "driven back to the desired trajectory":
     nominal control unbounded (its RMS error is no yardstick then), the regulator bounded on
     every seed with an RMS error after the first fault <= ``fraction`` x the RMS of y_d over
@@ -514,172 +481,166 @@ def tracks_where_nominal_diverges(fraction: float = 0.2, *, held_deviation: bool
     search's starting point already met (3.8)/(3.9) on at least 90 % of the steps after the
     alarm: the search then never ran, and the error left is the estimator's and the reaching
     condition's, not the search's (the row prints that share)."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        got, ok, bounded, held = [], True, 0, []
-        sn, nominal = ctx.run(exp.scenario, law='nominal')
-        first = _first_fault(sn)
-        yd = nominal['y_desired'][first + 1:]
-        reference = math.sqrt(float(np.mean(np.sum(yd ** 2, axis=1))))
-        for seed in ctx.seeds:
-            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            got.append(_rms(out, s))
-            bounded += _bounded(out, s)
-            alarm = max(int(out['first_alarm_step']), 0)
-            held.append(float(np.mean(out['search_iterations'][alarm:] == 0)))
-        n = len(ctx.seeds)
-        k = _first_unbounded(nominal, sn)
-        ok &= bounded == n and k is not None
-        base = (f'nominal control unbounded from step {k}' if k is not None
-                else 'nominal control bounded (needs unbounded)')
-        text = (f'{base}; bounded on {bounded} of {n} seeds, RMS error after the first fault '
-                f'{_span(got)} = {_span([g / reference for g in got], ".2f")} x the RMS of y_d '
-                f'({reference:.3f}) (needs <= {fraction:g} x); the search\'s start met '
-                f'(3.8)/(3.9) on {_span([100 * h for h in held], ".0f")} % of the steps after '
-                'the alarm')
-        if ok and max(got) <= fraction * reference:
-            return Verdict(text, PASS)
-        return Verdict(text, DEVIATION if ok and held_deviation and min(held) >= 0.9 else FAIL)
-    return check
+    got, ok, bounded, held = [], True, 0, []
+    sn, nominal = ctx.run(exp.scenario, law='nominal')
+    first = _first_fault(sn)
+    yd = nominal['y_desired'][first + 1:]
+    reference = math.sqrt(float(np.mean(np.sum(yd ** 2, axis=1))))
+    for seed in ctx.seeds:
+        s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+        got.append(_rms(out, s))
+        bounded += _bounded(out, s)
+        alarm = max(int(out['first_alarm_step']), 0)
+        held.append(float(np.mean(out['search_iterations'][alarm:] == 0)))
+    n = len(ctx.seeds)
+    k = _first_unbounded(nominal, sn)
+    ok &= bounded == n and k is not None
+    base = (f'nominal control unbounded from step {k}' if k is not None
+            else 'nominal control bounded (needs unbounded)')
+    text = (f'{base}; bounded on {bounded} of {n} seeds, RMS error after the first fault '
+            f'{_span(got)} = {_span([g / reference for g in got], ".2f")} x the RMS of y_d '
+            f'({reference:.3f}) (needs <= {fraction:g} x); the search\'s start met '
+            f'(3.8)/(3.9) on {_span([100 * h for h in held], ".0f")} % of the steps after '
+            'the alarm')
+    if ok and max(got) <= fraction * reference:
+        return Verdict(text, PASS)
+    return Verdict(text, DEVIATION if ok and held_deviation and min(held) >= 0.9 else FAIL)
 
 
-def alarm_step(text_step: int):
+@criterion
+def alarm_step(ctx: Context, exp: Experiment, *, text_step: int) -> Verdict:
     """The first alarm against the text's step (+/- 2). Known deviation: after the onset but
-    earlier than the text's step, for the cause DETECTOR_NOTE states (the detector (3.57) read
-    as a sliding window evaluated every step, with the text's lambda = 1e-5, flags earlier;
-    no window alignment gives the text's steps with that lambda). Later than the text's step,
-    before the onset, or no alarm: fail."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        alarm, onset = out['first_alarm_step'], _first_fault(s)
-        text = f'first alarm at step {alarm} (failure onset {onset}; text {text_step})'
-        if alarm >= 0 and abs(alarm - text_step) <= 2:
-            return Verdict(text, PASS)
-        if onset < alarm < text_step - 2:
-            return Verdict(f'{text}; {text_step - alarm} steps earlier than the text, '
-                           f'{alarm - onset} after the onset', DEVIATION)
-        return Verdict(text + '; not between the onset and the text\'s step', FAIL)
-    return check
+    earlier than the text's step, for the cause the shared note ``detector`` of
+    ``claims/chapter4.yaml`` states (the detector (3.57) read as a sliding window evaluated
+    every step, with the text's lambda = 1e-5, flags earlier; no window alignment gives the
+    text's steps with that lambda). Later than the text's step, before the onset, or no
+    alarm: fail."""
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    alarm, onset = out['first_alarm_step'], _first_fault(s)
+    text = f'first alarm at step {alarm} (failure onset {onset}; text {text_step})'
+    if alarm >= 0 and abs(alarm - text_step) <= 2:
+        return Verdict(text, PASS)
+    if onset < alarm < text_step - 2:
+        return Verdict(f'{text}; {text_step - alarm} steps earlier than the text, '
+                       f'{alarm - onset} after the onset', DEVIATION)
+    return Verdict(text + '; not between the onset and the text\'s step', FAIL)
 
 
-def incipient_settling(text_step: int, text_alpha: float):
+@criterion
+def incipient_settling(ctx: Context, exp: Experiment, *, text_step: int,
+                       text_alpha: float) -> Verdict:
     """Section 4.1.1.2: the step where the scenario's incipient profile beta(k) (the plant's
     own, ``FailureSpec.time_profile``) first reaches 99 % of its final value, against the
     text's "keep changing ... until" step (+/- 10 %). Known deviation when the text's own
     numbers disagree: the alpha its step implies, ln(100) / (step - origin), is more than 10 %
     off the alpha it prints (``text_alpha``), and the scenario keeps the printed one."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s = ctx.scenario(exp.scenario, law=exp.law)
-        f = next(f for f in s.failures if f.profile == 'incipient')
-        beta = f.time_profile()
-        settled = next((k for k in range(f.onset, s.steps + 1) if beta(k) >= 0.99), None)
-        origin = f.onset if f.origin is None else f.origin
-        implied = math.log(100.0) / (text_step - origin)
-        text = (f'the scenario\'s profile (alpha = {f.alpha:g}) reaches 99 % at step {settled} '
-                f'(text {text_step}, which implies alpha = {implied:.2g}; the text prints '
-                f'{text_alpha:g})')
-        if settled is not None and abs(settled - text_step) <= 0.1 * text_step:
-            return Verdict(text, PASS)
-        known = abs(implied / text_alpha - 1.0) > 0.1 and f.alpha == text_alpha
-        return Verdict(text, DEVIATION if known else FAIL)
-    return check
+    s = ctx.scenario(exp.scenario, law=exp.law)
+    f = next(f for f in s.failures if f.profile == 'incipient')
+    beta = f.time_profile()
+    settled = next((k for k in range(f.onset, s.steps + 1) if beta(k) >= 0.99), None)
+    origin = f.onset if f.origin is None else f.origin
+    implied = math.log(100.0) / (text_step - origin)
+    text = (f'the scenario\'s profile (alpha = {f.alpha:g}) reaches 99 % at step {settled} '
+            f'(text {text_step}, which implies alpha = {implied:.2g}; the text prints '
+            f'{text_alpha:g})')
+    if settled is not None and abs(settled - text_step) <= 0.1 * text_step:
+        return Verdict(text, PASS)
+    known = abs(implied / text_alpha - 1.0) > 0.1 and f.alpha == text_alpha
+    return Verdict(text, DEVIATION if known else FAIL)
 
 
-def convergence_step(text_step: int, text_alarm: int):
+@criterion
+def convergence_step(ctx: Context, exp: Experiment, *, text_step: int, text_alarm: int) -> Verdict:
     """Section 4.1.1.1: T_c, when the learning criterion (3.56) first holds, against the text's
     step (+/- 10) on every seed. Known deviation: after our alarm but before the text's T_c on
     every seed; the cause is in the row's note (Omega compares two windows' summed squared
     identification errors, not their size, and ours starts from the earlier alarm)."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        steps, alarms = [], []
-        for seed in ctx.seeds:
-            _, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            steps.append(out['convergence_step'])
-            alarms.append(out['first_alarm_step'])
-        delays = _span([k - a for k, a in zip(steps, alarms)], 'd')
-        text = (f'T_c at step {_span(steps, "d")} ({_seeds(ctx)}), {delays} steps after the '
-                f'alarm at {_span(alarms, "d")} (text {text_step}, {text_step - text_alarm} after '
-                f'its alarm at {text_alarm})')
-        if all(abs(k - text_step) <= 10 for k in steps):
-            return Verdict(text, PASS)
-        earlier = all(a < k < text_step - 10 for k, a in zip(steps, alarms))
-        return Verdict(text + ('; earlier than the text on every seed' if earlier else ''),
-                       DEVIATION if earlier else FAIL)
-    return check
+    steps, alarms = [], []
+    for seed in ctx.seeds:
+        _, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+        steps.append(out['convergence_step'])
+        alarms.append(out['first_alarm_step'])
+    delays = _span([k - a for k, a in zip(steps, alarms)], 'd')
+    text = (f'T_c at step {_span(steps, "d")} ({_seeds(ctx)}), {delays} steps after the '
+            f'alarm at {_span(alarms, "d")} (text {text_step}, {text_step - text_alarm} after '
+            f'its alarm at {text_alarm})')
+    if all(abs(k - text_step) <= 10 for k in steps):
+        return Verdict(text, PASS)
+    earlier = all(a < k < text_step - 10 for k, a in zip(steps, alarms))
+    return Verdict(text + ('; earlier than the text on every seed' if earlier else ''),
+                   DEVIATION if earlier else FAIL)
 
 
-def tanks_drop():
+@criterion
+def tanks_drop(ctx: Context, exp: Experiment) -> Verdict:
     """Section 4.1.3, nominal: tanks 1 and 2 end (last 50 steps) below their initial level."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        initial = np.asarray(s.y_initial[0], dtype=float)[:2]
-        end = out['y'][-50:, :2].mean(axis=0)
-        return Verdict(f'tanks 1, 2 over the last 50 steps: {end[0]:.3f}, {end[1]:.3f} m '
-                       f'(initial {initial[0]:g}, {initial[1]:g} m; needs below)',
-                       _result(bool(np.all(end < initial))))
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    initial = np.asarray(s.y_initial[0], dtype=float)[:2]
+    end = out['y'][-50:, :2].mean(axis=0)
+    return Verdict(f'tanks 1, 2 over the last 50 steps: {end[0]:.3f}, {end[1]:.3f} m '
+                   f'(initial {initial[0]:g}, {initial[1]:g} m; needs below)',
+                   _result(bool(np.all(end < initial))))
 
 
-def tanks_held(tolerance: float = 0.01):
+@criterion
+def tanks_held(ctx: Context, exp: Experiment, *, tolerance: float) -> Verdict:
     """Section 4.1.3, regulated: tanks 1 and 2 at their reference (last 50 steps), pumps
     within limits, no emergency, on every seed."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        ends, targets, ok = [], [], True
-        for seed in ctx.seeds:
-            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            end = out['y'][-50:, :2].mean(axis=0)
-            target = out['y_desired'][-50:, :2].mean(axis=0)
-            ends.extend(end.tolist())
-            targets.extend(target.tolist())
-            low, high = s.u_limits
-            ok &= bool(np.all(np.abs(end - target) <= tolerance))
-            ok &= bool(low <= out['u'].min() and out['u'].max() <= high)
-            ok &= out['emergency'] is None
-        levels = _span(ends, '.4f')
-        return Verdict(f'tanks 1, 2 over the last 50 steps {levels} m ({_seeds(ctx)}; '
-                       f'reference {_span(targets, ".4g")} m +/- {tolerance:g}), pumps within '
-                       'limits',
-                       _result(ok))
-    return check
+    ends, targets, ok = [], [], True
+    for seed in ctx.seeds:
+        s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+        end = out['y'][-50:, :2].mean(axis=0)
+        target = out['y_desired'][-50:, :2].mean(axis=0)
+        ends.extend(end.tolist())
+        targets.extend(target.tolist())
+        low, high = s.u_limits
+        ok &= bool(np.all(np.abs(end - target) <= tolerance))
+        ok &= bool(low <= out['u'].min() and out['u'].max() <= high)
+        ok &= out['emergency'] is None
+    levels = _span(ends, '.4f')
+    return Verdict(f'tanks 1, 2 over the last 50 steps {levels} m ({_seeds(ctx)}; '
+                   f'reference {_span(targets, ".4g")} m +/- {tolerance:g}), pumps within '
+                   'limits',
+                   _result(ok))
 
 
-def false_alarm(max_rms: float, *, searched: bool = False):
+@criterion
+def false_alarm(ctx: Context, exp: Experiment, *, max_rms: float,
+                searched: bool = False) -> Verdict:
     """Sections 4.1.4 / 4.4.4: the forced alarm starts the on-line estimator at that step,
     and the RMS error after it stays below ``max_rms`` on every seed."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        got, ok = [], True
-        for seed in ctx.seeds:
-            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            forced = s.forced_alarm_step
-            ok &= out['first_alarm_step'] == forced and _estimator_start(out) == forced
-            if searched:
-                ok &= bool(np.any(out['searched']))
-            got.append(_rms(out, s, start=forced))
-            ok &= got[-1] < max_rms
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        return Verdict(f'alarm forced at {s.forced_alarm_step}: estimator learning from step '
-                       f'{_estimator_start(out)}, regulator in control from '
-                       f'{_regulator_start(out)}; RMS error after the alarm {_span(got)} '
-                       f'({_seeds(ctx)}; needs < {max_rms:g})', _result(ok))
-    return check
+    got, ok = [], True
+    for seed in ctx.seeds:
+        s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+        forced = s.forced_alarm_step
+        ok &= out['first_alarm_step'] == forced and _estimator_start(out) == forced
+        if searched:
+            ok &= bool(np.any(out['searched']))
+        got.append(_rms(out, s, start=forced))
+        ok &= got[-1] < max_rms
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    return Verdict(f'alarm forced at {s.forced_alarm_step}: estimator learning from step '
+                   f'{_estimator_start(out)}, regulator in control from '
+                   f'{_regulator_start(out)}; RMS error after the alarm {_span(got)} '
+                   f'({_seeds(ctx)}; needs < {max_rms:g})', _result(ok))
 
 
-def search_after_window(text_step: int):
+@criterion
+def search_after_window(ctx: Context, exp: Experiment, *, text_step: int) -> Verdict:
     """Section 4.2.1, 10-sample window: detected almost at once; the search starts once the
     window is full (within 3 steps of the text's); controlled through the second fault."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        alarm, onset = out['first_alarm_step'], _first_fault(s)
-        searched = np.flatnonzero(out['searched'])
-        start = int(searched[0]) if searched.size else None
-        warmup = s.estimator.warmup or s.estimator.window
-        bounded = sum(_bounded(ctx.run(exp.scenario, law=exp.law, seed=k)[1], s)
-                      for k in ctx.seeds)
-        ok = (0 <= alarm - onset <= 2 and start is not None and start - alarm + 1 == warmup
-              and abs(start - text_step) <= 3 and _bounded(out, s))
-        return Verdict(f'fault at {onset}, alarm at {alarm}; search from step {start} '
-                       f'({warmup} samples in; text after {text_step}, needs +/- 3); bounded on '
-                       f'{bounded} of {len(ctx.seeds)} seeds (seed 0 needed)', _result(ok))
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    alarm, onset = out['first_alarm_step'], _first_fault(s)
+    searched = np.flatnonzero(out['searched'])
+    start = int(searched[0]) if searched.size else None
+    warmup = s.estimator.warmup or s.estimator.window
+    bounded = sum(_bounded(ctx.run(exp.scenario, law=exp.law, seed=k)[1], s)
+                  for k in ctx.seeds)
+    ok = (0 <= alarm - onset <= 2 and start is not None and start - alarm + 1 == warmup
+          and abs(start - text_step) <= 3 and _bounded(out, s))
+    return Verdict(f'fault at {onset}, alarm at {alarm}; search from step {start} '
+                   f'({warmup} samples in; text after {text_step}, needs +/- 3); bounded on '
+                   f'{bounded} of {len(ctx.seeds)} seeds (seed 0 needed)', _result(ok))
 
 
 # trainbr's own first fits (MATLAB's, which the text ran): the departures of docs/scenarios.md
@@ -703,184 +664,179 @@ def _window_gain(ctx: Context, exp: Experiment, other: str, overrides=None):
     return mine, theirs, gain, sum(m < t for m, t in zip(mine, theirs)), bounded
 
 
-def much_better_window(other: str, min_gain: float = 0.2):
+@criterion
+def much_better_window(ctx: Context, exp: Experiment, *, other: str, min_gain: float) -> Verdict:
     """Section 4.2.1, "a much better performance" with 20 samples than with ``other``'s 10:
     the mean RMS error after the first fault over the seeds at least ``min_gain`` lower (a
     fifth: "much better" is more than the seed-to-seed spread of a few %), lower on most seeds,
     both bounded. Known deviation: short of it as shipped, but reproduced with trainbr's own
     first fits, which names the cause: our departures from them repair the 10-sample window's
     collapsed fits, which were its losses (docs/scenarios.md)."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        n = len(ctx.seeds)
+    n = len(ctx.seeds)
 
-        def judged(overrides):
-            mine, theirs, gain, lower, bounded = _window_gain(ctx, exp, other, overrides)
-            ok = bounded and gain >= min_gain and 2 * lower > n
-            return ok, (f'{_span(mine)} against {_span(theirs)}: {100 * gain:.1f} % lower on '
-                        f'average, on {lower} of {n} seeds')
-        ok, shipped = judged(None)
-        text = (f'RMS error after the first fault, 20 against 10 samples ({_seeds(ctx)}), '
-                f'{shipped} (needs >= {100 * min_gain:.0f} % and most seeds, both bounded)')
-        if ok:
-            return Verdict(text, PASS)
-        trainbr_ok, trainbr = judged(TRAINBR_FIRST_FITS)
-        return Verdict(f'{text}; with trainbr\'s first fits {trainbr}',
-                       DEVIATION if trainbr_ok else FAIL)
-    return check
+    def judged(overrides):
+        mine, theirs, gain, lower, bounded = _window_gain(ctx, exp, other, overrides)
+        ok = bounded and gain >= min_gain and 2 * lower > n
+        return ok, (f'{_span(mine)} against {_span(theirs)}: {100 * gain:.1f} % lower on '
+                    f'average, on {lower} of {n} seeds')
+    ok, shipped = judged(None)
+    text = (f'RMS error after the first fault, 20 against 10 samples ({_seeds(ctx)}), '
+            f'{shipped} (needs >= {100 * min_gain:.0f} % and most seeds, both bounded)')
+    if ok:
+        return Verdict(text, PASS)
+    trainbr_ok, trainbr = judged(TRAINBR_FIRST_FITS)
+    return Verdict(f'{text}; with trainbr\'s first fits {trainbr}',
+                   DEVIATION if trainbr_ok else FAIL)
 
 
-def loses_control_on_some_seeds():
+@criterion
+def loses_control_on_some_seeds(ctx: Context, exp: Experiment) -> Verdict:
     """Section 4.2.4, "there does exist some situations where the system behavior is out of
     control when ... 10 is used": the scenario unbounded on at least one seed. On none, with
     our first fits or with trainbr's: a known deviation (the text names none of the runs that
     lost control, so what made them differ cannot be told)."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        counts = []
-        for variant in (None, TRAINBR_FIRST_FITS):
-            runs = [ctx.run(exp.scenario, law=exp.law, seed=seed, overrides=variant)
-                    for seed in ctx.seeds]
-            counts.append([s.seed for s, out in runs if not _bounded(out, s)])
-        n = len(ctx.seeds)
-        text = (f'unbounded on {len(counts[0])} of {n} seeds ({_seeds(ctx)}), with trainbr\'s '
-                f'first fits on {len(counts[1])} of {n} (needs at least one)')
-        return Verdict(text, PASS if counts[0] else DEVIATION)
-    return check
+    counts = []
+    for variant in (None, TRAINBR_FIRST_FITS):
+        runs = [ctx.run(exp.scenario, law=exp.law, seed=seed, overrides=variant)
+                for seed in ctx.seeds]
+        counts.append([s.seed for s, out in runs if not _bounded(out, s)])
+    n = len(ctx.seeds)
+    text = (f'unbounded on {len(counts[0])} of {n} seeds ({_seeds(ctx)}), with trainbr\'s '
+            f'first fits on {len(counts[1])} of {n} (needs at least one)')
+    return Verdict(text, PASS if counts[0] else DEVIATION)
 
 
-def error_grows():
+@criterion
+def error_grows(ctx: Context, exp: Experiment) -> Verdict:
     """Section 4.2.2, nominal: an appreciable error between the faults, larger after the
     second."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        t1, t2 = sorted(f.onset for f in s.failures)[:2]
-        between, after = _rms(out, s, t1, t2 + 1), _rms(out, s, t2)
-        return Verdict(f'RMS error {between:.3f} between the faults ({t1}{DASH}{t2}), {after:.3f}'
-                       f' after (needs >= 0.1, then larger)',
-                       _result(between >= 0.1 and after > between))
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    t1, t2 = sorted(f.onset for f in s.failures)[:2]
+    between, after = _rms(out, s, t1, t2 + 1), _rms(out, s, t2)
+    return Verdict(f'RMS error {between:.3f} between the faults ({t1}{DASH}{t2}), {after:.3f}'
+                   f' after (needs >= 0.1, then larger)',
+                   _result(between >= 0.1 and after > between))
 
 
-def recovers_within(steps: int, tolerance: float):
+@criterion
+def recovers_within(ctx: Context, exp: Experiment, *, steps: int, tolerance: float) -> Verdict:
     """Section 4.4.2: after each failure onset, the output is back within ``tolerance`` of the
     reference (and stays there until the next onset) within ``steps`` steps. Known deviation:
     back within ``steps`` after the first onset, and within ``steps`` plus the estimator's
     window j after each later one; until then the window still holds samples of the dynamics
     before that failure (the row's note)."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        err = np.max(np.abs(out['y_desired'] - out['y']), axis=1)
-        onsets = sorted(f.onset for f in s.failures) + [len(err)]
-        delays, took = [], []
-        for onset, end in zip(onsets, onsets[1:]):
-            back = next((k for k in range(onset + 1, end) if np.all(err[k:end] < tolerance)),
-                        None)
-            delays.append(f'{back - onset} steps after {onset}' if back is not None
-                          else f'not after {onset}')
-            took.append(math.inf if back is None else back - onset)
-        window = s.estimator.window
-        bounded = _bounded(out, s)
-        weak = float(err[100:171].max()) < 0.1 and float(err[260:].max()) < 0.2
-        text = (f'back within {tolerance:g} of y_d: {", ".join(delays)} (needs <= {steps}; '
-                f'known deviation: <= {steps} + the window j = {window} after a later one); '
-                f'the tests\' weaker criterion (within 0.1 over 100{DASH}170, 0.2 after 260) '
-                f'{"holds" if weak else "fails"}')
-        if bounded and max(took) <= steps:
-            return Verdict(text, PASS)
-        late_ok = took[0] <= steps and all(t <= steps + window for t in took[1:])
-        return Verdict(text, DEVIATION if bounded and late_ok else FAIL)
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    err = np.max(np.abs(out['y_desired'] - out['y']), axis=1)
+    onsets = sorted(f.onset for f in s.failures) + [len(err)]
+    delays, took = [], []
+    for onset, end in zip(onsets, onsets[1:]):
+        back = next((k for k in range(onset + 1, end) if np.all(err[k:end] < tolerance)),
+                    None)
+        delays.append(f'{back - onset} steps after {onset}' if back is not None
+                      else f'not after {onset}')
+        took.append(math.inf if back is None else back - onset)
+    window = s.estimator.window
+    bounded = _bounded(out, s)
+    weak = float(err[100:171].max()) < 0.1 and float(err[260:].max()) < 0.2
+    text = (f'back within {tolerance:g} of y_d: {", ".join(delays)} (needs <= {steps}; '
+            f'known deviation: <= {steps} + the window j = {window} after a later one); '
+            f'the tests\' weaker criterion (within 0.1 over 100{DASH}170, 0.2 after 260) '
+            f'{"holds" if weak else "fails"}')
+    if bounded and max(took) <= steps:
+        return Verdict(text, PASS)
+    late_ok = took[0] <= steps and all(t <= steps + window for t in took[1:])
+    return Verdict(text, DEVIATION if bounded and late_ok else FAIL)
 
 
-def mimo_tracks(tolerance: float = 0.05):
+@criterion
+def mimo_tracks(ctx: Context, exp: Experiment, *, tolerance: float) -> Verdict:
     """Section 4.4.3: both outputs follow their desired outputs: bounded, and within
     ``tolerance`` of their references over the last 100 steps, on every seed (the text's
     larger error around step 110 is the next row's)."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        end, ok = [], True
-        for seed in ctx.seeds:
-            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            err = np.abs(out['y_desired'] - out['y'])
-            ok &= err.shape[1] == 2 and _bounded(out, s)
-            end.append(float(err[-100:].max()))
-            ok &= end[-1] < tolerance
-        return Verdict(f'max error of y1, y2 over the last 100 steps: {_span(end)} '
-                       f'({_seeds(ctx)}; needs < {tolerance:g}), bounded', _result(ok))
-    return check
+    end, ok = [], True
+    for seed in ctx.seeds:
+        s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+        err = np.abs(out['y_desired'] - out['y'])
+        ok &= err.shape[1] == 2 and _bounded(out, s)
+        end.append(float(err[-100:].max()))
+        ok &= end[-1] < tolerance
+    return Verdict(f'max error of y1, y2 over the last 100 steps: {_span(end)} '
+                   f'({_seeds(ctx)}; needs < {tolerance:g}), bounded', _result(ok))
 
 
-def mimo_error_around(step: int, half: int = 10, ratio: float = 3.0, settled_from: int = 60):
+@criterion
+def mimo_error_around(ctx: Context, exp: Experiment, *, step: int, half: int, ratio: float,
+                      settled_from: int) -> Verdict:
     """Section 4.4.3, "a relatively large tracking error appears in both system outputs around
     time step, 110": per output, the largest |y_d - y| over ``step`` +/- ``half`` at least
     ``ratio`` x that output's RMS error from ``settled_from`` (past the first failures'
     transient) to the end, in both outputs on every seed: it stands out of the run's own
     error. Not so, on bounded runs: a known deviation; the row says where our largest error
     after ``settled_from`` is instead."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        ratios, peaks, worst, bounded = [], [], [], True
-        for seed in ctx.seeds:
-            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            err = np.abs(out['y_desired'] - out['y'])
-            bounded &= _bounded(out, s)
-            peak = err[step - half:step + half + 1].max(axis=0)
-            typical = np.sqrt(np.mean(err[settled_from:] ** 2, axis=0))
-            peaks.extend(peak.tolist())
-            ratios.extend((peak / typical).tolist())
-            k = settled_from + np.argmax(err[settled_from:], axis=0)
-            worst.extend((i + 1, int(k[i]), float(err[k[i], i])) for i in range(err.shape[1]))
-        onsets = ', '.join(str(f.onset) for f in sorted(s.failures, key=lambda f: f.onset))
-        where = '; '.join(f'y{i} {_span([v for j, _, v in worst if j == i])} at steps '
-                          f'{_span([k for j, k, _ in worst if j == i], "d")}'
-                          for i in sorted({w[0] for w in worst}))
-        text = (f'largest error of y1, y2 over {step - half}{DASH}{step + half}: {_span(peaks)}, '
-                f'{_span(ratios, ".2g")} x their RMS error from step {settled_from} on (needs '
-                f'>= {ratio:g} x in both, {_seeds(ctx)}); our largest error after step '
-                f'{settled_from}: {where} (failure onsets {onsets})')
-        if not bounded:
-            return Verdict(text + '; unbounded', FAIL)
-        return Verdict(text, PASS if min(ratios) >= ratio else DEVIATION)
-    return check
+    ratios, peaks, worst, bounded = [], [], [], True
+    for seed in ctx.seeds:
+        s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+        err = np.abs(out['y_desired'] - out['y'])
+        bounded &= _bounded(out, s)
+        peak = err[step - half:step + half + 1].max(axis=0)
+        typical = np.sqrt(np.mean(err[settled_from:] ** 2, axis=0))
+        peaks.extend(peak.tolist())
+        ratios.extend((peak / typical).tolist())
+        k = settled_from + np.argmax(err[settled_from:], axis=0)
+        worst.extend((i + 1, int(k[i]), float(err[k[i], i])) for i in range(err.shape[1]))
+    onsets = ', '.join(str(f.onset) for f in sorted(s.failures, key=lambda f: f.onset))
+    where = '; '.join(f'y{i} {_span([v for j, _, v in worst if j == i])} at steps '
+                      f'{_span([k for j, k, _ in worst if j == i], "d")}'
+                      for i in sorted({w[0] for w in worst}))
+    text = (f'largest error of y1, y2 over {step - half}{DASH}{step + half}: {_span(peaks)}, '
+            f'{_span(ratios, ".2g")} x their RMS error from step {settled_from} on (needs '
+            f'>= {ratio:g} x in both, {_seeds(ctx)}); our largest error after step '
+            f'{settled_from}: {where} (failure onsets {onsets})')
+    if not bounded:
+        return Verdict(text + '; unbounded', FAIL)
+    return Verdict(text, PASS if min(ratios) >= ratio else DEVIATION)
 
 
-def recognition(model: str, *, within_alarm: int, within_onset: int | None = 15,
-                then_within: int = 15, changes: int | None = None):
+@criterion
+def recognition(ctx: Context, exp: Experiment, *, model: str, within_alarm: int,
+                within_onset: int | None, then_within: int,
+                changes: int | None = None) -> Verdict:
     """Chapter VI: the failure whose bank model is ``model`` is recognized (ANTICIPATED with
     it) within ``within_alarm`` steps of the alarm (and ``within_onset`` of its onset), after
     an UNANTICIPATED status from the alarm on; the next failure onset turns the status
     UNANTICIPATED within ``then_within`` steps; bounded."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        timeline = _timeline(out)
-        alarm = out['first_alarm_step']
-        failure = next(f for f in s.failures if f.bank_model == model)
-        later = [f.onset for f in s.failures if f.onset > failure.onset]
-        hits = [k for k, st, m in timeline if st == STATUS_ANTICIPATED and m == model]
-        ok = bool(hits) and _bounded(out, s) and len(timeline) > 1
-        ok &= timeline[1][:2] == (alarm, STATUS_UNANTICIPATED)
-        text = f'{_describe(timeline)}'
-        if hits:
-            k = hits[0]
-            ok &= 0 < k - alarm <= within_alarm
-            ok &= within_onset is None or k - failure.onset <= within_onset
-            text += (f'; recognized {k - alarm} steps after the alarm, {k - failure.onset} '
-                     f'after the onset (needs <= {within_alarm}'
-                     + (f', <= {within_onset}' if within_onset is not None else '') + ')')
-        if later:
-            second = later[0]
-            after = [c for c in timeline if c[0] > second]
-            ok &= bool(after) and after[0][1] == STATUS_UNANTICIPATED
-            ok &= bool(after) and after[0][0] - second <= then_within
-            if after:
-                text += (f'; UNANTICIPATED {after[0][0] - second} steps after the onset at '
-                         f'{second} (needs <= {then_within})')
-        if changes is not None:
-            ok &= len(timeline) == changes
-        if hits and s.diagnosis.enabled:
-            # one source per step: the pre-stored action while anticipated
-            k = hits[0]
-            end = next((c[0] for c in timeline if c[0] > k), len(out['source']))
-            ok &= bool(np.all(np.asarray(out['source'])[k:end] == SOURCE_POST_FAILURE))
-        return Verdict(text, _result(ok))
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    timeline = _timeline(out)
+    alarm = out['first_alarm_step']
+    failure = next(f for f in s.failures if f.bank_model == model)
+    later = [f.onset for f in s.failures if f.onset > failure.onset]
+    hits = [k for k, st, m in timeline if st == STATUS_ANTICIPATED and m == model]
+    ok = bool(hits) and _bounded(out, s) and len(timeline) > 1
+    ok &= timeline[1][:2] == (alarm, STATUS_UNANTICIPATED)
+    text = f'{_describe(timeline)}'
+    if hits:
+        k = hits[0]
+        ok &= 0 < k - alarm <= within_alarm
+        ok &= within_onset is None or k - failure.onset <= within_onset
+        text += (f'; recognized {k - alarm} steps after the alarm, {k - failure.onset} '
+                 f'after the onset (needs <= {within_alarm}'
+                 + (f', <= {within_onset}' if within_onset is not None else '') + ')')
+    if later:
+        second = later[0]
+        after = [c for c in timeline if c[0] > second]
+        ok &= bool(after) and after[0][1] == STATUS_UNANTICIPATED
+        ok &= bool(after) and after[0][0] - second <= then_within
+        if after:
+            text += (f'; UNANTICIPATED {after[0][0] - second} steps after the onset at '
+                     f'{second} (needs <= {then_within})')
+    if changes is not None:
+        ok &= len(timeline) == changes
+    if hits and s.diagnosis.enabled:
+        # one source per step: the pre-stored action while anticipated
+        k = hits[0]
+        end = next((c[0] for c in timeline if c[0] > k), len(out['source']))
+        ok &= bool(np.all(np.asarray(out['source'])[k:end] == SOURCE_POST_FAILURE))
+    return Verdict(text, _result(ok))
 
 
 def _earliest_clean_evaluation(scenario: Scenario, onset: int) -> int:
@@ -893,34 +849,36 @@ def _earliest_clean_evaluation(scenario: Scenario, onset: int) -> int:
     return first + max(0, math.ceil((need - first) / every)) * every
 
 
-def recognized_within(model: str, text_delay: int, *, within_alarm: int):
+@criterion
+def recognized_within(ctx: Context, exp: Experiment, *, model: str, text_delay: int,
+                      within_alarm: int, then_within: int) -> Verdict:
     """Chapter VI, "within ``text_delay`` time steps", measured as the text does, from the
     failure onset: :func:`recognition` (its status sequence, ``within_alarm`` steps of the
-    alarm), and the failure recognized at most ``text_delay`` steps after its onset. Known
-    deviation: later than that, but at the first evaluation whose diagnosis window holds only
-    samples after the onset (:func:`_earliest_clean_evaluation`, from the scenario's omega_f,
-    its evaluation period and omega_fdiag: the text's own values), the earliest a signature
-    can match without pre-onset samples; later still: fail."""
-    base = recognition(model, within_alarm=within_alarm, within_onset=None)
-
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        verdict = base(ctx, exp)
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        failure = next(f for f in s.failures if f.bank_model == model)
-        hits = [k for k, st, m in _timeline(out) if st == STATUS_ANTICIPATED and m == model]
-        if verdict.status != PASS or not hits:
-            return verdict
-        delay, clean = hits[0] - failure.onset, _earliest_clean_evaluation(s, failure.onset)
-        text = (f'{verdict.measured}; judged from the onset: {delay} steps (text '
-                f'{text_delay}); the first evaluation whose {s.diagnosis.window}-sample '
-                f'diagnosis window starts after the onset is step {clean}')
-        if delay <= text_delay:
-            return Verdict(text, PASS)
-        return Verdict(text, DEVIATION if hits[0] <= clean else FAIL)
-    return check
+    alarm, the next failure ``then_within``), and the failure recognized at most
+    ``text_delay`` steps after its onset. Known deviation: later than that, but at the first
+    evaluation whose diagnosis window holds only samples after the onset
+    (:func:`_earliest_clean_evaluation`, from the scenario's omega_f, its evaluation period
+    and omega_fdiag: the text's own values), the earliest a signature can match without
+    pre-onset samples; later still: fail."""
+    verdict = recognition(ctx, exp, model=model, within_alarm=within_alarm, within_onset=None,
+                          then_within=then_within)
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    failure = next(f for f in s.failures if f.bank_model == model)
+    hits = [k for k, st, m in _timeline(out) if st == STATUS_ANTICIPATED and m == model]
+    if verdict.status != PASS or not hits:
+        return verdict
+    delay, clean = hits[0] - failure.onset, _earliest_clean_evaluation(s, failure.onset)
+    text = (f'{verdict.measured}; judged from the onset: {delay} steps (text '
+            f'{text_delay}); the first evaluation whose {s.diagnosis.window}-sample '
+            f'diagnosis window starts after the onset is step {clean}')
+    if delay <= text_delay:
+        return Verdict(text, PASS)
+    return Verdict(text, DEVIATION if hits[0] <= clean else FAIL)
 
 
-def cost_saving(text: float, points: float, total_band: tuple[float, float]):
+@criterion
+def cost_saving(ctx: Context, exp: Experiment, *, text: float, points: float,
+                total_band: tuple[float, float]) -> Verdict:
     """Section 6.2.1.1, "approximately 43% of the computational cost has been saved, while the
     computational complexity for fault diagnosis process is ignorable, compared with the cost
     under the unanticipated situations": what the bank saves against every alarm unanticipated
@@ -932,57 +890,78 @@ def cost_saving(text: float, points: float, total_band: tuple[float, float]):
     are about the on-line steps it saves, as here, the whole saving is about x (1 - c) for an
     on-line saving x: 34 % for x = 43 % and c = 1/5, 25 % for c = 2/5. It is judged within
     ``total_band``. The exact step saving is reported."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s = ctx.scenario(exp.scenario, law=exp.law)
-        saving = compute_saving(s)
-        online = saving.get('online_compute_saving_vs_unanticipated')
-        total = saving.get('compute_saving_vs_unanticipated')
-        if online is None or total is None:
-            return Verdict('no alarm or no on-line step: no saving to measure', FAIL)
-        low, high = total_band
-        ok = (abs(online - text) <= points and low <= total <= high
-              and saving['baseline_bounded'])
-        return Verdict(f'compute of the unanticipated steps {online:.0%} lower (needs '
-                       f'{text - points:.0%}{DASH}{text + points:.0%}); the regulator\'s whole '
-                       f'compute from the alarm on {total:.0%} lower ('
-                       f'{saving["regulator_compute_s_offline"]:.3f} s against '
-                       f'{saving["regulator_compute_s_baseline"]:.3f} s, least of '
-                       f'{saving["compute_repeats"]} alternated repeats per step; needs '
-                       f'{low:.0%}{DASH}{high:.0%}); {saving["unanticipated_steps"]} on-line '
-                       f'regulator steps instead of {saving["unanticipated_steps_baseline"]} '
-                       f'(step saving {saving["step_saving_vs_unanticipated"]:.0%})',
-                       _result(ok))
-    return check
+    s = ctx.scenario(exp.scenario, law=exp.law)
+    saving = compute_saving(s)
+    online = saving.get('online_compute_saving_vs_unanticipated')
+    total = saving.get('compute_saving_vs_unanticipated')
+    if online is None or total is None:
+        return Verdict('no alarm or no on-line step: no saving to measure', FAIL)
+    low, high = total_band
+    ok = (abs(online - text) <= points and low <= total <= high
+          and saving['baseline_bounded'])
+    return Verdict(f'compute of the unanticipated steps {online:.0%} lower (needs '
+                   f'{text - points:.0%}{DASH}{text + points:.0%}); the regulator\'s whole '
+                   f'compute from the alarm on {total:.0%} lower ('
+                   f'{saving["regulator_compute_s_offline"]:.3f} s against '
+                   f'{saving["regulator_compute_s_baseline"]:.3f} s, least of '
+                   f'{saving["compute_repeats"]} alternated repeats per step; needs '
+                   f'{low:.0%}{DASH}{high:.0%}); {saving["unanticipated_steps"]} on-line '
+                   f'regulator steps instead of {saving["unanticipated_steps_baseline"]} '
+                   f'(step saving {saving["step_saving_vs_unanticipated"]:.0%})',
+                   _result(ok))
 
 
-def instability_onset(text_variance: float, factor: float = 4.0):
+@criterion
+def instability_onset(ctx: Context, exp: Experiment, *, text_variance: float,
+                      factor: float) -> Verdict:
     """Sections 4.1.5 / 4.2.4, the noise variance above which "the possibility of instability
     is increasing": the scenario's own variance doubled step by step up to ``factor`` x the
     text's; the onset is the lowest variance with an unbounded seed, judged within ``factor``
     of the text's either way. The text states a tendency over tests it does not list, and a
     doubling sweep over a few seeds places the onset only to within a factor of 2."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        variance = ctx.scenario(exp.scenario, law=exp.law).noise_std ** 2
-        seen, onset = [], None
-        while variance <= factor * text_variance * (1 + 1e-9) and onset is None:
-            lost = 0
-            for seed in ctx.seeds:
-                s, out = ctx.run(exp.scenario, law=exp.law, seed=seed,
-                                 overrides={'noise.variance': variance})
-                lost += not _bounded(out, s)
-            seen.append(f'{variance:.3g}: {lost}')
-            onset = variance if lost else None
-            variance *= 2.0
-        text = (f'unbounded seeds of {len(ctx.seeds)} per variance: {", ".join(seen)}; ')
-        if onset is None:
-            return Verdict(text + f'none up to {factor:g} x the text\'s {text_variance:g}', FAIL)
-        ok = text_variance / factor <= onset <= text_variance * factor
-        return Verdict(text + f'onset {onset:.3g} = {onset / text_variance:.2g} x the text\'s '
-                       f'{text_variance:g} (needs {1 / factor:g}{DASH}{factor:g} x)', _result(ok))
-    return check
+    variance = ctx.scenario(exp.scenario, law=exp.law).noise_std ** 2
+    seen, onset = [], None
+    while variance <= factor * text_variance * (1 + 1e-9) and onset is None:
+        lost = 0
+        for seed in ctx.seeds:
+            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed,
+                             overrides={'noise.variance': variance})
+            lost += not _bounded(out, s)
+        seen.append(f'{variance:.3g}: {lost}')
+        onset = variance if lost else None
+        variance *= 2.0
+    text = (f'unbounded seeds of {len(ctx.seeds)} per variance: {", ".join(seen)}; ')
+    if onset is None:
+        return Verdict(text + f'none up to {factor:g} x the text\'s {text_variance:g}', FAIL)
+    ok = text_variance / factor <= onset <= text_variance * factor
+    return Verdict(text + f'onset {onset:.3g} = {onset / text_variance:.2g} x the text\'s '
+                   f'{text_variance:g} (needs {1 / factor:g}{DASH}{factor:g} x)', _result(ok))
 
 
-def regularization_helps(noisy: str):
+# plain LM: the estimator without the Bayesian prior of its fits
+PLAIN_LM = {'regulator.estimator.regularization': False}
+
+
+def _regularized_wins(ctx: Context, name: str, law: str | None) -> tuple[int, str]:
+    """Seeds where LM with Bayesian regularization ends with the lower RMS error after the
+    first fault than plain LM on scenario ``name`` (unbounded counts as worse), and the text
+    that reports both."""
+    wins, pairs = 0, []
+    for seed in ctx.seeds:
+        runs = [ctx.run(name, law=law, seed=seed, overrides=o) for o in (None, PLAIN_LM)]
+        rms = [_rms(out, s) if _bounded(out, s) else math.inf for s, out in runs]
+        wins += rms[0] < rms[1]
+        pairs.append(rms)
+    lost = [sum(math.isinf(p[i]) for p in pairs) for i in (0, 1)]
+    text = (f'`{name}`: RMS error after the first fault regularized '
+            f'{_span([p[0] for p in pairs])} (unbounded on {lost[0]}), plain '
+            f'{_span([p[1] for p in pairs])} (unbounded on {lost[1]}); regularized lower '
+            f'on {wins} of {len(pairs)} seeds')
+    return wins, text
+
+
+@criterion
+def regularization_helps(ctx: Context, exp: Experiment, *, noisy: str) -> Verdict:
     """Section 4.2.4, "using the training algorithm with regularization will generally result
     in a better system behavior than using the algorithm without regularization since this
     technique can relax the network over-fitting problem": LM with Bayesian regularization
@@ -991,613 +970,143 @@ def regularization_helps(noisy: str):
     the ``noisy`` one, where there is noise to over-fit. Better on most seeds of both: pass;
     of the noisy one only: known deviation (on exact data there is nothing to over-fit, and
     the prior only shrinks the weights); not of the noisy one: fail."""
-    plain = {'regulator.estimator.regularization': False}
-
-    def better(ctx: Context, name: str, law: str | None) -> tuple[int, str]:
-        wins, pairs = 0, []
-        for seed in ctx.seeds:
-            runs = [ctx.run(name, law=law, seed=seed, overrides=o) for o in (None, plain)]
-            rms = [_rms(out, s) if _bounded(out, s) else math.inf for s, out in runs]
-            wins += rms[0] < rms[1]
-            pairs.append(rms)
-        lost = [sum(math.isinf(p[i]) for p in pairs) for i in (0, 1)]
-        text = (f'`{name}`: RMS error after the first fault regularized '
-                f'{_span([p[0] for p in pairs])} (unbounded on {lost[0]}), plain '
-                f'{_span([p[1] for p in pairs])} (unbounded on {lost[1]}); regularized lower '
-                f'on {wins} of {len(pairs)} seeds')
-        return wins, text
-
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        n = len(ctx.seeds)
-        clean, clean_text = better(ctx, exp.scenario, exp.law)
-        dirty, dirty_text = better(ctx, noisy, exp.law)
-        status = (PASS if 2 * clean > n and 2 * dirty > n else
-                  DEVIATION if 2 * dirty > n else FAIL)
-        return Verdict(f'{dirty_text}; {clean_text} ({_seeds(ctx)}; needs most seeds)', status)
-    return check
+    n = len(ctx.seeds)
+    clean, clean_text = _regularized_wins(ctx, exp.scenario, exp.law)
+    dirty, dirty_text = _regularized_wins(ctx, noisy, exp.law)
+    status = (PASS if 2 * clean > n and 2 * dirty > n else
+              DEVIATION if 2 * dirty > n else FAIL)
+    return Verdict(f'{dirty_text}; {clean_text} ({_seeds(ctx)}; needs most seeds)', status)
 
 
-def compensation_delayed():
+@criterion
+def compensation_delayed(ctx: Context, exp: Experiment, *, tolerance: float) -> Verdict:
     """Section 4.1.3, the first law "with the same MLP estimators and the delay of
     compensation": the estimate NF enters u(k) only from T_c on (U(k - T_c) of (3.51), T_c
     when the learning criterion (3.56) first holds). Measured: the first step the first law
     drives the plant, against the alarm and against the corrective law's T_c on the same
     scenario and seed. From T_c on: pass. From the alarm, while the tanks are still held (the
-    result of Fig. 4.31 without the delay, as 4.1.3-first judges): known deviation
-    (fda_regulator's first law (3.30) has no U(k - T_c); only (3.51) has); otherwise fail."""
-    held = tanks_held()
-
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        _, corrective = ctx.run(exp.scenario, law='corrective')
-        start, alarm = _regulator_start(out), out['first_alarm_step']
-        t_c = corrective['convergence_step']
-        text = (f'the first law drives the plant from step {start} (alarm {alarm}); the '
-                f'corrective law\'s T_c on this scenario: {t_c}')
-        if start is not None and t_c >= 0 and start >= t_c:
-            return Verdict(text, PASS)
-        ok = held(ctx, exp).status == PASS and start == alarm
-        return Verdict(text + ('; compensating from the alarm, tanks held' if ok else ''),
-                       DEVIATION if ok else FAIL)
-    return check
+    result of Fig. 4.31 without the delay, as 4.1.3-first judges, within ``tolerance``):
+    known deviation (fda_regulator's first law (3.30) has no U(k - T_c); only (3.51) has);
+    otherwise fail."""
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    _, corrective = ctx.run(exp.scenario, law='corrective')
+    start, alarm = _regulator_start(out), out['first_alarm_step']
+    t_c = corrective['convergence_step']
+    text = (f'the first law drives the plant from step {start} (alarm {alarm}); the '
+            f'corrective law\'s T_c on this scenario: {t_c}')
+    if start is not None and t_c >= 0 and start >= t_c:
+        return Verdict(text, PASS)
+    ok = tanks_held(ctx, exp, tolerance=tolerance).status == PASS and start == alarm
+    return Verdict(text + ('; compensating from the alarm, tanks held' if ok else ''),
+                   DEVIATION if ok else FAIL)
 
 
-def bouncing(after: int, model: str, low: int, high: int):
+@criterion
+def bouncing(ctx: Context, exp: Experiment, *, after: int, model: str, low: int,
+             high: int) -> Verdict:
     """Section 6.2.1.3: after step ``after`` the status bounces between ``model`` and
     UNANTICIPATED, ``low`` .. ``high`` entries into ``model``."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        late = [c for c in _timeline(out) if c[0] > after]
-        entries = [c for c in late if c[1] == STATUS_ANTICIPATED and c[2] == model]
-        only = {c[1] for c in late} <= {STATUS_ANTICIPATED, STATUS_UNANTICIPATED}
-        ok = low <= len(entries) <= high and only and _bounded(out, s)
-        return Verdict(f'after {after}: {_describe(late)}; {len(entries)} entries into {model} '
-                       f'(needs {low}{DASH}{high}, nothing but it and UNANTICIPATED)',
-                       _result(ok))
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    late = [c for c in _timeline(out) if c[0] > after]
+    entries = [c for c in late if c[1] == STATUS_ANTICIPATED and c[2] == model]
+    only = {c[1] for c in late} <= {STATUS_ANTICIPATED, STATUS_UNANTICIPATED}
+    ok = low <= len(entries) <= high and only and _bounded(out, s)
+    return Verdict(f'after {after}: {_describe(late)}; {len(entries)} entries into {model} '
+                   f'(needs {low}{DASH}{high}, nothing but it and UNANTICIPATED)',
+                   _result(ok))
 
 
-def slow_recognition(model: str, low: int, high: int, before: int):
+@criterion
+def slow_recognition(ctx: Context, exp: Experiment, *, model: str, low: int, high: int,
+                     before: int) -> Verdict:
     """Section 6.2.2.2: status oscillates before ``before``, then ``model`` settles between
     steps ``low`` and ``high`` and holds until the next failure."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        timeline = _timeline(out)
-        second = max(f.onset for f in s.failures)
-        settled = [k for k, st, m in timeline
-                   if st == STATUS_ANTICIPATED and m == model and k < second]
-        k = settled[-1] if settled else None
-        oscillation = len([c for c in timeline if 0 < c[0] < before])
-        ok = (k is not None and low <= k <= high and oscillation >= 3 and _bounded(out, s)
-              and bool(np.all(out['status'][k:second] == STATUS_ANTICIPATED)))
-        return Verdict(f'{oscillation} status changes before step {before}, {model} settled at '
-                       f'{k} and held until the onset at {second} (needs {low}{DASH}{high}, '
-                       f'>= 3 changes before)', _result(ok))
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    timeline = _timeline(out)
+    second = max(f.onset for f in s.failures)
+    settled = [k for k, st, m in timeline
+               if st == STATUS_ANTICIPATED and m == model and k < second]
+    k = settled[-1] if settled else None
+    oscillation = len([c for c in timeline if 0 < c[0] < before])
+    ok = (k is not None and low <= k <= high and oscillation >= 3 and _bounded(out, s)
+          and bool(np.all(out['status'][k:second] == STATUS_ANTICIPATED)))
+    return Verdict(f'{oscillation} status changes before step {before}, {model} settled at '
+                   f'{k} and held until the onset at {second} (needs {low}{DASH}{high}, '
+                   f'>= 3 changes before)', _result(ok))
 
 
-def false_alarm_bursts(grace: int = 40):
+@criterion
+def false_alarm_bursts(ctx: Context, exp: Experiment, *, grace: int) -> Verdict:
     """Section 6.3: each noise burst gives UNANTICIPATED, then FALSE_ALARM and NOMINAL within
     ``grace`` steps of its end; the nominal controller drives the end of the run."""
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        timeline, ok, seen = _timeline(out), _bounded(out, s), []
-        for start, end, _ in s.noise_bursts:
-            burst = [c for c in timeline if start <= c[0] <= end + grace]
-            kinds = [c[1] for c in burst]
-            ok &= (kinds[:1] == [STATUS_UNANTICIPATED]
-                   and kinds[-2:] == [STATUS_FALSE_ALARM, STATUS_NOMINAL])
-            steps = ' > '.join(f'{STATUS[st]} ({k})' for k, st, _ in burst)
-            seen.append(f'{start}{DASH}{end}: {steps}')
-        ok &= (out['status'][-1] == STATUS_NOMINAL
-               and bool(np.all(np.asarray(out['source'])[-50:] == 0)))
-        return Verdict('; '.join(seen) + '; NOMINAL at the end', _result(ok))
-    return check
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    timeline, ok, seen = _timeline(out), _bounded(out, s), []
+    for start, end, _ in s.noise_bursts:
+        burst = [c for c in timeline if start <= c[0] <= end + grace]
+        kinds = [c[1] for c in burst]
+        ok &= (kinds[:1] == [STATUS_UNANTICIPATED]
+               and kinds[-2:] == [STATUS_FALSE_ALARM, STATUS_NOMINAL])
+        steps = ' > '.join(f'{STATUS[st]} ({k})' for k, st, _ in burst)
+        seen.append(f'{start}{DASH}{end}: {steps}')
+    ok &= (out['status'][-1] == STATUS_NOMINAL
+           and bool(np.all(np.asarray(out['source'])[-50:] == 0)))
+    return Verdict('; '.join(seen) + '; NOMINAL at the end', _result(ok))
+
+
+@criterion
+def motor_nominal(ctx: Context, exp: Experiment, *, stops: bool | None,
+                  periods: tuple[tuple[int, int], ...] = ()) -> Verdict:
+    """Chapter V, nominal control (5.6) only: the load costs speed (RMS after it >= 150 rpm).
+    ``stops`` True: the motor stands (|w| < STOPPED_RPM) over at least half of each of the
+    text's ``periods``; False: it never stands while it should turn; None: not judged."""
+    s, out = ctx.run(exp.scenario, law=exp.law)
+    first = _first_fault(s)
+    y, yd = out['y'][:, 0], out['y_desired'][:, 0]
+    rms, drop = _rms(out, s), float(np.max((yd - y)[first + 1:]))
+    standing = np.abs(y) < STOPPED_RPM
+    standing[:first + 1] = False
+    idx = np.flatnonzero(standing)
+    spans = [(int(r[0]), int(r[-1])) for r in
+             np.split(idx, np.flatnonzero(np.diff(idx) > 20) + 1) if len(r) > 20]
+    text = (f'RMS error under the load {rms:.0f} rpm, largest drop {drop:.0f} rpm; stands '
+            + (', '.join(f'{a}{DASH}{b}' for a, b in spans) if spans else 'never'))
+    ok = rms >= 150
+    if stops is False:
+        moving = int(np.count_nonzero(stopped(y[first + 1:], yd[first + 1:])))
+        return Verdict(text + ' (needs RMS >= 150, no stop)', _result(ok and not moving))
+    if stops:
+        cover = [float(np.mean(standing[a:b + 1])) for a, b in periods]
+        ok &= all(c >= 0.5 for c in cover)
+        text += ('; the text\'s ' + ', '.join(f'{a}{DASH}{b}' for a, b in periods)
+                 + ' covered ' + ', '.join(f'{100 * c:.0f} %' for c in cover)
+                 + ' (needs >= 50 % each)')
+    return Verdict(text + ('' if stops else ' (needs RMS >= 150)'), _result(ok))
+
+
+@criterion
+def motor_accommodated(ctx: Context, exp: Experiment, *, factor: float) -> Verdict:
+    """Chapter V, first or corrective law, over the seeds: RMS after the load <= ``factor`` x
+    nominal control's, and the motor never stands while it should turn."""
+    verdict = beats_nominal(ctx, exp, factor=factor)
+    stops = []
+    for seed in ctx.seeds:
+        s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
+        first = _first_fault(s)
+        stops.append(int(np.count_nonzero(stopped(out['y'][first + 1:, 0],
+                                                  out['y_desired'][first + 1:, 0]))))
+    ok = verdict.status == PASS and not any(stops)
+    return Verdict(f'{verdict.measured}; stopped steps {max(stops)}', _result(ok))
 
 
 # -- the table ---------------------------------------------------------------------------------
 
-Q = '\u201c{}\u201d'.format  # the text's words
-DETECTOR_NOTE = ('The detector (3.57) is read as a sliding window evaluated every step with the '
-                 'chapter\'s lambda = 1e-5 (docs/scenarios.md, "Choices where the text is silent '
-                 'or ambiguous"): it flags a failure earlier than the text, and no window '
-                 'alignment reproduces the text\'s detection steps with that lambda.')
-
-CASE_3_NOTE = ('The search keeps the plant bounded on every seed where nominal control loses '
-               'it, but its RMS error after the first fault is above a fifth of y_d\'s RMS on '
-               'some seeds. Cause: the search (3.10)-(3.15) stops at the first u(k) whose '
-               'prediction meets (3.8)/(3.9), |Desire(k) - prediction| < |S(k)| (a + 1/dt)^-1, '
-               'and in case 3 the starting point (the NN controller aimed at Desire - nfy) meets '
-               'it on nearly every step (the share the row prints), so no search step runs: '
-               'the band widens with |S(k)|, and the error decays only at the reaching rate '
-               'the inequality allows, with the estimator\'s one-step error (RMS 0.015-0.06 '
-               'in 4.3.1 on seeds 0 and 4, 0.02 in 4.3.2) on top. The text states the '
-               'algorithm, not a tighter stop. The quick subset checks 4.3.1-nominal '
-               'instead.')
-CASE_3_1_NOTE = (CASE_3_NOTE + ' In 4.3.1 the error grows late in the run, as the failure '
-                 'f1 = 0.05 k/20 cos(y) grows with k to 2 cos(y) at step 800 (seed 10: the '
-                 'estimator restarts at 754 and 785, RMS error 0.45; see the response figure).')
-CASE_3_2_NOTE = (CASE_3_NOTE + ' In 4.3.2 most of it is the transient after the second failure '
-                 'at 171; the error is small again by the end of the run (response figure).')
-VARIANCE_NOTE = ('The sweep doubles the scenario\'s noise variance with every other setting '
-                 'kept (the corrective law\'s delta = 0.1 and the detector\'s lambda of the '
-                 'scenario). A failing row means our regulator loses control at a variance more '
-                 'than 4x below the one the text names.')
+# the rows of the report, from the claims files (fda_experiments/claims/chapter*.yaml)
+EXPERIMENTS: tuple[Experiment, ...] = load_claims(CHECKS)
 
 
-def _section_4_1() -> list[Experiment]:
-    e = []
-    s = 's4_1_1_1_abrupt'
-    e += [
-        Experiment('4.1.1.1-nominal', 'single abrupt fault, nominal control', '4.1.1.1',
-                   'Fig. 4.1', s, 'nominal',
-                   Q('a large deviation from the desired trajectory starts after the time step '
-                     'reaches 100'), degrades_after_fault(0.1)),
-        Experiment('4.1.1.1-corrective', 'single abrupt fault, accommodated', '4.1.1.1',
-                   'Figs. 4.2-4.6', s, 'corrective',
-                   Q('drives the output of the unknown faulty system back to the desired '
-                     'trajectory with a small range of error') + '; the first law has '
-                   + Q('relatively larger error'), beats_nominal(0.25, better_than='first'),
-                   quick=True, quick_steps=800),
-        Experiment('4.1.1.1-alarm', 'detection step', '4.1.1.1', 'Fig. 4.2', s, 'corrective',
-                   Q('The fault is actually detected by the control regulator at time step '
-                     '115.'), alarm_step(115), plot_from='4.1.1.1-corrective',
-                   show=('alarm',), note=DETECTOR_NOTE),
-        Experiment('4.1.1.1-tc', 'identification converged (T_c)', '4.1.1.1',
-                   'Figs. 4.4-4.5', s, 'corrective',
-                   Q('At time step, 180, the on-line identification error converges.'),
-                   convergence_step(180, 115),
-                   plot_from='4.1.1.1-corrective',
-                   show=('identification_error', 'sliding_surface'),
-                   note='T_c is the first step where the learning criterion Omega (3.56) <= '
-                   'delta. Omega compares the summed squared identification errors of two '
-                   'consecutive windows, not the error\'s size, so T_c is partly chance '
-                   '(../shared/SEED_NOTES.md); ours also starts earlier, with the earlier '
-                   'alarm (4.1.1.1-alarm); docs/scenarios.md lists it.'),
-        Experiment('4.1.1.1-first', 'single abrupt fault, first law', '4.1.1.1',
-                   'Figs. 4.7-4.8', s, 'first',
-                   Q('both control laws successfully drive the system output back to the '
-                     'desired trajectory within a small range of error'), beats_nominal(0.5)),
-    ]
-    s = 's4_1_1_2_incipient'
-    e += [
-        Experiment('4.1.1.2-nominal', 'single incipient fault, nominal control', '4.1.1.2',
-                   'Fig. 4.9', s, 'nominal',
-                   Q('the performance degrades slowly after the incipient fault occurs at time '
-                     'step 100'), degrades_after_fault(0.1)),
-        Experiment('4.1.1.2-corrective', 'single incipient fault, accommodated', '4.1.1.2',
-                   'Figs. 4.10-4.14', s, 'corrective',
-                   Q('Apparently, the result is greatly improved.'),
-                   beats_nominal(0.25, better_than='first')),
-        Experiment('4.1.1.2-alarm', 'detection step', '4.1.1.2', 'Fig. 4.10', s, 'corrective',
-                   Q('The actual fault is detected at time step 125 in this case.'),
-                   alarm_step(125), plot_from='4.1.1.2-corrective',
-                   show=('alarm',),
-                   note=DETECTOR_NOTE + ' docs/scenarios.md lists this case too; the same '
-                   'reading as 4.1.1.1 (and the fast alpha = 0.05 profile, next row).'),
-        Experiment('4.1.1.2-settling', 'incipient profile duration', '4.1.1.2', 'Fig. 4.11',
-                   s, 'corrective',
-                   Q('The system dynamics keep changing with time until the time step reaches '
-                     '900.') + '; its profile: alpha = 0.05',
-                   incipient_settling(900, 0.05), plot_from='4.1.1.2-corrective',
-                   show=('estimator',),
-                   note='alpha = 0.05 as printed contradicts the 900 steps, which need alpha of '
-                   'about 0.005; the scenario keeps the printed value (docs/scenarios.md; '
-                   'change failures[].alpha for the other reading).'),
-        Experiment('4.1.1.2-first', 'single incipient fault, first law', '4.1.1.2',
-                   'none (section 4.1.6)', s, 'first',
-                   'no figure for this case; section 4.1.6: the first law ' + Q(
-                       'compensates immediately for the failure dynamics'),
-                   beats_nominal(0.5)),
-    ]
-    s = 's4_1_2_1_consecutive_abrupt'
-    e += [
-        Experiment('4.1.2.1-nominal', 'consecutive abrupt faults, nominal control', '4.1.2.1',
-                   'Fig. 4.15', s, 'nominal',
-                   Q('the system finally becomes unstable and the output goes unbounded after '
-                     'time step 230'), diverges(220, 240), quick=True),
-        Experiment('4.1.2.1-corrective', 'consecutive abrupt faults, accommodated', '4.1.2.1',
-                   'Fig. 4.16', s, 'corrective',
-                   Q('the failure dynamics have been properly accommodated'),
-                   bounded_over_seeds()),
-        Experiment('4.1.2.1-first', 'consecutive abrupt faults, first law', '4.1.2.1',
-                   'Fig. 4.17', s, 'first',
-                   'bounded: ' + Q('the system response under the same failure situations '
-                                   'with the first control law'), bounded_over_seeds()),
-    ]
-    s = 's4_1_2_2_consecutive_incipient'
-    e += [
-        Experiment('4.1.2.2-nominal', 'consecutive incipient faults, nominal control',
-                   '4.1.2.2', 'Fig. 4.18', s, 'nominal',
-                   Q('the system output diverges to infinity') + ' (no step given)',
-                   diverges(1400, 1500)),
-        Experiment('4.1.2.2-corrective', 'consecutive incipient faults, accommodated',
-                   '4.1.2.2', 'Figs. 4.19-4.21', s, 'corrective',
-                   Q('confines the performance error within a bounded range'),
-                   bounded_over_seeds()),
-        Experiment('4.1.2.2-first', 'consecutive incipient faults, first law', '4.1.2.2',
-                   'Fig. 4.22', s, 'first',
-                   'bounded: ' + Q('the response under the first control law'),
-                   bounded_over_seeds()),
-    ]
-    s = 's4_1_2_3_incipient_then_abrupt'
-    both = Q('the proposed alternative corrective control law and the first control law '
-             'successfully accommodate both system failures')
-    e += [
-        Experiment('4.1.2.3-ia-nominal', 'incipient then abrupt, nominal control', '4.1.2.3',
-                   'Fig. 4.23', s, 'nominal',
-                   Q('the system becomes unstable at time step 240 when it is controlled only '
-                     'by the nominal controller'), diverges(225, 255)),
-        Experiment('4.1.2.3-ia-corrective', 'incipient then abrupt, accommodated', '4.1.2.3',
-                   'Fig. 4.24', s, 'corrective', both, bounded_over_seeds()),
-        Experiment('4.1.2.3-ia-first', 'incipient then abrupt, first law', '4.1.2.3',
-                   'Fig. 4.25', s, 'first', both, bounded_over_seeds()),
-    ]
-    s = 's4_1_2_3_abrupt_then_incipient'
-    e += [
-        Experiment('4.1.2.3-ai-nominal', 'abrupt then incipient, nominal control', '4.1.2.3',
-                   'Fig. 4.26', s, 'nominal',
-                   'no marker; the baseline of Fig. 4.27\'s ' + Q(
-                       'significant performance improvement'), degrades_after_fault(0.1)),
-        Experiment('4.1.2.3-ai-corrective', 'abrupt then incipient, accommodated', '4.1.2.3',
-                   'Fig. 4.27', s, 'corrective',
-                   Q('the significant performance improvement has been achieved'),
-                   beats_nominal(0.25)),
-    ]
-    s = 's4_1_3_three_tank'
-    e += [
-        Experiment('4.1.3-nominal', 'three tanks, nominal control', '4.1.3', 'Fig. 4.29', s,
-                   'nominal', Q('the liquid levels eventually drop below the initial '
-                                'condition'), tanks_drop()),
-        Experiment('4.1.3-corrective', 'three tanks, accommodated', '4.1.3', 'Fig. 4.30', s,
-                   'corrective', Q('significant performance improvement by proper '
-                                   'reconfiguration of the control inputs'), tanks_held(),
-                   quick=True),
-        Experiment('4.1.3-first', 'three tanks, first law', '4.1.3', 'Fig. 4.31', s, 'first',
-                   Q('The implementation of the first control law for this problem is '
-                     'straightforward'), tanks_held()),
-        Experiment('4.1.3-first-delay', 'three tanks, first law: delayed compensation',
-                   '4.1.3', 'Fig. 4.31', s, 'first',
-                   Q('the result is shown in Figure 4.31 (i.e., with the same MLP estimators '
-                     'and the delay of compensation)') + '; the delay is U(k - T_c) of (3.51)',
-                   compensation_delayed(), plot_from='4.1.3-first', show=('response',),
-                   note='The first law (3.30) of fda_regulator applies the estimate from the '
-                   'alarm on; the delay U(k - T_c) is part of the corrective law (3.51) only, '
-                   'and the scenario has no field to add it to (3.30). Without it the first '
-                   'law still holds both tanks at their reference (row 4.1.3-first), so the '
-                   'text\'s Fig. 4.31 is reproduced, not its way of getting there; '
-                   'docs/scenarios.md lists it.'),
-    ]
-    expectation = Q('The on-line estimator is triggered to learn the remaining uncertainty '
-                    'between the nominal model and the actual system dynamics')
-    e += [
-        Experiment('4.1.4-delay', 'detection delay', '4.1.4', 'Figs. 4.24-4.25',
-                   's4_1_2_3_incipient_then_abrupt', 'corrective',
-                   Q('One system failure occurred at time step 50 and it was not detected '
-                     'until the time step reached 100'), alarm_step(100),
-                   plot_from='4.1.2.3-ia-corrective', show=('alarm', 'response'),
-                   note=DETECTOR_NOTE + ' Here the incipient failure at 50 is flagged before '
-                   'the abrupt one at 100 arrives, as docs/scenarios.md lists.'),
-        Experiment('4.1.4-corrective', 'false alarm at 100, corrective law', '4.1.4',
-                   'Fig. 4.32', 's4_1_4_false_alarm', 'corrective', expectation,
-                   false_alarm(0.05), quick=True),
-        Experiment('4.1.4-first', 'false alarm at 100, first law', '4.1.4', 'Fig. 4.33',
-                   's4_1_4_false_alarm', 'first', expectation, false_alarm(0.05)),
-    ]
-    degrade = Q('the system performance degrades significantly in noisy environments')
-    for name, base, figs, quick in (
-            ('consecutive_abrupt', 's4_1_2_1_consecutive_abrupt', 'Figs. 4.34-4.35', True),
-            ('consecutive_incipient', 's4_1_2_2_consecutive_incipient', 'Figs. 4.36-4.37',
-             False),
-            ('abrupt_then_incipient', 's4_1_2_3_abrupt_then_incipient', 'Figs. 4.38-4.39',
-             False),
-            ('incipient_then_abrupt', 's4_1_2_3_incipient_then_abrupt', 'none', False)):
-        claim = degrade if figs != 'none' else ('not shown in the text (README.md lists it); '
-                                                'as the others: ' + degrade)
-        e.append(Experiment(f'4.1.5-{name.replace("_", "-")}',
-                            f'noise variance 4e-4, {name.replace("_", " ")}', '4.1.5', figs,
-                            f's4_1_5_noise_{name}', 'corrective', claim,
-                            bounded_over_seeds(noise_free=base), quick=quick))
-    unstable = Q('For the noise with variance higher than 6.4x10^-3, not only is the system '
-                 'performance significantly degraded, but also the possibility of instability '
-                 'is increasing.')
-    for law in ('corrective', 'first'):
-        e.append(Experiment(f'4.1.5-variance-{law}', f'noise variance sweep, {law} law',
-                            '4.1.5', 'none', 's4_1_5_noise_consecutive_abrupt', law, unstable,
-                            instability_onset(6.4e-3), plot_from='4.1.5-consecutive-abrupt',
-                            show=('response',), note=VARIANCE_NOTE))
-    return e
-
-
-def _sections_4_2_to_4_4() -> list[Experiment]:
-    improved = Q('when the proposed intelligent control regulator is applied, the system '
-                 'performance is apparently improved')
-    accommodated = Q('the system failures have been properly accommodated')
-    return [
-        Experiment('4.2.1-nominal', 'case 2, nominal control', '4.2.1', '(as Fig. 4.15)',
-                   's4_2_1_window20_abrupt', 'nominal',
-                   Q('the system behavior will go unbounded under the nominal controller'),
-                   diverges(220, 240)),
-        Experiment('4.2.1-window10', 'case 2, 10-sample window: search start', '4.2.1',
-                   'Figs. 4.40-4.42', 's4_2_1_window10_abrupt', None,
-                   Q('after the time step 32 (i.e., the first abrupt fault happened at time '
-                     'step 20, almost being detected immediately, and 10 sets of measurements '
-                     'were collected ...)'), search_after_window(32), quick=True),
-        Experiment('4.2.1-window10-control', 'case 2, 10-sample runs lose control', '4.2.4',
-                   'none', 's4_2_1_window10_abrupt', None,
-                   Q('Among all simulation tests, there does exist some situations where the '
-                     'system behavior is out of control when the design parameter, the length '
-                     'of the time-shifting data window, 10 is used.'),
-                   loses_control_on_some_seeds(), plot_from='4.2.1-window10', show=('response',),
-                   note='The text does not say which of its tests lost control (window 10 with '
-                   'its failures, seeds or settings), so we cannot tell what made its runs '
-                   'differ; here the search starts from the compensated law (docs/scenarios.md) '
-                   'and every seed stays bounded, with our first LM fits and with trainbr\'s. '
-                   'docs/scenarios.md lists it.'),
-        Experiment('4.2.1-window20', 'case 2, 20 samples much better than 10', '4.2.1',
-                   'Figs. 4.43-4.46', 's4_2_1_window20_abrupt', None,
-                   Q('A much better performance can be obtained if we increase the length of '
-                     'the time-shifting data window, j, from 10 to 20'),
-                   much_better_window('s4_2_1_window10_abrupt'),
-                   note='Our LM estimator departs from trainbr\'s first fits (initial_beta: '
-                   'scale_free, challenge_collapsed: true; docs/scenarios.md, "Cases 2-4"): '
-                   'they repair the fits of the first few samples that collapse to the window\'s '
-                   'average, which cost the 10-sample window most. With trainbr\'s own first '
-                   'fits (the text ran MATLAB\'s) the 20-sample window is the much better one, '
-                   'as the text says; with ours both windows track about as well. '
-                   'docs/scenarios.md lists it.'),
-        Experiment('4.2.1-window20-incipient', 'case 2, consecutive incipient faults',
-                   '4.2.1', 'Figs. 4.47-4.50', 's4_2_1_window20_incipient', None,
-                   'section 4.2.4: case 2 ' + Q('can be solved by deploying an estimator to '
-                                                'identify the failure dynamics on-line'),
-                   beats_nominal(0.2)),
-        Experiment('4.2.2-nominal', 'case 2 example 2, nominal control', '4.2.2', 'Fig. 4.51',
-                   's4_2_2_abrupt', 'nominal',
-                   Q('Appreciable performance error appears after the first fault happened and '
-                     'the error gets even larger after the second fault occurred.'),
-                   error_grows()),
-        Experiment('4.2.2-abrupt', 'case 2 example 2, abrupt faults', '4.2.2',
-                   'Figs. 4.52-4.55', 's4_2_2_abrupt', None, improved, beats_nominal(0.2)),
-        Experiment('4.2.2-incipient', 'case 2 example 2, incipient faults', '4.2.2',
-                   'Figs. 4.56-4.59', 's4_2_2_incipient', None, improved, beats_nominal(0.2)),
-        Experiment('4.2.3-example1', 'case 2 with noise 2.25e-4, example 1', '4.2.3',
-                   'Figs. 4.60-4.64', 's4_2_3_noise_example1_abrupt', None,
-                   Q('Apparently, the system performance degrades as the noise variance '
-                     'increases.'),
-                   bounded_over_seeds(noise_free='s4_2_1_window20_abrupt')),
-        Experiment('4.2.3-example2', 'case 2 with noise 2.25e-4, example 2', '4.2.3',
-                   'Figs. 4.65-4.69', 's4_2_3_noise_example2_incipient', None,
-                   'as example 1: ' + Q('the system performance degrades as the noise variance '
-                                        'increases'),
-                   bounded_over_seeds(noise_free='s4_2_2_incipient')),
-        Experiment('4.2.4-variance', 'case 2: noise variance sweep', '4.2.4', 'none',
-                   's4_2_3_noise_example1_abrupt', None,
-                   Q('the possibility of system instability increases significantly when the '
-                     'noise variance is larger than 1.0x10^-3'), instability_onset(1e-3),
-                   plot_from='4.2.3-example1', show=('response',), note=VARIANCE_NOTE),
-        Experiment('4.2.4-regularization', 'case 2: LM with and without regularization',
-                   '4.2.4', 'none', 's4_2_1_window20_abrupt', None,
-                   Q('using the training algorithm with regularization will generally result in '
-                     'a better system behavior than using the algorithm without regularization '
-                     'since this technique can relax the network over-fitting problem'),
-                   regularization_helps('s4_2_3_noise_example1_abrupt'),
-                   plot_from='4.2.1-window20', show=('response',),
-                   note='With noise (4.2.3) plain LM over-fits the window and every run is lost; '
-                   'on exact data (4.2.1) there is nothing to over-fit and the prior only pulls '
-                   'the 3-2-1 network\'s weights toward zero, so plain LM tracks a little '
-                   'better there. docs/scenarios.md lists it.'),
-        Experiment('4.3.1-nominal', 'case 3 example 1, nominal control', '4.3.1', 'Fig. 4.70',
-                   's4_3_1_abrupt_incipient', 'nominal',
-                   Q('the system behavior under nominal control law ... is eventually out of '
-                     'control'), diverges(20, 800), quick=True),
-        Experiment('4.3.1-search', 'case 3 example 1, accommodated', '4.3.1',
-                   'Figs. 4.71-4.73', 's4_3_1_abrupt_incipient', None,
-                   Q('the system failures have been properly accommodated such that the system '
-                     'output has been driven back to the desired trajectory'),
-                   tracks_where_nominal_diverges(0.2, held_deviation=True),
-                   note=CASE_3_1_NOTE),
-        Experiment('4.3.2-search', 'case 3 example 2, accommodated', '4.3.2',
-                   'Figs. 4.74-4.76', 's4_3_2_abrupt', None,
-                   Q('the simulation tests in both examples show positive results'),
-                   tracks_where_nominal_diverges(0.2, held_deviation=True),
-                   note=CASE_3_2_NOTE),
-        Experiment('4.4.1-nominal', 'case 4 example 1, nominal control', '4.4.1', 'Fig. 4.77',
-                   's4_4_1_abrupt', 'nominal',
-                   Q('the nominal control law cannot place the behavior of the time-varying '
-                     'system under control'), diverges(25, 500)),
-        Experiment('4.4.1-search', 'case 4 example 1, accommodated', '4.4.1',
-                   'Figs. 4.78-4.79', 's4_4_1_abrupt', None, accommodated,
-                   tracks_where_nominal_diverges(0.2)),
-        Experiment('4.4.2-search', 'case 4 example 2, recovery time', '4.4.2',
-                   'Figs. 4.80-4.81', 's4_4_2_abrupt', None,
-                   Q('within 25 time steps, the failure condition has been properly controlled '
-                     '... It takes almost the same time') + ' after the second failure',
-                   recovers_within(25, 0.1),
-                   note='After the first failure the output is back within 25 steps, as in '
-                   'the text. After the second (171) the 20-sample window holds samples of the '
-                   'dynamics before it until step 191; the fit compromises between the two, its '
-                   'one-step error is 0.02-0.04 over 186-194 and the error rises again to 0.25 '
-                   'before it decays at the sliding surface\'s rate (a = 10, 9 % per step). '
-                   'So the recovery after a later failure is allowed the window\'s 20 steps '
-                   'more. The tests claim tracking back before the second failure (the weaker '
-                   'criterion in the row) and the ratio of 4.4.2-ratio, not the text\'s 25 '
-                   'steps after the second failure.'),
-        Experiment('4.4.2-ratio', 'case 4 example 2, against nominal control', '4.4.2',
-                   'Fig. 4.80', 's4_4_2_abrupt', None,
-                   Q('the failure condition has been properly controlled') + '; nominal control '
-                   'stays bounded here, so the issue asks for 5x lower RMS error',
-                   beats_nominal(0.2)),
-        Experiment('4.4.3-nominal', 'MIMO, nominal control', '4.4.3', '(Figs. 4.82-4.83)',
-                   's4_4_3_mimo', 'nominal',
-                   Q('the nominal controller alone fails to maintain the system stability under '
-                     'multiple failures'), diverges(15, 500)),
-        Experiment('4.4.3-search', 'MIMO, both outputs', '4.4.3', 'Figs. 4.82-4.89',
-                   's4_4_3_mimo', None,
-                   'Figs. 4.82-4.83: both outputs follow their desired outputs',
-                   mimo_tracks(), quick=True),
-        Experiment('4.4.3-error-110', 'MIMO, larger error around step 110', '4.4.3',
-                   'Figs. 4.82-4.87', 's4_4_3_mimo', None,
-                   Q('A relatively large tracking error appears in both system outputs around '
-                     'time step, 110.') + ' ' + Q('a relatively large estimation error has '
-                                                  'occurred at that time'),
-                   mimo_error_around(110), plot_from='4.4.3-search',
-                   show=('response', 'estimator', 'sliding_surface'),
-                   note='Nothing in (4.14) changes near step 110: f20 acts from 15, f10 from 25 '
-                   'and grows linearly, f11 starts at 123. Our estimator has converged on the '
-                   'first two by then; our large error follows the third failure at 123. The '
-                   'text\'s error at 110, before its third failure, is not explained by the '
-                   'text, so we cannot tell what caused it. docs/scenarios.md lists it.'),
-        Experiment('4.4.4-false-alarm', 'case 4, false alarm at 26', '4.4.4', 'Fig. 4.90',
-                   's4_4_4_false_alarm', None,
-                   Q('the on-line estimator tries to approximate the differences between the '
-                     'outputs of the NN nominal model and the actual measurements'),
-                   false_alarm(1e-3, searched=True)),
-    ]
-
-
-WITHIN_NOTE = ('The status changes only at the detector\'s evaluations, every omega_f = 5 steps '
-               '(6.1), and a signature matches once the omega_fdiag = 10-sample window of '
-               '(6.2) holds no sample from before the onset (there r(k) = 0 while pf_i(k) '
-               'is not). With the text\'s omega_f and omega_fdiag that is 10 to 14 steps '
-               'after an onset, depending on where the onset falls between two evaluations; '
-               'within 10 otherwise needs a match on a window that still holds pre-onset '
-               'samples. docs/scenarios.md lists it.')
-
-
-def _chapter_6() -> list[Experiment]:
-    return [
-        Experiment('6.2.1.1-status', 'status sequence, recognition delay', '6.2.1.1',
-                   'Figs. 6.3-6.5', 's6_2_1_1_anticipated_then_combined', None,
-                   Q('switched to the unanticipated situation') + ', then post failure 1 '
-                   + Q('Approximately 10 to 15 time steps later') + ', unanticipated after '
-                   + Q('the time step reaches 430'),
-                   recognition('post_failure_1', within_alarm=20, within_onset=None,
-                               then_within=10, changes=4), quick=True),
-        Experiment('6.2.1.1-saving', 'cost saved by the bank', '6.2.1.1', 'Fig. 6.4',
-                   's6_2_1_1_anticipated_then_combined', None,
-                   Q('approximately 43% of the computational cost has been saved') + ', '
-                   + Q('while the computational complexity for fault diagnosis process is '
-                       'ignorable, compared with the cost under the unanticipated situations'),
-                   cost_saving(0.43, 0.10, (0.25, 0.60)), plot_from='6.2.1.1-status',
-                   show=('status',)),
-        Experiment('6.2.1.2', 'post failure 3, then unanticipated', '6.2.1.2',
-                   'Figs. 6.6-6.8', 's6_2_1_2_anticipated_then_unanticipated', None,
-                   Q('recognized as the post failure 3 and properly accommodated within 10 time '
-                     'steps until the second failure appears'),
-                   recognized_within('post_failure_3', 10, within_alarm=10),
-                   note=WITHIN_NOTE),
-        Experiment('6.2.1.3', 'threshold 1e-4: bouncing', '6.2.1.3', 'Figs. 6.9-6.11',
-                   's6_2_1_3_threshold_1e-4', None,
-                   Q('bouncing around between post failure 2 and the unanticipated situation, '
-                     'three times after time step 550'), bouncing(550, 'post_failure_2', 2, 4)),
-        Experiment('6.2.2.1', 'NN bank: post failure 3, then unanticipated', '6.2.2.1',
-                   'Figs. 6.12-6.14', 's6_2_2_1_nn_anticipated_then_unanticipated', None,
-                   Q('quickly recognized by the diagnosis process') + '; after 314 '
-                   + Q('an unanticipated situation has occurred'),
-                   recognition('post_failure_3', within_alarm=15), quick=True),
-        Experiment('6.2.2.2', 'NN bank: slow incipient failure', '6.2.2.2', 'Figs. 6.15-6.17',
-                   's6_2_2_2_nn_slow_incipient_then_abrupt', None,
-                   Q('can not be sure of the actual failure situation until the time step '
-                     'almost reaches 300') + '; '
-                   + Q('some diagnostic oscillation before time step 290'),
-                   slow_recognition('post_failure_2', 250, 320, 290)),
-        Experiment('6.2.2.3', 'NN bank: post failure 1, then unanticipated', '6.2.2.3',
-                   'Figs. 6.18-6.20', 's6_2_2_3_nn_anticipated_then_unanticipated', None,
-                   Q('identified as post failure 1 within 10 time steps') + ', unanticipated '
-                   'after the failure at 523',
-                   recognized_within('post_failure_1', 10, within_alarm=10), note=WITHIN_NOTE),
-        Experiment('6.3', 'false alarms from noise bursts', '6.3', 'Figs. 6.21-6.23',
-                   's6_3_false_alarm_noise_bursts', None,
-                   Q('After a double check of this situation, the fault detection scheme flags a '
-                     'false alarm signal and the system status is switched back to the nominal '
-                     'condition.'), false_alarm_bursts(), quick=True),
-    ]
-
-
-def motor_nominal(*, stops: bool | None, periods: tuple = ()):
-    """Chapter V, nominal control (5.6) only: the load costs speed (RMS after it >= 150 rpm).
-    ``stops`` True: the motor stands (|w| < STOPPED_RPM) over at least half of each of the
-    text's ``periods``; False: it never stands while it should turn; None: not judged."""
-    from fda_plant.motor import STOPPED_RPM, stopped
-
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        s, out = ctx.run(exp.scenario, law=exp.law)
-        first = _first_fault(s)
-        y, yd = out['y'][:, 0], out['y_desired'][:, 0]
-        rms, drop = _rms(out, s), float(np.max((yd - y)[first + 1:]))
-        standing = np.abs(y) < STOPPED_RPM
-        standing[:first + 1] = False
-        idx = np.flatnonzero(standing)
-        spans = [(int(r[0]), int(r[-1])) for r in
-                 np.split(idx, np.flatnonzero(np.diff(idx) > 20) + 1) if len(r) > 20]
-        text = (f'RMS error under the load {rms:.0f} rpm, largest drop {drop:.0f} rpm; stands '
-                + (', '.join(f'{a}{DASH}{b}' for a, b in spans) if spans else 'never'))
-        ok = rms >= 150
-        if stops is False:
-            moving = int(np.count_nonzero(stopped(y[first + 1:], yd[first + 1:])))
-            return Verdict(text + ' (needs RMS >= 150, no stop)', _result(ok and not moving))
-        if stops:
-            cover = [float(np.mean(standing[a:b + 1])) for a, b in periods]
-            ok &= all(c >= 0.5 for c in cover)
-            text += ('; the text\'s ' + ', '.join(f'{a}{DASH}{b}' for a, b in periods)
-                     + ' covered ' + ', '.join(f'{100 * c:.0f} %' for c in cover)
-                     + ' (needs >= 50 % each)')
-        return Verdict(text + ('' if stops else ' (needs RMS >= 150)'), _result(ok))
-    return check
-
-
-def motor_accommodated(factor: float):
-    """Chapter V, first or corrective law, over the seeds: RMS after the load <= ``factor`` x
-    nominal control's, and the motor never stands while it should turn."""
-    from fda_plant.motor import stopped
-    base = beats_nominal(factor)
-
-    def check(ctx: Context, exp: Experiment) -> Verdict:
-        verdict = base(ctx, exp)
-        stops = []
-        for seed in ctx.seeds:
-            s, out = ctx.run(exp.scenario, law=exp.law, seed=seed)
-            first = _first_fault(s)
-            stops.append(int(np.count_nonzero(stopped(out['y'][first + 1:, 0],
-                                                      out['y_desired'][first + 1:, 0]))))
-        ok = verdict.status == PASS and not any(stops)
-        return Verdict(f'{verdict.measured}; stopped steps {max(stops)}', _result(ok))
-    return check
-
-
-def _chapter_5() -> list[Experiment]:
-    e = []
-    rows = (('5.1', 's5_1_sinusoid', 'Fig. 5.4', 'Figs. 5.5-5.6', 'sinusoid (5.8), 15-17 %',
-             Q('Performance degradation is observed once the unknown workload occurs'),
-             dict(stops=None)),
-            ('5.2', 's5_2_constant_1200rpm', 'Fig. 5.7', 'Figs. 5.8-5.9', '1200 rpm, 18-22 %',
-             Q('the nominal control law results in drop of rotational speed up to 300 rpm'),
-             dict(stops=False)),
-            ('5.3', 's5_3_constant_500rpm', 'Fig. 5.10', 'Figs. 5.11-5.12', '500 rpm, 18-30 %',
-             Q('the motor rotational speed almost reaches zero from time step 2500 to 3850'),
-             dict(stops=True, periods=((2500, 3850),))),
-            ('5.4', 's5_4_sinusoid_low_speed', 'Fig. 5.13', 'Figs. 5.14-5.15',
-             'sinusoid (5.9), 15-28 %',
-             Q('the rotation actually stops during the time periods, from time step 1300 to '
-               '1700 and 3200 to 4000'), dict(stops=True, periods=((1300, 1700), (3200, 4000)))))
-    for section, s, fig_nominal, fig_laws, what, claim, kwargs in rows:
-        e += [
-            Experiment(f'{section}-nominal', f'DC motor, {what}: nominal control', section,
-                       fig_nominal, s, 'nominal', claim, motor_nominal(**kwargs),
-                       quick=section == '5.3', quick_steps=3500),
-            Experiment(f'{section}-first', f'DC motor, {what}: first law', section, fig_laws,
-                       s, 'first', Q('better control performances') + ' (at least 3x lower '
-                       'RMS error under the load, no stop)', motor_accommodated(1 / 3)),
-            Experiment(f'{section}-corrective', f'DC motor, {what}: corrective law', section,
-                       fig_laws, s, 'corrective', Q('successful fault tolerant mission') +
-                       ' (at least 3x lower RMS error under the load, no stop)',
-                       motor_accommodated(1 / 3), quick=section == '5.2', quick_steps=1500),
-        ]
-    return e
-
-
-EXPERIMENTS: tuple[Experiment, ...] = tuple(_section_4_1() + _sections_4_2_to_4_4()
-                                            + _chapter_5() + _chapter_6())
+def judge(ctx: Context, exp: Experiment) -> Verdict:
+    """The row's verdict: the check its criterion names, on the runs of ``ctx``."""
+    return CHECKS[exp.criterion.name](ctx, exp, **exp.criterion.params)
 
 
 # -- running -----------------------------------------------------------------------------------
@@ -1623,7 +1132,7 @@ def run_experiment(index: int, options: dict) -> dict:
     ctx = Context(graph=options['graph'], seeds=options['seeds'],
                   steps=exp.quick_steps if options['quick'] else None)
     try:
-        verdict = exp.check(ctx, exp)
+        verdict = judge(ctx, exp)
     except Exception as err:  # a check that cannot run is a failed check, with the reason
         verdict = Verdict(f'error: {type(err).__name__}: {err}', FAIL)
     figures = []

@@ -5,6 +5,8 @@
 - the Python modules of ``ros_ws/src`` that ``fda_experiments.reproduce`` imports, directly or
   through other modules of the project, function-level imports included (found by reading the
   sources, not by importing them, so the set is the same in the writer and in a test);
+- the claims files the report's rows and criteria are read from
+  (``fda_experiments/claims/*.yaml``);
 - every scenario file (``scenarios/*.yaml``) and bank file (``scenarios/banks/*.yaml``);
 - the off-line NN model files (``fda_core/networks/*.json``).
 
@@ -22,8 +24,8 @@ import re
 PACKAGES = ('fda_core', 'fda_ros', 'fda_plant', 'fda_diagnosis', 'fda_regulator', 'fda_bringup',
             'fda_experiments')
 ENTRY = 'fda_experiments.reproduce'
-DATA = ('scenarios/*.yaml', 'scenarios/banks/*.yaml',
-        'ros_ws/src/fda_core/fda_core/networks/*.json')
+DATA = ('ros_ws/src/fda_experiments/fda_experiments/claims/*.yaml', 'scenarios/*.yaml',
+        'scenarios/banks/*.yaml', 'ros_ws/src/fda_core/fda_core/networks/*.json')
 RECORD = re.compile(r'inputs sha256 `([0-9a-f]{64})`')  # how the report states it
 
 
