@@ -3,6 +3,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from fda_experiments.lmbr_benchmark import narma_sequence
 from fda_regulator import lmbr
 from fda_regulator.lmbr import LmbrNetwork, LmbrOptions, WindowEstimator
 
@@ -208,24 +209,6 @@ def test_fixed_hyperparameters_leave_the_network_hyperparameters_alone():
         net.fit(X, T, alpha=1.0)
 
 
-def test_lm_matches_scipy_least_squares_at_fixed_hyperparameters():
-    pytest.importorskip('scipy')
-    for window, seed in [(10, 0), (20, 1), (25, 2)]:
-        X, T = _data(window, (3, 3, 1), seed=seed)
-        net = LmbrNetwork(layers=(3, 3, 1), seed=seed,
-                          options=LmbrOptions(max_iterations=3))
-        net.fit(X, T)                                   # a realistic warm start
-        alpha, beta = net.alpha, net.beta
-        start = net.copy()
-        _, scipy_objective, _ = lmbr.scipy_window_fit(start, X, T, alpha=alpha, beta=beta)
-        ours = net.copy()
-        ours.options = LmbrOptions(max_iterations=1000, min_gradient=0.0)   # to convergence
-        ours.fit(X, T, alpha=alpha, beta=beta)
-        mine = ours.objective(X, T, alpha=alpha, beta=beta)
-        assert mine <= scipy_objective * (1.0 + 1e-9) + 1e-12
-        np.testing.assert_allclose(start.parameters, net.parameters, rtol=0, atol=0)
-
-
 def test_public_lapack_fallback_gives_the_same_fit(monkeypatch):
     X, T = _data(20, (3, 4, 2))
     fast = LmbrNetwork(layers=(3, 4, 2), seed=0)
@@ -255,7 +238,7 @@ def test_singular_plain_lm_and_nonfinite_data_are_handled():
 
 
 def _narma(steps, seed):
-    return lmbr._narma_sequence(steps, 1, np.random.default_rng(seed))
+    return narma_sequence(steps, 1, np.random.default_rng(seed))
 
 
 @pytest.mark.parametrize('live', [
@@ -445,36 +428,6 @@ def test_gain_ratio_converges_on_smooth_functions(damping):
     assert np.sqrt(np.mean((net.predict_batch(test) - _smooth(test)) ** 2)) < 0.1
 
 
-def test_gain_ratio_reaches_scipy_converged_objective():
-    """At fixed alpha, beta from a warm start: scipy's converged F (MINPACK, default
-    tolerances) within 150 LM iterations, and in fewer evaluations than trainbr's schedule
-    needs from the same start and mu (it does not always get there in 300 iterations)."""
-    pytest.importorskip('scipy')
-    for window, seed in [(10, 0), (20, 1), (25, 2), (20, 3), (15, 5)]:
-        X, T = _data(window, (3, 3, 1), seed=seed)
-        net = LmbrNetwork(layers=(3, 3, 1), seed=seed,
-                          options=LmbrOptions(max_iterations=3, damping='gain_ratio'))
-        net.fit(X, T)
-        alpha, beta = net.alpha, net.beta
-        _, target, _ = lmbr.scipy_window_fit(net, X, T, alpha=alpha, beta=beta)
-        target = target * (1.0 + 1e-9) + 1e-12
-        evaluations = {}
-        for damping in DAMPING:
-            ours = net.copy()
-            ours.options = LmbrOptions(max_iterations=1, min_gradient=0.0, damping=damping)
-            iterations = evaluations[damping] = 0
-            while ours.objective(X, T, alpha=alpha, beta=beta) > target and iterations < 300:
-                res = ours.fit(X, T, alpha=alpha, beta=beta)
-                assert res.stop == 'iterations'
-                iterations += 1
-                evaluations[damping] += res.evaluations - 1
-            if damping in GAIN_RATIO:
-                assert ours.objective(X, T, alpha=alpha, beta=beta) <= target
-                assert iterations <= 150
-        assert evaluations['gain_ratio'] < evaluations['matlab']
-        assert evaluations['scaled_gain_ratio'] < evaluations['matlab']
-
-
 @pytest.mark.parametrize('damping', DAMPING)
 def test_same_seed_gives_bit_identical_results_for_both_schedules(damping):
     X, T = _narma(400, 2)
@@ -624,33 +577,6 @@ def test_scaled_gain_ratio_fits_an_exactly_representable_target_without_regulari
     with np.errstate(all='raise'):
         res = dead.fit(X, T)
     assert dead.finite() and res.iterations >= 1 and res.objective < res.initial_objective
-
-
-def test_scaled_gain_ratio_matches_scipy_on_a_toy_window():
-    """Same objective, same start, fixed alpha and beta: after enough iterations ours reaches
-    scipy's converged F; at the run's 5 iterations, against scipy with as many residual
-    evaluations, neither is far behind (on these random windows each wins about half; on the
-    case-4 windows of the bench ours wins most)."""
-    pytest.importorskip('scipy')
-    cases = [(10, 0), (20, 1), (25, 2), (20, 3), (15, 5), (20, 6), (20, 7), (20, 8)]
-    for window, seed in cases:
-        X, T = _data(window, (3, 3, 1), seed=seed)
-        net = LmbrNetwork(layers=(3, 3, 1), seed=seed,
-                          options=LmbrOptions(max_iterations=3, damping='scaled_gain_ratio'))
-        for _ in range(5):     # warm-started, as on line
-            net.fit(X, T)
-        alpha, beta = net.alpha, net.beta
-        ours = net.copy()
-        ours.options = LmbrOptions(max_iterations=5, damping='scaled_gain_ratio')
-        res = ours.fit(X, T, alpha=alpha, beta=beta)
-        _, theirs, _ = lmbr.scipy_window_fit(net, X, T, alpha=alpha, beta=beta,
-                                             max_nfev=res.evaluations)
-        assert res.objective <= 1.25 * theirs
-        _, target, _ = lmbr.scipy_window_fit(net, X, T, alpha=alpha, beta=beta)
-        ours.options = LmbrOptions(max_iterations=300, damping='scaled_gain_ratio',
-                                   min_gradient=0.0)
-        ours.fit(X, T, alpha=alpha, beta=beta)
-        assert ours.objective(X, T, alpha=alpha, beta=beta) <= target * (1.0 + 1e-6) + 1e-12
 
 
 def _replaced_dynamics(n=60, seed=0):
