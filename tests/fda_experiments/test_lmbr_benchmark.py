@@ -2,8 +2,10 @@
 (fda_regulator.lmbr) on the same objective, and the benchmark's own pieces."""
 import numpy as np
 import pytest
-from fda_experiments.lmbr_benchmark import compare_with_scipy, narma_sequence, scipy_window_fit
-from fda_regulator.lmbr import DAMPING_SCHEDULES, LmbrNetwork, LmbrOptions
+from fda_experiments.lmbr_benchmark import (MAX_ITERATIONS_TO_OPTIMUM, compare_recorded_fits,
+                                            compare_with_scipy, narma_sequence,
+                                            scipy_window_fit)
+from fda_regulator.lmbr import DAMPING_SCHEDULES, LmbrNetwork, LmbrOptions, WindowEstimator
 
 DAMPING = DAMPING_SCHEDULES
 GAIN_RATIO = ('gain_ratio', 'scaled_gain_ratio')
@@ -115,3 +117,28 @@ def test_compare_with_scipy_times_every_step_after_the_first_fit():
     assert found['max_iterations'] == 3 and sum(found['br_stops'].values()) == 12
     assert all(0.0 <= v <= 1.0 for v in found['frac_leq'].values())
     assert set(found['time_us_p50_p99']) == {'br', 'fixed', 'scipy_equal', 'scipy_converged'}
+
+
+def test_compare_recorded_fits_runs_the_five_solvers_on_each_window():
+    pytest.importorskip('scipy')
+    X, T = narma_sequence(40, 1, np.random.default_rng(0))
+    est = WindowEstimator(layers=(3, 3, 1), window=15, seed=0)
+    fits = []
+    for x, t in zip(X, T):
+        est.add(x, t)
+        if est.ready:
+            net = est.network
+            if net.alpha is not None:
+                Xw, Tw = est.samples()
+                fits.append((Xw.copy(), Tw.copy(), net.parameters, net.alpha, net.beta,
+                             net.mu))
+            est.fit()
+    assert len(fits) == 40 - 15     # every fit after the first, which sets alpha, beta
+    found = compare_recorded_fits(fits, (3, 3, 1), est.network.options, windows=3, repeats=1)
+    assert found.compared == 3 and found.sizes == [15, 15, 15]
+    for key in 'abcde':
+        assert found.us[key].shape == found.objectives[key].shape == (3,)
+        assert np.all(found.us[key] > 0)
+    for key in 'de':
+        assert set(found.stops[key]) <= {'reached', 'stalled', 'cap'}
+        assert all(1 <= n <= MAX_ITERATIONS_TO_OPTIMUM for n in found.iterations[key])

@@ -22,6 +22,7 @@ import argparse
 import dataclasses
 import gc
 import json
+import math
 import os
 import pathlib
 import statistics
@@ -30,20 +31,38 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+import rclpy
+from fda_bringup.bag import read_bag
+from fda_bringup.graph import command_path_cpu
+from fda_bringup.run import resolve_scenario
+from fda_bringup.simulate import simulate
+from fda_diagnosis.detectors import scenario_detector
+from fda_plant.build import make_plant, make_reference
+from fda_plant.loop import PlantLoop
+from fda_plant.scenario import load_scenario
+from fda_regulator.estimator import OnlineMlp
+from fda_regulator.lmbr import WindowEstimator
+from fda_regulator.regulator import Regulator
+from fda_ros.ros_common import check_dds_profile
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
+
+from . import robustness, tune
+from .lmbr_benchmark import (MAX_ITERATIONS_TO_OPTIMUM, REL_TOL, RecordedComparison,
+                             compare_recorded_fits)
+
 PONG_TOPIC, PING_TOPIC = 'bench/pong', 'bench/ping'
 
 
 def _qos():
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=ReliabilityPolicy.RELIABLE)
 
 
 def pong() -> int:
     """Echo every ping back: the far end of the bare round trip (stock rclpy, nothing else)."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from std_msgs.msg import Float64MultiArray
     rclpy.init()
     node = rclpy.create_node('bench_pong')
     pub = node.create_publisher(Float64MultiArray, PONG_TOPIC, _qos())
@@ -60,8 +79,6 @@ def pong() -> int:
 
 def bare_round_trips(count: int) -> float:
     """Round trips per second of a Float64MultiArray between this and a pong process."""
-    import rclpy
-    from std_msgs.msg import Float64MultiArray
     proc = subprocess.Popen([sys.executable, '-m', 'fda_experiments.bench', '_pong'])
     rclpy.init()
     node = rclpy.create_node('bench_ping')
@@ -99,7 +116,6 @@ def bare_timer_late_fraction(rate: float, ticks: int) -> float:
 
     A tick is late when it follows the previous one by more than 1.5 periods.
     """
-    import rclpy
     rclpy.init()
     node = rclpy.create_node('bench_timer')
     stamps = []
@@ -157,7 +173,6 @@ def start_bare_timers(rate: float, ticks: int) -> dict:
     ``pinned`` on the CPU a real-time ``--processes`` run pins its command path to
     (:func:`fda_bringup.graph.cpu_affinity`), so the graph is compared with a timer on the
     same CPU as well."""
-    from fda_bringup.graph import command_path_cpu
     cmd = [sys.executable, '-m', 'fda_experiments.bench', '_timer', str(rate), str(ticks)]
     timers = {'stock': subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)}
     cpu = command_path_cpu('auto')
@@ -210,7 +225,6 @@ def bench_realtime(args) -> None:
 
 
 def bench_motor(args) -> None:
-    from fda_bringup.run import resolve_scenario
     print(f'hardware mode (bridge + simulated driver + regulator + detector + recorder, one '
           f'process each; --cpu-affinity {args.cpu_affinity}), {args.scenario}, law {args.law}, '
           f'{args.steps} steps at 100 Hz, with bare rclpy timers at 100 Hz in processes of '
@@ -231,7 +245,6 @@ def bench_motor(args) -> None:
             if subprocess.call(cmd, stdout=subprocess.DEVNULL) != 0:
                 raise RuntimeError('bench motor run failed')
             summary = json.loads((out / 'summary.json').read_text())
-            from fda_bringup.bag import read_bag
             driver = read_bag(out / 'bag').get('joint_states', [])
         late = late_fractions(timers)
         miss = summary['deadline_misses'] / summary['steps']
@@ -248,7 +261,6 @@ def bench_motor(args) -> None:
 
 
 def bench_regulator(args) -> None:
-    from fda_bringup.graph import command_path_cpu
     cpu = command_path_cpu(args.cpu_affinity)
     if cpu is not None:
         # as a real-time --processes run pins its regulator (graph.cpu_affinity): the VM's
@@ -264,14 +276,6 @@ def bench_regulator(args) -> None:
 def bench_tune(args) -> None:
     """Throughput of tune.py's vectorized replay scorer on one core: a 6.2.1.1 run made
     offline (the 4-model bank (6.3)), its residual and signatures repeated to ``--steps``."""
-    import math
-
-    import numpy as np
-    from fda_plant.scenario import load_scenario
-
-    from . import tune
-    from fda_bringup.run import resolve_scenario
-    from fda_bringup.simulate import simulate
     scenario = load_scenario(resolve_scenario(args.scenario))
     run = simulate(scenario)
     u_previous = np.vstack([np.zeros((1, run['u'].shape[1])), run['u']])
@@ -314,11 +318,6 @@ def bench_tune(args) -> None:
 
 
 def _bench_case1(args) -> None:
-    import numpy as np
-    from fda_plant.scenario import load_scenario
-
-    from fda_bringup.run import resolve_scenario
-    from fda_bringup.simulate import simulate
     path = resolve_scenario(args.scenario)
     print(f'regulator compute per step, {path.stem}, {args.steps} steps (offline core, no DDS), '
           f'{args.repeats} runs per law')
@@ -346,17 +345,13 @@ def _bench_case1(args) -> None:
 
 
 CASE4_SCENARIO, STEADY_SCENARIO = 's4_4_1_abrupt', 's4_2_2_abrupt'
-REL_TOL = 1e-9          # ours counts as <= scipy when F_ours <= F_scipy (1 + REL_TOL)
-MAX_ITERATIONS_TO_OPTIMUM = 200
 
 
 def _pct(values, q) -> float:
-    import numpy as np
     return float(np.percentile(np.asarray(values, dtype=float), q))
 
 
 def _bench_case4(args) -> None:
-    from fda_bringup.run import resolve_scenario
     path = resolve_scenario(CASE4_SCENARIO)
     fits, layers, options = _case4_compute(path, args.case4_steps, max(args.case4_runs, 1))
     _case4_lm_vs_scipy(fits, layers, options, windows=args.case4_windows,
@@ -369,11 +364,6 @@ def _bench_case4(args) -> None:
 def _case4_compute(path, steps: int | None, runs: int):
     """Per-step compute of the 4.4.1 run (``runs`` identical runs); every window fit of the
     first run, recorded."""
-    import numpy as np
-    from fda_plant.scenario import load_scenario
-    from fda_regulator.lmbr import WindowEstimator
-
-    from fda_bringup.simulate import simulate
     overrides = {} if steps is None else {'steps': steps}
     scenario = load_scenario(path, overrides=overrides)
     fits = []
@@ -424,100 +414,36 @@ def _case4_compute(path, steps: int | None, runs: int):
     return fits, net.layers, net.options
 
 
-def _best_time(call, reset, repeats: int):
-    """min over ``repeats`` of the perf_counter time of ``call()`` (``reset()`` untimed before
-    each); the result of the last call."""
-    best = float('inf')
-    result = None
-    for _ in range(repeats):
-        reset()
-        start = time.perf_counter()
-        result = call()
-        best = min(best, time.perf_counter() - start)
-    return best, result
-
-
 def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> None:
     """Ours (LmbrNetwork.fit at fixed alpha, beta) against scipy least_squares(method='lm') on
-    the same objective, start point and window, for the recorded window fits."""
-    import numpy as np
-    from fda_regulator.lmbr import LmbrNetwork, augmented_problem
-    from scipy.optimize import least_squares
-
-    picked = np.unique(np.linspace(0, len(fits) - 1, min(windows, len(fits))).astype(int))
-    keys = ('a', 'b', 'c', 'd', 'e')
-    times = {key: [] for key in keys}
-    objectives = {key: [] for key in keys}
-    ours_evals, scipy_nfev, scipy_njev = [], {'b': [], 'c': []}, {'b': [], 'c': []}
-    iterations, reached, stops = ({'d': [], 'e': []} for _ in range(3))
-    sizes = []
-    net = LmbrNetwork(layers=layers, options=options)
-    stepper = LmbrNetwork(layers=layers, options=dataclasses.replace(options, max_iterations=1))
-    probe = LmbrNetwork(layers=layers, options=options)
-    started = time.perf_counter()
-    for i in picked:
-        X, T, w0, alpha, beta, mu0 = fits[i]
-        sizes.append(X.shape[0])
-
-        def objective(vec):
-            probe.set_parameters(vec)
-            return probe.objective(X, T, alpha=alpha, beta=beta)
-
-        def start(network):
-            def reset():
-                network.set_parameters(w0)
-                network.mu = mu0
-            return reset
-        # (a) ours, the run's budget
-        t, res = _best_time(lambda: net.fit(X, T, alpha=alpha, beta=beta), start(net), repeats)
-        times['a'].append(t)
-        objectives['a'].append(objective(net.parameters))
-        ours_evals.append(res.evaluations)
-        # (b), (c) scipy from the same start: only least_squares is timed
-        probe.set_parameters(w0)
-        residuals, jacobian, x0 = augmented_problem(probe, X, T, alpha, beta)
-        for key, budget in (('b', {'max_nfev': res.evaluations}), ('c', {})):
-            t, sol = _best_time(lambda: least_squares(residuals, x0, jac=jacobian, method='lm',
-                                                      **budget), lambda: None, repeats)
-            times[key].append(t)
-            objectives[key].append(objective(sol.x))
-            scipy_nfev[key].append(int(sol.nfev))
-            scipy_njev[key].append(int(sol.njev))
-        # (d) ours until F <= scipy converged's F (1 + tol), (e) until F <= the F scipy reached
-        # on (a)'s budget
-        for key, goal in (('d', 'c'), ('e', 'b')):
-            target = objectives[goal][-1] * (1.0 + REL_TOL)
-            count, stop = _iterations_to(target, stepper, start(stepper), objective,
-                                         lambda: stepper.fit(X, T, alpha=alpha, beta=beta))
-            stops[key].append(stop)
-            long = LmbrNetwork(layers=layers,
-                               options=dataclasses.replace(options, max_iterations=count))
-            t, res = _best_time(lambda: long.fit(X, T, alpha=alpha, beta=beta), start(long),
-                                repeats)
-            times[key].append(t)
-            objectives[key].append(objective(long.parameters))
-            iterations[key].append(res.iterations)
-            reached[key].append(objectives[key][-1] <= target)
-    elapsed = time.perf_counter() - started
-    us = {key: np.asarray(v) * 1e6 for key, v in times.items()}
-    obj = {key: np.asarray(v) for key, v in objectives.items()}
+    the same objective, start point and window, for the recorded window fits
+    (``lmbr_benchmark.compare_recorded_fits``): how they were compared, then the results."""
+    found = compare_recorded_fits(fits, layers, options, windows=windows, repeats=repeats)
     print(f'\nLM vs scipy on the window fits of that run: {len(fits)} fits with alpha, beta set '
-          f'(the first, which initializes them, left out), {len(picked)} compared (evenly '
-          f'spaced), windows of {min(sizes)}..{max(sizes)} samples, {layers[0]}-{layers[1]}-'
-          f'{layers[2]} net, the scenario\'s damping {options.damping!r}')
+          f'(the first, which initializes them, left out), {found.compared} compared (evenly '
+          f'spaced), windows of {min(found.sizes)}..{max(found.sizes)} samples, {layers[0]}-'
+          f'{layers[1]}-{layers[2]} net, the scenario\'s damping {options.damping!r}')
     print('  every solver minimizes F = beta E_D + alpha E_W with the alpha, beta that fit '
           'started with HELD FIXED (no evidence updates),\n  from the fit\'s start parameters '
           f'(ours also from its mu); time = min of {repeats} runs per window; ours timed '
           'including the copy of\n  the window into its work arrays, scipy on least_squares '
           'alone (analytic Jacobian; residual/Jacobian closures over\n  the same numpy code '
           'built outside the timer); the F of every result evaluated by the same code')
+    _print_solvers(found, options)
+    _print_lm_targets(found, options)
+
+
+def _print_solvers(found: RecordedComparison, options) -> None:
+    """One line per solver of the comparison: its time percentiles, median F, budget."""
+    us, obj, iterations = found.us, found.objectives, found.iterations
+    nfev, njev = found.scipy_nfev, found.scipy_njev
     rows = (
         ('a', f'(a) ours, {options.max_iterations} LM iterations (the run\'s budget)',
-         f'residual evals p50 {_pct(ours_evals, 50):.0f}'),
+         f'residual evals p50 {_pct(found.ours_evals, 50):.0f}'),
         ('b', '(b) scipy lm, max_nfev = the evals (a) used',
-         f'nfev p50 {_pct(scipy_nfev["b"], 50):.0f}, njev p50 {_pct(scipy_njev["b"], 50):.0f}'),
+         f'nfev p50 {_pct(nfev["b"], 50):.0f}, njev p50 {_pct(njev["b"], 50):.0f}'),
         ('c', '(c) scipy lm converged (default tolerances)',
-         f'nfev p50 {_pct(scipy_nfev["c"], 50):.0f}, njev p50 {_pct(scipy_njev["c"], 50):.0f}'),
+         f'nfev p50 {_pct(nfev["c"], 50):.0f}, njev p50 {_pct(njev["c"], 50):.0f}'),
         ('d', f'(d) ours until F <= (c) F (1 + {REL_TOL:g}), <= {MAX_ITERATIONS_TO_OPTIMUM} it.',
          f'LM iterations p50 {_pct(iterations["d"], 50):.0f}, max {max(iterations["d"])}'),
         ('e', f'(e) ours until F <= (b) F (1 + {REL_TOL:g}), <= {MAX_ITERATIONS_TO_OPTIMUM} it.',
@@ -526,6 +452,12 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
     for key, label, extra in rows:
         print(f'  {label:56s} p50 {_pct(us[key], 50):7.1f} us  p99 {_pct(us[key], 99):7.1f} us'
               f'  median F {np.median(obj[key]):.6g}  ({extra})')
+
+
+def _print_lm_targets(found: RecordedComparison, options) -> None:
+    """The speed ratios against scipy at equal budget and to its objectives, the share of
+    windows where ours reached scipy's F, and the target's verdicts."""
+    us, obj = found.us, found.objectives
     verdicts = []
     for name, ours, theirs, what in (
             ('equal budget', 'a', 'b', 'ours F <= scipy F'),
@@ -540,9 +472,9 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
         meets = 'meets' if ratio >= 3.0 and frac >= 1.0 else 'does not meet'
         verdicts.append(f'({theirs})/({ours}) {meets} it')
     for key, goal in (('d', 'c'), ('e', 'b')):
-        share = {s: 100.0 * stops[key].count(s) / len(stops[key])
-                 for s in ('reached', 'stalled', 'cap')}
-        ok = np.asarray(reached[key])
+        stops = found.stops[key]
+        share = {s: 100.0 * stops.count(s) / len(stops) for s in ('reached', 'stalled', 'cap')}
+        ok = np.asarray(found.reached[key])
         where = ''
         if ok.any():
             ratio = _pct(us[goal][ok], 50) / _pct(us[key][ok], 50)
@@ -553,23 +485,7 @@ def _case4_lm_vs_scipy(fits, layers, options, *, windows: int, repeats: int) -> 
     print(f'target: >= 3x faster than scipy at an equal or lower objective (read as: p50 ratio '
           f'>= 3 and F <= scipy\'s on every window\n  compared), damping {options.damping!r}: '
           f'{"; ".join(verdicts)}  '
-          f'[comparison took {elapsed:.1f} s]')
-
-
-def _iterations_to(target: float, stepper, reset, objective, step) -> tuple[int, str]:
-    """LM iterations our fit needs to bring F to ``target``, found untimed one iteration per
-    ``step()`` call of ``stepper`` (a 1-iteration network) from ``reset()``: (count in 1 ..
-    MAX_ITERATIONS_TO_OPTIMUM, 'reached' | 'stalled' | 'cap')."""
-    reset()
-    count = 0
-    while objective(stepper.parameters) > target:
-        if count >= MAX_ITERATIONS_TO_OPTIMUM:
-            return MAX_ITERATIONS_TO_OPTIMUM, 'cap'
-        res = step()
-        count += res.iterations
-        if res.stop != 'iterations':   # 'mu_max' (no decrease above rounding), 'gradient'
-            return min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM), 'stalled'
-    return min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM), 'reached'
+          f'[comparison took {found.elapsed_s:.1f} s]')
 
 
 def _rss_mib() -> float:
@@ -583,12 +499,6 @@ def _rss_mib() -> float:
 def _case4_memory(path, steps: int, *, steady: bool) -> bool:
     """RSS growth of the core objects stepped ``steps`` times, nothing stored per step; True
     if |y| stayed within the scenario's output limit."""
-    import numpy as np
-    from fda_diagnosis.detectors import scenario_detector
-    from fda_plant.build import make_plant, make_reference
-    from fda_plant.loop import PlantLoop
-    from fda_plant.scenario import load_scenario
-    from fda_regulator.regulator import Regulator
     begun = time.perf_counter()
     warmup = min(2000, steps // 2)
     s = load_scenario(path, overrides={'steps': steps})
@@ -638,9 +548,7 @@ def _case4_memory(path, steps: int, *, steady: bool) -> bool:
 
 
 def _estimator_step_times(spec, samples: int):
-    import numpy as np
-    import torch
-    from fda_regulator.estimator import OnlineMlp
+    import torch   # heavy and needed by this comparison only
     rng = np.random.default_rng(0)
     xs = rng.uniform(-1, 1, (samples, spec.layers[0]))
     ts = 0.5 * np.sin(xs[:, :1] * xs[:, 1:2]) if spec.layers[0] > 1 else 0.5 * xs[:, :1]
@@ -676,7 +584,6 @@ def _estimator_step_times(spec, samples: int):
 
 
 def main(argv=None) -> int:
-    from fda_ros.ros_common import check_dds_profile
     check_dds_profile()
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ['_pong']:
@@ -685,8 +592,7 @@ def main(argv=None) -> int:
         print(bare_timer_late_fraction(float(argv[1]), int(argv[2])))
         return 0
     if argv[:1] == ['robustness']:  # its own options (fda_experiments.robustness)
-        from .robustness import main as robustness
-        return robustness(argv[1:])
+        return robustness.main(argv[1:])
     ap = argparse.ArgumentParser(prog='bench.sh', description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest='what', required=True)

@@ -7,7 +7,9 @@ from the same start parameters, through the residual form r = [sqrt(beta) e; sqr
 
 - :func:`scipy_window_fit`: scipy's fit of one window (the tests' baseline);
 - :func:`compare_with_scipy`: the on-line fits on a simulated NARMA sequence
-  (:func:`narma_sequence`), step by step.
+  (:func:`narma_sequence`), step by step;
+- :func:`compare_recorded_fits`: the window fits a scenario run recorded
+  (``scripts/bench.sh regulator``, case 4).
 
 scipy is imported where a comparison runs: it is the baseline only, never part of the fits.
 """
@@ -16,12 +18,15 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 from fda_regulator.lmbr import LmbrNetwork, LmbrOptions, WindowEstimator, augmented_problem
 
+REL_TOL = 1e-9          # ours counts as <= scipy when F_ours <= F_scipy (1 + REL_TOL)
+MAX_ITERATIONS_TO_OPTIMUM = 200
 SOLVERS = ('br', 'fixed', 'scipy_equal', 'scipy_converged')   # compare_with_scipy's solvers
+RECORDED = ('a', 'b', 'c', 'd', 'e')                          # compare_recorded_fits' solvers
 
 
 def narma_sequence(steps: int, n_out: int, rng: np.random.Generator):
@@ -213,3 +218,175 @@ def _step_summary(record: StepRecord, *, layers: tuple, window: int,
                              if key != 'fixed_sampled'},
         'br_stops': record.stops,
     }
+
+
+# -- on the window fits of a run ----------------------------------------------------------------
+
+@dataclasses.dataclass
+class RecordedComparison:
+    """What :func:`compare_recorded_fits` measured on the compared windows.
+
+    Solvers: (a) ours with the run's budget; (b) scipy with as many residual evaluations as
+    (a) used; (c) scipy converged (its default tolerances); (d) ours until F <= (c)'s F
+    (1 + ``REL_TOL``); (e) ours until F <= (b)'s F (1 + ``REL_TOL``).
+
+    Attributes
+    ----------
+    compared, sizes : int, list of int
+        Windows compared, and their sample counts.
+    us, objectives : dict
+        Solver -> per-window time (us, the least over the repeats) and F, arrays.
+    ours_evals : list of int
+        Residual evaluations of (a) per window.
+    scipy_nfev, scipy_njev : dict
+        (b), (c) -> residual and Jacobian evaluations per window.
+    iterations, reached, stops : dict
+        (d), (e) -> LM iterations per window, whether F reached the target, and why the
+        untimed search for the iteration count stopped ('reached', 'stalled', 'cap').
+    elapsed_s : float
+        Wall time of the comparison (s).
+    """
+
+    compared: int
+    sizes: list
+    us: dict
+    objectives: dict
+    ours_evals: list
+    scipy_nfev: dict
+    scipy_njev: dict
+    iterations: dict
+    reached: dict
+    stops: dict
+    elapsed_s: float
+
+
+def _best_time(call: Callable, reset: Callable, repeats: int):
+    """min over ``repeats`` of the perf_counter time of ``call()`` (``reset()`` untimed before
+    each); the result of the last call."""
+    best = float('inf')
+    result = None
+    for _ in range(repeats):
+        reset()
+        start = time.perf_counter()
+        result = call()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def compare_recorded_fits(fits: Sequence[tuple], layers: Sequence[int], options: LmbrOptions,
+                          *, windows: int, repeats: int) -> RecordedComparison:
+    """Ours (``LmbrNetwork.fit`` at fixed alpha, beta) against scipy
+    ``least_squares(method='lm')`` on the same objective, start point and window, for
+    ``windows`` of the recorded window fits, evenly spaced.
+
+    Parameters
+    ----------
+    fits : sequence of tuple
+        ``(X, T, start parameters, alpha, beta, mu)`` of each recorded fit.
+    layers : sequence of int
+        The network's layer sizes.
+    options : LmbrOptions
+        The run's estimator options (its damping and iteration budget).
+    windows : int
+        Windows to compare (at most ``len(fits)``).
+    repeats : int
+        Timed runs per window and solver; the least is kept.
+
+    Returns
+    -------
+    RecordedComparison
+    """
+    picked = np.unique(np.linspace(0, len(fits) - 1, min(windows, len(fits))).astype(int))
+    times = {key: [] for key in RECORDED}
+    out = RecordedComparison(
+        compared=len(picked), sizes=[], us={}, objectives={key: [] for key in RECORDED},
+        ours_evals=[], scipy_nfev={'b': [], 'c': []}, scipy_njev={'b': [], 'c': []},
+        iterations={'d': [], 'e': []}, reached={'d': [], 'e': []}, stops={'d': [], 'e': []},
+        elapsed_s=0.0)
+    nets = _Solvers(layers, options)
+    started = time.perf_counter()
+    for i in picked:
+        _compare_window(fits[i], nets, out, times, repeats=repeats)
+    out.elapsed_s = time.perf_counter() - started
+    out.us = {key: np.asarray(v) * 1e6 for key, v in times.items()}
+    out.objectives = {key: np.asarray(v) for key, v in out.objectives.items()}
+    return out
+
+
+class _Solvers:
+    """The networks of a recorded comparison: ``net`` fits with the run's options,
+    ``stepper`` one LM iteration per call, ``probe`` evaluates F."""
+
+    def __init__(self, layers: Sequence[int], options: LmbrOptions) -> None:
+        self.layers, self.options = layers, options
+        self.net = LmbrNetwork(layers=layers, options=options)
+        self.stepper = LmbrNetwork(layers=layers,
+                                   options=dataclasses.replace(options, max_iterations=1))
+        self.probe = LmbrNetwork(layers=layers, options=options)
+
+
+def _compare_window(fit: tuple, nets: _Solvers, out: RecordedComparison, times: dict, *,
+                    repeats: int) -> None:
+    """The five solvers of :class:`RecordedComparison` on one recorded window fit."""
+    from scipy.optimize import least_squares
+
+    X, T, w0, alpha, beta, mu0 = fit
+    out.sizes.append(X.shape[0])
+    objectives = out.objectives
+
+    def objective(vec):
+        nets.probe.set_parameters(vec)
+        return nets.probe.objective(X, T, alpha=alpha, beta=beta)
+
+    def start(network):
+        def reset():
+            network.set_parameters(w0)
+            network.mu = mu0
+        return reset
+    # (a) ours, the run's budget
+    t, res = _best_time(lambda: nets.net.fit(X, T, alpha=alpha, beta=beta), start(nets.net),
+                        repeats)
+    times['a'].append(t)
+    objectives['a'].append(objective(nets.net.parameters))
+    out.ours_evals.append(res.evaluations)
+    # (b), (c) scipy from the same start: only least_squares is timed
+    nets.probe.set_parameters(w0)
+    residuals, jacobian, x0 = augmented_problem(nets.probe, X, T, alpha, beta)
+    for key, budget in (('b', {'max_nfev': res.evaluations}), ('c', {})):
+        t, sol = _best_time(lambda: least_squares(residuals, x0, jac=jacobian, method='lm',
+                                                  **budget), lambda: None, repeats)
+        times[key].append(t)
+        objectives[key].append(objective(sol.x))
+        out.scipy_nfev[key].append(int(sol.nfev))
+        out.scipy_njev[key].append(int(sol.njev))
+    # (d) ours until F <= scipy converged's F (1 + tol), (e) until F <= the F scipy reached
+    # on (a)'s budget
+    for key, goal in (('d', 'c'), ('e', 'b')):
+        target = objectives[goal][-1] * (1.0 + REL_TOL)
+        count, stop = _iterations_to(target, nets.stepper, start(nets.stepper), objective,
+                                     lambda: nets.stepper.fit(X, T, alpha=alpha, beta=beta))
+        out.stops[key].append(stop)
+        long = LmbrNetwork(layers=nets.layers,
+                           options=dataclasses.replace(nets.options, max_iterations=count))
+        t, res = _best_time(lambda: long.fit(X, T, alpha=alpha, beta=beta), start(long),
+                            repeats)
+        times[key].append(t)
+        objectives[key].append(objective(long.parameters))
+        out.iterations[key].append(res.iterations)
+        out.reached[key].append(objectives[key][-1] <= target)
+
+
+def _iterations_to(target: float, stepper, reset, objective, step) -> tuple[int, str]:
+    """LM iterations our fit needs to bring F to ``target``, found untimed one iteration per
+    ``step()`` call of ``stepper`` (a 1-iteration network) from ``reset()``: (count in 1 ..
+    MAX_ITERATIONS_TO_OPTIMUM, 'reached' | 'stalled' | 'cap')."""
+    reset()
+    count = 0
+    while objective(stepper.parameters) > target:
+        if count >= MAX_ITERATIONS_TO_OPTIMUM:
+            return MAX_ITERATIONS_TO_OPTIMUM, 'cap'
+        res = step()
+        count += res.iterations
+        if res.stop != 'iterations':   # 'mu_max' (no decrease above rounding), 'gradient'
+            return min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM), 'stalled'
+    return min(max(count, 1), MAX_ITERATIONS_TO_OPTIMUM), 'reached'
