@@ -29,7 +29,7 @@ rows:
     scenario: s5_1_sinusoid
     law: first
     claim: “better control performances” (at least 3x lower RMS error under the load, no stop)
-    criterion: {motor_accommodated: {factor: 0.3333333333333333}}
+    criterion: {motor_accommodated: {factor: 0.3333333333333333}}   # 1/3: 3x lower
 
   - id: '5.1-corrective'
     title: 'DC motor, sinusoid (5.8), 15-17 %: corrective law'
@@ -39,7 +39,7 @@ rows:
     law: corrective
     claim: >-
       “successful fault tolerant mission” (at least 3x lower RMS error under the load, no stop)
-    criterion: {motor_accommodated: {factor: 0.3333333333333333}}
+    criterion: {motor_accommodated: {factor: 0.3333333333333333}}   # 1/3: 3x lower
 
   - id: '5.2-nominal'
     title: 'DC motor, 1200 rpm, 18-22 %: nominal control'
@@ -57,7 +57,7 @@ rows:
     scenario: s5_2_constant_1200rpm
     law: first
     claim: “better control performances” (at least 3x lower RMS error under the load, no stop)
-    criterion: {motor_accommodated: {factor: 0.3333333333333333}}
+    criterion: {motor_accommodated: {factor: 0.3333333333333333}}   # 1/3: 3x lower
 
   - id: '5.2-corrective'
     title: 'DC motor, 1200 rpm, 18-22 %: corrective law'
@@ -67,7 +67,7 @@ rows:
     law: corrective
     claim: >-
       “successful fault tolerant mission” (at least 3x lower RMS error under the load, no stop)
-    criterion: {motor_accommodated: {factor: 0.3333333333333333}}
+    criterion: {motor_accommodated: {factor: 0.3333333333333333}}   # 1/3: 3x lower
     quick: true
     quick_steps: 1500
 
@@ -89,7 +89,7 @@ rows:
     scenario: s5_3_constant_500rpm
     law: first
     claim: “better control performances” (at least 3x lower RMS error under the load, no stop)
-    criterion: {motor_accommodated: {factor: 0.3333333333333333}}
+    criterion: {motor_accommodated: {factor: 0.3333333333333333}}   # 1/3: 3x lower
 
   - id: '5.3-corrective'
     title: 'DC motor, 500 rpm, 18-30 %: corrective law'
@@ -99,7 +99,7 @@ rows:
     law: corrective
     claim: >-
       “successful fault tolerant mission” (at least 3x lower RMS error under the load, no stop)
-    criterion: {motor_accommodated: {factor: 0.3333333333333333}}
+    criterion: {motor_accommodated: {factor: 0.3333333333333333}}   # 1/3: 3x lower
 
   - id: '5.4-nominal'
     title: 'DC motor, sinusoid (5.9), 15-28 %: nominal control'
@@ -119,7 +119,7 @@ rows:
     scenario: s5_4_sinusoid_low_speed
     law: first
     claim: “better control performances” (at least 3x lower RMS error under the load, no stop)
-    criterion: {motor_accommodated: {factor: 0.3333333333333333}}
+    criterion: {motor_accommodated: {factor: 0.3333333333333333}}   # 1/3: 3x lower
 
   - id: '5.4-corrective'
     title: 'DC motor, sinusoid (5.9), 15-28 %: corrective law'
@@ -129,4 +129,4 @@ rows:
     law: corrective
     claim: >-
       “successful fault tolerant mission” (at least 3x lower RMS error under the load, no stop)
-    criterion: {motor_accommodated: {factor: 0.3333333333333333}}
+    criterion: {motor_accommodated: {factor: 0.3333333333333333}}   # 1/3: 3x lower
