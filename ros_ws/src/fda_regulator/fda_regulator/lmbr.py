@@ -306,6 +306,28 @@ class _Workspace:
         self.diag = self.jtj.reshape(-1)[::p + 1]
         self.diag0 = np.empty(p)
         self.jte = np.empty(p)
+        # what an LM step's trials use, in one tuple: unpacked at once, cheaper than one
+        # attribute each on the per-step path
+        self.trial_arrays = (self.xa, self.t, self.h, self.ha, self.e, self.e_flat, self.jtj,
+                             self.diag, self.diag0)
+
+
+@dataclass
+class _LmRun:
+    """The state of one fit's LM iterations (``LmbrNetwork._iterate``): the current parameter
+    buffer, E_D, E_W and F there, the hyperparameters and mu, and the counts so far."""
+
+    cur: int            # the parameter buffer of the current point (0 or 1)
+    sse: float          # E_D
+    ssw: float          # E_W
+    alpha: float
+    beta: float
+    gamma: float
+    mu: float
+    objective: float    # F = beta E_D + alpha E_W
+    iterations: int = 0
+    evaluations: int = 1   # the forward pass at the start
+    stop: str = 'iterations'
 
 
 class LmbrNetwork:
@@ -351,6 +373,9 @@ class LmbrNetwork:
         self._w2a = [w[self._n1:].reshape(n_out, n_h + 1) for w in self._w]
         self._w2 = [a[:, :n_h] for a in self._w2a]
         self._w2_t = [a.T[:, :, None] for a in self._w2]   # (n_h, n_out, 1): for J
+        # per current buffer c: (w of c, then w, W1a and W2a of the trial buffer 1 - c)
+        self._trial_buffers = [(self._w[c], self._w[1 - c], self._w1a[1 - c],
+                                self._w2a[1 - c]) for c in (0, 1)]
         self._cur = 0
         self._rng = np.random.default_rng(seed)
         self._initialize()
@@ -465,7 +490,7 @@ class LmbrNetwork:
 
     def _forward(self, work: _Workspace, s: int) -> float:
         """Forward pass of parameter buffer ``s`` into the work arrays; returns E_D.
-        (Inlined in ``_fit``'s loop: keep the two in step.)"""
+        (Inlined in ``_damped_step``'s loop: keep the two in step.)"""
         h = work.h
         np.matmul(self._w1a[s], work.xa, out=h)
         np.tanh(h, out=h)
@@ -475,8 +500,9 @@ class LmbrNetwork:
         return float(np.dot(ef, ef))
 
     def _jacobian(self, work: _Workspace, s: int) -> None:
-        """J^T, J^T J and J^T e after the forward pass of buffer ``s``.
-        (Inlined in ``_fit``'s loop: keep the two in step.)"""
+        """J^T, J^T J and J^T e after the forward pass of buffer ``s``; ``diag0`` keeps the
+        diagonal of J^T J, which each LM solve shifts in place. (Inlined in ``_iterate``'s
+        loop: keep the two in step.)"""
         d = work.d
         np.multiply(work.h, work.h, out=d)
         np.subtract(1.0, d, out=d)
@@ -585,9 +611,10 @@ class LmbrNetwork:
         return self._evidence(work, sse, float(np.dot(w, w)))
 
     def _fit(self, work: _Workspace, alpha, beta) -> FitResult:
+        """Up to ``options.max_iterations`` LM steps from the current weights on the window
+        loaded in ``work`` (see :meth:`fit`); ``alpha``, ``beta`` None: with the evidence
+        updates, else held fixed."""
         opt = self.options
-        p = self.n_params
-        n_errors = work.n * self.n_out
         fixed = alpha is not None
         cur = self._cur
         w = self._w
@@ -595,9 +622,10 @@ class LmbrNetwork:
         ssw = float(np.dot(w[cur], w[cur]))
         if not (math.isfinite(sse) and math.isfinite(ssw)):
             a, b = (alpha, beta) if fixed else (self.alpha, self.beta)
-            return FitResult(0, math.nan, sse, ssw, math.nan if a is None else a,
-                             math.nan if b is None else b, self.gamma, self.mu, 'nonfinite',
-                             math.nan, 1)
+            return FitResult(iterations=0, objective=math.nan, sse=sse, ssw=ssw,
+                             alpha=math.nan if a is None else a,
+                             beta=math.nan if b is None else b, gamma=self.gamma, mu=self.mu,
+                             stop='nonfinite', initial_objective=math.nan, evaluations=1)
         restarted = self._dead and not fixed
         if restarted:   # see LmbrOptions.restart_dead
             self._initialize()
@@ -605,61 +633,88 @@ class LmbrNetwork:
             cur = self._cur
             sse = self._forward(work, cur)
             ssw = float(np.dot(w[cur], w[cur]))
-        regularize = opt.regularization and not fixed
-        if fixed:
-            alpha, beta = float(alpha), float(beta)
-        elif not opt.regularization:
-            alpha, beta = 0.0, 1.0
-        elif self.alpha is None:    # trainbr's initialization
-            self.gamma = float(p)
-            beta = (n_errors - p) / (2.0 * sse) if sse > 0.0 else 1.0
-            if not beta > 0.0:   # fewer residuals than parameters (see initial_beta)
-                beta = n_errors / (2.0 * max(sse, _SS_FLOOR)) \
-                    if opt.initial_beta == 'scale_free' else 1.0
-            alpha = min(p / (2.0 * max(ssw, _SS_FLOOR)), opt.max_alpha_ratio * beta * work.n)
-        else:
-            alpha, beta = self.alpha, self.beta
-        objective = initial_objective = beta * sse + alpha * ssw
-        gamma = self.gamma
+        alpha, beta = self._starting_hyperparameters(work, alpha, beta, sse=sse, ssw=ssw)
+        run = _LmRun(cur=cur, sse=sse, ssw=ssw, alpha=alpha, beta=beta, gamma=self.gamma,
+                     mu=math.nan, objective=beta * sse + alpha * ssw)
+        initial_objective = run.objective
         self._jacobian(work, cur)
-        scaled = opt.damping == 'scaled_gain_ratio'
-        gain_ratio = scaled or opt.damping == 'gain_ratio'
-        mu = self.mu
-        if opt.reset_mu or not mu <= opt.mu_max:   # also NaN: not set yet
-            if scaled:   # relative to D (see mu_tau)
-                mu = min(max(opt.mu_tau, _MU_MIN), opt.mu_max)
-            elif gain_ratio:   # tau max diag(beta J^T J + alpha I) (Nielsen; see mu_tau)
-                mu = opt.mu_tau * (beta * float(work.diag0.max()) + alpha)
-                if not mu >= _MU_MIN:    # also NaN
-                    mu = _MU_MIN
-                elif mu > opt.mu_max:
-                    mu = opt.mu_max
-            else:
-                mu = opt.mu_initial
+        run.mu = self._starting_mu(work, alpha, beta)
+        regularize = opt.regularization and not fixed
+        self._iterate(work, run, regularize=regularize)
+        self._cur = run.cur
+        self._set_views()
+        self.mu = run.mu
+        if not fixed:
+            self.alpha, self.beta = run.alpha, run.beta
+            self.gamma = run.gamma if opt.regularization else float(self.n_params)
+            if regularize and opt.restart_dead and run.gamma < self.n_out + 0.5:
+                self._dead = self._hidden_path_dead(work)
+        return FitResult(iterations=run.iterations, objective=run.objective, sse=run.sse,
+                         ssw=run.ssw, alpha=run.alpha, beta=run.beta,
+                         gamma=math.nan if fixed else self.gamma, mu=run.mu, stop=run.stop,
+                         initial_objective=initial_objective, evaluations=run.evaluations,
+                         restarted=restarted)
 
-        # The hot loop, everything bound to locals. Every solve uses the system divided by
-        # beta, (J^T J + c I) dw = J^T e + (alpha / beta) w with c = (mu + alpha) / beta: the
-        # same step, same mu, as trainbr's (beta J^T J + (mu + alpha) I) dw = beta J^T e +
-        # alpha w, and immune to the scale of beta.
-        xa, tgt, h, ha, e, ef = work.xa, work.t, work.h, work.ha, work.e, work.e_flat
+    def _starting_hyperparameters(self, work: _Workspace, alpha, beta, *, sse: float,
+                                  ssw: float) -> tuple[float, float]:
+        """alpha, beta a fit starts from: the fixed ones if given, 0 and 1 without
+        regularization, trainbr's initialization at the first fit (it sets gamma =
+        n_params), else the network's own."""
+        opt = self.options
+        if alpha is not None:
+            return float(alpha), float(beta)
+        if not opt.regularization:
+            return 0.0, 1.0
+        if self.alpha is not None:
+            return self.alpha, self.beta
+        p = self.n_params
+        n_errors = work.n * self.n_out
+        self.gamma = float(p)
+        beta = (n_errors - p) / (2.0 * sse) if sse > 0.0 else 1.0
+        if not beta > 0.0:   # fewer residuals than parameters (see initial_beta)
+            beta = n_errors / (2.0 * max(sse, _SS_FLOOR)) \
+                if opt.initial_beta == 'scale_free' else 1.0
+        alpha = min(p / (2.0 * max(ssw, _SS_FLOOR)), opt.max_alpha_ratio * beta * work.n)
+        return alpha, beta
+
+    def _starting_mu(self, work: _Workspace, alpha: float, beta: float) -> float:
+        """mu a fit starts from: the network's (warm start), unless ``reset_mu`` or it is not
+        set yet or beyond mu_max; then the schedule's initial mu (see mu_tau). Needs the
+        J^T J of the starting point in ``work``."""
+        opt = self.options
+        mu = self.mu
+        if not opt.reset_mu and mu <= opt.mu_max:   # False for NaN too: not set yet
+            return mu
+        if opt.damping == 'scaled_gain_ratio':   # relative to D (see mu_tau)
+            return min(max(opt.mu_tau, _MU_MIN), opt.mu_max)
+        if opt.damping == 'gain_ratio':   # tau max diag(beta J^T J + alpha I) (Nielsen)
+            mu = opt.mu_tau * (beta * float(work.diag0.max()) + alpha)
+            if not mu >= _MU_MIN:    # also NaN
+                return _MU_MIN
+            return opt.mu_max if mu > opt.mu_max else mu
+        return opt.mu_initial
+
+    def _iterate(self, work: _Workspace, run: _LmRun, *, regularize: bool) -> None:
+        """The LM iterations of a fit, from and into ``run``: each takes a step that lowers F
+        (:meth:`_damped_step`), forms J at the new point and, with ``regularize``,
+        re-estimates gamma, alpha and beta (:meth:`_reestimate`). Stops after
+        ``max_iterations`` steps, or on the gradient, mu_max or objective criterion. The loop
+        runs every control step: it works on locals (cheaper than attributes), the state
+        moving into ``run`` at the end."""
+        opt = self.options
+        h, ef, jtj, jte, diag, diag0 = work.h, work.e_flat, work.jtj, work.jte, work.diag, \
+            work.diag0
         d, d3, gn, g4, xa4 = work.d, work.d3, work.g, work.g4, work.xa4
         jac_t, jac_tt, jac_hidden = work.jac_t, work.jac_tt, work.jac_hidden
         jac_rest, ha_copy = (work.jac_out[1:], work.ha_copy) if self.n_out > 1 else (None, None)
-        jtj, jte, diag, diag0 = work.jtj, work.jte, work.diag, work.diag0
-        w1a, w2a, w2t = self._w1a, self._w2a, self._w2_t
-        g, dw, ainv, ainv_diag, ones = self._grad, self._step, self._ainv, self._ainv_diag, \
-            self._ones
-        matmul, tanh, multiply, subtract, add, dot, copyto = np.matmul, np.tanh, \
-            np.multiply, np.subtract, np.add, np.dot, np.copyto
-        solve, inv, isfinite, maximum = _SOLVE, _INV, math.isfinite, np.maximum
-        dw_scaled, diag_r = self._dw_scaled, self._diag_r
-        mu_dec, mu_inc, mu_max = opt.mu_decrease, opt.mu_increase, opt.mu_max
+        w, w2t, g = self._w, self._w2_t, self._grad
+        multiply, subtract, add, dot, copyto = np.multiply, np.subtract, np.add, np.dot, \
+            np.copyto
         min_grad2 = opt.min_gradient ** 2
-        ratio_cap = opt.max_alpha_ratio * work.n
+        cur, sse, ssw, objective = run.cur, run.sse, run.ssw, run.objective
+        alpha, beta, gamma, mu = run.alpha, run.beta, run.gamma, run.mu
         nu = 2.0   # gain_ratio: factor of the next failed trial
-        evaluations = 1
-        iterations = 0
-        stop = 'iterations'
+        evaluations, iterations, stop = 1, 0, 'iterations'
         while iterations < opt.max_iterations:
             rho = alpha / beta
             multiply(w[cur], rho, out=g)
@@ -667,63 +722,15 @@ class LmbrNetwork:
             if 4.0 * beta * beta * float(dot(g, g)) < min_grad2:
                 stop = 'gradient'
                 break
-            trial = 1 - cur
-            wc, wt, w1t, w2a_t = w[cur], w[trial], w1a[trial], w2a[trial]
-            if scaled:   # D / beta, fixed over this iteration's trials
-                add(diag0, rho, out=diag_r)
-                if rho == 0.0:   # no alpha I: a dead unit's zero column would leave D singular
-                    maximum(diag_r, _D_FLOOR * float(diag_r.max()), out=diag_r)
-            while True:   # raise mu until F decreases (Foresee & Hagan 1997; trainbr)
-                if scaled:   # diagonal of J^T J + rho I + mu D / beta = (1 + mu) D / beta
-                    multiply(diag_r, 1.0 + mu, out=diag)
-                else:
-                    add(diag0, (mu + alpha) / beta, out=diag)
-                solve(jtj, g, out=dw, signature='dd->d')
-                subtract(wc, dw, out=wt)
-                matmul(w1t, xa, out=h)       # forward pass of the trial (= _forward)
-                tanh(h, out=h)
-                matmul(w2a_t, ha, out=e)
-                subtract(e, tgt, out=e)
-                sse_t = float(dot(ef, ef))
-                ssw_t = float(dot(wt, wt))
-                objective_t = beta * sse_t + alpha * ssw_t
-                evaluations += 1
-                if objective_t < objective:   # False for NaN too
-                    if gain_ratio:
-                        # L(0) - L(h) = beta g.dw + mu dw.M dw (> 0: the matrix is positive
-                        # definite), from (beta J^T J + alpha I + mu M) dw = beta g, M = I or D
-                        if scaled:
-                            multiply(dw, diag_r, out=dw_scaled)
-                            model = beta * (float(dot(g, dw)) + mu * float(dot(dw, dw_scaled)))
-                        else:
-                            model = beta * float(dot(g, dw)) + mu * float(dot(dw, dw))
-                        gain = (objective - objective_t) / model if model > 0.0 else 1.0
-                        r = 2.0 * gain - 1.0
-                        mu *= max(1.0 / 3.0, 1.0 - r * r * r)
-                        nu = 2.0
-                    else:
-                        mu *= mu_dec
-                    if mu < _MU_MIN:
-                        mu = _MU_MIN
-                    break
-                if gain_ratio:
-                    mu *= nu
-                    nu *= 2.0
-                else:
-                    mu *= mu_inc
-                # A larger mu only shortens the step. Once even this one could not lower F
-                # by more than its rounding (the model decrease is at most 2 beta g.dw), the
-                # remaining trials up to mu_max are wasted: stop as trainbr would, early.
-                # (A NaN step, from a singular matrix without regularization, just retries.)
-                if mu > mu_max or 2.0 * beta * float(dot(g, dw)) <= _ROUNDING * objective:
-                    mu = max(mu, mu_max * mu_inc)
-                    break
-            if mu > mu_max:
+            mu, nu, trials, sse_t, ssw_t, objective_t = self._damped_step(
+                work, cur, alpha, beta, rho, mu, nu, objective)
+            evaluations += trials
+            if mu > opt.mu_max:
                 stop = 'mu_max'
                 break
             iterations += 1
             decrease = (objective - objective_t) / objective
-            cur = trial
+            cur = 1 - cur   # the trial buffer holds the new point
             sse, ssw, objective = sse_t, ssw_t, objective_t
             # J^T, J^T J, J^T e at the new point (= _jacobian)
             multiply(h, h, out=d)
@@ -736,41 +743,134 @@ class LmbrNetwork:
             dot(jac_t, ef, out=jte)
             copyto(diag0, diag)
             if regularize:
-                # gamma = n_params - alpha tr((beta J^T J + alpha I)^-1)   (Foresee & Hagan)
-                #       = n_params - rho tr((J^T J + rho I)^-1),   rho = alpha / beta,
-                # with the J of the NEW point (exact: that J is needed for the next step
-                # anyway, so only the last iteration of a call pays for it) and the alpha,
-                # beta of this step.
-                add(diag0, rho, out=diag)
-                inv(jtj, out=ainv, signature='d->d')
-                gamma_new = p - rho * float(dot(ainv_diag, ones))
-                if isfinite(gamma_new):   # else (rho underflowed) keep the last gamma
-                    gamma = min(max(gamma_new, _GAMMA_FLOOR), float(p))   # in (0, n_params]
-                # MacKay's re-estimation alpha = gamma / (2 E_W), beta = (N_e - gamma) /
-                # (2 E_D) (Foresee & Hagan eq. 17-18), guarded to stay positive and finite:
-                # E_D, E_W floored at 1e-100 (an exactly fitted window or all-zero weights
-                # would give 1/0; the floor keeps beta J^T J far from overflow), N_e - gamma
-                # at 1e-3 (> 0 in exact arithmetic, gamma < rank J <= N_e, but rounding can
-                # break that when N_e < n_params), alpha <= max_alpha_ratio * beta * N.
-                beta = max(n_errors - gamma, _NU_FLOOR) / (2.0 * max(sse, _SS_FLOOR))
-                alpha = gamma / (2.0 * max(ssw, _SS_FLOOR))
-                if alpha > ratio_cap * beta:
-                    alpha = ratio_cap * beta
-                objective = beta * sse + alpha * ssw
+                gamma, alpha, beta, objective = self._reestimate(work, rho, gamma, sse, ssw)
             if decrease < opt.objective_tolerance:
                 stop = 'objective'
                 break
-        self._cur = cur
-        self._set_views()
-        self.mu = mu
-        if not fixed:
-            self.alpha, self.beta = alpha, beta
-            self.gamma = gamma if opt.regularization else float(p)
-            if regularize and opt.restart_dead and gamma < self.n_out + 0.5:
-                self._dead = self._hidden_path_dead(work)
-        return FitResult(iterations, objective, sse, ssw, alpha, beta,
-                         math.nan if fixed else self.gamma, mu, stop, initial_objective,
-                         evaluations, restarted)
+        run.cur, run.sse, run.ssw, run.objective = cur, sse, ssw, objective
+        run.alpha, run.beta, run.gamma, run.mu = alpha, beta, gamma, mu
+        run.iterations, run.evaluations, run.stop = iterations, evaluations, stop
+
+    def _damped_step(self, work: _Workspace, cur: int, alpha: float, beta: float, rho: float,
+                     mu: float, nu: float, objective: float):
+        """One LM step from parameter buffer ``cur`` into the other one: raise mu until F
+        decreases (Foresee & Hagan 1997; trainbr), with the gradient g (``self._grad``, see
+        :meth:`_iterate`) and the J^T J of the current point in ``work``, rho = alpha / beta.
+
+        Every solve uses the system divided by beta, (J^T J + c I) dw = J^T e + rho w with
+        c = (mu + alpha) / beta: the same step, same mu, as trainbr's (beta J^T J + (mu +
+        alpha) I) dw = beta J^T e + alpha w, and immune to the scale of beta.
+
+        Returns
+        -------
+        mu, nu : float
+            The damping after the step (mu > mu_max: no trial lowered F) and gain_ratio's
+            factor of the next failed trial.
+        trials : int
+            Forward passes made, one per trial.
+        sse, ssw, objective : float
+            E_D, E_W and F of the last trial (at the step's alpha, beta).
+        """
+        opt = self.options
+        scaled = opt.damping == 'scaled_gain_ratio'
+        gain_ratio = scaled or opt.damping == 'gain_ratio'
+        mu_max, mu_inc = opt.mu_max, opt.mu_increase
+        matmul, tanh, multiply, subtract, add, dot = np.matmul, np.tanh, np.multiply, \
+            np.subtract, np.add, np.dot
+        xa, tgt, h, ha, e, ef, jtj, diag, diag0 = work.trial_arrays
+        wc, wt, w1t, w2t = self._trial_buffers[cur]
+        g, dw, diag_r = self._grad, self._step, self._diag_r
+        if scaled:   # D / beta, fixed over this step's trials
+            self._scaling(diag0, rho)
+        trials = 0
+        while True:
+            if scaled:   # diagonal of J^T J + rho I + mu D / beta = (1 + mu) D / beta
+                multiply(diag_r, 1.0 + mu, out=diag)
+            else:
+                add(diag0, (mu + alpha) / beta, out=diag)
+            _SOLVE(jtj, g, out=dw, signature='dd->d')
+            subtract(wc, dw, out=wt)
+            matmul(w1t, xa, out=h)   # the forward pass of the trial (= _forward)
+            tanh(h, out=h)
+            matmul(w2t, ha, out=e)
+            subtract(e, tgt, out=e)
+            sse_t = float(dot(ef, ef))
+            ssw_t = float(dot(wt, wt))
+            objective_t = beta * sse_t + alpha * ssw_t
+            trials += 1
+            if objective_t < objective:   # False for NaN too
+                if gain_ratio:
+                    mu = self._gain_ratio_mu(mu, beta, objective - objective_t, scaled)
+                    nu = 2.0
+                else:
+                    mu *= opt.mu_decrease
+                if mu < _MU_MIN:
+                    mu = _MU_MIN
+                return mu, nu, trials, sse_t, ssw_t, objective_t
+            if gain_ratio:
+                mu *= nu
+                nu *= 2.0
+            else:
+                mu *= mu_inc
+            # A larger mu only shortens the step. Once even this one could not lower F by
+            # more than its rounding (the model decrease is at most 2 beta g.dw), the
+            # remaining trials up to mu_max are wasted: stop as trainbr would, early.
+            # (A NaN step, from a singular matrix without regularization, just retries.)
+            if mu > mu_max or 2.0 * beta * float(dot(g, dw)) <= _ROUNDING * objective:
+                return max(mu, mu_max * mu_inc), nu, trials, sse_t, ssw_t, objective_t
+
+    def _scaling(self, diag0: np.ndarray, rho: float) -> None:
+        """'scaled_gain_ratio': D / beta = diag(J^T J) + rho into ``self._diag_r``, D of
+        Marquardt's scaled damping at the current point (see LmbrOptions.damping)."""
+        diag_r = self._diag_r
+        np.add(diag0, rho, out=diag_r)
+        if rho == 0.0:   # no alpha I: a dead unit's zero column would leave D singular
+            np.maximum(diag_r, _D_FLOOR * float(diag_r.max()), out=diag_r)
+
+    def _gain_ratio_mu(self, mu: float, beta: float, decrease: float, scaled: bool) -> float:
+        """Nielsen's update of mu after a step ``self._step`` = dw that lowered F by
+        ``decrease``: mu * max(1/3, 1 - (2 rho - 1)^3), rho = decrease / (L(0) - L(h)) the gain
+        ratio, from the gradient ``self._grad`` = g the step solved for."""
+        g, dw = self._grad, self._step
+        # L(0) - L(h) = beta g.dw + mu dw.M dw (> 0: the matrix is positive definite), from
+        # (beta J^T J + alpha I + mu M) dw = beta g, M = I or D
+        if scaled:
+            np.multiply(dw, self._diag_r, out=self._dw_scaled)
+            model = beta * (float(np.dot(g, dw)) + mu * float(np.dot(dw, self._dw_scaled)))
+        else:
+            model = beta * float(np.dot(g, dw)) + mu * float(np.dot(dw, dw))
+        gain = decrease / model if model > 0.0 else 1.0
+        r = 2.0 * gain - 1.0
+        return mu * max(1.0 / 3.0, 1.0 - r * r * r)
+
+    def _reestimate(self, work: _Workspace, rho: float, gamma: float, sse: float,
+                    ssw: float) -> tuple[float, float, float, float]:
+        """The evidence updates after an LM step (Foresee & Hagan 1997): gamma, alpha, beta
+        and F at the new point, from the J^T J of that point in ``work`` and the rho =
+        alpha / beta of the step; ``gamma`` the last one (kept if the new one is not finite,
+        rho having underflowed)."""
+        p = self.n_params
+        # gamma = n_params - alpha tr((beta J^T J + alpha I)^-1)   (Foresee & Hagan)
+        #       = n_params - rho tr((J^T J + rho I)^-1),   rho = alpha / beta,
+        # with the J of the NEW point (exact: that J is needed for the next step anyway, so
+        # only the last iteration of a call pays for it) and the alpha, beta of this step.
+        np.add(work.diag0, rho, out=work.diag)
+        _INV(work.jtj, out=self._ainv, signature='d->d')
+        gamma_new = p - rho * float(np.dot(self._ainv_diag, self._ones))
+        if math.isfinite(gamma_new):
+            gamma = min(max(gamma_new, _GAMMA_FLOOR), float(p))   # in (0, n_params]
+        # MacKay's re-estimation alpha = gamma / (2 E_W), beta = (N_e - gamma) / (2 E_D)
+        # (Foresee & Hagan eq. 17-18), guarded to stay positive and finite: E_D, E_W floored
+        # at 1e-100 (an exactly fitted window or all-zero weights would give 1/0; the floor
+        # keeps beta J^T J far from overflow), N_e - gamma at 1e-3 (> 0 in exact arithmetic,
+        # gamma < rank J <= N_e, but rounding can break that when N_e < n_params),
+        # alpha <= max_alpha_ratio * beta * N.
+        beta = max(work.n * self.n_out - gamma, _NU_FLOOR) / (2.0 * max(sse, _SS_FLOOR))
+        alpha = gamma / (2.0 * max(ssw, _SS_FLOOR))
+        ratio_cap = self.options.max_alpha_ratio * work.n
+        if alpha > ratio_cap * beta:
+            alpha = ratio_cap * beta
+        return gamma, alpha, beta, beta * sse + alpha * ssw
 
     def _hidden_path_dead(self, work: _Workspace) -> bool:
         """True if the hidden path's largest possible effect on the output over the window,
