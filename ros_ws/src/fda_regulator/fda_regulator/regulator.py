@@ -21,6 +21,7 @@ from fda_core.history import SignalHistory
 from fda_plant.scenario import Scenario
 from fda_plant.sensors import measurement_status
 
+from .emergency import EmergencyMonitor
 from .estimator import OnlineMlp
 from .laws import CorrectiveLaw, CorrectiveParams
 from .lmbr import LmbrOptions, WindowEstimator
@@ -117,11 +118,9 @@ class Regulator:
         self._first_block = True        # the first block is not full yet: the mean so far
         self._zero_jacobian = np.zeros((len(self.controlled), nu))
         self.u_limits = scenario.u_limits
-        self.surface_bound = scenario.emergency_surface_bound
-        self.saturation_steps = scenario.emergency_saturation_steps
-        self._saturated_run = 0
-        self.emergency_reason = ''      # latched once set
-        self.emergency_step = -1
+        self.emergency = EmergencyMonitor(surface_bound=scenario.emergency_surface_bound,
+                                          saturation_steps=scenario.emergency_saturation_steps,
+                                          u_limits=scenario.u_limits)
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
         self._action_controllers = []
         self._recognized = ''       # the bank model of the last ANTICIPATED status (chapter VI)
@@ -302,8 +301,8 @@ class Regulator:
                             source=self._last_source, law='hold', compute_time=0.0,
                             sensor_fault=True, estimator_fallback=bool(self.fallback_reason),
                             fallback_reason=self.fallback_reason,
-                            emergency=bool(self.emergency_reason),
-                            emergency_reason=self.emergency_reason)
+                            emergency=self.emergency.active,
+                            emergency_reason=self.emergency.reason)
         decision.compute_time = time.perf_counter() - start
         return decision
 
@@ -431,36 +430,26 @@ class Regulator:
         # estimator learns the clipping as a failure.
         decision.u = np.minimum(np.maximum(u, self.u_limits[0]), self.u_limits[1])
         self._last_source = decision.source
-        self._watch_controllability(k, surface, decision, raw=u)
+        self.emergency.update(k, surface, u, diverged_step=self.estimator_diverged_step)
+        decision.emergency = self.emergency.active
+        decision.emergency_reason = self.emergency.reason
         self._predicted = self.nominal_model.predict(decision.u)[0]
         self.history.u.appendleft(decision.u.copy())
         decision.compute_time = time.perf_counter() - start
         return decision
 
+    @property
+    def emergency_reason(self) -> str:
+        """Why and at which step the emergency came ('' none; :class:`EmergencyMonitor`)."""
+        return self.emergency.reason
+
+    @property
+    def emergency_step(self) -> int:
+        """The step of the emergency (-1 none)."""
+        return self.emergency.step
+
     def _free_gain(self):
         return getattr(self.nominal_model, 'free_gain', None)
-
-    def _watch_controllability(self, k: int, surface, decision: Decision, *, raw) -> None:
-        """Latch an emergency when the plant leaves the controllable region (Fig. 3.2): |S|
-        past its bound, or the law asking beyond an actuator limit ``saturation_steps`` steps in
-        a row."""
-        low, high = self.u_limits
-        # plain floats: a few numpy calls here would cost more than the nominal law itself
-        # at or beyond a limit (the search clips inside the limits); NaN counts as beyond
-        at_limit = any(not low < v < high for v in raw.tolist())
-        self._saturated_run = self._saturated_run + 1 if at_limit else 0
-        if not self.emergency_reason:
-            reason = ''
-            if any(not abs(s) <= self.surface_bound for s in surface):
-                reason = f'|S| exceeded {self.surface_bound:g} at step {k}'
-            elif self._saturated_run >= self.saturation_steps:
-                reason = f'actuator at its limit for {self._saturated_run} steps at step {k}'
-            elif self.estimator_diverged_step >= 0:
-                reason = f'estimator diverged at step {self.estimator_diverged_step}'
-            if reason:
-                self.emergency_reason, self.emergency_step = reason, k
-        decision.emergency = bool(self.emergency_reason)
-        decision.emergency_reason = self.emergency_reason
 
     def _train(self, y: np.ndarray, k: int) -> list:
         """One training step on fy(k) = y(k) - N^y(k): the failure output that entered y(k),
