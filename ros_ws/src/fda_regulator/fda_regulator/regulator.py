@@ -15,8 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from fda_plant.build import make_reference
-from fda_core.codes import (MEASUREMENT_OK, SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR,
-                            STATUS_ANTICIPATED, STATUS_UNANTICIPATED)
+from fda_core.codes import MEASUREMENT_OK, SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR
 from fda_core.history import SignalHistory
 from fda_plant.scenario import Scenario
 from fda_plant.sensors import measurement_status
@@ -25,11 +24,12 @@ from .emergency import EmergencyMonitor
 from .estimator import OnlineMlp
 from .laws import CorrectiveLaw, CorrectiveParams
 from .lmbr import LmbrOptions, WindowEstimator
-from fda_core.errors import FdaError, ScenarioError
 
-from fda_core.nominal import NnNominalController, make_nominal
+from fda_core.nominal import make_nominal
 from fda_core.input_map import InputMap
+from .post_failure import PostFailureBank
 from .search import search_control
+from .source_selection import SourceSelection
 from fda_core.sliding import first_law_target, sliding_surface
 from .supervisor import (RESTART_SEED_STRIDE, EstimatorSupervisor, PatternWindow)
 
@@ -94,7 +94,6 @@ class Regulator:
         self.output_range = scenario.output_range
         self.sensor_fault_steps = 0
         self._clean_steps = depth
-        self._last_source = SOURCE_NOMINAL
         # estimator divergence (non-finite numbers, u(k) beyond the actuator limits
         # divergence_steps steps in a row, the innovation test): a restart on the recent
         # window; with no restart left, the nominal controller (latched)
@@ -122,9 +121,10 @@ class Regulator:
                                           saturation_steps=scenario.emergency_saturation_steps,
                                           u_limits=scenario.u_limits)
         self._predicted = None      # nominal-model prediction of y(k) made at k-1
-        self._action_controllers = []
-        self._recognized = ''       # the bank model of the last ANTICIPATED status (chapter VI)
-        self.post_failure_actions = self._post_failure_actions(scenario)
+        self.post_failure_bank = PostFailureBank(scenario, n_outputs=ny, n_inputs=nu,
+                                                 nominal=self.nominal, history=self.history,
+                                                 free_gain=self._free_gain)
+        self.sources = SourceSelection(self.post_failure_bank)
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -148,46 +148,6 @@ class Regulator:
 
     def _nominal_parts(self, scenario: Scenario):
         return make_nominal(scenario, self.model)
-
-    def _post_failure_actions(self, scenario: Scenario) -> dict:
-        """The pre-stored control action of every bank model (section 6.1), by name."""
-        diagnosis = scenario.diagnosis
-        if not diagnosis.enabled:
-            return {}
-        actions = {}
-        for entry in diagnosis.bank:
-            if entry.action == 'compensate':
-                actions[entry.name] = self._compensating_action(entry.signature)
-            else:
-                try:
-                    controller = NnNominalController.load(
-                        entry.action_controller, n_outputs=self.model.n_outputs,
-                        n_inputs=self.model.n_inputs, y_initial=scenario.y_initial,
-                        a=scenario.sliding_a, dt=scenario.dt, kind='post_failure_controller')
-                except (OSError, ValueError, FdaError) as err:
-                    index = diagnosis.bank.index(entry)
-                    raise ScenarioError(str(err), path=diagnosis.bank_path,
-                                        field=f'bank[{index}].action_controller') from err
-                actions[entry.name] = self._controller_action(controller)
-        return actions
-
-    def _compensating_action(self, signature):
-        """The nominal controller aimed at its own target minus pf(k+1): for (4.3) exactly the
-        post-failure control actions (6.4)."""
-        def act(yd_next, yd):
-            sample = self.history.sampler(0)
-            pf = signature(self._step, lambda kind, ch, lag: sample(kind, ch, lag, None))
-            targets = self.nominal.targets(yd_next, yd) - pf
-            return self.nominal.command_for(targets, free_gain=self._free_gain())
-        return act
-
-    def _controller_action(self, controller):
-        """An off-line NN post-failure controller (section 6.2.2); it sees every output."""
-        self._action_controllers.append(controller)  # they see every y(k), active or not
-
-        def act(yd_next, yd):
-            return controller.command(yd_next, yd)
-        return act
 
     def _model_inputs(self):
         return getattr(self.nominal_model, 'input_expressions', ()) + getattr(
@@ -298,7 +258,7 @@ class Regulator:
         self._predicted = self._predict_nominal(step, held)
         self.history.u.appendleft(held.copy())
         decision = Decision(step=step, u=held, y_desired_next=self._reference(step + 1),
-                            source=self._last_source, law='hold', compute_time=0.0,
+                            source=self.sources.last_source, law='hold', compute_time=0.0,
                             sensor_fault=True, estimator_fallback=bool(self.fallback_reason),
                             fallback_reason=self.fallback_reason,
                             emergency=self.emergency.active,
@@ -348,8 +308,7 @@ class Regulator:
         controllers' and the regulator's own. Returns y as an array."""
         y = np.asarray(y, dtype=float)
         self.nominal.observe(y)
-        for controller in self._action_controllers:
-            controller.observe(y)
+        self.post_failure_bank.observe(y)
         self.history.y.appendleft(y.copy())
         return y
 
@@ -379,32 +338,22 @@ class Regulator:
         surface = [sliding_surface(y_desired=yd[c], y_desired_prev=yd_prev[c], y=y[c],
                                    y_prev=y_prev[c], a=self.a, dt=self.dt)
                    for c in self.controlled]
-        action = None
-        if status is None:  # Fig. 3.2: the regulator runs from the first alarm on
-            unanticipated = alarm
-        else:               # Fig. 6.1/6.2: one source per step, as diagnosed
-            unanticipated = status == STATUS_UNANTICIPATED
-            if status == STATUS_ANTICIPATED:
-                action = self.post_failure_actions.get(matched)
-                self._recognized = matched
-            elif not unanticipated:
-                self._recognized = ''   # nominal again, or a false alarm
-            if not unanticipated:
-                self.estimators = self.corrective = None  # a fresh one on the next entry
-        if unanticipated and self.law != 'nominal' and self.estimators is None:
+        selection = self.sources.select(alarm=alarm, status=status, matched=matched)
+        if not selection.keep_estimator:
+            self.estimators = self.corrective = None  # a fresh one on the next entry
+        if selection.unanticipated and self.law != 'nominal' and self.estimators is None:
             self._start_estimator(k, y)
 
         self.nominal_model.begin(k, self.history.sampler(0))
         decision = Decision(step=k, u=np.zeros(self.model.n_inputs), y_desired_next=yd_next,
                             source=SOURCE_NOMINAL, law='nominal', compute_time=0.0,
                             sliding_surface=surface)
-        if status == STATUS_ANTICIPATED and action is None:
-            raise ScenarioError(f'the diagnosis names bank model {matched!r}, which the '
-                                'regulator does not know', path=self.scenario.diagnosis.bank_path)
-        if action is not None:
-            u = action(yd_next, yd)
-            decision.source, decision.law = SOURCE_POST_FAILURE, f'post_failure:{matched}'
-        elif self.estimators is None or self.fallback_reason:
+        source = self.sources.source(selection, regulator_running=(
+            self.estimators is not None and not self.fallback_reason))
+        if source == SOURCE_POST_FAILURE:
+            u = selection.action(k, yd_next, yd)
+            decision.source, decision.law = SOURCE_POST_FAILURE, selection.law
+        elif source == SOURCE_NOMINAL:
             u = self.nominal.command(yd_next, yd, free_gain=self._free_gain())
         else:
             u = self._accommodate(k, y, yd, yd_next, surface, decision)
@@ -429,7 +378,7 @@ class Regulator:
         # the nominal prediction behind fy(k+1) must use the u the plant really applies, or the
         # estimator learns the clipping as a failure.
         decision.u = np.minimum(np.maximum(u, self.u_limits[0]), self.u_limits[1])
-        self._last_source = decision.source
+        self.sources.last_source = decision.source
         self.emergency.update(k, surface, u, diverged_step=self.estimator_diverged_step)
         decision.emergency = self.emergency.active
         decision.emergency_reason = self.emergency.reason
@@ -527,7 +476,7 @@ class Regulator:
         if self.samples_seen < self.estimator_spec.warmup:
             # Section 4.2.1: the search starts once the window holds its j samples.
             decision.estimator_error = errors
-            return self._warm_up_command(yd_next, yd, u_nominal, decision)
+            return self._warm_up_command(k, yd_next, yd, u_nominal, decision)
         held_estimate = self._supervised_estimate(k, errors)
         if held_estimate is None:
             # A diverged estimator must not reach the actuator: the nominal law takes over.
@@ -559,16 +508,15 @@ class Regulator:
         decision.converged = decision.convergence_step >= 0
         return u
 
-    def _warm_up_command(self, yd_next, yd, u_nominal, decision) -> np.ndarray:
-        """What drives the plant while the estimator collects its first samples: after an
-        anticipated failure (chapter VI) the post-failure action of the model recognized last,
-        which held the plant until now and is still the best known model of it; else the
-        nominal controller."""
-        action = self.post_failure_actions.get(self._recognized)
-        if action is None:
+    def _warm_up_command(self, k, yd_next, yd, u_nominal, decision) -> np.ndarray:
+        """What drives the plant while the estimator collects its first samples
+        (:meth:`SourceSelection.while_warming_up`): a post-failure action, else the nominal
+        controller's ``u_nominal``."""
+        selection = self.sources.while_warming_up()
+        if selection is None:
             return u_nominal
-        decision.source, decision.law = SOURCE_POST_FAILURE, f'post_failure:{self._recognized}'
-        return action(yd_next, yd)
+        decision.source, decision.law = SOURCE_POST_FAILURE, selection.law
+        return selection.action(k, yd_next, yd)
 
     def _supervised_estimate(self, k: int, errors: list):
         """nfy(k+1) at u(k-1), shape (n_c,), from an estimator the supervisor passed: one
