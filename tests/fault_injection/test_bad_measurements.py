@@ -112,7 +112,7 @@ def test_estimator_never_sees_the_bad_samples():
 
             def spy(x, target, train=train):
                 assert np.all(np.isfinite(x)) and np.all(np.isfinite(target))
-                calls.append(regulator._step)
+                calls.append(regulator.step)
                 return train(x, target)
             net.train = spy
         y = out['y'][k] if not START <= k < START + 50 else np.array([math.inf])

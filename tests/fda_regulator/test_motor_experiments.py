@@ -86,7 +86,7 @@ def test_chapter_5_target_is_the_mean_of_every_10_residuals(repo_root):
     assert scenario.estimator.target_average == 10
     reg = Regulator(scenario)
     fy = np.arange(1.0, 26.0)              # fy(k) = 1, 2, ..., 25 (rpm)
-    targets = [float(reg._averaged_target(np.array([v]))[0]) for v in fy]
+    targets = [float(reg.estimator.target.update(np.array([v]))[0]) for v in fy]
     # the first block: the mean so far; then each full block's mean, held for the next ten
     np.testing.assert_allclose(targets[:10], np.cumsum(fy[:10]) / np.arange(1, 11))
     np.testing.assert_allclose(targets[10:19], [5.5] * 9)
