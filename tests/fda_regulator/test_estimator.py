@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from fda_regulator.estimator import OnlineMlp
+from fda_regulator.estimator import OnlineMlp, updates_in_place
 
 
 @pytest.mark.parametrize('activation', ['tanh', 'sigmoid'])
@@ -104,6 +104,5 @@ def test_blas_rank_one_update_matches_numpy_outer_product():
 
 
 def test_in_place_probe_refuses_an_array_blas_would_copy():
-    from fda_regulator.estimator import _updates_in_place
-    assert _updates_in_place(np.zeros((4, 3), order='F'))
-    assert not _updates_in_place(np.zeros((4, 3), order='C'))
+    assert updates_in_place(np.zeros((4, 3), order='F'))
+    assert not updates_in_place(np.zeros((4, 3), order='C'))

@@ -3,13 +3,18 @@
 Rule: every expected value comes from the text, a hand calculation or an independent
 reference (never from an earlier output of the code); each comment says which."""
 import functools
+import json
 import math
 import pathlib
 
 import numpy as np
 import pytest
 from fda_bringup.simulate import simulate
+from fda_core.errors import ScenarioError
+from fda_core.nn_models import MODELS_DIR
+from fda_core.nominal import NnNominalController
 from fda_plant.scenario import load_scenario
+from fda_regulator.regulator import Regulator
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'scenarios'
@@ -271,7 +276,6 @@ def test_4_4_4_false_alarm_keeps_tracking():
 
 
 def test_nn_artifact_that_does_not_fit_the_plant_is_refused(tmp_path):
-    from fda_core.errors import ScenarioError
     with pytest.raises(ScenarioError, match='regulator.nominal_model') as info:
         run('s4_4_1_abrupt', **{'regulator.nominal_model': 'mimo_nominal_model'})
     assert 's4_4_1_abrupt.yaml' in str(info.value)
@@ -282,7 +286,6 @@ def test_nn_artifact_that_does_not_fit_the_plant_is_refused(tmp_path):
 def test_the_regulator_trains_on_the_command_the_plant_applied():
     # real time: over a missed deadline the plant holds u(k-2); the regulator must predict
     # y(k) with what was applied, not with its own late command
-    from fda_regulator.regulator import Regulator
     s = load_scenario(SCENARIOS / 's4_2_2_abrupt.yaml')
     a, b = Regulator(s), Regulator(s)
     ys = [0.0, 0.01, 0.03]
@@ -297,10 +300,6 @@ def test_the_regulator_trains_on_the_command_the_plant_applied():
 
 
 def test_an_nn_controller_reading_past_inputs_is_refused(tmp_path):
-    import json
-
-    from fda_core.nn_models import MODELS_DIR
-    from fda_core.nominal import NnNominalController
     data = json.loads((MODELS_DIR / 'case4_nominal_controller.json').read_text())
     data['inputs'][1] = 'u(k-1)'
     path = tmp_path / 'c.json'

@@ -10,6 +10,7 @@ import pytest
 from fda_bringup.simulate import simulate
 from fda_plant.motor import stopped
 from fda_plant.scenario import load_scenario
+from fda_regulator.regulator import Regulator
 
 EXPERIMENTS = ('s5_1_sinusoid', 's5_2_constant_1200rpm', 's5_3_constant_500rpm',
                's5_4_sinusoid_low_speed')
@@ -80,7 +81,6 @@ def test_experiment_3_stops_around_the_load_peak(repo_root):
 
 
 def test_chapter_5_target_is_the_mean_of_every_10_residuals(repo_root):
-    from fda_regulator.regulator import Regulator
     scenario = load_scenario(repo_root / 'scenarios' / 's5_2_constant_1200rpm.yaml',
                              overrides={'regulator.law': 'first', 'mode': 'lockstep'})
     assert scenario.estimator.target_average == 10

@@ -5,6 +5,7 @@ import pathlib
 import numpy as np
 import pytest
 from fda_bringup.simulate import simulate
+from fda_core.models import ThreeTank
 from fda_plant.scenario import load_scenario, parse_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -97,7 +98,6 @@ def test_4_1_3_three_tanks_first_law_holds_the_levels():
 
 
 def test_three_tank_model_by_hand():
-    from fda_core.models import ThreeTank
     m = ThreeTank()
     x = np.array([0.3, 0.1, 0.2])
     q13 = 1.0 * 5e-5 * math.sqrt(2 * 9.81 * 0.1)

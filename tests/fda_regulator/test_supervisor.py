@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 from fda_core.codes import SOURCE_REGULATOR
 from fda_bringup.simulate import simulate
+from fda_plant.build import make_plant
+from fda_plant.loop import PlantLoop
 from fda_plant.scenario import SupervisorSpec, load_scenario
 from fda_regulator.regulator import Regulator
 from fda_regulator.supervisor import EstimatorSupervisor, InnovationTest
@@ -52,8 +54,6 @@ def test_command_beyond_the_limits_for_divergence_steps_steps():
 def _poisoned_run(name, law, poison_step, steps):
     """A run whose on-line estimator gets NaN weights at ``poison_step``: the scenario, its
     decisions and its outputs y (N+1, ny)."""
-    from fda_plant.build import make_plant
-    from fda_plant.loop import PlantLoop
     scenario = load_scenario(ROOT / 'scenarios' / f'{name}.yaml',
                              overrides={'regulator.law': law, 'steps': steps})
     clean = simulate(scenario)   # for its alarm step

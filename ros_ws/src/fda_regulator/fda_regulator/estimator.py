@@ -73,7 +73,7 @@ class OnlineMlp:
         # call per layer and step instead of numpy's outer product and subtraction (2.4 us
         # against 0.9 us for 30 x 31 here).
         self._blocks_t = [block.T for block in self._augmented]
-        self._dger = (blas.dger if all(_updates_in_place(b) for b in self._blocks_t)
+        self._dger = (blas.dger if all(updates_in_place(b) for b in self._blocks_t)
                       else None)   # None: numpy's outer product instead
 
     def _activate(self, z: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -162,7 +162,7 @@ class OnlineMlp:
         return math.isfinite(self._flat.sum())
 
 
-def _updates_in_place(block_t: np.ndarray) -> bool:
+def updates_in_place(block_t: np.ndarray) -> bool:
     """True when BLAS dger writes its rank-one update into ``block_t`` itself (it copies an
     array that is not Fortran-ordered, and the copy would leave the network untouched)."""
     probe = np.zeros(block_t.shape[0]), np.zeros(block_t.shape[1])
