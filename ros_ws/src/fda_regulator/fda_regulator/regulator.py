@@ -10,8 +10,9 @@ nominal model and the estimator (cases 2-4, steps 6-10 at the end of chapter III
 :class:`Regulator` composes the parts, each step in this order: the measurement (a sensor
 fault holds the last command), :class:`~fda_regulator.source_selection.SourceSelection` (which
 source drives), NF (:class:`~fda_regulator.online_estimator.OnlineEstimator`) under
-:class:`~fda_regulator.estimator_supervision.EstimatorSupervision` and the control laws
-(here), then :class:`~fda_regulator.emergency.EmergencyMonitor`.
+:class:`~fda_regulator.estimator_supervision.EstimatorSupervision` and the control law
+(:class:`~fda_regulator.online_law.OnlineLaw`), then
+:class:`~fda_regulator.emergency.EmergencyMonitor`.
 """
 from __future__ import annotations
 
@@ -23,17 +24,16 @@ import numpy as np
 from fda_core.codes import MEASUREMENT_OK, SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR
 from fda_core.history import SignalHistory
 from fda_core.nominal import make_nominal
-from fda_core.sliding import first_law_target, sliding_surface
+from fda_core.sliding import sliding_surface
 from fda_plant.build import make_reference
 from fda_plant.scenario import Scenario
 from fda_plant.sensors import measurement_status
 
 from .emergency import EmergencyMonitor
 from .estimator_supervision import EstimatorSupervision
-from .laws import CorrectiveLaw, CorrectiveParams
 from .online_estimator import OnlineEstimator, warm_up_code
+from .online_law import OnlineLaw
 from .post_failure import PostFailureBank
-from .search import search_control
 from .source_selection import SourceSelection
 from .supervisor import EstimatorSupervisor
 
@@ -87,8 +87,8 @@ class Regulator:
         NF; ``estimator.networks`` is None while it does not run.
     supervision : EstimatorSupervision
         NF's warm-up, restarts and divergence.
-    corrective : list of CorrectiveLaw or None
-        Law 'corrective': the law of each controlled output while NF runs.
+    online_law : OnlineLaw
+        The on-line regulator's control law.
     sources : SourceSelection
         Which source drives each step; ``post_failure_bank`` its actions.
     emergency : EmergencyMonitor
@@ -125,7 +125,9 @@ class Regulator:
         self.supervision = EstimatorSupervision(scenario.supervisor, warmup=spec.warmup,
                                                 divergence_steps=spec.divergence_steps,
                                                 u_limits=scenario.u_limits)
-        self.corrective: list | None = None
+        self.online_law = OnlineLaw(scenario, nominal=self.nominal,
+                                    nominal_model=self.nominal_model,
+                                    controlled=self.controlled, n_outputs=ny)
         self.emergency = EmergencyMonitor(surface_bound=scenario.emergency_surface_bound,
                                           saturation_steps=scenario.emergency_saturation_steps,
                                           u_limits=scenario.u_limits)
@@ -160,6 +162,11 @@ class Regulator:
     def first_estimator_step(self) -> int:
         """The step of NF's first start (-1 none)."""
         return self.estimator.first_start_step
+
+    @property
+    def corrective(self) -> list | None:
+        """Law 'corrective': the CorrectiveLaw of each controlled output while NF runs."""
+        return self.online_law.corrective
 
     @property
     def supervisor(self) -> EstimatorSupervisor:
@@ -211,7 +218,7 @@ class Regulator:
         selection = self.sources.select(alarm=alarm, status=status, matched=matched)
         if not selection.keep_estimator:
             self.estimator.stop()   # a fresh one on the next entry
-            self.corrective = None
+            self.online_law.stop()
         if selection.unanticipated and self.law != 'nominal' and not self.estimator.running:
             self._start_estimator(k, y)
 
@@ -265,21 +272,10 @@ class Regulator:
 
     def _start_estimator(self, step: int, y: np.ndarray) -> None:
         """A fresh NF at ``step`` (the first alarm, a new unanticipated episode), its
-        supervision started over, and with law 'corrective' a fresh law per output."""
+        supervision and its control law started over."""
         self.estimator.start(step)
         self.supervision.start()
-        if self.law != 'corrective':
-            return
-        c = self.scenario.corrective
-        self.corrective = []
-        for channel in self.controlled:
-            # Section 4.1.3: the failure can at most drain the tank, so the level bounds it.
-            eta0 = (self.a + 1.0 / self.dt) * abs(y[channel]) if c.eta0_from_output \
-                else c.eta0
-            params = CorrectiveParams(eta0=eta0, epsilon=c.epsilon, delta=c.delta,
-                                      window=c.window, d_estimate=c.d_estimate,
-                                      d_low=c.d_range[0], d_high=c.d_range[1])
-            self.corrective.append(CorrectiveLaw(params, a=self.a, dt=self.dt))
+        self.online_law.start(y)
 
     def _finite_command(self, u: np.ndarray, yd_next, yd, decision: Decision) -> np.ndarray:
         """No NaN or inf ever leaves the regulator: the nominal law replaces such a u(k),
@@ -365,7 +361,7 @@ class Regulator:
     def _free_gain(self):
         return getattr(self.nominal_model, 'free_gain', None)
 
-    # ---------------------------------------------------- the on-line regulator's laws
+    # ------------------------------------------------------------ the on-line regulator
     def _accommodate(self, k, y, yd, yd_next, surface, decision) -> np.ndarray:
         """u(k) of the on-line regulator: NF trained on fy(k), then, once it is warm and
         passed its supervision, the law ``self.law`` with its estimate."""
@@ -386,17 +382,10 @@ class Regulator:
         decision.estimator_error = errors
         decision.source = SOURCE_REGULATOR
         decision.law = self.law
-        if self.law == 'search':
-            return self._search(k, y, yd, yd_next, surface, u_nominal, held_estimate, decision)
-        estimates = held_estimate.tolist()
-        decision.estimator_output = estimates
-        free, gain = self.nominal_model.free_gain
-        if self.law == 'first':  # (3.30), with the first-law target whatever the nominal law
-            targets = self.nominal.targets(yd_next, yd, law='sliding')
-            return self.nominal.solve(targets - free[self.controlled] - np.array(estimates),
-                                      gain)
-        return self._corrective_command(k, y, yd, surface, u_nominal, errors, estimates, gain,
-                                        decision)
+        return self.online_law.command(k, y, yd, yd_next, surface, u_nominal=u_nominal,
+                                       held_estimate=held_estimate, errors=errors,
+                                       estimator=estimator, u_held=self.history.u[0],
+                                       decision=decision)
 
     def _train(self, y: np.ndarray, k: int) -> list:
         """One training step of NF on fy(k) = y(k) - N^y(k): the failure output that entered
@@ -416,67 +405,6 @@ class Regulator:
             return u_nominal
         decision.source, decision.law = SOURCE_POST_FAILURE, selection.law
         return selection.action(k, yd_next, yd)
-
-    def _corrective_command(self, k, y, yd, surface, u_nominal, errors, estimates, gain,
-                            decision) -> np.ndarray:
-        """u(k) = u1 + u2 of (3.51): u1 the nominal controller's ``u_nominal`` (changed in
-        place), u2 the corrective input of each output's law, updated first on e(k)
-        (``errors``, [] when NF trained on nothing)."""
-        u = u_nominal  # u1
-        g = gain[self.controlled]
-        for i, (law, c) in enumerate(zip(self.corrective, self.controlled)):
-            if errors:
-                law.observe(k, surface=surface[i], tracking_error=yd[c] - y[c],
-                            identification_error=errors[i])
-            # u2 of (3.51); input i drives controlled output i (the models' diagonal G)
-            u[i] += law.corrective_input(surface=surface[i], estimate=estimates[i],
-                                         gain_g=g[i, i])
-        decision.boundary_layer = [law.boundary_layer for law in self.corrective]
-        decision.convergence_step = self.corrective[0].convergence_step
-        decision.converged = decision.convergence_step >= 0
-        return u
-
-    def _search(self, k, y, yd, yd_next, surface, u_nominal, held_estimate,
-                decision) -> np.ndarray:
-        """Steps 8-9: search u(k) until (3.8)/(3.9) holds, u converges or the limit is hit.
-        ``held_estimate``: nfy(k+1) at u(k-1), shape (n_c,)."""
-        controlled = self.controlled
-        gain = self.a + 1.0 / self.dt
-        desire = np.array([first_law_target(y_desired_next=yd_next[c], y_desired=yd[c],
-                                            y=y[c], a=self.a, dt=self.dt)
-                           for c in controlled])                        # (3.10)
-        band = np.abs(np.asarray(surface)) / gain
-        model = self.nominal_model
-        estimate = self.estimator.estimate
-        everything = controlled == list(range(self.model.n_outputs))
-
-        tried = []   # (u, nfy) of every candidate: the one kept is reported without recomputing
-
-        def predict(u):
-            n_hat, dn = model.predict(u)
-            nfy, dnf = estimate(u, jacobian=True)
-            tried.append((u, nfy))
-            if everything:
-                return n_hat + nfy, dn + dnf                            # (3.14), (3.15)
-            return n_hat[controlled] + nfy, dn[controlled] + dnf
-
-        spec = self.scenario.search
-        if spec.start == 'compensated':
-            # the nominal controller aimed at Desire(k) - nfy(k+1), nfy taken at u(k-1): the
-            # case-1 law (3.30) as a starting point; the search corrects for nfy's u-dependence
-            u0 = self.nominal.command_for(desire - held_estimate, free_gain=self._free_gain())
-        elif spec.start == 'nominal':
-            u0 = u_nominal
-        else:
-            u0 = self.history.u[0]
-        result = search_control(predict, u0, desire=desire, band=band, spec=spec,
-                                u_limits=self.u_limits)
-        # result.u is one of the arrays the search passed to predict (search_control)
-        estimates = next(nfy for u, nfy in reversed(tried) if u is result.u)
-        decision.estimator_output = estimates.tolist()
-        decision.search_iterations = result.iterations
-        decision.inequality_held = result.held
-        return result.u
 
 
 def _all_finite(values: np.ndarray) -> bool:

@@ -1,0 +1,158 @@
+"""The control laws of the on-line regulator (SOURCE_REGULATOR of Fig. 3.2), which act on the
+estimate nfy(k+1) of the on-line estimator NF:
+
+- 'first': the first control law (3.30), the nominal model inverted at the sliding-surface
+  target less nfy(k+1) (case 1);
+- 'corrective': u1 + u2 of (3.51), u1 the nominal controller's command and u2 the
+  sliding-mode input of :class:`~fda_regulator.laws.CorrectiveLaw`, (3.51)-(3.56) (case 1);
+- 'search': u(k) searched through the nominal model plus NF until (3.8)/(3.9) holds, the
+  gradient search (3.10)-(3.15) (cases 2-4, steps 8-9 at the end of chapter III).
+"""
+from __future__ import annotations
+
+import numpy as np
+from fda_core.sliding import first_law_target
+from fda_plant.scenario import Scenario
+
+from .laws import CorrectiveLaw, CorrectiveParams
+from .online_estimator import OnlineEstimator
+from .search import search_control
+
+
+class OnlineLaw:
+    """u(k) of the law ``scenario.law`` from NF's estimate, one output channel per input.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The law, a and dt of the sliding surface, the corrective and search settings, the
+        actuator limits.
+    nominal : NominalController or NnNominalController
+        The regulator's nominal controller.
+    nominal_model : AnalyticNominalModel or NnNominalModel
+        N^y(k+1) and its u-derivative; ``begin`` for step k is called by the regulator.
+    controlled : list of int
+        The controlled outputs.
+    n_outputs : int
+        n_y of the plant.
+
+    Attributes
+    ----------
+    corrective : list of CorrectiveLaw or None
+        Law 'corrective': the law of each controlled output while NF runs.
+    """
+
+    def __init__(self, scenario: Scenario, *, nominal, nominal_model, controlled: list,
+                 n_outputs: int) -> None:
+        self.law = scenario.law
+        self.a = scenario.sliding_a
+        self.dt = scenario.dt
+        self.corrective_spec = scenario.corrective
+        self.search_spec = scenario.search
+        self.u_limits = scenario.u_limits
+        self.nominal = nominal
+        self.nominal_model = nominal_model
+        self.controlled = controlled
+        self.n_outputs = n_outputs
+        self.corrective: list | None = None
+
+    def start(self, y: np.ndarray) -> None:
+        """NF starts at y(k) (shape (n_y,)): law 'corrective' starts a fresh law per output."""
+        if self.law != 'corrective':
+            return
+        c = self.corrective_spec
+        self.corrective = []
+        for channel in self.controlled:
+            # Section 4.1.3: the failure can at most drain the tank, so the level bounds it.
+            eta0 = (self.a + 1.0 / self.dt) * abs(y[channel]) if c.eta0_from_output \
+                else c.eta0
+            params = CorrectiveParams(eta0=eta0, epsilon=c.epsilon, delta=c.delta,
+                                      window=c.window, d_estimate=c.d_estimate,
+                                      d_low=c.d_range[0], d_high=c.d_range[1])
+            self.corrective.append(CorrectiveLaw(params, a=self.a, dt=self.dt))
+
+    def stop(self) -> None:
+        """NF stops: the corrective laws go with it."""
+        self.corrective = None
+
+    def command(self, k: int, y, yd, yd_next, surface, *, u_nominal: np.ndarray,
+                held_estimate: np.ndarray, errors: list, estimator: OnlineEstimator,
+                u_held: np.ndarray, decision) -> np.ndarray:
+        """u(k), shape (n_u,), from y(k), y_d(k), y_d(k+1) (shape (n_y,)), S(k) per
+        controlled output, the nominal controller's ``u_nominal``, NF's ``held_estimate``
+        nfy(k+1) at ``u_held`` = u(k-1) (shape (n_c,)), e(k) = ``errors`` ([] when NF trained
+        on nothing), and ``estimator`` for the search. Reports the estimate and the law's
+        state in ``decision``."""
+        if self.law == 'search':
+            return self._search(k, y, yd, yd_next, surface, u_nominal, held_estimate,
+                                estimator, u_held, decision)
+        estimates = held_estimate.tolist()
+        decision.estimator_output = estimates
+        free, gain = self.nominal_model.free_gain
+        if self.law == 'first':  # (3.30), with the first-law target whatever the nominal law
+            targets = self.nominal.targets(yd_next, yd, law='sliding')
+            return self.nominal.solve(targets - free[self.controlled] - np.array(estimates),
+                                      gain)
+        return self._corrective_command(k, y, yd, surface, u_nominal, errors, estimates, gain,
+                                        decision)
+
+    def _corrective_command(self, k, y, yd, surface, u_nominal, errors, estimates, gain,
+                            decision) -> np.ndarray:
+        """u(k) = u1 + u2 of (3.51): u1 the nominal controller's ``u_nominal`` (changed in
+        place), u2 the corrective input of each output's law, updated first on e(k)."""
+        u = u_nominal  # u1
+        g = gain[self.controlled]
+        for i, (law, c) in enumerate(zip(self.corrective, self.controlled)):
+            if errors:
+                law.observe(k, surface=surface[i], tracking_error=yd[c] - y[c],
+                            identification_error=errors[i])
+            # u2 of (3.51); input i drives controlled output i (the models' diagonal G)
+            u[i] += law.corrective_input(surface=surface[i], estimate=estimates[i],
+                                         gain_g=g[i, i])
+        decision.boundary_layer = [law.boundary_layer for law in self.corrective]
+        decision.convergence_step = self.corrective[0].convergence_step
+        decision.converged = decision.convergence_step >= 0
+        return u
+
+    def _search(self, k, y, yd, yd_next, surface, u_nominal, held_estimate, estimator,
+                u_held, decision) -> np.ndarray:
+        """Steps 8-9: search u(k) until (3.8)/(3.9) holds, u converges or the limit is hit.
+        ``held_estimate``: nfy(k+1) at u(k-1), shape (n_c,)."""
+        controlled = self.controlled
+        gain = self.a + 1.0 / self.dt
+        desire = np.array([first_law_target(y_desired_next=yd_next[c], y_desired=yd[c],
+                                            y=y[c], a=self.a, dt=self.dt)
+                           for c in controlled])                        # (3.10)
+        band = np.abs(np.asarray(surface)) / gain
+        model = self.nominal_model
+        estimate = estimator.estimate
+        everything = controlled == list(range(self.n_outputs))
+
+        tried = []   # (u, nfy) of every candidate: the one kept is reported without recomputing
+
+        def predict(u):
+            n_hat, dn = model.predict(u)
+            nfy, dnf = estimate(u, jacobian=True)
+            tried.append((u, nfy))
+            if everything:
+                return n_hat + nfy, dn + dnf                            # (3.14), (3.15)
+            return n_hat[controlled] + nfy, dn[controlled] + dnf
+
+        spec = self.search_spec
+        if spec.start == 'compensated':
+            # the nominal controller aimed at Desire(k) - nfy(k+1), nfy taken at u(k-1): the
+            # case-1 law (3.30) as a starting point; the search corrects for nfy's u-dependence
+            u0 = self.nominal.command_for(desire - held_estimate,
+                                          free_gain=getattr(model, 'free_gain', None))
+        elif spec.start == 'nominal':
+            u0 = u_nominal
+        else:
+            u0 = u_held
+        result = search_control(predict, u0, desire=desire, band=band, spec=spec,
+                                u_limits=self.u_limits)
+        # result.u is one of the arrays the search passed to predict (search_control)
+        estimates = next(nfy for u, nfy in reversed(tried) if u is result.u)
+        decision.estimator_output = estimates.tolist()
+        decision.search_iterations = result.iterations
+        decision.inequality_held = result.held
+        return result.u
