@@ -10,6 +10,7 @@ import pytest
 from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
 from fda_plant.motor import stopped
+from fda_regulator.regulator import Regulator
 
 EXPERIMENTS = ('s5_1_sinusoid', 's5_2_constant_1200rpm', 's5_3_constant_500rpm',
                's5_4_sinusoid_low_speed')
@@ -80,13 +81,12 @@ def test_experiment_3_stops_around_the_load_peak(repo_root):
 
 
 def test_chapter_5_target_is_the_mean_of_every_10_residuals(repo_root):
-    from fda_regulator.regulator import Regulator
     scenario = load_scenario(repo_root / 'scenarios' / 's5_2_constant_1200rpm.yaml',
                              overrides={'regulator.law': 'first', 'mode': 'lockstep'})
     assert scenario.regulator.estimator.target_average == 10
     reg = Regulator(scenario.regulator_setup)
     fy = np.arange(1.0, 26.0)              # fy(k) = 1, 2, ..., 25 (rpm)
-    targets = [float(reg._averaged_target(np.array([v]))[0]) for v in fy]
+    targets = [float(reg.estimator.target.update(np.array([v]))[0]) for v in fy]
     # the first block: the mean so far; then each full block's mean, held for the next ten
     np.testing.assert_allclose(targets[:10], np.cumsum(fy[:10]) / np.arange(1, 11))
     np.testing.assert_allclose(targets[10:19], [5.5] * 9)

@@ -7,6 +7,8 @@ import pytest
 from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
 from fda_core.codes import SOURCE_REGULATOR
+from fda_plant.build import make_plant
+from fda_plant.loop import PlantLoop
 from fda_regulator.regulator import Regulator
 from fda_regulator.spec import SupervisorSpec
 from fda_regulator.supervisor import EstimatorSupervisor, InnovationTest
@@ -53,8 +55,6 @@ def test_command_beyond_the_limits_for_divergence_steps_steps():
 def _poisoned_run(name, law, poison_step, steps):
     """A run whose on-line estimator gets NaN weights at ``poison_step``: the scenario, its
     decisions and its outputs y (N+1, ny)."""
-    from fda_plant.build import make_plant
-    from fda_plant.loop import PlantLoop
     scenario = load_scenario(ROOT / 'scenarios' / f'{name}.yaml',
                              overrides={'regulator.law': law, 'steps': steps})
     clean = simulate(scenario)   # for its alarm step
