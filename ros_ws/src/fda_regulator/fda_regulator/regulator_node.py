@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from fda_core.codes import STATUS_ANTICIPATED, STATUS_UNANTICIPATED
 from fda_msgs.msg import ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput, RegulatorState
 from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, subscription
 from fda_ros.health import diagnostic_status, health_reporter
@@ -61,6 +62,7 @@ class RegulatorNode(Node):
         self._restarts_sent = 0
         self._held = False
         self.malformed = 0  # samples not of the plant's shape, or past the run: dropped
+        self.unknown_models = 0  # diagnoses naming no model of this run's bank
         self._shape = (self.regulator.model.n_outputs, self.regulator.model.n_inputs)
         self.publish_diagnostics = health_reporter(self, self._health, name='regulator',
                                                    hardware_id=setup.run.name)
@@ -101,6 +103,12 @@ class RegulatorNode(Node):
         if msg.step >= self.steps:
             return   # no step of this run left to act on: only a broken publisher sends it
         diagnosis = (int(msg.status), msg.matched_model)
+        bank = self.regulator.post_failure_bank
+        if diagnosis[0] == STATUS_ANTICIPATED and bank.action(diagnosis[1]) is None:
+            # Only a broken or foreign publisher names a model this run's bank lacks: the
+            # on-line regulator, which needs no model, takes the step.
+            self.unknown_models += 1
+            diagnosis = (STATUS_UNANTICIPATED, '')
         # in real time the regulator has answered y(k) before the diagnosis of k arrives: that
         # diagnosis is the newest one for the next step (the documented one-step delay)
         if msg.step > self._newest_diagnosis[0]:
@@ -239,7 +247,8 @@ class RegulatorNode(Node):
             'estimator_restarts': reg.supervisor.restarts,
             'last_restart_step': reg.supervisor.last_step,
             'sensor_fault_steps': reg.sensor_fault_steps,
-            'blocked_commands': reg.blocked_commands, 'malformed_samples': self.malformed}
+            'blocked_commands': reg.blocked_commands, 'malformed_samples': self.malformed,
+            'unknown_bank_models': self.unknown_models}
 
     def _status(self) -> DiagnosticStatus:
         """The regulator's health as one DiagnosticStatus (the regulator/emergency topic), the
