@@ -403,16 +403,19 @@ def test_the_fuzz_reached_the_cores(nodes, fault_ledger):
     assert nan == 0
 
 
-def test_a_diagnosis_naming_no_bank_model_is_counted_and_hands_the_step_on_line(nodes):
+def test_a_diagnosis_naming_no_bank_model_is_counted_and_goes_on_line(nodes, monkeypatch):
     # The bank of the fixture's chapter VI scenario holds post_failure_1 ... 4: a message that
     # names another model (only a broken or foreign publisher sends one) must neither stop
     # the regulator nor select an action; the on-line regulator, which needs none, acts.
     from fda_core.codes import STATUS_ANTICIPATED, STATUS_UNANTICIPATED
     from fda_msgs.msg import DiagnosisStatus
     node = nodes['regulator']
-    before = node.unknown_models
-    step = node.next_step
+    offered, offer = [], node.join.offer
+    monkeypatch.setattr(node.join, 'offer',
+                        lambda part, k, value: offered.append((part, k, value)) or offer(
+                            part, k, value))
+    before, step = node.unknown_models, node.next_step
     node.on_diagnosis(DiagnosisStatus(step=step, status=STATUS_ANTICIPATED,
                                       matched_model='no_such_model', model_scores=[]))
     assert node.unknown_models == before + 1
-    assert node._diagnoses.get(step, node._newest_diagnosis[1:]) == (STATUS_UNANTICIPATED, '')
+    assert offered == [('diagnosis', step, (STATUS_UNANTICIPATED, ''))]

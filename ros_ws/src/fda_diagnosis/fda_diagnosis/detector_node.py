@@ -9,6 +9,7 @@ from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, declare, declare_scenario_fields, scenario_path
+from fda_ros.step_join import NEW, RESENT, StepJoin
 from fda_ros.topics import FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
@@ -29,7 +30,7 @@ class DetectorNode(Node):
         declare_scenario_fields(self, setup.raw['detector'], scenario=setup.run.path,
                                 block='detector')
         self.stage = DetectionStage(setup)
-        self.next_step = 0
+        self.join = StepJoin(('output',))
         self._msg = FaultStatus()
         self._msg.threshold = setup.detector.threshold
         self._msg.window = setup.detector.window
@@ -38,6 +39,11 @@ class DetectorNode(Node):
         self._answer = Answer(self.status_pub)
         health_reporter(self, self._health)
         sample_subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
+
+    @property
+    def next_step(self) -> int:
+        """The first step not decided yet."""
+        return self.join.next_step
 
     def _health(self) -> tuple:
         m = self._msg
@@ -52,16 +58,17 @@ class DetectorNode(Node):
 
     def on_output(self, msg: PlantOutput, *, received_ns: int | None = None) -> None:
         """Take y(k). ``received_ns``: when DDS received it (system clock, ns), if known."""
-        if msg.step < self.next_step:
-            # A re-sent sample: repeat the decision already taken, never update twice.
-            if msg.step == self.next_step - 1:
+        verdict = self.join.offer('output', msg.step, msg)
+        if verdict != NEW:
+            # a re-sent sample: repeat the decision already taken, never update twice
+            if verdict == RESENT:
                 self._answer.repeat(received_ns)
             return
         result = self.stage.step(msg.step, msg.y, msg.u_applied,
                                  input_held=msg.command_mode == PlantOutput.HELD)
         if result is None:
             return
-        self.next_step = msg.step + 1
+        self.join.take(msg.step)
         detection = result.detection
         out = self._msg
         stamp(self, out.header)

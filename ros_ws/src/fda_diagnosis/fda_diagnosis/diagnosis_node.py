@@ -12,6 +12,7 @@ from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, sub
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, declare, declare_scenario_fields, scenario_path
+from fda_ros.step_join import NEW, RESENT, StepJoin
 from fda_ros.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
@@ -35,11 +36,9 @@ class DiagnosisNode(Node):
         declare_scenario_fields(self, self.setup.raw['diagnosis'],
                                 scenario=self.setup.run.path, block='diagnosis')
         self.core = DiagnosisCore(self.setup)
-        self.next_step = 0
+        self.join = StepJoin(('output', 'status'))
         self.skipped = 0
         self.malformed = 0
-        self._outputs: dict[int, PlantOutput] = {}
-        self._statuses: dict[int, FaultStatus] = {}
         self._msg = DiagnosisStatus()
         self._msg.model_names = list(self.core.names)
         self.status_pub = publisher(self, DiagnosisStatus, DIAGNOSIS_STATUS)
@@ -49,47 +48,47 @@ class DiagnosisNode(Node):
         sample_subscription(self, PlantOutput, PLANT_OUTPUT, self.on_output)
         subscription(self, FaultStatus, FAULT_STATUS, self.on_status)
 
+    @property
+    def next_step(self) -> int:
+        """The first step not diagnosed yet."""
+        return self.join.next_step
+
     def on_output(self, msg: PlantOutput, *, received_ns: int | None = None) -> None:
         """Take y(k). ``received_ns``: when DDS received it (system clock, ns), if known."""
         if msg.step > self.setup.run.steps:
             self.malformed += 1   # not a step of this run: only a broken publisher sends it
             return
-        if msg.step < self.next_step:
-            if msg.step == self.next_step - 1:
-                self._answer.repeat(received_ns)  # a re-sent sample: the same answer
-            return
-        self._outputs[msg.step] = msg
-        self.try_step()
+        verdict = self.join.offer('output', msg.step, msg)
+        if verdict == RESENT:
+            self._answer.repeat(received_ns)  # a re-sent sample: the same answer
+        elif verdict == NEW:
+            self.try_step()
 
     def on_status(self, msg: FaultStatus) -> None:
         if msg.step > self.setup.run.steps:
             self.malformed += 1
             return
-        if msg.step >= self.next_step:
-            self._statuses[msg.step] = msg
+        if self.join.offer('status', msg.step, msg) == NEW:
             self.try_step()
 
     def try_step(self) -> None:
         # The diagnosis keeps windows of every step, so it takes them in order. In real time a
         # step whose sample or status was lost would stall it: once a later step is complete,
         # the incomplete ones before it are skipped and counted (lock-step never skips).
-        complete = [k for k in self._outputs if k in self._statuses]
-        if complete and self.next_step not in complete:
-            first = min(complete)
-            if first > self.next_step:
-                self.skipped += first - self.next_step
-                self.get_logger().warning(f'steps {self.next_step}..{first - 1} incomplete: '
-                                          f'skipped ({self.skipped} so far)')
-                for k in range(self.next_step, first):
-                    self._outputs.pop(k, None)
-                    self._statuses.pop(k, None)
-                self.next_step = first
-        while self.next_step in self._outputs and self.next_step in self._statuses:
-            k = self.next_step
-            output, status = self._outputs.pop(k), self._statuses.pop(k)
+        join = self.join
+        complete = join.complete(('output', 'status'))
+        if complete and complete[0] > join.next_step:
+            first = complete[0]
+            self.skipped += first - join.next_step
+            self.get_logger().warning(f'steps {join.next_step}..{first - 1} incomplete: '
+                                      f'skipped ({self.skipped} so far)')
+            join.drop_before(first)
+        while join.has('output', join.next_step) and join.has('status', join.next_step):
+            k = join.next_step
+            parts = join.take(k)
+            output, status = parts['output'], parts['status']
             previous = self._msg.status
             d = self.core.take(k, y=output.y, u_previous=output.u_applied, status=status)
-            self.next_step = k + 1
             out = self._msg
             stamp(self, out.header)
             out.step = k

@@ -11,6 +11,7 @@ from fda_ros.health import diagnostic_status, health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, Param, declare, declare_scenario_fields, scenario_path
 from fda_ros.qos import command_qos
+from fda_ros.step_join import NEW, RESENT, StepJoin
 from fda_ros.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
                             REGULATOR_STATE)
 from rclpy.node import Node
@@ -41,14 +42,10 @@ class RegulatorNode(Node):
         self.regulator = Regulator(setup)
         self.steps = setup.run.steps
         self.wait_for_status = p['wait_for_fault_status']
-        self.next_step = 0
-        self._outputs: dict[int, PlantOutput] = {}
-        self._alarms: dict[int, bool] = {}
-        self._newest_alarm = (-1, False)    # (step, alarm) of the newest fault status
-        # chapter VI: the diagnosis of step k picks the source (it implies the fault status)
+        # y(k), the alarm of its fault status and, in chapter VI, its diagnosis (status,
+        # matched model), which picks the source (it implies the fault status)
+        self.join = StepJoin(('output', 'alarm', 'diagnosis'))
         self.diagnosed = setup.bank.enabled
-        self._diagnoses: dict[int, tuple] = {}
-        self._newest_diagnosis = (-1, 0, '')   # (step, status, matched) of the newest one in
         self._last_diagnosis = (0, '')
         self._command = ControlCommand()
         self._state = RegulatorState()
@@ -73,6 +70,11 @@ class RegulatorNode(Node):
                 subscription(self, DiagnosisStatus, DIAGNOSIS_STATUS, self.on_diagnosis))
         self._statuses_heard = self.wait_for_status   # waiting for each status is enough
 
+    @property
+    def next_step(self) -> int:
+        """The first step not answered yet."""
+        return self.join.next_step
+
     def on_output(self, msg: PlantOutput, *, received_ns: int | None = None) -> None:
         """Take y(k). ``received_ns``: when DDS received it (system clock, ns), if known."""
         # y(N) needs no command; a motor bridge goes on sampling past the run's N steps
@@ -83,20 +85,16 @@ class RegulatorNode(Node):
             # a sensor fault the core handles (it holds the last command).
             self.malformed += 1
             return
-        if msg.step < self.next_step:
-            if msg.step == self.next_step - 1:
-                self._answer.repeat(received_ns)   # a re-sent sample: the same answer
-            return
-        self._outputs[msg.step] = msg
-        self.try_step()
+        verdict = self.join.offer('output', msg.step, msg)
+        if verdict == RESENT:
+            self._answer.repeat(received_ns)   # a re-sent sample: the same answer
+        elif verdict == NEW:
+            self.try_step()
 
     def on_status(self, msg: FaultStatus) -> None:
         if msg.step >= self.steps:
             return   # no step of this run left to act on: only a broken publisher sends it
-        if msg.step > self._newest_alarm[0]:
-            self._newest_alarm = (msg.step, msg.first_alarm_step >= 0)
-        if msg.step >= self.next_step:
-            self._alarms[msg.step] = msg.first_alarm_step >= 0
+        if self.join.offer('alarm', msg.step, msg.first_alarm_step >= 0) == NEW:
             self.try_step()
 
     def on_diagnosis(self, msg: DiagnosisStatus) -> None:
@@ -111,10 +109,7 @@ class RegulatorNode(Node):
             diagnosis = (STATUS_UNANTICIPATED, '')
         # in real time the regulator has answered y(k) before the diagnosis of k arrives: that
         # diagnosis is the newest one for the next step (the documented one-step delay)
-        if msg.step > self._newest_diagnosis[0]:
-            self._newest_diagnosis = (msg.step, *diagnosis)
-        if msg.step >= self.next_step:
-            self._diagnoses[msg.step] = diagnosis
+        if self.join.offer('diagnosis', msg.step, diagnosis) == NEW:
             self.try_step()
 
     def _statuses_connected(self) -> bool:
@@ -128,38 +123,35 @@ class RegulatorNode(Node):
         return self._statuses_heard
 
     def _ready(self, k: int) -> bool:
-        if self.diagnosed:
-            return k in self._diagnoses or not self.wait_for_status
-        return k in self._alarms or not self.wait_for_status
+        return self.join.has('diagnosis' if self.diagnosed else 'alarm', k) or \
+            not self.wait_for_status
 
     def try_step(self) -> None:
         # Act on the newest step whose inputs are all in. In lock-step that is always
         # next_step; in real time a step whose status was lost or late is skipped, not waited
         # for (the plant counts the miss).
-        ready = [k for k in self._outputs if self._ready(k)]
+        join = self.join
+        ready = [k for k in join.pending('output') if self._ready(k)]
         if not ready or not self._statuses_connected():
             return
         k = max(ready)
-        for skipped in sorted(s for s in self._outputs if s < k):
-            msg = self._outputs[skipped]
+        for skipped in (s for s in join.pending('output') if s < k):
+            msg = join.value('output', skipped)
             self.regulator.skip(skipped, msg.y, msg.u_applied)  # keep the history right
-        output = self._outputs[k]
+        parts = join.take(k)
+        output = parts['output']
         # a status not in yet (real time without waiting): the newest one still holds
-        alarm = self._alarms.get(k, self._newest_alarm[1])
-        self._outputs = {s: m for s, m in self._outputs.items() if s > k}
-        self._alarms = {s: a for s, a in self._alarms.items() if s > k}
+        alarm = parts.get('alarm', join.newest('alarm', False)[1])
         if self.diagnosed:
             # a diagnosis not in (real time without waiting): the newest one holds
-            newest = self._newest_diagnosis
-            self._last_diagnosis = self._diagnoses.get(
-                k, newest[1:] if newest[0] >= 0 else self._last_diagnosis)
+            newest_step, newest = join.newest('diagnosis')
+            self._last_diagnosis = parts.get(
+                'diagnosis', newest if newest_step >= 0 else self._last_diagnosis)
             status, matched = self._last_diagnosis
-            self._diagnoses = {s: d for s, d in self._diagnoses.items() if s > k}
             decision = self.regulator.decide(k, output.y, alarm, status=status, matched=matched,
                                              u_applied=output.u_applied)
         else:
             decision = self.regulator.decide(k, output.y, alarm, u_applied=output.u_applied)
-        self.next_step = k + 1
         self.publish(decision)
 
     def publish(self, d: Decision) -> None:
