@@ -12,7 +12,7 @@ CUTS = 40
 
 
 def test_truncated_bags_give_back_a_prefix(tmp_path, fault_ledger):
-    from fda_bringup.bag import BagReadError, _read_mcap_tolerant, read_raw
+    from fda_bringup.bag import BagReadError, read_mcap_tolerant, read_raw
     from fda_bringup.run import main as run_main
     scenario = write_scenario(tmp_path, steps=400)
     out = tmp_path / 'run'
@@ -21,7 +21,7 @@ def test_truncated_bags_give_back_a_prefix(tmp_path, fault_ledger):
     (mcap,) = (out / 'bag').glob('*.mcap')
     data = mcap.read_bytes()
     # the complete file read the same way (file order, not log order): the reference
-    full, _, _, _ = _read_mcap_tolerant(mcap, None)
+    full, _, _, _ = read_mcap_tolerant(mcap, None)
     assert len(full) == len(read_raw(out / 'bag')[0])
     rng = np.random.default_rng(2026)
     offsets = sorted({0, 1, 8, len(data) - 1, *map(int, rng.integers(0, len(data), CUTS))})

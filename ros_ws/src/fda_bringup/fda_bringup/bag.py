@@ -263,7 +263,7 @@ def read_raw(path: str | pathlib.Path) -> tuple[list, dict, str]:
     files = [path] if path.suffix == '.mcap' else sorted(path.glob('*.mcap'))
     if not files:
         raise BagReadError(f'{path}: not a bag ({first_error})')
-    messages, types, schemas, note = _read_mcap_tolerant(files[0], first_error)
+    messages, types, schemas, note = read_mcap_tolerant(files[0], first_error)
     return _upgraded(messages, types, schemas), types, note
 
 
@@ -277,7 +277,7 @@ def _upgraded(messages: list, types: dict, schemas: dict) -> list:
              else raw) for topic, t, raw in messages]
 
 
-def _read_mcap_tolerant(file: pathlib.Path, first_error: Exception) -> tuple:
+def read_mcap_tolerant(file: pathlib.Path, first_error: Exception) -> tuple:
     # A recorder killed mid-run leaves no summary section and maybe half a chunk: the stream
     # reader goes through the chunks in order and the last complete one is where it stops.
     messages, types, schemas = [], {}, {}

@@ -9,7 +9,7 @@ from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, declare, declare_scenario_fields, scenario_path
-from fda_ros.step_join import NEW, RESENT, StepJoin
+from fda_ros.step_join import StepJoin
 from fda_ros.topics import FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
@@ -58,12 +58,8 @@ class DetectorNode(Node):
 
     def on_output(self, msg: PlantOutput, *, received_ns: int | None = None) -> None:
         """Take y(k). ``received_ns``: when DDS received it (system clock, ns), if known."""
-        verdict = self.join.offer('output', msg.step, msg)
-        if verdict != NEW:
-            # a re-sent sample: repeat the decision already taken, never update twice
-            if verdict == RESENT:
-                self._answer.repeat(received_ns)
-            return
+        if not self._answer.new_sample(self.join, msg, received_ns):
+            return   # a re-sent sample: the decision already taken is repeated, never updated
         result = self.stage.step(msg.step, msg.y, msg.u_applied,
                                  input_held=msg.command_mode == PlantOutput.HELD)
         if result is None:

@@ -12,7 +12,7 @@ from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, sub
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, declare, declare_scenario_fields, scenario_path
-from fda_ros.step_join import NEW, RESENT, StepJoin
+from fda_ros.step_join import NEW, StepJoin
 from fda_ros.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
 
@@ -58,10 +58,7 @@ class DiagnosisNode(Node):
         if msg.step > self.setup.run.steps:
             self.malformed += 1   # not a step of this run: only a broken publisher sends it
             return
-        verdict = self.join.offer('output', msg.step, msg)
-        if verdict == RESENT:
-            self._answer.repeat(received_ns)  # a re-sent sample: the same answer
-        elif verdict == NEW:
+        if self._answer.new_sample(self.join, msg, received_ns):
             self.try_step()
 
     def on_status(self, msg: FaultStatus) -> None:

@@ -55,7 +55,9 @@ from fda_bringup.scenario import load_scenario
 from fda_core.codes import STATUS_ANTICIPATED, STATUS_NOMINAL
 from fda_core.errors import FdaError
 from fda_diagnosis.stage import Series, Setting, record_series, replay_series, step_statuses
-from fda_ros.topics import DIAGNOSIS_STATUS, GROUND_TRUTH, PLANT_OUTPUT
+from fda_ros.topics import (DIAGNOSIS_STATUS, GROUND_TRUTH, PLANT_OUTPUT)
+from fda_bringup.bag import BagReadError, message_class, read_raw
+from rclpy.serialization import deserialize_message
 
 # Grid keys: dotted scenario field -> (type, Setting attribute).
 KEYS = {
@@ -370,8 +372,6 @@ def read_topics(path: pathlib.Path) -> tuple[dict, str]:
     chunk; they are decoded with rclpy's CDR deserializer (no node, no context), as
     :func:`fda_bringup.bag.read_bag` does.
     """
-    from fda_bringup.bag import BagReadError, message_class, read_raw
-    from rclpy.serialization import deserialize_message
     try:
         messages, types, note = read_raw(path)
     except BagReadError as err:

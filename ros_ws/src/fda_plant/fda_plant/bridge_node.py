@@ -168,11 +168,9 @@ class BridgeNode(Node):
 
     def on_command(self, msg: ControlCommand, gid: bytes | None = None) -> None:
         # gid None: called directly, not from DDS (tests); every DDS message brings its gid
-        verdict = True if gid is None else self.sources.verdict(gid)
+        verdict = self.pending.admit(msg, gid, time.monotonic())
         if verdict is None:
-            # its publisher is still being discovered: held until the graph names it
-            self.pending.hold(msg, gid, time.monotonic())
-            return
+            return   # its publisher is still being discovered: held until the graph names it
         if not verdict:
             self.get_logger().warn(
                 f'{self.sources.rejected} commands rejected: publisher not '

@@ -174,11 +174,9 @@ class PlantNode(Node):
 
     def on_command(self, msg: ControlCommand, gid: bytes | None = None) -> None:
         # gid None: called directly, not from DDS (tests); every DDS message brings its gid
-        verdict = True if gid is None else self.sources.verdict(gid)
+        verdict = self.pending.admit(msg, gid, time.monotonic())
         if verdict is None:
-            # its publisher is still being discovered: held until the graph names it
-            self.pending.hold(msg, gid, time.monotonic())
-            return
+            return   # its publisher is still being discovered: held until the graph names it
         if not verdict:
             if self.sources.rejected == 1 or self.sources.rejected % 1000 == 0:
                 self.get_logger().warn(

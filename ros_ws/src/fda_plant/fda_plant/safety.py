@@ -100,6 +100,15 @@ class PendingCommands:
     def __len__(self) -> int:
         return len(self._held)
 
+    def admit(self, command, gid: bytes | None, now: float) -> bool | None:
+        """Whether ``command`` of publisher ``gid`` (None: a direct call, not from DDS) may
+        reach the actuator: True, False (another node's: refused and counted), or None (its
+        publisher still being discovered: held here, see :meth:`resolve`)."""
+        verdict = True if gid is None else self.sources.verdict(gid)
+        if verdict is None:
+            self.hold(command, gid, now)
+        return verdict
+
     def hold(self, command, gid: bytes, now: float) -> None:
         """Keep ``command`` of the unknown publisher ``gid``, received at ``now`` (s)."""
         if len(self._held) >= self._size:

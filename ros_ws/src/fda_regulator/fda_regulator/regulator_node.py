@@ -11,7 +11,7 @@ from fda_ros.health import diagnostic_status, health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, Param, declare, declare_scenario_fields, scenario_path
 from fda_ros.qos import command_qos
-from fda_ros.step_join import NEW, RESENT, StepJoin
+from fda_ros.step_join import NEW, StepJoin
 from fda_ros.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
                             REGULATOR_STATE)
 from rclpy.node import Node
@@ -85,10 +85,7 @@ class RegulatorNode(Node):
             # a sensor fault the core handles (it holds the last command).
             self.malformed += 1
             return
-        verdict = self.join.offer('output', msg.step, msg)
-        if verdict == RESENT:
-            self._answer.repeat(received_ns)   # a re-sent sample: the same answer
-        elif verdict == NEW:
+        if self._answer.new_sample(self.join, msg, received_ns):
             self.try_step()
 
     def on_status(self, msg: FaultStatus) -> None:

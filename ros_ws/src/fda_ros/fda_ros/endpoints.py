@@ -9,6 +9,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from .qos import RELIABLE
+from .step_join import NEW, RESENT, StepJoin
 
 
 def publisher(node: Node, msg_type, topic: str, qos: QoSProfile = RELIABLE):
@@ -59,6 +60,14 @@ class Answer:
         self._pub.publish(msg)
         self._msg = msg
         self._sent_ns = time.time_ns()   # the clock of DDS's received timestamps
+
+    def new_sample(self, join: StepJoin, msg, received_ns: int | None) -> bool:
+        """Offer the sample ``msg`` (y(k), the 'output' part of its step) to ``join``: True
+        for a new step; a re-sent copy of the step answered last gets the answer again."""
+        verdict = join.offer('output', msg.step, msg)
+        if verdict == RESENT:
+            self.repeat(received_ns)
+        return verdict == NEW
 
     def repeat(self, received_ns: int | None) -> bool:
         """A copy of the answered sample came in at ``received_ns`` (``None``: unknown, as for
