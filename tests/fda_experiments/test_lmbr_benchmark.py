@@ -3,27 +3,18 @@
 import numpy as np
 import pytest
 from fda_experiments.lmbr_benchmark import (MAX_ITERATIONS_TO_OPTIMUM, compare_recorded_fits,
-                                            compare_with_scipy, narma_sequence,
-                                            scipy_window_fit)
+                                            compare_with_scipy, narma_sequence, scipy_window_fit)
 from fda_regulator.lmbr import DAMPING_SCHEDULES, LmbrNetwork, LmbrOptions, WindowEstimator
+from lmbr_data import smooth_windows
 
 DAMPING = DAMPING_SCHEDULES
 GAIN_RATIO = ('gain_ratio', 'scaled_gain_ratio')
 
 
-def _data(n, layers, seed=0):
-    """Smooth targets with a little noise (the windows of tests/fda_regulator/test_lmbr.py)."""
-    rng = np.random.default_rng(seed)
-    X = rng.uniform(-1.0, 1.0, (n, layers[0]))
-    T = np.column_stack([0.5 * np.tanh(1.5 * X[:, 0]) + 0.3 * X[:, 1] * X[:, 2] - 0.2 * X[:, 2]
-                         + o * 0.4 * np.sin(2.0 * X[:, 1]) for o in range(layers[2])])
-    return X, T + 0.01 * rng.standard_normal(T.shape)
-
-
 def test_lm_matches_scipy_least_squares_at_fixed_hyperparameters():
     pytest.importorskip('scipy')
     for window, seed in [(10, 0), (20, 1), (25, 2)]:
-        X, T = _data(window, (3, 3, 1), seed=seed)
+        X, T = smooth_windows(window, (3, 3, 1), seed=seed)
         net = LmbrNetwork(layers=(3, 3, 1), seed=seed,
                           options=LmbrOptions(max_iterations=3))
         net.fit(X, T)                                   # a realistic warm start
@@ -44,7 +35,7 @@ def test_gain_ratio_reaches_scipy_converged_objective():
     needs from the same start and mu (it does not always get there in 300 iterations)."""
     pytest.importorskip('scipy')
     for window, seed in [(10, 0), (20, 1), (25, 2), (20, 3), (15, 5)]:
-        X, T = _data(window, (3, 3, 1), seed=seed)
+        X, T = smooth_windows(window, (3, 3, 1), seed=seed)
         net = LmbrNetwork(layers=(3, 3, 1), seed=seed,
                           options=LmbrOptions(max_iterations=3, damping='gain_ratio'))
         net.fit(X, T)
@@ -76,7 +67,7 @@ def test_scaled_gain_ratio_matches_scipy_on_a_toy_window():
     pytest.importorskip('scipy')
     cases = [(10, 0), (20, 1), (25, 2), (20, 3), (15, 5), (20, 6), (20, 7), (20, 8)]
     for window, seed in cases:
-        X, T = _data(window, (3, 3, 1), seed=seed)
+        X, T = smooth_windows(window, (3, 3, 1), seed=seed)
         net = LmbrNetwork(layers=(3, 3, 1), seed=seed,
                           options=LmbrOptions(max_iterations=3, damping='scaled_gain_ratio'))
         for _ in range(5):     # warm-started, as on line

@@ -6,16 +6,9 @@ import pytest
 from fda_experiments.lmbr_benchmark import narma_sequence
 from fda_regulator import lmbr
 from fda_regulator.lmbr import LmbrNetwork, LmbrOptions, WindowEstimator
+from lmbr_data import smooth_windows
 
 NETS = [(3, 3, 1), (3, 4, 2)]
-
-
-def _data(n, layers, seed=0):
-    rng = np.random.default_rng(seed)
-    X = rng.uniform(-1.0, 1.0, (n, layers[0]))
-    T = np.column_stack([0.5 * np.tanh(1.5 * X[:, 0]) + 0.3 * X[:, 1] * X[:, 2] - 0.2 * X[:, 2]
-                         + o * 0.4 * np.sin(2.0 * X[:, 1]) for o in range(layers[2])])
-    return X, T + 0.01 * rng.standard_normal(T.shape)
 
 
 def _smooth(X):
@@ -35,7 +28,7 @@ def _init_hyperparameters(net, X, T):
 def test_residual_jacobian_matches_central_differences(layers):
     net = LmbrNetwork(layers=layers, seed=3)
     net.set_parameters(net.parameters + np.random.default_rng(1).normal(0.0, 0.3, net.n_params))
-    X, T = _data(7, layers)
+    X, T = smooth_windows(7, layers)
     e, jac = net.residual_jacobian(X, T)
     np.testing.assert_allclose(e, (net.predict_batch(X) - T).ravel(), rtol=0, atol=1e-14)
     p0, h = net.parameters, 1e-6
@@ -72,7 +65,7 @@ def test_input_jacobian_and_predict_match(layers):
 @pytest.mark.parametrize('regularization', [True, False])
 def test_one_iteration_is_the_trainbr_step_and_update(layers, regularization):
     """Written-out trainbr: init, LM step, gamma at the new point, MacKay update."""
-    X, T = _data(25, layers)
+    X, T = smooth_windows(25, layers)
     opts = LmbrOptions(max_iterations=1, regularization=regularization,
                        challenge_collapsed=False)   # the step alone
     net = LmbrNetwork(layers=layers, seed=2, options=opts)
@@ -106,7 +99,7 @@ def test_one_iteration_is_the_trainbr_step_and_update(layers, regularization):
 
 
 def test_each_fit_decreases_its_objective_and_plain_lm_the_sse():
-    X, T = _data(25, (3, 3, 1))
+    X, T = smooth_windows(25, (3, 3, 1))
     net = LmbrNetwork(layers=(3, 3, 1), seed=0, options=LmbrOptions(max_iterations=1))
     net.fit(X, T)
     for _ in range(30):
@@ -149,14 +142,15 @@ def _exact_targets(X):
     return teacher.predict_batch(X)
 
 
+@pytest.mark.parametrize('damping', lmbr.DAMPING_SCHEDULES)
 @pytest.mark.parametrize('case', ['few_errors', 'zero_targets', 'exact_targets', 'tiny_targets'])
-def test_hyperparameters_stay_valid(case):
+def test_hyperparameters_stay_valid(case, damping):
     rng = np.random.default_rng(4)
     n = 5 if case == 'few_errors' else 20    # N_e = 10 < n_params = 26
     X = rng.uniform(-1.0, 1.0, (n, 3))
     T = {'few_errors': rng.normal(0.0, 0.5, (n, 2)), 'zero_targets': np.zeros((n, 2)),
          'exact_targets': _exact_targets(X), 'tiny_targets': 1e-9 * rng.standard_normal((n, 2))}
-    net = LmbrNetwork(layers=(3, 4, 2), seed=0)
+    net = LmbrNetwork(layers=(3, 4, 2), seed=0, options=LmbrOptions(damping=damping))
     for _ in range(60):
         res = net.fit(X, T[case])
         assert 0.0 < res.gamma <= net.n_params
@@ -169,7 +163,7 @@ def test_hyperparameters_stay_valid(case):
 
 
 def test_warm_start_continues_from_the_previous_fit():
-    X, T = _data(20, (3, 3, 1))
+    X, T = smooth_windows(20, (3, 3, 1))
     net = LmbrNetwork(layers=(3, 3, 1), seed=1, options=LmbrOptions(max_iterations=2))
     first = net.fit(X, T)
     assert net.objective(X, T) == pytest.approx(first.objective, rel=1e-12)
@@ -195,7 +189,7 @@ def test_warm_start_continues_from_the_previous_fit():
 
 
 def test_fixed_hyperparameters_leave_the_network_hyperparameters_alone():
-    X, T = _data(20, (3, 3, 1))
+    X, T = smooth_windows(20, (3, 3, 1))
     net = LmbrNetwork(layers=(3, 3, 1), seed=1)
     net.fit(X, T)
     state = (net.alpha, net.beta, net.gamma)
@@ -210,7 +204,7 @@ def test_fixed_hyperparameters_leave_the_network_hyperparameters_alone():
 
 
 def test_public_lapack_fallback_gives_the_same_fit(monkeypatch):
-    X, T = _data(20, (3, 4, 2))
+    X, T = smooth_windows(20, (3, 4, 2))
     fast = LmbrNetwork(layers=(3, 4, 2), seed=0)
     results = [fast.fit(X, T) for _ in range(5)]
     monkeypatch.setattr(lmbr, '_SOLVE', lmbr._solve_public)
@@ -223,7 +217,7 @@ def test_public_lapack_fallback_gives_the_same_fit(monkeypatch):
 
 
 def test_singular_plain_lm_and_nonfinite_data_are_handled():
-    X, T = _data(4, (3, 3, 1))      # N_e = 4 < 16 parameters: J^T J singular
+    X, T = smooth_windows(4, (3, 3, 1))      # N_e = 4 < 16 parameters: J^T J singular
     plain = LmbrNetwork(layers=(3, 3, 1), options=LmbrOptions(regularization=False))
     with np.errstate(all='raise'):
         for _ in range(20):
@@ -273,7 +267,7 @@ def test_dead_hidden_layer_is_restarted_on_line(live):
 
 
 def test_alpha_cap_keeps_the_collapsed_state_bounded():
-    X, T = _data(20, (3, 3, 1))
+    X, T = smooth_windows(20, (3, 3, 1))
     T = T * 0 + 0.01 * np.random.default_rng(3).standard_normal(T.shape)   # no structure
     net = LmbrNetwork(layers=(3, 3, 1), options=LmbrOptions(restart_dead=False))
     for _ in range(50):
@@ -363,7 +357,7 @@ GAIN_RATIO = ('gain_ratio', 'scaled_gain_ratio')
 def test_one_gain_ratio_iteration_is_nielsens_step_and_update(layers):
     """Written-out Nielsen (1999): mu from tau max diag(beta J^T J + alpha I), x2, x4, ... on
     failed trials, then x max(1/3, 1 - (2 rho - 1)^3) from the gain ratio of the step."""
-    X, T = _data(25, layers)
+    X, T = smooth_windows(25, layers)
     opts = LmbrOptions(max_iterations=1, damping='gain_ratio', challenge_collapsed=False)
     net = LmbrNetwork(layers=layers, seed=2, options=opts)
     assert math.isnan(net.mu)                              # set by the first fit
@@ -392,7 +386,7 @@ def test_one_gain_ratio_iteration_is_nielsens_step_and_update(layers):
 @pytest.mark.parametrize('damping', GAIN_RATIO)
 @pytest.mark.parametrize('layers', NETS)
 def test_gain_ratio_decreases_f_at_fixed_hyperparameters(layers, damping):
-    X, T = _data(20, layers, seed=1)
+    X, T = smooth_windows(20, layers, seed=1)
     net = LmbrNetwork(layers=layers, seed=0, options=LmbrOptions(damping=damping))
     net.fit(X, T)
     alpha, beta = net.alpha, net.beta
@@ -447,28 +441,8 @@ def test_same_seed_gives_bit_identical_results_for_both_schedules(damping):
     assert not np.array_equal(a, run(8)[0])
 
 
-@pytest.mark.parametrize('damping', GAIN_RATIO)
-@pytest.mark.parametrize('case', ['few_errors', 'zero_targets', 'exact_targets', 'tiny_targets'])
-def test_gain_ratio_hyperparameters_stay_valid(case, damping):
-    rng = np.random.default_rng(4)
-    n = 5 if case == 'few_errors' else 20
-    X = rng.uniform(-1.0, 1.0, (n, 3))
-    T = {'few_errors': rng.normal(0.0, 0.5, (n, 2)), 'zero_targets': np.zeros((n, 2)),
-         'exact_targets': _exact_targets(X), 'tiny_targets': 1e-9 * rng.standard_normal((n, 2))}
-    net = LmbrNetwork(layers=(3, 4, 2), seed=0, options=LmbrOptions(damping=damping))
-    for _ in range(60):
-        res = net.fit(X, T[case])
-        assert 0.0 < res.gamma <= net.n_params
-        for value in (res.alpha, res.beta, res.objective, res.mu):
-            assert math.isfinite(value) and value > 0.0
-        assert net.finite()
-        assert res.stop in lmbr.STOP_REASONS
-    if case == 'exact_targets':
-        assert res.sse < 1e-6
-
-
 def test_gain_ratio_warm_start_singular_and_nonfinite_cases():
-    X, T = _data(20, (3, 3, 1))
+    X, T = smooth_windows(20, (3, 3, 1))
     net = LmbrNetwork(layers=(3, 3, 1), seed=1,
                       options=LmbrOptions(max_iterations=2, damping='gain_ratio'))
     net.fit(X, T)
@@ -485,7 +459,7 @@ def test_gain_ratio_warm_start_singular_and_nonfinite_cases():
     first.options = twin.options
     first.mu = math.nan
     assert twin.fit(X, T).mu == first.fit(X, T).mu
-    X4, T4 = _data(4, (3, 3, 1))      # N_e = 4 < 16 parameters: J^T J singular
+    X4, T4 = smooth_windows(4, (3, 3, 1))      # N_e = 4 < 16 parameters: J^T J singular
     plain = LmbrNetwork(layers=(3, 3, 1),
                         options=LmbrOptions(regularization=False, damping='gain_ratio'))
     with np.errstate(all='raise'):
@@ -532,7 +506,7 @@ def test_one_scaled_gain_ratio_iteration_is_marquardts_scaled_step(layers):
     """Written out: the step of (A + mu D) dw = grad, A = beta J^T J + alpha I, D = diag(A)
     (Marquardt 1963), mu = mu_tau at the first fit, x2, x4, ... on failed trials, then Nielsen's
     x max(1/3, 1 - (2 rho - 1)^3) with L(0) - L(h) = dw.grad + mu dw.D dw."""
-    X, T = _data(25, layers)
+    X, T = smooth_windows(25, layers)
     opts = LmbrOptions(max_iterations=1, damping='scaled_gain_ratio',
                        challenge_collapsed=False)
     net = LmbrNetwork(layers=layers, seed=2, options=opts)
@@ -633,7 +607,7 @@ def test_initial_beta_on_a_window_smaller_than_the_network(scale):
     """N_e < n_params, where trainbr's (N_e - n_params) / (2 E_D) is negative: trainbr takes
     beta = 1; 'scale_free' takes N_e / (2 E_D), so beta E_D starts at N_e / 2 in any units.
     alpha = n_params / (2 E_W) either way, so F starts at (N_e + n_params) / 2."""
-    X, T = _data(5, (3, 3, 1))
+    X, T = smooth_windows(5, (3, 3, 1))
     T = scale * T
     for kind in ('trainbr', 'scale_free'):
         net = LmbrNetwork(layers=(3, 3, 1), seed=4,
@@ -647,7 +621,7 @@ def test_initial_beta_on_a_window_smaller_than_the_network(scale):
 
 @pytest.mark.parametrize('layers', NETS)
 def test_log_evidence_is_the_laplace_approximation(layers):
-    X, T = _data(30, layers)
+    X, T = smooth_windows(30, layers)
     net = LmbrNetwork(layers=layers, seed=3, options=LmbrOptions(max_iterations=20))
     with pytest.raises(ValueError):
         net.log_evidence(X, T)   # no hyperparameters yet
@@ -675,7 +649,7 @@ def test_log_evidence_is_the_laplace_approximation(layers):
 def test_scale_free_initial_beta_stays_finite_on_an_almost_exact_start():
     """A start that fits the window to 1e-155 (E_D ~ 1e-310, subnormal): N_e / (2 E_D) would be
     inf, and F with it; E_D is floored here as in every other beta update."""
-    X, _ = _data(5, (3, 3, 1))
+    X, _ = smooth_windows(5, (3, 3, 1))
     net = LmbrNetwork(layers=(3, 3, 1), seed=4)
     T = net.predict_batch(X) + 1e-155
     res = net.fit(X, T)

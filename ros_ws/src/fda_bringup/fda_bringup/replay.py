@@ -14,7 +14,7 @@ import sys
 import time
 
 import rclpy
-from fda_core.errors import FdaError
+from fda_core.errors import FdaError, command_exit
 from fda_diagnosis.detector_node import DetectorNode
 from fda_diagnosis.diagnosis_node import DiagnosisNode
 from fda_ros.endpoints import publisher, subscription
@@ -279,11 +279,8 @@ def _compare(replay: Replay, live: dict, topic: str) -> int:
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    try:
-        return run(args)
-    except (BagReadError, FdaError) as err:  # a damaged bag, a bad --scenario: one line
-        print(f'error: {" ".join(str(err).split())}', file=sys.stderr)
-        return 2
+    # a damaged bag, a bad --scenario: one line
+    return command_exit(run, args, errors=(BagReadError, FdaError))
 
 
 if __name__ == '__main__':

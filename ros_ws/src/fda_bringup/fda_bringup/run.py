@@ -16,7 +16,7 @@ import time
 
 import rclpy
 from fda_core.config import MODES
-from fda_core.errors import FdaError, ScenarioError
+from fda_core.errors import FdaError, ScenarioError, command_exit
 from fda_diagnosis.detector_node import DetectorNode
 from fda_diagnosis.detectors import scenario_detector
 from fda_diagnosis.diagnosis import DiagnosisCore, replay_signatures
@@ -121,11 +121,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
     args = parse_args(argv)
-    try:
-        return execute(args)
-    except FdaError as err:
-        print(f'error: {err}', file=sys.stderr)
-        return 2
+    return command_exit(execute, args)
 
 
 def execute(args: argparse.Namespace) -> int:

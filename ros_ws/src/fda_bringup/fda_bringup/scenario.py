@@ -19,7 +19,7 @@ from fda_core.errors import FdaError, ScenarioError
 from fda_diagnosis.spec import (DETECTOR_DEFAULTS, DIAGNOSIS_DEFAULTS, DetectionSetup,
                                 DetectorSpec, DiagnosisSpec)
 from fda_plant.spec import (NOISE_DEFAULTS, PLANT_DEFAULTS, REFERENCE_DEFAULTS, NoiseSpec,
-                            PlantSetup, PlantSpec, ReferenceSpec)
+                            PlantSetup, PlantSpec, ReferenceSpec, ScenarioBase)
 from fda_regulator.spec import REGULATOR_DEFAULTS, RegulatorSetup, RegulatorSpec
 
 DEFAULTS: dict[str, Any] = {
@@ -104,9 +104,9 @@ def parse_scenario(text: str, *, path: str = '<scenario>',
 def compose(raw: dict, f: Fields) -> Scenario:
     """Every block of the (defaults-merged) mapping ``raw``, each by its owner; every resolved
     block goes back into ``raw``, so that the dumped scenario.yaml is fully resolved."""
-    plant_setup = PlantSetup.from_mapping(raw, f)
-    run, plant, failures = plant_setup.run, plant_setup.plant, plant_setup.failures
-    model = plant.make_model()
+    base = ScenarioBase.from_mapping(raw, f)
+    plant_setup = PlantSetup.from_base(base)
+    plant, failures, model = base.plant, plant_setup.failures, base.model
     regulator = RegulatorSpec.from_mapping(raw, f, plant=plant)
     detector = DetectorSpec.from_mapping(raw, f, n_outputs=model.n_outputs)
     diagnosis = DiagnosisSpec.from_mapping(raw, f, detector=detector,
@@ -116,7 +116,7 @@ def compose(raw: dict, f: Fields) -> Scenario:
         if failure.bank_model and known and failure.bank_model not in known:
             raise f.error(f'failures[{i}].bank_model', f'{failure.bank_model!r} is not in the '
                           f'bank ({", ".join(sorted(known))})')
-    return Scenario(run=run.with_dt(plant.dt, raw, f), plant=plant, failures=failures,
+    return Scenario(run=base.run, plant=plant, failures=failures,
                     sensor_faults=plant_setup.sensor_faults, noise=plant_setup.noise,
                     reference=plant_setup.reference, regulator=regulator, detector=detector,
                     diagnosis=diagnosis, raw=raw)

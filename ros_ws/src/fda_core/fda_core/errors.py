@@ -1,5 +1,7 @@
-"""Errors of the plant package; every error the project raises on bad input derives from
-FdaError."""
+"""The project's errors: every error it raises on bad input derives from FdaError."""
+
+import sys
+from typing import Any, Callable
 
 
 class FdaError(Exception):
@@ -27,3 +29,14 @@ class ParameterError(FdaError):
     def __init__(self, message: str, *, name: str) -> None:
         self.name = name
         super().__init__(f'parameter {name}: {message}')
+
+
+def command_exit(execute: Callable[[Any], int], args: Any, *,
+                 errors: tuple = (FdaError,)) -> int:
+    """The exit code of a command-line tool's ``execute(args)``: a bad input (one of
+    ``errors``) is one line ``error: ...`` on stderr and exit code 2, not a traceback."""
+    try:
+        return execute(args)
+    except errors as err:
+        print(f'error: {" ".join(str(err).split())}', file=sys.stderr)
+        return 2

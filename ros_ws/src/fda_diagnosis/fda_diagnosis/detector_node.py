@@ -8,7 +8,7 @@ from fda_msgs.msg import FaultStatus, PlantOutput
 from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
-from fda_ros.parameters import SCENARIO, declare, declare_scenario_fields, scenario_path
+from fda_ros.parameters import SCENARIO, declare_node_setup
 from fda_ros.step_join import StepJoin
 from fda_ros.topics import FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
@@ -25,10 +25,7 @@ class DetectorNode(Node):
 
     def __init__(self) -> None:
         super().__init__('detector')
-        p = declare(self, PARAMS)
-        setup = DetectionSetup.load(scenario_path(p))
-        declare_scenario_fields(self, setup.raw['detector'], scenario=setup.run.path,
-                                block='detector')
+        _, setup = declare_node_setup(self, PARAMS, DetectionSetup.load, block='detector')
         self.stage = DetectionStage(setup)
         self.join = StepJoin(('output',))
         self._msg = FaultStatus()

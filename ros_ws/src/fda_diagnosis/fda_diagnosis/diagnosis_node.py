@@ -11,7 +11,7 @@ from fda_msgs.msg import DiagnosisStatus, FaultStatus, PlantOutput
 from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, subscription
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
-from fda_ros.parameters import SCENARIO, declare, declare_scenario_fields, scenario_path
+from fda_ros.parameters import SCENARIO, declare_node_setup
 from fda_ros.step_join import NEW, StepJoin
 from fda_ros.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
 from rclpy.node import Node
@@ -31,10 +31,8 @@ class DiagnosisNode(Node):
 
     def __init__(self) -> None:
         super().__init__('diagnosis')
-        p = declare(self, PARAMS)
-        self.setup = DetectionSetup.load(scenario_path(p))
-        declare_scenario_fields(self, self.setup.raw['diagnosis'],
-                                scenario=self.setup.run.path, block='diagnosis')
+        _, self.setup = declare_node_setup(self, PARAMS, DetectionSetup.load,
+                                           block='diagnosis')
         self.core = DiagnosisCore(self.setup)
         self.join = StepJoin(('output', 'status'))
         self.skipped = 0

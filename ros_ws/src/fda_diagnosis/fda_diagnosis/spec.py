@@ -9,9 +9,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from fda_core.bank import BANK_DEFAULTS, BankSpec
-from fda_core.config import MAX_STEPS, Fields, RunSpec, scenario_mapping
+from fda_core.config import MAX_STEPS, Fields, RunSpec
 from fda_core.nominal import NominalSpec
-from fda_plant.spec import PlantSpec, ReferenceSpec, run_plant_reference
+from fda_plant.spec import PlantSpec, ReferenceSpec, ScenarioBase
 
 DETECTORS = ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs')
 DETECTOR_DEFAULTS: dict[str, Any] = {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5,
@@ -109,15 +109,18 @@ class DetectionSetup:
     raw: dict = field(repr=False, default_factory=dict)  # the resolved scenario mapping
 
     @classmethod
-    def load(cls, path: str | pathlib.Path) -> 'DetectionSetup':
-        """The detection's blocks of the (resolved) scenario file ``path``."""
-        raw, f = scenario_mapping(path)
-        run, plant, reference = run_plant_reference(raw, f)
-        model = plant.make_model()
-        nominal = NominalSpec.from_mapping(raw.get('regulator'), f, plant_model=plant.model)
+    def from_base(cls, base: ScenarioBase) -> 'DetectionSetup':
+        """The detection's blocks on top of ``base``."""
+        raw, f, model = base.raw, base.f, base.model
+        nominal = NominalSpec.from_mapping(raw.get('regulator'), f, plant_model=base.plant.model)
         detector = DetectorSpec.from_mapping(raw, f, n_outputs=model.n_outputs)
         diagnosis = DiagnosisSpec.from_mapping(raw, f, detector=detector,
                                                n_outputs=model.n_outputs,
                                                n_inputs=model.n_inputs)
-        return cls(run=run.with_dt(plant.dt, raw, f), plant=plant, reference=reference,
-                   nominal=nominal, detector=detector, diagnosis=diagnosis, raw=raw)
+        return cls(run=base.run, plant=base.plant, reference=base.reference, nominal=nominal,
+                   detector=detector, diagnosis=diagnosis, raw=raw)
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path) -> 'DetectionSetup':
+        """The detection's blocks of the (resolved) scenario file ``path``."""
+        return cls.from_base(ScenarioBase.load(path))

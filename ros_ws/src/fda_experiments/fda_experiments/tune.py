@@ -53,7 +53,7 @@ import numpy as np
 import yaml
 from fda_bringup.scenario import load_scenario
 from fda_core.codes import STATUS_ANTICIPATED, STATUS_NOMINAL
-from fda_core.errors import FdaError
+from fda_core.errors import FdaError, command_exit
 from fda_diagnosis.stage import Series, Setting, record_series, replay_series, step_statuses
 from fda_ros.topics import (DIAGNOSIS_STATUS, GROUND_TRUTH, PLANT_OUTPUT)
 from fda_bringup.bag import BagReadError, message_class, read_raw
@@ -733,11 +733,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    try:
-        return execute(args)
-    except FdaError as err:
-        print(f'error: {" ".join(str(err).split())}', file=sys.stderr)
-        return 2
+    return command_exit(execute, args)
 
 
 def execute(args: argparse.Namespace) -> int:

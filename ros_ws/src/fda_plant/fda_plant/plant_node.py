@@ -21,7 +21,7 @@ from fda_msgs.msg import ControlCommand, PlantOutput, PlantTruth
 from fda_ros.endpoints import publisher, stamp
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
-from fda_ros.parameters import SCENARIO, Param, declare, declare_scenario_fields, scenario_path
+from fda_ros.parameters import SCENARIO, Param, declare_node_setup
 from fda_ros.qos import command_qos
 from fda_ros.topics import COMMAND, PLANT_OUTPUT, PLANT_TRUTH
 from fda_ros.verified import VerifiedSubscription, node_of_gid, qualified_node_name
@@ -71,12 +71,8 @@ class PlantNode(Node):
 
     def __init__(self) -> None:
         super().__init__('plant')
-        p = declare(self, PARAMS)
-        setup = PlantSetup.load(scenario_path(p))
-        declare_scenario_fields(self, setup.raw['plant'], scenario=setup.run.path,
-                                block='plant')
-        declare_scenario_fields(self, {key: setup.raw[key] for key in PLANT_BLOCKS},
-                                scenario=setup.run.path)
+        p, setup = declare_node_setup(self, PARAMS, PlantSetup.load, block='plant',
+                                      also=PLANT_BLOCKS)
         mode = p['mode'] or setup.run.mode
         self.period = p['period'] or setup.run.period
         self.loop = PlantLoop(make_plant(setup), steps=setup.run.steps,

@@ -345,14 +345,34 @@ class ReferenceSpec:
                 raise f.error(where, f'r({bad}) = {values[bad]} is not finite')
 
 
-def run_plant_reference(raw: dict, f: Fields) -> tuple:
-    """The run, plant and reference specs of the scenario mapping ``raw``: what every node's
-    setup starts from (the run's period still the file's; see RunSpec.with_dt)."""
-    run = RunSpec.from_mapping(raw, f)
-    plant = PlantSpec.from_mapping(raw, f)
-    reference = ReferenceSpec.from_mapping(raw, f, n_outputs=plant.make_model().n_outputs,
-                                           steps=run.steps)
-    return run, plant, reference
+@dataclass(frozen=True)
+class ScenarioBase:
+    """What every node's setup starts from, read from one scenario file: its mapping and field
+    reader, the run (period resolved), the plant, its model and the reference."""
+
+    raw: dict
+    f: Fields
+    run: RunSpec
+    plant: PlantSpec
+    model: object          # the plant's model (fda_core.models)
+    reference: ReferenceSpec
+
+    @classmethod
+    def from_mapping(cls, raw: dict, f: Fields) -> 'ScenarioBase':
+        """The base of the (defaults-merged) scenario mapping ``raw``; the run's resolved
+        period is written back into ``raw``."""
+        run = RunSpec.from_mapping(raw, f)
+        plant = PlantSpec.from_mapping(raw, f)
+        model = plant.make_model()
+        reference = ReferenceSpec.from_mapping(raw, f, n_outputs=model.n_outputs,
+                                               steps=run.steps)
+        return cls(raw=raw, f=f, run=run.with_dt(plant.dt, raw, f), plant=plant, model=model,
+                   reference=reference)
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path) -> 'ScenarioBase':
+        """The base of the (resolved) scenario file ``path``."""
+        return cls.from_mapping(*scenario_mapping(path))
 
 
 @dataclass(frozen=True)
@@ -369,17 +389,16 @@ class PlantSetup:
     raw: dict = field(repr=False, default_factory=dict)  # the resolved scenario mapping
 
     @classmethod
-    def from_mapping(cls, raw: dict, f: Fields) -> 'PlantSetup':
-        run, plant, reference = run_plant_reference(raw, f)
-        model = plant.make_model()
-        return cls(run=run, plant=plant, failures=failures_from_mapping(raw, f, plant, model),
+    def from_base(cls, base: ScenarioBase) -> 'PlantSetup':
+        """The plant's blocks on top of ``base``."""
+        raw, f, model = base.raw, base.f, base.model
+        return cls(run=base.run, plant=base.plant,
+                   failures=failures_from_mapping(raw, f, base.plant, model),
                    sensor_faults=sensor_faults_from_mapping(raw, f, model.n_outputs),
-                   noise=NoiseSpec.from_mapping(raw, f), reference=reference, raw=raw)
+                   noise=NoiseSpec.from_mapping(raw, f), reference=base.reference, raw=raw)
 
     @classmethod
     def load(cls, path: str | pathlib.Path) -> 'PlantSetup':
         """The plant's blocks of the (resolved) scenario file ``path``; its other blocks belong
         to the other nodes."""
-        raw, f = scenario_mapping(path)
-        setup = cls.from_mapping(raw, f)
-        return dataclasses.replace(setup, run=setup.run.with_dt(setup.plant.dt, raw, f))
+        return cls.from_base(ScenarioBase.load(path))

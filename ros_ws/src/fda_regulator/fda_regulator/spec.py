@@ -9,10 +9,10 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from fda_core.bank import BankSpec
-from fda_core.config import Fields, RunSpec, scenario_mapping
+from fda_core.config import Fields, RunSpec
 from fda_core.models import LINEAR_IN_CONTROL
 from fda_core.nominal import NOMINAL_DEFAULTS, NominalSpec
-from fda_plant.spec import PlantSpec, ReferenceSpec, run_plant_reference
+from fda_plant.spec import PlantSpec, ReferenceSpec, ScenarioBase
 
 LAWS = ('nominal', 'first', 'corrective', 'search')
 ESTIMATOR_TYPES = ('backprop', 'lmbr')
@@ -323,13 +323,16 @@ class RegulatorSetup:
     raw: dict = field(repr=False, default_factory=dict)  # the resolved scenario mapping
 
     @classmethod
-    def load(cls, path: str | pathlib.Path) -> 'RegulatorSetup':
-        """The regulator's blocks of the (resolved) scenario file ``path``."""
-        raw, f = scenario_mapping(path)
-        run, plant, reference = run_plant_reference(raw, f)
-        model = plant.make_model()
-        regulator = RegulatorSpec.from_mapping(raw, f, plant=plant)
+    def from_base(cls, base: ScenarioBase) -> 'RegulatorSetup':
+        """The regulator's blocks on top of ``base``."""
+        raw, f, model = base.raw, base.f, base.model
+        regulator = RegulatorSpec.from_mapping(raw, f, plant=base.plant)
         bank = BankSpec.from_mapping(raw.get('diagnosis'), f, n_outputs=model.n_outputs,
                                      n_inputs=model.n_inputs)
-        return cls(run=run.with_dt(plant.dt, raw, f), plant=plant, reference=reference,
+        return cls(run=base.run, plant=base.plant, reference=base.reference,
                    regulator=regulator, bank=bank, raw=raw)
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path) -> 'RegulatorSetup':
+        """The regulator's blocks of the (resolved) scenario file ``path``."""
+        return cls.from_base(ScenarioBase.load(path))

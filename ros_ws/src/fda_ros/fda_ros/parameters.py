@@ -3,7 +3,7 @@ checks of ROS params files (one error naming the file and the field)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import yaml
 
@@ -148,6 +148,23 @@ def declare_scenario_fields(node: Node, blocks: Mapping[str, Any], *, scenario: 
                                  name=name)
     node.fda_parameters = taken + tuple(fields)
     return {name: value for name, (_, value) in fields.items()}
+
+
+def declare_node_setup(node: Node, params: Sequence[Param], load: Callable[[str], Any], *,
+                       block: str, also: Sequence[str] = ()) -> tuple[dict, Any]:
+    """A scenario node's start: declare ``params`` (one of them :data:`SCENARIO`), load its
+    package's setup with ``load(path)`` and declare the scenario fields it runs on read-only:
+    those of ``block`` (named ``<field>``) and of the blocks ``also`` (named
+    ``<block>.<field>``).
+
+    Returns (parameter values, setup)."""
+    values = declare(node, params)
+    setup = load(scenario_path(values))
+    raw, path = setup.raw, setup.run.path
+    declare_scenario_fields(node, raw[block], scenario=path, block=block)
+    if also:
+        declare_scenario_fields(node, {key: raw[key] for key in also}, scenario=path)
+    return values, setup
 
 
 def _differs(given: Any, value: Any) -> bool:
