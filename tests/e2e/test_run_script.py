@@ -63,6 +63,8 @@ def test_lockstep_is_bit_for_bit_the_same_in_and_across_processes(tmp_path):
     np.testing.assert_array_equal(a['u'], b['u'])
     np.testing.assert_array_equal(a['metric'], b['metric'])
     np.testing.assert_array_equal(a['estimator_output'], b['estimator_output'])
+    for arrays in (a, b):   # lock-step: u(k) acts on the fault status of k itself
+        np.testing.assert_array_equal(arrays['status_step'], np.arange(400))
     # and the offline core gives the very same numbers
     from fda_bringup.scenario import load_scenario
     from fda_bringup.simulate import simulate

@@ -6,8 +6,10 @@ The lock-step reference is the offline core (``simulate``), bit-for-bit a lock-s
 with the newest fault status and diagnosis it has, those of step k - 1 (README, "The node
 graph"): a source it selects comes one step after the lock-step run's, and the statuses,
 decided by the detector and the diagnosis on the samples themselves, at the same steps. That
-holds exactly in a run without deadline misses. A missed deadline is a counted deviation: the
-plant held the last input, and from that sample on its trajectory is another one. The test
+holds exactly in a run without deadline misses and late statuses. A missed deadline is a
+counted deviation: the plant held the last input, and from that sample on its trajectory is
+another one. So is a status that came late (``RegulatorState.status_step`` older than k - 1,
+``summary.json: late_statuses``): u(k) acted on older health than the documented delay. The test
 then asks for the lock-step verdicts exactly up to that sample, and after it only for
 verdicts the lock-step run reaches too (a marginal decision, such as the bouncing of §6.2.1.3,
 may then bounce fewer times, but no status or source appears that lock-step never has). The
@@ -102,9 +104,13 @@ def test_real_time_reaches_the_lockstep_verdicts(name, law, steps, mode, lockste
     # last one) the plant's trajectory is another one: up to it the verdicts must be the
     # lock-step ones exactly, after it they may differ where a decision is marginal, but stay
     # among the lock-step run's own
-    parted = next((int(m.step) for _, m in bag[PLANT_OUTPUT]
-                   if m.step > 0 and m.command_mode != PlantOutput.COMMANDED), steps + 1)
-    assert (parted > steps) is (summary['deadline_misses'] == 0)
+    held = next((int(m.step) for _, m in bag[PLANT_OUTPUT]
+                 if m.step > 0 and m.command_mode != PlantOutput.COMMANDED), steps + 1)
+    assert (held > steps) is (summary['deadline_misses'] == 0)
+    # so does a decision on a status older than k - 1 (it came late): u(k) is then another
+    late = [int(m.step) for _, m in bag[REGULATOR_STATE] if m.status_step < int(m.step) - 1]
+    assert len(late) == summary['late_statuses']
+    parted = min([held] + late)
     margin = ref['evaluation_period']   # a decision due before the miss may come after it
     sources = {int(m.step): int(m.source) for _, m in bag[REGULATOR_STATE]}
     agree(sources, ref['source'], delay=REAL_TIME_DELAY, parted=parted, margin=margin)

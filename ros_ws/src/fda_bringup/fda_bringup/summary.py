@@ -157,6 +157,7 @@ def _regulator_arrays(states: dict, n_cmd: int, ny: int) -> dict:
                              dtype=bool),
         'convergence_step': int(last_state.convergence_step) if last_state else -1,
         'estimator_restarts': _column(states, n_cmd, 'estimator_restarts', dtype=int, fill=0),
+        'status_step': _column(states, n_cmd, 'status_step', dtype=int, fill=-2),
         'emergency': last_state.emergency_reason if last_state and last_state.emergency else None,
     }
 
@@ -251,7 +252,11 @@ def _regulator_figures(arrays: dict) -> dict:
     searched = arrays['searched']
     iterations = arrays['search_iterations'][searched]
     restarts = arrays['estimator_restarts']
+    steps = np.arange(source.size)
+    acted_on = arrays['status_step']
     return {
+        # decisions on a fault status older than k - 1 (real time: the status came late)
+        'late_statuses': int(np.count_nonzero((acted_on > -2) & (acted_on < steps - 1))),
         'emergency': arrays['emergency'],
         'estimator_start_step': start,
         'estimator_converged_step': converged if converged >= 0 else None,

@@ -240,8 +240,8 @@ def plot_arrays(scenario: Scenario, out: dict) -> dict:
     -------
     dict
         ``out`` with ``step``, ``threshold``, ``diagnosed``, ``nominal_prediction``,
-        ``regulator_source``, ``u_applied`` and the graph-only figures (no deadline misses, no
-        recording gaps) filled in.
+        ``regulator_source``, ``u_applied``, ``status_step`` and the graph-only figures (no
+        deadline misses, no late statuses, no recording gaps) filled in.
     """
     arrays = dict(out)
     n = len(out['y'])
@@ -256,6 +256,7 @@ def plot_arrays(scenario: Scenario, out: dict) -> dict:
         arrays['nominal_prediction'] = prediction
     arrays.setdefault('regulator_source', out['source'])
     arrays.setdefault('u_applied', out['u'])
+    arrays.setdefault('status_step', np.arange(len(out['source'])))   # lock-step: k's own
     for key, value in (('span_s', 0.0), ('deadline_misses', 0), ('late_ticks', 0),
                        ('recording_gaps', {})):
         arrays.setdefault(key, value)

@@ -2,6 +2,9 @@
 
 std_msgs/Header header      # stamp: wall-clock time the state was computed (ROS time, s)
 uint64 step                 # k, the plant sample this state belongs to
+int64 status_step           # step of the health u(k) acted on (the fault status, or with
+                            # chapter VI's diagnosis that): k in lock-step; in real time the
+                            # newest in, k - 1 on time, older when late; -1 before any
 uint8 source                # ControlCommand source constant applied at this step
 string law                  # control law applied: 'nominal', 'first', 'corrective', 'search'
 float64[] sliding_surface   # S(k) of (4.4), one per output (plant units/s)

@@ -9,7 +9,7 @@ from fda_msgs.msg import ControlCommand, DiagnosisStatus, FaultStatus, PlantOutp
 from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, subscription
 from fda_ros.health import diagnostic_status, health_reporter
 from fda_ros.node_main import run_node
-from fda_ros.parameters import SCENARIO, Param, declare, declare_scenario_fields, scenario_path
+from fda_ros.parameters import SCENARIO, Param, declare_node_setup
 from fda_ros.qos import command_qos
 from fda_ros.step_join import NEW, StepJoin
 from fda_ros.topics import (COMMAND, DIAGNOSIS_STATUS, EMERGENCY, FAULT_STATUS, PLANT_OUTPUT,
@@ -33,12 +33,8 @@ class RegulatorNode(Node):
 
     def __init__(self) -> None:
         super().__init__('regulator')
-        p = declare(self, PARAMS)
-        setup = RegulatorSetup.load(scenario_path(p))
-        declare_scenario_fields(self, setup.raw['regulator'], scenario=setup.run.path,
-                                block='regulator')
-        declare_scenario_fields(self, {'reference': setup.raw['reference']},
-                                scenario=setup.run.path)
+        p, setup = declare_node_setup(self, PARAMS, RegulatorSetup.load, block='regulator',
+                                      also=('reference',))
         self.regulator = Regulator(setup)
         self.steps = setup.run.steps
         self.wait_for_status = p['wait_for_fault_status']
@@ -46,6 +42,7 @@ class RegulatorNode(Node):
         # matched model), which picks the source (it implies the fault status)
         self.join = StepJoin(('output', 'alarm', 'diagnosis'))
         self.diagnosed = setup.bank.enabled
+        self._status_part = 'diagnosis' if self.diagnosed else 'alarm'   # what decides
         self._last_diagnosis = (0, '')
         self._command = ControlCommand()
         self._state = RegulatorState()
@@ -139,6 +136,8 @@ class RegulatorNode(Node):
         output = parts['output']
         # a status not in yet (real time without waiting): the newest one still holds
         alarm = parts.get('alarm', join.newest('alarm', False)[1])
+        part = self._status_part
+        status_step = k if part in parts else join.newest(part)[0]
         if self.diagnosed:
             # a diagnosis not in (real time without waiting): the newest one holds
             newest_step, newest = join.newest('diagnosis')
@@ -149,9 +148,9 @@ class RegulatorNode(Node):
                                              u_applied=output.u_applied)
         else:
             decision = self.regulator.decide(k, output.y, alarm, u_applied=output.u_applied)
-        self.publish(decision)
+        self.publish(decision, status_step)
 
-    def publish(self, d: Decision) -> None:
+    def publish(self, d: Decision, status_step: int) -> None:
         cmd = self._command
         stamp(self, cmd.header)
         cmd.step = d.step
@@ -163,6 +162,7 @@ class RegulatorNode(Node):
         st = self._state
         st.header = cmd.header
         st.step = d.step
+        st.status_step = status_step
         st.source = d.source
         st.law = d.law
         st.sliding_surface = d.sliding_surface
