@@ -114,7 +114,7 @@ def run(args) -> int:
     awaits = args.await_topics or (['diagnosis/status'] if recorded_status
                                    else ['diagnosis/fault_status'])
     rclpy.init(args=['--ros-args'] + _live_params(args) if args.live else None)
-    nodes = []
+    nodes, executor = [], None
     try:
         node = Node('replay', start_parameter_services=False)
         nodes.append(node)
@@ -152,6 +152,8 @@ def run(args) -> int:
     except KeyboardInterrupt:
         return 130
     finally:
+        if executor is not None:   # before the nodes: its wait set refers to their entities
+            executor.shutdown()
         for n in reversed(nodes):
             n.destroy_node()
         rclpy.try_shutdown()

@@ -320,11 +320,14 @@ def spin_until_recorded(nodes, recorder, timeout: float) -> bool:
         executor.add_node(node)
     freeze_heap()
     deadline = time.monotonic() + timeout
-    while rclpy.ok() and not recorder.finished:
-        executor.spin_once(timeout_sec=0.1)
-        if time.monotonic() > deadline:
-            return False
-    return True
+    try:
+        while rclpy.ok() and not recorder.finished:
+            executor.spin_once(timeout_sec=0.1)
+            if time.monotonic() > deadline:
+                return False
+        return True
+    finally:   # before the nodes go: its wait set refers to their entities
+        executor.shutdown()
 
 
 def close_nodes(nodes) -> None:

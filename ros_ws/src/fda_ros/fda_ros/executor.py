@@ -69,12 +69,18 @@ class LeanExecutor:
         return list(self._nodes)
 
     def shutdown(self, timeout_sec: float | None = None) -> bool:
-        if self._sigint_gc is not None:
-            self._sigint_gc.destroy()
-            self._sigint_gc = None
+        """Release the nodes and every handle of this executor: the wait set and the entity
+        tables first (they refer to the nodes' entities), then the guard conditions."""
         for node in list(self._nodes):
             self.remove_node(node)
         self._wait_set = None
+        self._subs, self._timers, self._services = {}, {}, {}
+        self._guards, self._waitables = [], []
+        for name in ('_sigint_gc', '_wake_gc'):
+            guard = getattr(self, name)
+            if guard is not None:
+                guard.destroy()
+                setattr(self, name, None)
         return True
 
     def _rebuild_if_needed(self) -> None:

@@ -79,12 +79,16 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
     except _rclpy.RCLError as err:  # e.g. a --params-file rcl cannot parse: it names the file
         print(f'error: {" ".join(str(err).split())}', file=sys.stderr)
         return 2
-    node = None
+    node = executor = None
     code = 0
     try:
         node = factory()
         check_params_files(argv, node)
-        _spin_until_finished(node, batch_period)
+        # One executor for the node's life: rclpy.spin_once(node) adds and removes the node on
+        # every call, which costs more than the callbacks of a lock-step step.
+        executor = make_executor(batch_period=batch_period)
+        executor.add_node(node)
+        _spin_until_finished(executor, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:
@@ -98,6 +102,9 @@ def run_node(factory: Callable[[], Node], args=None, *, batch_period: float = 0.
         code = 2
     finally:
         with _cleanup_deadline(cleanup_timeout, keep_armed=args is None):
+            # the executor goes first: its wait set refers to the node's entities
+            if executor is not None:
+                executor.shutdown()
             if node is not None:
                 close = getattr(node, 'close', None)
                 if close is not None:
@@ -118,12 +125,8 @@ def _init_rclpy(args, last_words: bool) -> None:
         rclpy.init(args=args)
 
 
-def _spin_until_finished(node: Node, batch_period: float) -> None:
-    """Spin ``node`` until it is ``finished`` or the context shuts down."""
-    # One executor for the node's life: rclpy.spin_once(node) adds and removes the node on
-    # every call, which costs more than the callbacks of a lock-step step.
-    executor = make_executor(batch_period=batch_period)
-    executor.add_node(node)
+def _spin_until_finished(executor, node: Node) -> None:
+    """Spin ``node`` on ``executor`` until it is ``finished`` or the context shuts down."""
     cpus = sorted(os.sched_getaffinity(0))
     if len(cpus) < (os.cpu_count() or len(cpus)):   # scripts/run.sh --cpu-affinity
         node.get_logger().info(f'pinned to CPU {",".join(map(str, cpus))}')
