@@ -1283,7 +1283,7 @@ def write_report(path: pathlib.Path, results: list[dict], *, wall_s: float, opti
     return counts
 
 
-def _provenance() -> tuple[str, str]:
+def provenance() -> tuple[str, str]:
     """The commit the report is generated at (and whether the tree has changes), and when."""
     commit = _git('rev-parse', '--short', 'HEAD') or 'unknown'
     if _git('status', '--porcelain', '--untracked-files=no'):
@@ -1295,7 +1295,7 @@ def _provenance() -> tuple[str, str]:
 def _report_header(counts: dict, n_checks: int, scenarios_doc: str, *, wall_s: float,
                    options: dict, jobs: int) -> list[str]:
     """The title, how and from what the report was generated, and the counts per status."""
-    commit, stamp = _provenance()
+    commit, stamp = provenance()
     command = 'scripts/reproduce.sh' + (' --quick' if options['quick'] else '') + (
         ' --graph' if options['graph'] else '')
     scope = 'the quick subset' if options['quick'] else 'every experiment'
