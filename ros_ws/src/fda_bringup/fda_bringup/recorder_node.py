@@ -87,7 +87,7 @@ class RecorderNode(Node):
         for topic, msgtype in extra.items():
             # volatile: a transient-local subscription would not match the volatile
             # publishers drivers use (the system default QoS)
-            subscription(self, message_class(msgtype), topic, self._extra_callback(topic),
+            subscription(self, message_class(msgtype), topic, self._callback(topic, counted=False),
                          EXTRA_QOS, raw=True)
         self.create_timer(p['flush_period'], self.flush)
         health_reporter(self, self._health)
@@ -109,24 +109,18 @@ class RecorderNode(Node):
             'publishers': ', '.join(f'{t}={sub.get_publisher_count()}'
                                     for t, sub in sorted(self._subs.items()))}
 
-    def _callback(self, topic: str):
+    def _callback(self, topic: str, *, counted: bool = True):
+        """Write each message of ``topic``; ``counted``: an fda topic, whose steps tell when
+        the run is complete (extra topics are only recorded)."""
         def on_message(raw: bytes) -> None:
             committed = self.recorder.committed
             self.recorder.write(topic, self._clock.now().nanoseconds, raw)
             if self.recorder.committed != committed:
                 self._log_committed()
-            if self.completion is not None:
+            if counted and self.completion is not None:
                 self.completion.observe(topic, step_of(raw))
                 if self.completion.done:
                     self.finished = True
-        return on_message
-
-    def _extra_callback(self, topic: str):
-        def on_message(raw: bytes) -> None:
-            committed = self.recorder.committed
-            self.recorder.write(topic, self._clock.now().nanoseconds, raw)
-            if self.recorder.committed != committed:
-                self._log_committed()
         return on_message
 
     def close(self) -> None:

@@ -272,21 +272,12 @@ def preflight(scenario) -> None:
 
 def _node_class(name: str):
     """The Node class of graph node ``name`` (see :data:`fda_bringup.graph.NODES`)."""
-    if name == 'recorder':
-        return RecorderNode
-    if name == 'detector':
-        return DetectorNode
-    if name == 'diagnosis':
-        return DiagnosisNode
-    if name == 'regulator':
-        return RegulatorNode
-    if name == 'plant':
-        return PlantNode
-    if name == 'motor_bridge':
-        return BridgeNode
-    if name == 'motor_driver':
-        return MotorDriverNode
-    raise ValueError(f'unknown node {name!r}')
+    classes = {'recorder': RecorderNode, 'detector': DetectorNode, 'diagnosis': DiagnosisNode,
+               'regulator': RegulatorNode, 'plant': PlantNode, 'motor_bridge': BridgeNode,
+               'motor_driver': MotorDriverNode}
+    if name not in classes:
+        raise ValueError(f'unknown node {name!r}')
+    return classes[name]
 
 
 def run_in_process(params_file: pathlib.Path, timeout: float, *, nodes=None) -> int:

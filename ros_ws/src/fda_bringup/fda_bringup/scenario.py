@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import yaml
-from fda_core.config import RUN_DEFAULTS, Fields, RunSpec, load_yaml, parse_yaml, read_text
+from fda_core.config import (RUN_DEFAULTS, Fields, RunSpec, load_params_yaml, parse_yaml,
+                             read_text)
 from fda_core.errors import FdaError, ScenarioError
 from fda_diagnosis.spec import (DETECTOR_DEFAULTS, DIAGNOSIS_DEFAULTS, DetectionSetup,
                                 DetectorSpec, DiagnosisSpec)
@@ -158,12 +159,7 @@ def load_params_file(path: str | pathlib.Path) -> dict:
     path = pathlib.Path(path)
     example = 'a params file is a mapping of dotted scenario fields to values, e.g. ' \
               '"detector.threshold: 7.0e-05"'
-    try:
-        data = load_yaml(path, what=' the params file')
-    except ScenarioError as err:
-        if err.reason == 'empty file':
-            raise FdaError(f'{path}: empty file; {example}') from err
-        raise
+    data = load_params_yaml(path, if_empty=f'empty file; {example}')
     if not isinstance(data, dict):
         raise FdaError(f'{path}: {example}')
     for key, value in data.items():

@@ -17,7 +17,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from .errors import ExpressionError, ScenarioError
+from .errors import ExpressionError, FdaError, ScenarioError
 from .expr import Expression, compile_expression
 
 
@@ -79,6 +79,17 @@ def load_yaml(path: str | pathlib.Path, *, what: str = ''):
     """The YAML document of file ``path`` (see :func:`read_text`, :func:`parse_yaml`)."""
     path = pathlib.Path(path)
     return parse_yaml(read_text(path, what), str(path))
+
+
+def load_params_yaml(path: str | pathlib.Path, *, if_empty: str):
+    """The YAML document of params file ``path``; an empty file is one FdaError,
+    ``<path>: <if_empty>`` (what such a file should hold), not a ScenarioError."""
+    try:
+        return load_yaml(path, what=' the params file')
+    except ScenarioError as err:
+        if err.reason == 'empty file':
+            raise FdaError(f'{path}: {if_empty}') from err
+        raise
 
 
 class Fields:

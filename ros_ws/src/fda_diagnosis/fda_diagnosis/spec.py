@@ -4,14 +4,13 @@ each a typed spec with its defaults stated once; and :class:`DetectionSetup`, wh
 and the diagnosis nodes run on."""
 from __future__ import annotations
 
-import pathlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from fda_core.bank import BANK_DEFAULTS, BankSpec
-from fda_core.config import MAX_STEPS, Fields, RunSpec
+from fda_core.config import MAX_STEPS, Fields
 from fda_core.nominal import NominalSpec
-from fda_plant.spec import PlantSpec, ReferenceSpec, ScenarioBase
+from fda_plant.spec import ScenarioBase, ScenarioSetup
 
 DETECTORS = ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs')
 DETECTOR_DEFAULTS: dict[str, Any] = {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5,
@@ -94,19 +93,15 @@ class DiagnosisSpec:
         return cls(window=window, confirm_windows=confirm, bank=bank)
 
 
-@dataclass(frozen=True)
-class DetectionSetup:
-    """What the detector and the diagnosis run on: the run, the plant and its reference
-    (y_d(k) of the tracking detectors), the nominal model N^y (ny(k) of (6.1)), the detector
-    and the diagnosis."""
+@dataclass(frozen=True, kw_only=True)
+class DetectionSetup(ScenarioSetup):
+    """What the detector and the diagnosis run on: besides the run, the plant and its
+    reference (y_d(k) of the tracking detectors), the nominal model N^y (ny(k) of (6.1)), the
+    detector and the diagnosis."""
 
-    run: RunSpec
-    plant: PlantSpec
-    reference: ReferenceSpec
     nominal: NominalSpec
     detector: DetectorSpec
     diagnosis: DiagnosisSpec
-    raw: dict = field(repr=False, default_factory=dict)  # the resolved scenario mapping
 
     @classmethod
     def from_base(cls, base: ScenarioBase) -> 'DetectionSetup':
@@ -117,10 +112,4 @@ class DetectionSetup:
         diagnosis = DiagnosisSpec.from_mapping(raw, f, detector=detector,
                                                n_outputs=model.n_outputs,
                                                n_inputs=model.n_inputs)
-        return cls(run=base.run, plant=base.plant, reference=base.reference, nominal=nominal,
-                   detector=detector, diagnosis=diagnosis, raw=raw)
-
-    @classmethod
-    def load(cls, path: str | pathlib.Path) -> 'DetectionSetup':
-        """The detection's blocks of the (resolved) scenario file ``path``."""
-        return cls.from_base(ScenarioBase.load(path))
+        return cls(**cls.shared(base), nominal=nominal, detector=detector, diagnosis=diagnosis)

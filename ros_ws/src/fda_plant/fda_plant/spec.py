@@ -375,30 +375,43 @@ class ScenarioBase:
         return cls.from_mapping(*scenario_mapping(path))
 
 
-@dataclass(frozen=True)
-class PlantSetup:
-    """What the plant runs on: the run, the plant, its failures, sensor faults, noise and the
-    reference (the plant publishes y_d(k) with each sample's truth)."""
+@dataclass(frozen=True, kw_only=True)
+class ScenarioSetup:
+    """What a node runs on, read from one scenario file: the run, the plant and the reference
+    every node shares, and its own blocks (a subclass adds them and defines ``from_base``)."""
 
     run: RunSpec
     plant: PlantSpec
+    reference: ReferenceSpec
+    raw: dict = field(repr=False, default_factory=dict)  # the resolved scenario mapping
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path):
+        """The setup's blocks of the (resolved) scenario file ``path``; its other blocks
+        belong to the other nodes."""
+        return cls.from_base(ScenarioBase.load(path))
+
+    @staticmethod
+    def shared(base: ScenarioBase) -> dict:
+        """The fields every setup takes from ``base``, as keyword arguments."""
+        return {'run': base.run, 'plant': base.plant, 'reference': base.reference,
+                'raw': base.raw}
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantSetup(ScenarioSetup):
+    """What the plant runs on: besides the run, the plant and the reference (the plant
+    publishes y_d(k) with each sample's truth), its failures, sensor faults and noise."""
+
     failures: tuple        # FailureSpec
     sensor_faults: tuple   # fda_plant.sensors.SensorFault
     noise: NoiseSpec
-    reference: ReferenceSpec
-    raw: dict = field(repr=False, default_factory=dict)  # the resolved scenario mapping
 
     @classmethod
     def from_base(cls, base: ScenarioBase) -> 'PlantSetup':
         """The plant's blocks on top of ``base``."""
         raw, f, model = base.raw, base.f, base.model
-        return cls(run=base.run, plant=base.plant,
+        return cls(**cls.shared(base),
                    failures=failures_from_mapping(raw, f, base.plant, model),
                    sensor_faults=sensor_faults_from_mapping(raw, f, model.n_outputs),
-                   noise=NoiseSpec.from_mapping(raw, f), reference=base.reference, raw=raw)
-
-    @classmethod
-    def load(cls, path: str | pathlib.Path) -> 'PlantSetup':
-        """The plant's blocks of the (resolved) scenario file ``path``; its other blocks belong
-        to the other nodes."""
-        return cls.from_base(ScenarioBase.load(path))
+                   noise=NoiseSpec.from_mapping(raw, f))

@@ -4,15 +4,14 @@ estimator's supervision), each part a typed spec with its defaults stated once; 
 :class:`RegulatorSetup`, what the regulator node runs on."""
 from __future__ import annotations
 
-import pathlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from fda_core.bank import BankSpec
-from fda_core.config import Fields, RunSpec
+from fda_core.config import Fields
 from fda_core.models import LINEAR_IN_CONTROL
 from fda_core.nominal import NOMINAL_DEFAULTS, NominalSpec
-from fda_plant.spec import PlantSpec, ReferenceSpec, ScenarioBase
+from fda_plant.spec import PlantSpec, ScenarioBase, ScenarioSetup
 
 LAWS = ('nominal', 'first', 'corrective', 'search')
 ESTIMATOR_TYPES = ('backprop', 'lmbr')
@@ -310,17 +309,13 @@ def _supervisor(block: dict, f: Fields) -> SupervisorSpec:
                                high=1_000_000))
 
 
-@dataclass(frozen=True)
-class RegulatorSetup:
-    """What the regulator runs on: the run, the plant, the reference y_d(k), the regulator
-    block and the post-failure bank's actions (chapter VI)."""
+@dataclass(frozen=True, kw_only=True)
+class RegulatorSetup(ScenarioSetup):
+    """What the regulator runs on: besides the run, the plant and the reference y_d(k), the
+    regulator block and the post-failure bank's actions (chapter VI)."""
 
-    run: RunSpec
-    plant: PlantSpec
-    reference: ReferenceSpec
     regulator: RegulatorSpec
     bank: BankSpec
-    raw: dict = field(repr=False, default_factory=dict)  # the resolved scenario mapping
 
     @classmethod
     def from_base(cls, base: ScenarioBase) -> 'RegulatorSetup':
@@ -329,10 +324,4 @@ class RegulatorSetup:
         regulator = RegulatorSpec.from_mapping(raw, f, plant=base.plant)
         bank = BankSpec.from_mapping(raw.get('diagnosis'), f, n_outputs=model.n_outputs,
                                      n_inputs=model.n_inputs)
-        return cls(run=base.run, plant=base.plant, reference=base.reference,
-                   regulator=regulator, bank=bank, raw=raw)
-
-    @classmethod
-    def load(cls, path: str | pathlib.Path) -> 'RegulatorSetup':
-        """The regulator's blocks of the (resolved) scenario file ``path``."""
-        return cls.from_base(ScenarioBase.load(path))
+        return cls(**cls.shared(base), regulator=regulator, bank=bank)

@@ -7,8 +7,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import yaml
 
-from fda_core.config import load_yaml
-from fda_core.errors import FdaError, ParameterError, ScenarioError
+from fda_core.config import load_params_yaml
+from fda_core.errors import FdaError, ParameterError
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.exceptions import ParameterException
@@ -198,12 +198,7 @@ def read_params_file(path: str) -> dict:
     FdaError
         Unreadable, not UTF-8, not YAML, or not such a mapping.
     """
-    try:
-        content = load_yaml(path, what=' the params file')
-    except ScenarioError as err:
-        if err.reason == 'empty file':
-            raise FdaError(f'{path}: empty params file') from err
-        raise
+    content = load_params_yaml(path, if_empty='empty params file')
 
     def walk(node, where: str) -> None:
         if not isinstance(node, dict) or not node:
