@@ -22,6 +22,15 @@ def test_defaults_and_overrides():
     assert s.detector.window == 5 and s.detector.threshold == 1e-5
 
 
+def test_the_cusum_detector_takes_a_drift_and_runs_the_diagnosis():
+    s = parse_scenario('detector: {type: residual_cusum, drift: 0.005, threshold: 0.25}\n'
+                       'diagnosis: {enabled: true, use_bank: false}\n')
+    assert s.detector.cusum and s.detector.residual
+    assert (s.detector.drift, s.detector.threshold) == (0.005, 0.25)
+    assert not parse_scenario('steps: 3\n').detector.cusum
+    assert parse_scenario('steps: 3\n').detector.drift == 0.0
+
+
 def test_exponent_without_a_dot_is_a_number():
     assert parse_scenario('detector: {threshold: 1e-5}\n').detector.threshold == 1e-5
 
@@ -105,6 +114,13 @@ BAD = [
     ('detector: {threshold: 0}\n', 'detector.threshold', 'must be > 0'),
     ('detector: {threshold: -1.0e-5}\n', 'detector.threshold', 'must be > 0'),
     ('detector: {type: magic}\n', 'detector.type', 'expected one of'),
+    ('detector: {type: residual_cusum, drift: -0.01}\n', 'detector.drift', 'must be >= 0'),
+    ('detector: {type: residual_cusum, drift: .inf}\n', 'detector.drift', 'must be finite'),
+    ('detector: {type: tracking_cusum, drift: small}\n', 'detector.drift', 'expected a number'),
+    ('detector: {type: tracking_cusum, threshold: 0}\n', 'detector.threshold', 'must be > 0'),
+    ('detector: {type: cusum}\n', 'detector.type', 'tracking_cusum, residual_cusum'),
+    ('detector: {type: tracking_cusum}\ndiagnosis: {enabled: true, use_bank: false}\n',
+     'detector.type', "'residual_mse' or 'residual_cusum'"),
     ('regulator: {law: pid}\n', 'regulator.law', 'expected one of'),
     ('period: 0\n', 'period', 'must be > 0'),
     ('name: [1]\n', 'name', 'expected a string'),

@@ -7,8 +7,9 @@ import pathlib
 
 import numpy as np
 from fda_bringup.scenario import load_scenario
-from fda_diagnosis.detectors import (TrackingMseDetector, detector_evaluations, first_alarm_steps,
-                                     held_alarms, make_detector, sequential_sum)
+from fda_diagnosis.detectors import (TrackingMseDetector, cusum_evaluations, detector_evaluations,
+                                     first_alarm_steps, held_alarms, make_detector,
+                                     sequential_sum)
 from fda_diagnosis.diagnosis import (Diagnoser, DiagnosisCore, decide_series, evaluation_steps,
                                      held_statuses, signature_errors, window_scores)
 from fda_diagnosis.stage import (DetectionStage, Setting, record_series, replay_series,
@@ -109,6 +110,74 @@ def test_the_vectorized_detector_is_the_scalar_one(case):
                 d.first_alarm_step for d in scalar]
 
 
+# -- the CUSUM --------------------------------------------------------------------------------
+
+@st.composite
+def cusum_cases(draw):
+    case = draw(detector_cases())
+    case['kind'] = draw(st.sampled_from(['tracking_cusum', 'residual_cusum']))
+    case['drifts'] = draw(st.lists(st.sampled_from([0.0, 0.1, 0.5, 1.0]) | st.floats(0.0, 3.0),
+                                   min_size=1, max_size=3, unique=True))
+    return case
+
+
+def _scalar_cusum(case, window, every, threshold, drift):
+    det = make_detector(kind=case['kind'], window=window, threshold=threshold,
+                        evaluate_every=every, forced_alarm_step=case['forced'],
+                        output_range=case['output_range'], start_step=case['start_step'],
+                        drift=drift)
+    return [det.update(k, np.array(y), np.array(r), input_held=h)
+            for k, (y, r, h) in enumerate(zip(case['y'], case['reference'], case['held']))]
+
+
+def _signal(detections, width):
+    """The recorded comparisons s(k), a NaN row where the sample was left out."""
+    return np.array([d.signal if d.signal else [math.nan] * width for d in detections],
+                    dtype=float).reshape(len(detections), width)
+
+
+@PROPERTY
+@given(cusum_cases())
+def test_the_vectorized_cusum_is_the_scalar_one(case):
+    n, width = len(case['y']), len(case['y'][0])
+    at = np.arange(n)
+    for window, every in case['schedules']:
+        signal = _signal(_scalar_cusum(case, window, every, 1.0, 0.0), width)
+        steps, metric = cusum_evaluations(signal, case['drifts'], window=window, every=every)
+        for j, drift in enumerate(case['drifts']):
+            alarm, held = held_alarms(steps, metric[j], case['thresholds'], at,
+                                      forced_alarm_step=case['forced'])
+            first = first_alarm_steps(steps, metric[j], case['thresholds'],
+                                      forced_alarm_step=case['forced'], n=n)
+            for i, threshold in enumerate(case['thresholds']):
+                scalar = _scalar_cusum(case, window, every, threshold, drift)
+                # the comparisons do not depend on the setting
+                np.testing.assert_array_equal(_signal(scalar, width), signal)
+                assert alarm[i].tolist() == [d.alarm for d in scalar]
+                np.testing.assert_allclose(held, [d.metric for d in scalar], rtol=RTOL,
+                                           atol=0.0, equal_nan=True)
+                assert [int(first[i]) if first[i] <= k else -1 for k in range(n)] == [
+                    d.first_alarm_step for d in scalar]
+
+
+def test_the_cusum_and_the_mse_leave_out_the_same_samples():
+    # one recorded series replays both: the CUSUM's error is the (3.57)/(6.1) term
+    rng = np.random.default_rng(3)
+    y = rng.standard_normal((200, 1)) * 2.0
+    y[rng.integers(0, 200, 20)] = math.nan
+    held = rng.random(200) < 0.1
+    for kind in ('tracking', 'residual'):
+        mse = make_detector(kind=f'{kind}_mse', window=3, threshold=1.0, evaluate_every=1,
+                            output_range=(-3.0, 3.0), start_step=5)
+        cusum = make_detector(kind=f'{kind}_cusum', window=3, threshold=1.0, evaluate_every=1,
+                              output_range=(-3.0, 3.0), start_step=5, drift=0.2)
+        for k in range(200):
+            a = mse.update(k, y[k], [0.1], input_held=held[k])
+            b = cusum.update(k, y[k], [0.1], input_held=held[k])
+            assert a.signal == b.signal and a.measurement == b.measurement
+            np.testing.assert_array_equal(a.error, b.error)
+
+
 # -- the diagnoser ----------------------------------------------------------------------------
 
 VALUES = st.sampled_from([0.0, 0.1, 0.2, -0.1, 0.5]) | st.floats(-1.0, 1.0)
@@ -175,12 +244,15 @@ SETTINGS = st.builds(Setting, det_threshold=st.sampled_from([1e-3, 0.01, 0.05, 0
                      det_window=st.integers(1, 8), det_every=st.integers(1, 8),
                      diag_window=st.integers(1, 12),
                      diag_threshold=st.sampled_from([math.nan, 0.01, 0.1, 1.0]),
-                     confirm=st.integers(1, 3))
+                     confirm=st.integers(1, 3),
+                     det_type=st.sampled_from(['residual_mse', 'residual_cusum']),
+                     det_drift=st.sampled_from([0.0, 0.01, 0.1]))
 
 
 def _scalar_run(base: dict, s: Setting, y, u):
     """Status, matched model, alarm and metric of every step from the nodes' own cores."""
-    overrides = dict(base, **{'detector.threshold': s.det_threshold,
+    overrides = dict(base, **{'detector.type': s.det_type, 'detector.drift': s.det_drift,
+                              'detector.threshold': s.det_threshold,
                               'detector.window': s.det_window,
                               'detector.evaluate_every': s.det_every,
                               'diagnosis.window': s.diag_window,
@@ -217,8 +289,13 @@ def test_the_vectorized_stage_is_the_scalar_one_on_a_scenario(series, start, for
             assert status[row].tolist() == want_status, s
             assert [names[j + 1] for j in matched[row]] == want_matched, s
             assert result.alarm[row].tolist() == [want_alarm[k] for k in result.steps], s
-            steps, metric = detector_evaluations(recorded.terms, window=s.det_window,
-                                                 every=s.det_every)
+            if s.det_type == 'residual_cusum':
+                steps, metric = cusum_evaluations(recorded.signal, [s.det_drift],
+                                                  window=s.det_window, every=s.det_every)
+                metric = metric[0]
+            else:
+                steps, metric = detector_evaluations(recorded.terms, window=s.det_window,
+                                                     every=s.det_every)
             alarm, held = held_alarms(steps, metric, [s.det_threshold], np.arange(len(y)),
                                       forced_alarm_step=recorded.forced_alarm_step)
             assert alarm[0].tolist() == want_alarm, s

@@ -13,29 +13,42 @@ from fda_core.config import MAX_STEPS, Fields, RunSpec
 from fda_core.nominal import NominalSpec
 from fda_plant.spec import PlantSpec, ReferenceSpec, ScenarioBase
 
-DETECTORS = ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs')
+# the text's windowed detectors (3.57), (6.1) and chapter V's absolute-value kinds; Page's
+# two-sided CUSUM of the same signals, the classical baseline
+WINDOWED_DETECTORS = ('tracking_mse', 'residual_mse', 'tracking_abs', 'residual_abs')
+CUSUM_DETECTORS = ('tracking_cusum', 'residual_cusum')
+DETECTORS = WINDOWED_DETECTORS + CUSUM_DETECTORS
+# the detectors the diagnosis of chapter VI runs on: those of the residual y - ny
+DIAGNOSIS_DETECTORS = ('residual_mse', 'residual_cusum')
 DETECTOR_DEFAULTS: dict[str, Any] = {'type': 'tracking_mse', 'window': 5, 'threshold': 1e-5,
                                      'evaluate_every': 1, 'forced_alarm_step': None,
-                                     'start_step': 0}
+                                     'start_step': 0, 'drift': 0.0}
 DIAGNOSIS_DEFAULTS: dict[str, Any] = {**BANK_DEFAULTS, 'window': 10, 'confirm_windows': 2}
 
 
 @dataclass(frozen=True)
 class DetectorSpec:
-    """The fault detector: a windowed statistic of y against y_d (tracking) or against the
-    nominal model's ny (residual), compared with a threshold."""
+    """The fault detector: a statistic of y against y_d (tracking) or against the nominal
+    model's ny (residual), compared with a threshold: windowed (the text's), or Page's CUSUM."""
 
     type: str             # one of DETECTORS
-    window: int           # omega_f: samples of the statistic
-    threshold: float      # (plant units^2 for the mse detectors, plant units for abs)
+    window: int           # omega_f: samples of the statistic (CUSUM: of the first decision)
+    threshold: float      # lambda (plant units^2 for the mse detectors, plant units for abs),
+    #                       or the CUSUM's h (plant units)
     every: int            # evaluate every this many steps
     forced_alarm_step: int  # injected false alarm (section 4.1.4); -1: none
     start_step: int       # the first step evaluated (start-up left out)
+    drift: float = 0.0    # the CUSUM's nu (plant units); unused by the windowed detectors
 
     @property
     def residual(self) -> bool:
         """(6.1): compares y(k) with the nominal model's ny(k) instead of y_d(k)."""
         return self.type.startswith('residual')
+
+    @property
+    def cusum(self) -> bool:
+        """Page's two-sided CUSUM instead of a windowed statistic."""
+        return self.type in CUSUM_DETECTORS
 
     @classmethod
     def from_mapping(cls, raw: dict, f: Fields, *, n_outputs: int) -> 'DetectorSpec':
@@ -51,7 +64,8 @@ class DetectorSpec:
             forced_alarm_step=-1 if det['forced_alarm_step'] is None else f.integer(
                 det['forced_alarm_step'], 'detector.forced_alarm_step', low=0),
             start_step=f.integer(det['start_step'], 'detector.start_step', low=0,
-                                 high=MAX_STEPS))
+                                 high=MAX_STEPS),
+            drift=f.number(det['drift'], 'detector.drift', nonnegative=True))
         if detector_type.endswith('_abs') and n_outputs != 1:
             raise f.error('detector.type', 'the absolute-value detectors (chapter V) are SISO')
         return spec
@@ -88,9 +102,9 @@ class DiagnosisSpec:
         confirm = f.integer(diag['confirm_windows'], 'diagnosis.confirm_windows', low=1,
                             high=1000)
         bank = BankSpec.from_mapping(diag, f, n_outputs=n_outputs, n_inputs=n_inputs)
-        if bank.enabled and detector.type != 'residual_mse':
-            raise f.error('detector.type', "the diagnosis compares y - ny: it needs the "
-                          "'residual_mse' detector (6.1)")
+        if bank.enabled and detector.type not in DIAGNOSIS_DETECTORS:
+            raise f.error('detector.type', "the diagnosis compares y - ny: it needs a "
+                          "detector of the residual (6.1), 'residual_mse' or 'residual_cusum'")
         return cls(window=window, confirm_windows=confirm, bank=bank)
 
 

@@ -11,8 +11,8 @@ from fda_core.codes import MEASUREMENT_OK
 from fda_plant.build import make_reference
 from fda_plant.sensors import measurement_status
 
-from .detectors import (Detection, detector_evaluations, held_alarms, nominal_predictor,
-                        scenario_detector)
+from .detectors import (Detection, cusum_evaluations, detector_evaluations, held_alarms,
+                        nominal_predictor, scenario_detector)
 from .diagnosis import (DiagnosisCore, decide_series, evaluation_steps, held_statuses,
                         signature_errors)
 from .spec import DetectionSetup
@@ -41,10 +41,11 @@ class StageOutput:
 class DetectionStage:
     """Nominal prediction, measurement check and detector of one run, step by step.
 
-    The detector (:func:`fda_diagnosis.detectors.scenario_detector`: (3.57) or (6.1), its
-    forced alarm and start step) sees the controlled outputs only. A residual detector (6.1)
-    compares y(k) with the nominal model's ny(k) (:class:`fda_core.nominal.NominalPredictor`,
-    told whether y(k) is a usable measurement), a tracking one (3.57) with y_d(k).
+    The detector (:func:`fda_diagnosis.detectors.scenario_detector`: (3.57) or (6.1), or the
+    CUSUM of the same signal; its forced alarm and start step) sees the controlled outputs
+    only. A residual detector (6.1) compares y(k) with the nominal model's ny(k)
+    (:class:`fda_core.nominal.NominalPredictor`, told whether y(k) is a usable measurement), a
+    tracking one (3.57) with y_d(k).
 
     Parameters
     ----------
@@ -89,12 +90,14 @@ class DetectionStage:
 class Setting:
     """One detector + diagnosis setting replayed over a recorded series."""
 
-    det_threshold: float
+    det_threshold: float    # lambda of (6.1), or the CUSUM's h
     det_window: int
     det_every: int
     diag_window: int
     diag_threshold: float   # NaN: every bank model keeps its own threshold
     confirm: int
+    det_type: str = 'residual_mse'   # fda_diagnosis.spec.DIAGNOSIS_DETECTORS
+    det_drift: float = 0.0           # the CUSUM's nu (residual_cusum only)
 
 
 @dataclass
@@ -108,6 +111,8 @@ class Series:
     use_bank: bool
     forced_alarm_step: int       # -1: none
     names: list                  # the bank models, bank order
+    signal: np.ndarray | None = None  # (n,) the residual s(k) = y(k) - ny(k) the CUSUM takes,
+    #                                   NaN: left out; None: not recorded (no CUSUM replay)
 
     @property
     def steps(self) -> int:
@@ -130,6 +135,7 @@ def record_series(setup: DetectionSetup, y, u_previous) -> Series:
     stage, core = DetectionStage(setup), DiagnosisCore(setup)
     n = y.shape[0]
     terms = np.full(n, math.nan)
+    signal = np.full(n, math.nan)
     rows = np.full((n, len(core.names)), math.inf)
     pushed = np.zeros(n, dtype=bool)
     for k in range(n):
@@ -138,6 +144,8 @@ def record_series(setup: DetectionSetup, y, u_previous) -> Series:
             raise ValueError(f'step {k}: a sample the detection stage drops (not of the '
                              "plant's shape, u(k-1) not finite, or past the run)")
         terms[k] = out.detection.error
+        if out.detection.signal:
+            signal[k], = out.detection.signal   # the diagnosis is SISO (DiagnosisCore)
         observed = core.observe(k, y=y[k], u_previous=u_previous[k],
                                 nominal_prediction=out.y_desired,
                                 usable=out.measurement == MEASUREMENT_OK)
@@ -149,7 +157,7 @@ def record_series(setup: DetectionSetup, y, u_previous) -> Series:
                   bank_thresholds=np.array([e.threshold for e in bank.entries], dtype=float),
                   use_bank=bool(bank.use_bank and core.names),
                   forced_alarm_step=int(setup.detector.forced_alarm_step),
-                  names=list(core.names))
+                  names=list(core.names), signal=signal)
 
 
 @dataclass
@@ -169,27 +177,31 @@ def replay_series(series: Series, settings) -> list:
     :class:`DetectionStage` and :class:`fda_diagnosis.diagnosis.DiagnosisCore` with that
     setting decides from the same samples, bit for bit (same sums in the same order).
 
-    The detector's metric is computed once per schedule (window, evaluation period), the
-    signature scores once per diagnosis window and thresholds; the status logic of Fig. 6.2
-    then steps through the evaluations with numpy state arrays over all settings of a schedule.
+    The detector's metric is computed once per schedule (detector type, window, evaluation
+    period; the CUSUM's for all drifts of a schedule at once), the signature scores once per
+    diagnosis window and thresholds; the status logic of Fig. 6.2 then steps through the
+    evaluations with numpy state arrays over all settings of a schedule.
 
     Returns
     -------
     list of :class:`Replay`, one per detector schedule.
+
+    Raises
+    ------
+    ValueError
+        A CUSUM setting over a series without its ``signal``.
     """
     settings = list(settings)
     n, m = series.steps, series.rows.shape[1]
     groups: dict = {}
     for i, s in enumerate(settings):
-        groups.setdefault((s.det_window, s.det_every), []).append(i)
+        groups.setdefault((s.det_type, s.det_window, s.det_every), []).append(i)
     out = []
-    for (window, every), members in groups.items():
+    for (kind, window, every), members in groups.items():
         chosen = [settings[i] for i in members]
-        det_steps, metric = detector_evaluations(series.terms, window=window, every=every)
         steps = evaluation_steps(n, window, every, series.forced_alarm_step)
         steps = steps[series.pushed[steps]]
-        alarm, _ = held_alarms(det_steps, metric, [s.det_threshold for s in chosen], steps,
-                               forced_alarm_step=series.forced_alarm_step)
+        alarm = _schedule_alarms(series, kind, window, every, chosen, steps)
         thresholds = [series.bank_thresholds if math.isnan(s.diag_threshold)
                       else np.full(m, s.diag_threshold) for s in chosen]
         status, matched = decide_series(
@@ -199,6 +211,30 @@ def replay_series(series: Series, settings) -> list:
         out.append(Replay(points=np.array(members), steps=steps, alarm=alarm, status=status,
                           matched=matched))
     return out
+
+
+def _schedule_alarms(series: Series, kind: str, window: int, every: int, chosen: list,
+                     steps: np.ndarray) -> np.ndarray:
+    """The detector's alarm (len(chosen), len(steps)) at ``steps`` for settings sharing the
+    schedule (``kind``, ``window``, ``every``)."""
+    forced = series.forced_alarm_step
+    thresholds = [s.det_threshold for s in chosen]
+    if kind == 'residual_mse':
+        det_steps, metric = detector_evaluations(series.terms, window=window, every=every)
+        return held_alarms(det_steps, metric, thresholds, steps, forced_alarm_step=forced)[0]
+    if kind != 'residual_cusum':
+        raise ValueError(f'no replay of the {kind!r} detector (the diagnosis runs on '
+                         "'residual_mse' or 'residual_cusum')")
+    if series.signal is None:
+        raise ValueError('a CUSUM replay needs the recorded residual (Series.signal)')
+    drifts = sorted({s.det_drift for s in chosen})
+    det_steps, metric = cusum_evaluations(series.signal, drifts, window=window, every=every)
+    alarm = np.zeros((len(chosen), steps.size), dtype=bool)
+    for j, drift in enumerate(drifts):
+        rows = [i for i, s in enumerate(chosen) if s.det_drift == drift]
+        alarm[rows] = held_alarms(det_steps, metric[j], [thresholds[i] for i in rows], steps,
+                                  forced_alarm_step=forced)[0]
+    return alarm
 
 
 def step_statuses(result: Replay, n: int) -> tuple[np.ndarray, np.ndarray]:
