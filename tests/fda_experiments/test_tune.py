@@ -54,6 +54,33 @@ def test_grid_specs():
                             own).det_every == 1
     assert tune.params_of({'detector.window': 3}) == {
         'detector.window': 3, 'detector.evaluate_every': 3}
+    # the CUSUM's drift may be 0
+    assert tune.parse_grid('detector.drift=0,0.01')[1] == [0.0, 0.01]
+
+
+def test_a_grid_per_detector():
+    keys, points = tune.expand_plan([('grid', 'detector.threshold=1e-5,1e-4'),
+                                     ('detector', 'residual_cusum'),
+                                     ('grid', 'detector.drift=0,0.01'),
+                                     ('grid', 'detector.threshold=0.1,1')])
+    assert keys == ['detector.type', 'detector.threshold', 'detector.drift']
+    assert points[:2] == [{'detector.threshold': 1e-5}, {'detector.threshold': 1e-4}]
+    assert points[2:] == [{'detector.type': 'residual_cusum', 'detector.drift': d,
+                           'detector.threshold': t} for d in (0.0, 0.01) for t in (0.1, 1.0)]
+    own = tune.Setting(7e-5, 5, 5, 10, float('nan'), 2)
+    cusum = tune.setting_for(points[-1], own)
+    assert (cusum.det_type, cusum.det_drift, cusum.det_threshold) == ('residual_cusum', 0.01, 1.0)
+    assert tune.setting_for(points[0], own).det_type == 'residual_mse'
+    # only --detector grids: the runs' own detector is not scored
+    assert tune.expand_plan([('detector', 'residual_cusum')])[1] == [
+        {'detector.type': 'residual_cusum'}]
+    with pytest.raises(tune.TuneError, match='^--detector'):
+        tune.expand_plan([('detector', 'tracking_cusum')])
+    with pytest.raises(tune.TuneError, match="the CUSUM's"):
+        tune.expand_plan([('detector', 'residual_mse'), ('grid', 'detector.drift=0.1')])
+    with pytest.raises(tune.TuneError, match='given twice'):
+        tune.expand_plan([('detector', 'residual_cusum'), ('grid', 'detector.drift=0.1'),
+                          ('grid', 'detector.drift=0.2')])
 
 
 @pytest.mark.parametrize('spec', [
@@ -62,7 +89,7 @@ def test_grid_specs():
     'detector.threshold=1:2:cubic:3', 'detector.threshold=1:2:lin:x',
     'detector.threshold=1:2:lin:0', 'detector.window=2.5', 'detector.threshold=-1',
     'detector.threshold=a,b', 'diagnosis.window=0', 'diagnosis.confirm_windows=1,,2',
-    'detector.threshold=nan'])
+    'detector.threshold=nan', 'detector.drift=-0.1', 'detector.drift=0:1:log:3'])
 def test_a_malformed_grid_is_one_error_line_naming_the_option(spec, capsys):
     with pytest.raises(tune.TuneError, match='^--grid '):
         tune.parse_grid(spec)
@@ -85,7 +112,8 @@ def _sequential(scenario, y, u_previous):
     detector = make_detector(kind=scenario.detector.type, window=scenario.detector.window,
                              threshold=scenario.detector.threshold,
                              evaluate_every=scenario.detector.every,
-                             forced_alarm_step=scenario.detector.forced_alarm_step)
+                             forced_alarm_step=scenario.detector.forced_alarm_step,
+                             drift=scenario.detector.drift)
     core = DiagnosisCore(scenario.detection_setup)
     status, matched = [], []
     for k in range(y.shape[0]):
@@ -121,7 +149,13 @@ def test_vectorized_replay_equals_the_sequential_diagnoser_on_recorded_runs(runs
               {'detector.window': 3, 'diagnosis.window': 5, 'diagnosis.confirm_windows': 1},
               {'detector.window': 10, 'detector.evaluate_every': 1, 'diagnosis.window': 20,
                'diagnosis.confirm_windows': 3, 'diagnosis.threshold': 1e-4},
-              {'detector.threshold': 2e-4, 'detector.evaluate_every': 2}]
+              {'detector.threshold': 2e-4, 'detector.evaluate_every': 2},
+              # Page's CUSUM of the same residual, decided on the same schedule
+              {'detector.type': 'residual_cusum', 'detector.drift': 0.005,
+               'detector.threshold': 0.25},
+              {'detector.type': 'residual_cusum', 'detector.drift': 0.0,
+               'detector.threshold': 0.05, 'detector.window': 1, 'detector.evaluate_every': 1,
+               'diagnosis.confirm_windows': 1}]
     checked = set()
     for point in points:
         setting = tune.setting_for(point, rec.defaults)
@@ -311,6 +345,45 @@ def test_tuning_both_runs_and_reproducing_the_choice(runs, tmp_path, capsys):
             assert summary['status_timeline'][-1][1] == 'NOMINAL'
         else:
             assert summary['first_recognition_step']['f1'] is not None
+
+
+def test_a_cusum_grid_beside_the_runs_own_detector(runs, tmp_path, capsys):
+    out = tmp_path / 'tune'
+    code = tune.main([str(runs[S1]), str(runs[S3]), '--grid', 'detector.threshold=3e-5,7e-5,2e-4',
+                      '--detector', 'residual_cusum', '--grid', 'detector.drift=0,0.005,0.01',
+                      '--grid', 'detector.threshold=0.01,0.25,1.0', '--out', str(out),
+                      '--jobs', '1', '--quiet'])
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert text.count('reproduces the recorded status at all') == 2
+    assert 'best residual_mse' in text and 'best residual_cusum' in text
+    with open(out / 'scores.csv') as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 3 + 9 and (out / 'tradeoff.png').stat().st_size > 0
+    by_type = {kind: [r for r in rows if r['detector.type'] == kind]
+               for kind in ('residual_mse', 'residual_cusum')}
+    assert len(by_type['residual_mse']) == 3 and len(by_type['residual_cusum']) == 9
+    fronts = {kind: [r for r in group if r['type_pareto'] == '1']
+              for kind, group in by_type.items()}
+    assert fronts['residual_mse'] and fronts['residual_cusum']
+    assert all(r['feasible'] == '1' for front in fronts.values() for r in front)
+    # the noise bursts of 6.3 raise the windowed MSE on every feasible setting; a CUSUM with a
+    # high h sums them up with their signs and lets them pass, at the price of a late alarm on
+    # the incipient failure of 6.2.1.1
+    mse_fewest = min(int(r['false_alarms']) for r in fronts['residual_mse'])
+    cusum_fewest = min(fronts['residual_cusum'], key=lambda r: int(r['false_alarms']))
+    assert int(cusum_fewest['false_alarms']) < mse_fewest
+    assert float(cusum_fewest['delay_mean']) > min(float(r['delay_mean'])
+                                                   for r in fronts['residual_mse'])
+    # a chosen CUSUM setting is a params file run.sh takes
+    params = tune.params_of({k: (v if k == 'detector.type' else float(v))
+                             for k, v in cusum_fewest.items()
+                             if k in ('detector.type', 'detector.drift', 'detector.threshold')})
+    tune.write_params(out / 'cusum.yaml', params, bags=['a'], why='test')
+    assert load_params_file(out / 'cusum.yaml')['detector.type'] == 'residual_cusum'
+    resolved = load_scenario(runs[S3] / 'scenario.yaml',
+                             overrides=load_params_file(out / 'cusum.yaml'))
+    assert resolved.detector.cusum and resolved.diagnosis.enabled
 
 
 def test_params_file_flags_win_and_bad_files_are_refused(tmp_path, capsys):

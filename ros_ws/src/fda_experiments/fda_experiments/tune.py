@@ -1,15 +1,18 @@
 """Offline tuning of fault detection and diagnosis (chapter VI) on recorded runs.
 
     scripts/tune.sh BAG... --grid 'detector.threshold=1e-6:1e-3:log:13' \\
-        --grid 'diagnosis.window=5,10,20' [--out DIR] [--jobs N] [--quiet]
+        --grid 'diagnosis.window=5,10,20' [--detector residual_cusum \\
+        --grid 'detector.drift=0.002:0.02:log:4' --grid 'detector.threshold=0.01:1:log:9']
+        [--out DIR] [--jobs N] [--quiet]
 
 Each BAG is a run folder of scripts/run.sh, its bag/ folder or the .mcap file; the run folder's
 scenario.yaml gives the nominal model and the post-failure bank. Once per bag, from the recorded
 y(k) and the applied u(k-1) of plant/output: ny(k) recomputed with the nominal model, the
 residual r(k) = y(k) - ny(k) and the bank's signatures pf_i(k), by the nodes' own cores
-(DetectionStage, DiagnosisCore). Then, for every grid point, the windowed MSE detector (6.1) and
-the status logic of Fig. 6.2 replayed over the recorded data by their vectorized forms
-(fda_diagnosis.stage.replay_series), over evaluation steps and grid points, on all cores. This
+(DetectionStage, DiagnosisCore). Then, for every grid point, the detector (the windowed MSE
+(6.1), or Page's two-sided CUSUM of the same residual) and the status logic of Fig. 6.2 replayed
+over the recorded data by their vectorized forms (fda_diagnosis.stage.replay_series), over
+evaluation steps and grid points, on all cores. This
 is open-loop scoring: the recorded y and u stay what the recorded setting made them, while in a
 run the regulator follows the status. Re-run the chosen setting (params.yaml) with
 scripts/run.sh --params to confirm it.
@@ -30,10 +33,15 @@ the runs' own setting. The windowed sums are taken in the nodes' own order (not 
 of cumulative sums, whose rounding could flip a decision on its threshold), so the replay of a
 run's own setting gives its recorded status exactly; each bag's report line says whether it did.
 
-Writes DIR/scores.csv, DIR/tradeoff.png (mean detection delay against false alarms, Pareto front
-and chosen point marked) and DIR/params.yaml, the chosen setting as dotted scenario fields for
-scripts/run.sh --params. Exit codes: 0, 1 when no setting is feasible (outputs still written),
-2 for bad arguments or an unreadable bag.
+Grids: the --grid options before any --detector span the runs' own detector (a cartesian
+product); each --detector TYPE (residual_mse or residual_cusum) starts a grid of its own for
+that detector, spanned by the --grid options after it, so that the CUSUM's h (plant units) and
+the MSE's lambda (plant units^2) each get their own range. The grid points are the union.
+
+Writes DIR/scores.csv, DIR/tradeoff.png (mean detection delay against false alarms, each
+detector's Pareto front and the chosen point marked) and DIR/params.yaml, the chosen setting as
+dotted scenario fields for scripts/run.sh --params. Exit codes: 0, 1 when no setting is
+feasible (outputs still written), 2 for bad arguments or an unreadable bag.
 """
 from __future__ import annotations
 
@@ -54,6 +62,7 @@ import yaml
 from fda_bringup.scenario import load_scenario
 from fda_core.codes import STATUS_ANTICIPATED, STATUS_NOMINAL
 from fda_core.errors import FdaError, command_exit
+from fda_diagnosis.spec import CUSUM_DETECTORS, DIAGNOSIS_DETECTORS
 from fda_diagnosis.stage import Series, Setting, record_series, replay_series, step_statuses
 from fda_ros.topics import (DIAGNOSIS_STATUS, GROUND_TRUTH, PLANT_OUTPUT)
 from fda_bringup.bag import BagReadError, message_class, read_raw
@@ -67,11 +76,17 @@ KEYS = {
     'diagnosis.window': (int, 'diag_window'),
     'diagnosis.threshold': (float, 'diag_threshold'),
     'diagnosis.confirm_windows': (int, 'confirm'),
+    'detector.drift': (float, 'det_drift'),
 }
+# Keys a value of 0 is valid for (the others must be > 0, or >= 1).
+NONNEGATIVE = ('detector.drift',)
+# The point's detector, set by --detector (not a --grid key).
+TYPE_KEY = 'detector.type'
 # Columns of scores.csv after the grid keys.
+# ``pareto``: on the front of all settings; ``type_pareto``: on the front of its detector's.
 SCORE_COLUMNS = ('feasible', 'missed', 'false_alarms', 'left_engaged', 'misdiagnoses',
                  'delay_mean', 'delay_max', 'recognition_mean', 'unrecognized',
-                 'flapping_per_100', 'pareto', 'chosen')
+                 'flapping_per_100', 'pareto', 'type_pareto', 'chosen')
 # The choice among the feasible points (no missed detection, no false alarm left engaged):
 # lexicographic, most important first. Unrecognized failures come before flapping, or a
 # setting that never diagnoses anything (all unanticipated: no misdiagnosis, fewer switches)
@@ -146,10 +161,11 @@ def parse_grid(raw: str) -> tuple[str, list]:
         values = [int(round(v)) if kind is int else float(f'{v:.6g}') for v in values]
     else:
         values = [_number(p, kind, raw) for p in spec.split(',')]
+    low = '>= 0' if key in NONNEGATIVE else '>= 1' if kind is int else '> 0'
     for v in values:
-        if (kind is int and v < 1) or (kind is float and not v > 0):
-            raise TuneError(f'--grid {raw!r}: {key} must be '
-                            f'{">= 1" if kind is int else "> 0"}, got {v}')
+        if (key in NONNEGATIVE and not v >= 0) or (key not in NONNEGATIVE and (
+                (kind is int and v < 1) or (kind is float and not v > 0))):
+            raise TuneError(f'--grid {raw!r}: {key} must be {low}, got {v}')
     return key, list(dict.fromkeys(values))
 
 
@@ -165,12 +181,43 @@ def expand_grid(specs) -> tuple[list, list]:
     return keys, [dict(zip(keys, combo)) for combo in itertools.product(*lists)]
 
 
+def expand_plan(plan) -> tuple[list, list]:
+    """The grid points of the command line's ``--grid`` and ``--detector`` options, in order
+    (``plan``: [('grid', spec) | ('detector', type), ...]): the grids before any ``--detector``
+    span the runs' own detector; each ``--detector TYPE`` starts a grid of that detector (its
+    points carry ``detector.type``), spanned by the ``--grid`` options after it. Returns
+    (keys, points), the points the union of the groups' cartesian products."""
+    groups = [[None, []]]
+    for what, value in plan:
+        if what == 'detector':
+            if value not in DIAGNOSIS_DETECTORS:
+                raise TuneError(f'--detector {value!r}: one of {", ".join(DIAGNOSIS_DETECTORS)} '
+                                '(tuning replays a detector of the residual (6.1))')
+            groups.append([value, []])
+        else:
+            groups[-1][1].append(value)
+    keys, points = [], []
+    typed = len(groups) > 1
+    if typed:
+        keys.append(TYPE_KEY)
+    for kind, specs in groups:
+        if kind is None and typed and not specs:
+            continue            # only --detector grids: the runs' own detector is not scored
+        group_keys, group_points = expand_grid(specs)
+        if kind is not None and kind not in CUSUM_DETECTORS and 'detector.drift' in group_keys:
+            raise TuneError(f'--grid detector.drift after --detector {kind}: the drift is the '
+                            "CUSUM's (--detector residual_cusum)")
+        keys.extend(k for k in group_keys if k not in keys)
+        points.extend(p if kind is None else {TYPE_KEY: kind, **p} for p in group_points)
+    return keys, points
+
+
 def setting_for(point: dict, defaults: Setting) -> Setting:
     """A grid point on top of a bag's own setting. ``detector.evaluate_every`` not in the grid
     follows a gridded ``detector.window`` (chapter VI's (6.1): every omega_f steps)."""
     values = dataclasses.asdict(defaults)
     for key, value in point.items():
-        values[KEYS[key][1]] = value
+        values['det_type' if key == TYPE_KEY else KEYS[key][1]] = value
     if 'detector.window' in point and 'detector.evaluate_every' not in point:
         values['det_every'] = point['detector.window']
     return Setting(**values)
@@ -215,6 +262,8 @@ class Recording:
     own_thresholds: bool = False   # the bank file gives some models their own threshold
     diagnosis_threshold: float = 5e-6   # the scenario's diagnosis.threshold
     pushed: np.ndarray | None = None
+    det_signal: np.ndarray | None = None   # (n,) the residual y - ny the CUSUM takes, NaN:
+    #                                        left out (None: no CUSUM replay)
 
     @property
     def steps(self) -> int:
@@ -226,7 +275,8 @@ class Recording:
         pushed = np.ones(self.steps, dtype=bool) if self.pushed is None else self.pushed
         return Series(terms=self.det_sq, rows=self.diag_sq, pushed=pushed,
                       bank_thresholds=self.bank_thresholds, use_bank=self.use_bank,
-                      forced_alarm_step=self.forced_alarm_step, names=self.names)
+                      forced_alarm_step=self.forced_alarm_step, names=self.names,
+                      signal=self.det_signal)
 
 
 def scenario_setting(scenario) -> Setting:
@@ -235,7 +285,9 @@ def scenario_setting(scenario) -> Setting:
                    det_window=int(scenario.detector.window),
                    det_every=int(scenario.detector.every),
                    diag_window=int(scenario.diagnosis.window), diag_threshold=math.nan,
-                   confirm=int(scenario.diagnosis.confirm_windows))
+                   confirm=int(scenario.diagnosis.confirm_windows),
+                   det_type=str(scenario.detector.type),
+                   det_drift=float(scenario.detector.drift))
 
 
 def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
@@ -247,7 +299,7 @@ def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
     Parameters
     ----------
     scenario : :class:`fda_bringup.scenario.Scenario`
-        The run's scenario (``detector.type: residual_mse``).
+        The run's scenario (``detector.type: residual_mse`` or ``residual_cusum``).
     y : ndarray, shape (n, n_outputs)
         y(0) ... y(n - 1).
     u_previous : ndarray, shape (n, n_inputs)
@@ -259,9 +311,10 @@ def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
     truth_source : str
         Where the ground truth came from, for the report.
     """
-    if scenario.detector.type != 'residual_mse':
+    if scenario.detector.type not in DIAGNOSIS_DETECTORS:
         raise TuneError(f'{label}: the run\'s detector is {scenario.detector.type}; tuning '
-                        'replays the residual detector (6.1) of chapter VI (residual_mse)')
+                        'replays a detector of the residual (6.1) of chapter VI '
+                        f'({", ".join(DIAGNOSIS_DETECTORS)})')
     try:
         series = record_series(scenario.detection_setup, y, u_previous)
     except ValueError as err:
@@ -275,6 +328,7 @@ def prepare(scenario, y, u_previous, *, label: str, onsets=(), failure_names=(),
                      'left out')
     return Recording(
         label=label, det_sq=series.terms, diag_sq=series.rows, pushed=series.pushed,
+        det_signal=series.signal,
         names=names, bank_thresholds=thresholds, use_bank=series.use_bank,
         forced_alarm_step=series.forced_alarm_step, defaults=scenario_setting(scenario),
         onsets=np.array([int(onsets[i]) for i in keep], dtype=np.int64),
@@ -511,14 +565,24 @@ def choice_key(row: dict) -> tuple:
 def distance_to_own(point: dict, recordings: list) -> float:
     """How far a grid point moves the runs' own settings: the sum over bags and keys of
     |log(value / own value)|. Among settings the scores cannot tell apart, the nearest is
-    chosen: the recorded data give no reason to move further."""
+    chosen: the recorded data give no reason to move further. Another detector than a run's
+    own counts :data:`OTHER_DETECTOR`, farther than any move of its settings; a move from or to
+    a value of 0 (the drift) counts 1."""
     total = 0.0
     for rec in recordings:
         own = dataclasses.asdict(rec.defaults)
         own['diag_threshold'] = rec.diagnosis_threshold
         for key, value in point.items():
-            total += abs(math.log(float(value) / float(own[KEYS[key][1]])))
+            if key == TYPE_KEY:
+                total += 0.0 if value == rec.defaults.det_type else OTHER_DETECTOR
+                continue
+            mine = float(own[KEYS[key][1]])
+            total += (abs(math.log(float(value) / mine)) if value > 0 and mine > 0
+                      else float(value != mine))
     return total
+
+
+OTHER_DETECTOR = 100.0
 
 
 def pareto(rows: list) -> list:
@@ -583,7 +647,8 @@ def run_grid(recordings: list, points: list, *, jobs: int, progress=None) -> lis
         settings = [setting_for(p, rec.defaults) for p in points]
         # chunks of points sharing detector schedules, a few per worker
         order = sorted(range(len(points)),
-                       key=lambda i: (settings[i].det_window, settings[i].det_every))
+                       key=lambda i: (settings[i].det_type, settings[i].det_window,
+                                      settings[i].det_every, settings[i].det_drift))
         size = max(1, math.ceil(len(points) * len(recordings) / max(1, jobs * 3)))
         for start in range(0, len(order), size):
             tasks.append((b, settings, order[start:start + size]))
@@ -640,7 +705,7 @@ def write_csv(path: pathlib.Path, keys: list, points: list, rows: list) -> None:
         writer = csv.writer(fh)
         writer.writerow(['point', *keys, *SCORE_COLUMNS])
         for i, (p, r) in enumerate(zip(points, rows)):
-            writer.writerow([i, *(p[k] for k in keys),
+            writer.writerow([i, *(p.get(k, '') for k in keys),
                              *('' if r[c] is None else (int(r[c]) if isinstance(r[c], bool)
                                                         else r[c]) for c in SCORE_COLUMNS)])
 
@@ -653,7 +718,8 @@ def table(keys: list, points: list, rows: list, order: list, top: int) -> str:
     cols = ['feasible', 'missed', 'false_alarms', 'left_engaged', 'misdiagnoses', 'delay_mean',
             'delay_max', 'recognition_mean', 'unrecognized', 'flapping_per_100']
     head = ['#'] + keys + [short.get(c, c) for c in cols]
-    lines = [[str(i)] + [_fmt(points[i][k]) for k in keys] + [_fmt(rows[i][c]) for c in cols]
+    lines = [[str(i)] + [_fmt(points[i].get(k)) for k in keys] +
+             [_fmt(rows[i][c]) for c in cols]
              for i in order[:top]]
     widths = [max(len(h), *(len(line[j]) for line in lines)) if lines else len(h)
               for j, h in enumerate(head)]
@@ -661,37 +727,74 @@ def table(keys: list, points: list, rows: list, order: list, top: int) -> str:
     return '\n'.join([fmt.format(*head)] + [fmt.format(*line) for line in lines])
 
 
-def plot_tradeoff(path: pathlib.Path, rows: list, front: list, chosen: int) -> None:
-    """Mean detection delay against false alarms; Pareto front and chosen point marked."""
+def type_fronts(rows: list, types: list) -> dict:
+    """{detector: the indices of its settings on its own Pareto front}, detectors in order of
+    first appearance (``types``: each row's detector)."""
+    fronts = {}
+    for kind in dict.fromkeys(types):
+        members = [i for i, t in enumerate(types) if t == kind]
+        fronts[kind] = [members[j] for j in pareto([rows[i] for i in members])]
+    return fronts
+
+
+# (feasible points, front) colours and marker of each detector drawn, in order of appearance
+STYLES = [('tab:blue', 'tab:orange', 'o'), ('tab:green', 'tab:purple', 's'),
+          ('tab:cyan', 'tab:brown', '^')]
+LABELS = {'residual_mse': 'MSE (6.1)', 'residual_cusum': 'CUSUM'}
+
+
+def plot_tradeoff(path: pathlib.Path, rows: list, types: list, chosen: int) -> None:
+    """Mean detection delay against false alarms: every detector's feasible settings and its
+    Pareto front (``types``: each row's detector), the chosen point marked. With several
+    detectors each is drawn a little to the side of the false-alarm count it sits on, so that
+    fronts on the same counts stay apart."""
     import matplotlib
     matplotlib.use('Agg')
     from matplotlib import pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    from matplotlib.ticker import FixedLocator, MaxNLocator, NullFormatter, ScalarFormatter
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    fronts = type_fronts(rows, types)
+    shift = {kind: 0.08 * (n - (len(fronts) - 1) / 2) for n, kind in enumerate(fronts)}
 
-    def xy(indices):
-        return ([rows[i]['false_alarms'] for i in indices],
+    def xy(indices, offset=0.0):
+        return ([rows[i]['false_alarms'] + offset for i in indices],
                 [rows[i]['delay_mean'] if rows[i]['delay_mean'] is not None else 0.0
                  for i in indices])
-    ok = [i for i, r in enumerate(rows) if r['feasible']]
     bad = [i for i, r in enumerate(rows) if not r['feasible']]
     if bad:
-        ax.scatter(*xy(bad), marker='x', color='0.6', label='missed failure or false alarm '
-                   'left engaged')
-    if ok:
-        ax.scatter(*xy(ok), color='tab:blue', alpha=0.6, label='feasible')
-    if front:
-        fx, fy = xy(sorted(front, key=lambda i: (rows[i]['false_alarms'],
-                                                 rows[i]['delay_mean'] or 0.0)))
-        ax.plot(fx, fy, '-o', color='tab:orange', drawstyle='steps-post', label='Pareto front')
+        ax.scatter(*xy(bad), marker='x', color='0.7', s=20, label='missed failure or false '
+                   'alarm left engaged')
+    for n, (kind, front) in enumerate(fronts.items()):
+        dots, line, marker = STYLES[n % len(STYLES)]
+        name = LABELS.get(kind, kind)
+        ok = [i for i, r in enumerate(rows) if r['feasible'] and types[i] == kind]
+        if ok:
+            ax.scatter(*xy(ok, shift[kind]), color=dots, marker=marker, s=22, alpha=0.45,
+                       label=f'{name}: feasible')
+        if front:
+            order = sorted(front, key=lambda i: (rows[i]['false_alarms'],
+                                                 rows[i]['delay_mean'] or 0.0))
+            ax.plot(*xy(order, shift[kind]), '-', marker=marker, color=line, zorder=4,
+                    markersize=7, markeredgecolor='k', markeredgewidth=0.6,
+                    drawstyle='steps-post', label=f'{name}: Pareto front')
     spots: dict = {}
-    for x, y in zip(*xy(range(len(rows)))):
-        spots[(x, y)] = spots.get((x, y), 0) + 1
+    for i in range(len(rows)):
+        if rows[i]['feasible']:
+            (x,), (y,) = xy([i], shift[types[i]])
+            spots[(x, y)] = spots.get((x, y), 0) + 1
     for (x, y), count in spots.items():
-        if count > 1:       # settings with the same two figures sit on one spot
-            ax.annotate(f'x{count}', (x, y), textcoords='offset points', xytext=(6, 4),
+        if count > 1:       # feasible settings with the same two figures sit on one spot
+            ax.annotate(f'x{count}', (x, y), textcoords='offset points', xytext=(5, 3),
                         fontsize=7, color='0.3')
-    cx, cy = xy([chosen])
-    ax.scatter(cx, cy, marker='*', s=250, color='tab:red', zorder=5, label=f'chosen (#{chosen})')
+    cx, cy = xy([chosen], shift[types[chosen]] if rows[chosen]['feasible'] else 0.0)
+    ax.scatter(cx, cy, marker='*', s=320, facecolors='none', edgecolors='tab:red',
+               linewidths=1.4, zorder=5,
+               label=f'chosen (#{chosen}, {LABELS.get(types[chosen], types[chosen])})')
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_yscale('symlog', linthresh=10.0, linscale=0.6)   # linear up to 10 steps, then log
+    ax.yaxis.set_major_locator(FixedLocator([0, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000]))
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set(xlabel='false alarms (alarm episodes before the first failure)',
            ylabel='mean detection delay (steps)',
            title='Detection delay vs false alarms (open-loop replay)')
@@ -702,7 +805,8 @@ def plot_tradeoff(path: pathlib.Path, rows: list, front: list, chosen: int) -> N
 
 
 def write_params(path: pathlib.Path, params: dict, *, bags: list, why: str) -> None:
-    clean = {k: (float(v) if isinstance(v, float) else int(v)) for k, v in params.items()}
+    clean = {k: (v if isinstance(v, str) else float(v) if isinstance(v, float) else int(v))
+             for k, v in params.items()}
     body = yaml.safe_dump(clean, sort_keys=False, default_flow_style=False) if clean else '{}\n'
     path.write_text('# chosen by scripts/tune.sh (open-loop replay) on:\n'
                     + ''.join(f'#   {b}\n' for b in bags)
@@ -718,10 +822,18 @@ def parse_args(argv=None) -> argparse.Namespace:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('bags', nargs='+', metavar='BAG',
                     help='run folder, its bag/ folder or the .mcap file')
-    ap.add_argument('--grid', action='append', default=[], metavar='KEY=SPEC',
+    ap.add_argument('--grid', dest='plan', action='append', default=[], metavar='KEY=SPEC',
+                    type=lambda spec: ('grid', spec),
                     help=f'values of one key: a:b:log:n, a:b:lin:n or v1,v2,...; keys: '
                     f'{", ".join(KEYS)} (repeat for a cartesian product; keys not given keep '
-                    'each run\'s own value)')
+                    'each run\'s own value; detector.drift is the CUSUM\'s nu, plant units)')
+    ap.add_argument('--detector', dest='plan', action='append', metavar='TYPE',
+                    type=lambda kind: ('detector', kind),
+                    help=f'start a grid of detector TYPE ({", ".join(DIAGNOSIS_DETECTORS)}): '
+                    'the --grid options after it span it; those before any --detector span '
+                    'the runs\' own detector. The points are the union; each detector\'s '
+                    'Pareto front is drawn. For residual_cusum, detector.threshold is h '
+                    '(plant units), for residual_mse lambda (plant units^2)')
     ap.add_argument('--out', default=None,
                     help='output folder (default: runs/tune-<timestamp>)')
     ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
@@ -737,7 +849,7 @@ def main(argv=None) -> int:
 
 
 def execute(args: argparse.Namespace) -> int:
-    keys, points = expand_grid(args.grid)
+    keys, points = expand_plan(args.plan)
     if args.jobs < 1:
         raise TuneError(f'--jobs: must be >= 1, got {args.jobs}')
     jobs = min(args.jobs, max(1, len(args.bags) * len(points)))
@@ -751,6 +863,11 @@ def execute(args: argparse.Namespace) -> int:
         recordings = [load_recording(b) for b in args.bags]
     recordings = [_sorted_truth(r) for r in recordings]
     prep_s = time.monotonic() - start
+    own_types = {rec.defaults.det_type for rec in recordings}
+    own_type = own_types.pop() if len(own_types) == 1 else "runs' own"
+    if TYPE_KEY in keys and own_type in DIAGNOSIS_DETECTORS:
+        # the grids before any --detector: name the runs' own detector in the table and file
+        points = [p if TYPE_KEY in p else {TYPE_KEY: own_type, **p} for p in points]
     print('[tune] open-loop scoring: the recorded y and u are replayed through the detector '
           'and the diagnoser; a run with another setting would have moved the closed loop. '
           'Confirm the choice with scripts/run.sh --params.')
@@ -777,8 +894,11 @@ def execute(args: argparse.Namespace) -> int:
     order = sorted(range(len(rows)), key=lambda i: (choice_key(rows[i]), round(near[i], 9), i))
     chosen = order[0]
     front = pareto(rows)
+    types = [p.get(TYPE_KEY, own_type) for p in points]
+    fronts = type_fronts(rows, types)
     for i, r in enumerate(rows):
         r['pareto'] = i in front
+        r['type_pareto'] = i in fronts[types[i]]
         r['chosen'] = i == chosen
     steps = sum(r.steps for r in recordings)
     print(f'[tune] {len(points)} grid points x {len(recordings)} bags ({steps} steps) scored in '
@@ -792,12 +912,21 @@ def execute(args: argparse.Namespace) -> int:
     print(f'[tune] why: {why}')
     for b, rec in enumerate(recordings):
         print(f'[tune]   on {rec.label}: {_bag_line(rec, per_bag[b], chosen)}')
+    if len(fronts) > 1:
+        for kind in fronts:
+            best = next(i for i in order if types[i] == kind)
+            print(f'[tune] best {kind}: #{best} {params_of(points[best])}: '
+                  + ', '.join(f'{c} {_fmt(rows[best][c])}' for c in
+                              ('feasible', 'missed', 'false_alarms', 'delay_mean',
+                               'delay_max', 'misdiagnoses', 'recognition_mean')))
+            for b, rec in enumerate(recordings):
+                print(f'[tune]   on {rec.label}: {_bag_line(rec, per_bag[b], best)}')
     root = pathlib.Path(os.environ.get('FDA_ROOT', '.'))
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
     out = pathlib.Path(args.out) if args.out else root / 'runs' / f'tune-{stamp}'
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / 'scores.csv', keys, points, rows)
-    plot_tradeoff(out / 'tradeoff.png', rows, front, chosen)
+    plot_tradeoff(out / 'tradeoff.png', rows, types, chosen)
     write_params(out / 'params.yaml', params_of(points[chosen]),
                  bags=[r.label for r in recordings], why=why)
     print(f'[tune] wrote {out}/scores.csv, tradeoff.png, params.yaml')
