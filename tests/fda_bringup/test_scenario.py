@@ -161,7 +161,30 @@ BAD = [
      'uses y2'),
     ('regulator: {nominal: nn, nominal_controller: c}\n', 'regulator.nominal_model',
      'needs an NN nominal model too'),
+    # the training-free laws
+    ('regulator: {law: tde, tde: {filter: 1.0}}\n', 'regulator.tde.filter', '0 <= beta < 1'),
+    ('regulator: {tde: {filter: -0.2}}\n', 'regulator.tde.filter', 'must be >= 0'),
+    ('regulator: {tde: {filter: fast}}\n', 'regulator.tde.filter', 'expected a number'),
+    ('regulator: {tde: {beta: 0.5}}\n', 'regulator.tde.beta', 'unknown key'),
+    ('regulator: {law: adrc, adrc: {bandwidth: 0}}\n', 'regulator.adrc.bandwidth',
+     'must be > 0'),
+    ('regulator: {adrc: {bandwidth: 315}}\n', 'regulator.adrc.bandwidth', 'Nyquist limit'),
+    ('regulator: {adrc: {bandwidth: .inf}}\n', 'regulator.adrc.bandwidth', 'must be finite'),
+    ('regulator: {adrc: {order: 4}}\n', 'regulator.adrc.order', 'must be <= 3'),
+    ('regulator: {adrc: {order: 1}}\n', 'regulator.adrc.order', 'must be >= 2'),
+    ('regulator: {adrc: {order: 2.5}}\n', 'regulator.adrc.order', 'expected an integer'),
+    ('regulator: {adrc: [100]}\n', 'regulator.adrc', 'expected a mapping'),
 ]
+
+
+def test_adrc_bandwidth_defaults_to_one_over_dt_in_the_resolved_scenario():
+    # regulator.adrc.bandwidth null: omega_o = 1/dt, written back so the run folder's
+    # scenario.yaml names the value it ran with
+    s = parse_scenario('plant: {model: three_tank}\nregulator: {law: adrc}\n')
+    assert s.regulator.adrc.bandwidth == pytest.approx(10.0)   # dt = 0.1 s
+    assert s.raw['regulator']['adrc'] == {'bandwidth': pytest.approx(10.0), 'order': 2}
+    assert parse_scenario(dump_scenario(s)).regulator.adrc == s.regulator.adrc
+    assert s.regulator.tde.filter == 0.0 and s.regulator.disturbance
 
 
 def test_search_law_takes_u_k_and_a_general_plant():

@@ -16,7 +16,7 @@ that prediction), and what they give is d_hat_c(k), the estimate of d_c(k) the l
 u(k):
 
 - :class:`TimeDelayEstimator`, time-delay estimation (Youcef-Toumi & Ito 1990, J. Dyn. Syst.
-  Meas. Control 112(2)): d_hat(k) = rho(k), the disturbance of one step ago, optionally
+  Meas. Control 112(1):133-142): d_hat(k) = rho(k), the disturbance of one step ago, optionally
   low-pass filtered;
 - :class:`ExtendedStateObserver`, the discrete linear extended state observer of ADRC (Han
   2009, IEEE TIE 56(3)) on top of the known N, its gains placed by the observer bandwidth

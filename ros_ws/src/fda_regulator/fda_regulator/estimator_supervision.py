@@ -95,11 +95,14 @@ class EstimatorSupervision:
             return None
         return held_estimate
 
-    def check_command(self, k: int, u: np.ndarray, estimator: OnlineEstimator) -> None:
+    def check_command(self, k: int, u: np.ndarray, estimator: OnlineEstimator | None) -> None:
         """Take the u(k) the on-line regulator asked for, shape (n_u,): beyond the actuator
-        limits ``divergence_steps`` steps in a row, NF restarts."""
+        limits ``divergence_steps`` steps in a row, NF restarts. ``estimator`` None (laws
+        'tde', 'adrc': a training-free estimate, nothing to restart): diverged at once."""
         why = self.supervisor.check_command(u)
-        if why:
+        if why and estimator is None:
+            self.diverge(k, why)
+        elif why:
             self.restart(k, why, estimator)
 
     def restart(self, k: int, why: str, estimator: OnlineEstimator) -> bool:

@@ -6,7 +6,9 @@ estimate nfy(k+1) of the on-line estimator NF:
 - 'corrective': u1 + u2 of (3.51), u1 the nominal controller's command and u2 the
   sliding-mode input of :class:`~fda_regulator.laws.CorrectiveLaw`, (3.51)-(3.56) (case 1);
 - 'search': u(k) searched through the nominal model plus NF until (3.8)/(3.9) holds, the
-  gradient search (3.10)-(3.15) (cases 2-4, steps 8-9 at the end of chapter III).
+  gradient search (3.10)-(3.15) (cases 2-4, steps 8-9 at the end of chapter III);
+- 'tde', 'adrc': the same inversions with the lumped-disturbance estimate d_hat(k) of
+  :mod:`~fda_regulator.disturbance` in place of nfy(k+1) (:meth:`OnlineLaw.cancel`).
 """
 from __future__ import annotations
 
@@ -55,6 +57,8 @@ class OnlineLaw:
         self.controlled = controlled
         self.n_outputs = n_outputs
         self.corrective: list | None = None
+        # laws 'tde', 'adrc': an analytic F + G u is inverted exactly, an NN N^y by the search
+        self.inversion = 'direct' if setup.regulator.nominal.model == 'analytic' else 'search'
 
     def start(self, y: np.ndarray) -> None:
         """NF starts at y(k) (shape (n_y,)): law 'corrective' starts a fresh law per output."""
@@ -95,6 +99,23 @@ class OnlineLaw:
                                       gain)
         return self._corrective_command(k, y, yd, surface, u_nominal, errors, estimates, gain,
                                         decision)
+
+    def cancel(self, k: int, y, yd, yd_next, surface, *, estimate: np.ndarray,
+               u_nominal: np.ndarray, u_held: np.ndarray, decision) -> np.ndarray:
+        """u(k), shape (n_u,), of laws 'tde' and 'adrc': the nominal model inverted with the
+        disturbance estimate d_hat(k) (shape (n_c,)) on top, N^y(k+1) + d_hat(k) = target.
+        An analytic, linear-in-control model (cases 1 and 2) is inverted exactly at the
+        nominal controller's own target (y_d(k+1) for the deadbeat (4.3), Desire(k) of (3.10)
+        for the sliding (4.9), (5.6)); an NN model (cases 3, 4) by the gradient search
+        (3.10)-(3.15) at Desire(k), d_hat constant in u(k) (no Jacobian of its own), from the
+        compensated start."""
+        decision.estimator_output = estimate.tolist()
+        if self.inversion == 'direct':
+            free, gain = self.nominal_model.free_gain
+            targets = self.nominal.targets(yd_next, yd)
+            return self.nominal.solve(targets - free[self.controlled] - estimate, gain)
+        return self._search(k, y, yd, yd_next, surface, u_nominal, estimate,
+                            _ConstantEstimate(estimate, u_held.shape[0]), u_held, decision)
 
     def _corrective_command(self, k, y, yd, surface, u_nominal, errors, estimates, gain,
                             decision) -> np.ndarray:
@@ -156,3 +177,16 @@ class OnlineLaw:
         decision.search_iterations = result.iterations
         decision.inequality_held = result.held
         return result.u
+
+
+class _ConstantEstimate:
+    """A failure estimate that does not depend on u(k), in the shape of
+    :meth:`OnlineEstimator.estimate` for the search: d_hat (shape (n_c,)) and a zero
+    Jacobian (shape (n_c, n_u))."""
+
+    def __init__(self, value: np.ndarray, n_inputs: int) -> None:
+        self.value = value
+        self.jacobian = np.zeros((value.shape[0], n_inputs))
+
+    def estimate(self, u: np.ndarray, *, jacobian: bool = False):
+        return self.value, self.jacobian if jacobian else None

@@ -5,7 +5,11 @@ Healthy plant: the nominal controller ((4.3), (4.9) or an off-line NN controller
 first alarm on, with ``law`` 'first', 'corrective' or 'search', an on-line estimator NF is
 initialized and trained every step on fy(k) = y(k) - (nominal-model prediction of y(k)), and u(k)
 comes from (3.30), (3.51)-(3.56) (case 1), or the gradient search (3.10)-(3.15) through the
-nominal model and the estimator (cases 2-4, steps 6-10 at the end of chapter III).
+nominal model and the estimator (cases 2-4, steps 6-10 at the end of chapter III). With
+``law`` 'tde' or 'adrc' no NN estimator runs: a training-free estimate of the failure as a
+lumped disturbance (:class:`~fda_regulator.disturbance.DisturbanceSource`: time-delay
+estimation, or the extended state observer of ADRC), which observes from step 1 on, is
+cancelled through the same inversions from the first alarm on.
 
 :class:`Regulator` composes the parts, each step in this order: the measurement (a sensor
 fault holds the last command), :class:`~fda_regulator.source_selection.SourceSelection` (which
@@ -28,6 +32,7 @@ from fda_core.sliding import sliding_surface
 from fda_plant.build import make_reference
 from fda_plant.sensors import measurement_status
 
+from .disturbance import make_disturbance_source
 from .emergency import EmergencyMonitor
 from .estimator_supervision import EstimatorSupervision
 from .online_estimator import OnlineEstimator, warm_up_code
@@ -50,8 +55,8 @@ class Decision:
     compute_time: float  # s
     sliding_surface: list = field(default_factory=list)
     boundary_layer: list = field(default_factory=list)
-    estimator_output: list = field(default_factory=list)
-    estimator_error: list = field(default_factory=list)
+    estimator_output: list = field(default_factory=list)  # nfy(k+1), or d_hat(k) ('tde', 'adrc')
+    estimator_error: list = field(default_factory=list)   # fy(k) - nfy(k), or rho(k) - d_hat(k-1)
     converged: bool = False
     convergence_step: int = -1
     search_iterations: int = 0
@@ -84,7 +89,11 @@ class Regulator:
     step : int
         The step of the last decision (-1 before the first).
     estimator : OnlineEstimator
-        NF; ``estimator.networks`` is None while it does not run.
+        NF; ``estimator.networks`` is None while it does not run (always, under 'tde' and
+        'adrc').
+    disturbance : DisturbanceSource or None
+        Laws 'tde', 'adrc': the lumped-disturbance estimate the law cancels (None for the
+        others).
     supervision : EstimatorSupervision
         NF's warm-up, restarts and divergence.
     online_law : OnlineLaw
@@ -124,6 +133,8 @@ class Regulator:
         self.estimator = OnlineEstimator(spec, n_controlled=len(self.controlled), n_inputs=nu,
                                          seed=setup.run.seed,
                                          error_limit=2.0 * setup.plant.output_limit)
+        self.disturbance = make_disturbance_source(setup.regulator,
+                                                   n_channels=len(self.controlled), dt=self.dt)
         self.supervision = EstimatorSupervision(setup.regulator.supervisor, warmup=spec.warmup,
                                                 divergence_steps=spec.divergence_steps,
                                                 u_limits=setup.plant.u_limits)
@@ -138,7 +149,7 @@ class Regulator:
                                                  nominal=self.nominal, history=self.history,
                                                  free_gain=self._free_gain)
         self.sources = SourceSelection(self.post_failure_bank)
-        if self.law != 'nominal':
+        if self.law != 'nominal' and self.disturbance is None:
             warm_up_code(spec)
 
     def _history_depth(self) -> int:
@@ -158,13 +169,19 @@ class Regulator:
 
     @property
     def estimator_start_step(self) -> int:
-        """The step of NF's last (re)start (-1 none)."""
-        return self.estimator.start_step
+        """The step of NF's last (re)start, or of the disturbance estimate's last engagement
+        (-1 none)."""
+        return (self.disturbance or self.estimator).start_step
 
     @property
     def first_estimator_step(self) -> int:
-        """The step of NF's first start (-1 none)."""
-        return self.estimator.first_start_step
+        """The step of NF's first start, or of the disturbance estimate's (-1 none)."""
+        return (self.disturbance or self.estimator).first_start_step
+
+    @property
+    def online_running(self) -> bool:
+        """The on-line regulator's estimate runs: NF, or the engaged disturbance source."""
+        return (self.disturbance or self.estimator).running
 
     @property
     def corrective(self) -> list | None:
@@ -210,6 +227,7 @@ class Regulator:
         self._clean_steps += 1
         self._take_applied(step, u_applied)
         y = self._observe(y)
+        self._observe_disturbance(y)
         k = self.step = step
         yd = self._reference(k)
         yd_prev = self._reference(k - 1)
@@ -222,7 +240,9 @@ class Regulator:
         if not selection.keep_estimator:
             self.estimator.stop()   # a fresh one on the next entry
             self.online_law.stop()
-        if selection.unanticipated and self.law != 'nominal' and not self.estimator.running:
+            if self.disturbance is not None:
+                self.disturbance.stop()
+        if selection.unanticipated and self.law != 'nominal' and not self.online_running:
             self._start_estimator(k, y)
 
         self.nominal_model.begin(k, self.history.sampler(0))
@@ -230,7 +250,7 @@ class Regulator:
                             source=SOURCE_NOMINAL, law='nominal', compute_time=0.0,
                             sliding_surface=surface)
         source = self.sources.source(selection, regulator_running=(
-            self.estimator.running and not self.supervision.fallen_back))
+            self.online_running and not self.supervision.fallen_back))
         if source == SOURCE_POST_FAILURE:
             u = selection.action(k, yd_next, yd)
             decision.source, decision.law = SOURCE_POST_FAILURE, selection.law
@@ -240,7 +260,8 @@ class Regulator:
             u = self._accommodate(k, y, yd, yd_next, surface, decision)
         u = np.asarray(u, dtype=float)
         if decision.source == SOURCE_REGULATOR:
-            self.supervision.check_command(k, u, self.estimator)
+            self.supervision.check_command(
+                k, u, self.estimator if self.disturbance is None else None)
         u = self._finite_command(u, yd_next, yd, decision)
         decision.estimator_fallback = self.supervision.fallen_back
         decision.fallback_reason = self.supervision.fallback_reason
@@ -268,15 +289,18 @@ class Regulator:
             self._clean_steps = 0
         else:
             self._clean_steps += 1
-        self._observe(y)
+        self._observe_disturbance(self._observe(y))
         held = self.history.u[0].copy()
         self._predicted = self._predict_nominal(step, held)
         self.history.u.appendleft(held)
 
     def _start_estimator(self, step: int, y: np.ndarray) -> None:
-        """A fresh NF at ``step`` (the first alarm, a new unanticipated episode), its
-        supervision and its control law started over."""
-        self.estimator.start(step)
+        """A fresh NF at ``step`` (the first alarm, a new unanticipated episode), or the
+        disturbance source engaged, its supervision and its control law started over."""
+        if self.disturbance is not None:
+            self.disturbance.start(step)
+        else:
+            self.estimator.start(step)
         self.supervision.start()
         self.online_law.start(y)
 
@@ -313,6 +337,7 @@ class Regulator:
         self._observe(self._substitute())
         self.step = step
         self._clean_steps = 0
+        self._observe_disturbance(None)   # no residual: the estimate is held
         self.sensor_fault_steps += 1
         held = self.history.u[0].copy()
         if not np.all(np.isfinite(held)):
@@ -353,6 +378,19 @@ class Regulator:
         self.history.y.appendleft(y.copy())
         return y
 
+    def _observe_disturbance(self, y: np.ndarray | None) -> None:
+        """Laws 'tde', 'adrc': the residual rho(k) = y(k) - N^y(k) (the prediction made at
+        k-1 with the applied u(k-1)) of the controlled outputs into the disturbance source,
+        every step; held (no correction) while the history is not clean, as NF trains only on
+        patterns of real measurements."""
+        source = self.disturbance
+        if source is None or self._predicted is None:
+            return
+        if y is None or self._clean_steps < self.depth:
+            source.hold()
+            return
+        source.observe((y - self._predicted)[self.controlled])
+
     def _predict_nominal(self, k: int, u: np.ndarray) -> np.ndarray:
         """N^y(k+1) at u(k) (all outputs); call with y(k) in the history, u(k) not yet."""
         self.nominal_model.begin(k, self.history.sampler(0))
@@ -367,7 +405,10 @@ class Regulator:
     # ------------------------------------------------------------ the on-line regulator
     def _accommodate(self, k, y, yd, yd_next, surface, decision) -> np.ndarray:
         """u(k) of the on-line regulator: NF trained on fy(k), then, once it is warm and
-        passed its supervision, the law ``self.law`` with its estimate."""
+        passed its supervision, the law ``self.law`` with its estimate; under 'tde' and
+        'adrc' the disturbance estimate instead (:meth:`_cancel`)."""
+        if self.disturbance is not None:
+            return self._cancel(k, y, yd, yd_next, surface, decision)
         estimator = self.estimator
         # after a sensor fault, train only on patterns made of real measurements
         errors = self._train(y, k) if self._clean_steps >= self.depth else []
@@ -389,6 +430,23 @@ class Regulator:
                                        held_estimate=held_estimate, errors=errors,
                                        estimator=estimator, u_held=self.history.u[0],
                                        decision=decision)
+
+    def _cancel(self, k, y, yd, yd_next, surface, decision) -> np.ndarray:
+        """u(k) of laws 'tde' and 'adrc': the nominal model inverted with the disturbance
+        estimate d_hat(k) on top (:meth:`OnlineLaw.cancel`). A non-finite estimate has
+        diverged: the nominal controller drives, latched until the next engagement, as after
+        NF's divergence."""
+        u_nominal = self.nominal.command(yd_next, yd, free_gain=self._free_gain())
+        estimate = self.disturbance.estimate
+        if not _all_finite(estimate):
+            self.supervision.diverge(k, 'disturbance estimate not finite')
+            return u_nominal
+        decision.estimator_error = self.disturbance.innovation
+        decision.source = SOURCE_REGULATOR
+        decision.law = self.law
+        return self.online_law.cancel(k, y, yd, yd_next, surface, estimate=estimate,
+                                      u_nominal=u_nominal, u_held=self.history.u[0],
+                                      decision=decision)
 
     def _train(self, y: np.ndarray, k: int) -> list:
         """One training step of NF on fy(k) = y(k) - N^y(k): the failure output that entered

@@ -4,6 +4,7 @@ estimator's supervision), each part a typed spec with its defaults stated once; 
 :class:`RegulatorSetup`, what the regulator node runs on."""
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -13,7 +14,14 @@ from fda_core.models import LINEAR_IN_CONTROL
 from fda_core.nominal import NOMINAL_DEFAULTS, NominalSpec
 from fda_plant.spec import PlantSpec, ScenarioBase, ScenarioSetup
 
-LAWS = ('nominal', 'first', 'corrective', 'search')
+from .disturbance import ESO_ORDERS
+
+LAWS = ('nominal', 'first', 'corrective', 'search', 'tde', 'adrc')
+# the laws that estimate the failure as a lumped disturbance, without training
+# (fda_regulator.disturbance); the others learn it with the on-line NN estimator NF
+DISTURBANCE_LAWS = ('tde', 'adrc')
+# regulator.adrc.bandwidth null: omega_o = this / dt, observer poles at exp(-this)
+ADRC_BANDWIDTH_DT = 1.0
 ESTIMATOR_TYPES = ('backprop', 'lmbr')
 ACTIVATIONS = ('tanh', 'sigmoid')
 D_ESTIMATES = ('finite_difference', 'analytic')
@@ -93,6 +101,21 @@ class CorrectiveSpec:
 
 
 @dataclass(frozen=True)
+class TdeSpec:
+    """Law 'tde': time-delay estimation of the failure (fda_regulator.disturbance)."""
+
+    filter: float          # beta of the estimate's low-pass filter, 0 <= beta < 1 (0: none)
+
+
+@dataclass(frozen=True)
+class AdrcSpec:
+    """Law 'adrc': the linear extended state observer (fda_regulator.disturbance)."""
+
+    bandwidth: float       # omega_o (rad/s): every observer pole at exp(-omega_o dt)
+    order: int             # 2 (constant disturbance) or 3 (a ramp)
+
+
+@dataclass(frozen=True)
 class EmergencySpec:
     """When the plant has left the controllable region (the emergency of the regulator)."""
 
@@ -114,6 +137,8 @@ REGULATOR_DEFAULTS: dict[str, Any] = {
     'corrective': {'eta0': 0.5, 'epsilon': 0.01, 'delta': 1e-3, 'window': 10,
                    'd_estimate': 'finite_difference', 'd_range': [10.0, 220.0],
                    'eta0_from_output': False},
+    'tde': {'filter': 0.0},
+    'adrc': {'bandwidth': None, 'order': 2},
     'emergency': {'surface_bound': 1.0e4, 'saturation_steps': 20},
     'supervisor': asdict(SupervisorSpec()),
 }
@@ -130,6 +155,13 @@ class RegulatorSpec:
     corrective: CorrectiveSpec
     emergency: EmergencySpec
     supervisor: SupervisorSpec
+    tde: TdeSpec
+    adrc: AdrcSpec
+
+    @property
+    def disturbance(self) -> bool:
+        """The law estimates the failure as a lumped disturbance (no NN estimator)."""
+        return self.law in DISTURBANCE_LAWS
 
     @classmethod
     def from_mapping(cls, raw: dict, f: Fields, *, plant: PlantSpec) -> 'RegulatorSpec':
@@ -146,7 +178,8 @@ class RegulatorSpec:
         return cls(law=law, nominal=nominal,
                    estimator=_estimator(block, f, law=law, model=plant.make_model()),
                    search=_search(block, f), corrective=_corrective(block, f),
-                   emergency=_emergency(block, f), supervisor=_supervisor(block, f))
+                   emergency=_emergency(block, f), supervisor=_supervisor(block, f),
+                   tde=_tde(block, f), adrc=_adrc(block, f, dt=plant.dt))
 
 
 def _part(block: dict, f: Fields, name: str) -> dict:
@@ -289,6 +322,32 @@ def _corrective(block: dict, f: Fields) -> CorrectiveSpec:
         d_estimate=f.choice(cor['d_estimate'], where + 'd_estimate', D_ESTIMATES),
         d_range=d_range,
         eta0_from_output=f.boolean(cor['eta0_from_output'], where + 'eta0_from_output'))
+
+
+def _tde(block: dict, f: Fields) -> TdeSpec:
+    """``regulator.tde``: the filter of the time-delay estimate."""
+    tde = _part(block, f, 'tde')
+    beta = f.number(tde['filter'], 'regulator.tde.filter', nonnegative=True)
+    if not beta < 1.0:
+        raise f.error('regulator.tde.filter', f'the filter pole beta must satisfy '
+                      f'0 <= beta < 1, got {beta:g}')
+    return TdeSpec(filter=beta)
+
+
+def _adrc(block: dict, f: Fields, *, dt: float) -> AdrcSpec:
+    """``regulator.adrc``: the ESO's bandwidth (null: ADRC_BANDWIDTH_DT / dt, written back
+    into the resolved block) and order."""
+    adrc = _part(block, f, 'adrc')
+    where = 'regulator.adrc.'
+    if adrc['bandwidth'] is None:
+        adrc['bandwidth'] = ADRC_BANDWIDTH_DT / dt
+    bandwidth = f.number(adrc['bandwidth'], where + 'bandwidth', positive=True)
+    if not bandwidth * dt < math.pi:
+        raise f.error(where + 'bandwidth', f'omega_o must lie below the Nyquist limit '
+                      f'pi/dt = {math.pi / dt:g} rad/s, got {bandwidth:g}')
+    order = f.integer(adrc['order'], where + 'order', low=min(ESO_ORDERS),
+                      high=max(ESO_ORDERS))
+    return AdrcSpec(bandwidth=bandwidth, order=order)
 
 
 def _supervisor(block: dict, f: Fields) -> SupervisorSpec:
