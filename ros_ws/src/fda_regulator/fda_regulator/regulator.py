@@ -237,13 +237,7 @@ class Regulator:
                                    y_prev=y_prev[c], a=self.a, dt=self.dt)
                    for c in self.controlled]
         selection = self.sources.select(alarm=alarm, status=status, matched=matched)
-        if not selection.keep_estimator:
-            self.estimator.stop()   # a fresh one on the next entry
-            self.online_law.stop()
-            if self.disturbance is not None:
-                self.disturbance.stop()
-        if selection.unanticipated and self.law != 'nominal' and not self.online_running:
-            self._start_estimator(k, y)
+        self._follow(selection, k, y)
 
         self.nominal_model.begin(k, self.history.sampler(0))
         decision = Decision(step=k, u=np.zeros(self.model.n_inputs), y_desired_next=yd_next,
@@ -293,6 +287,18 @@ class Regulator:
         held = self.history.u[0].copy()
         self._predicted = self._predict_nominal(step, held)
         self.history.u.appendleft(held)
+
+    def _follow(self, selection, k: int, y: np.ndarray) -> None:
+        """Start or stop the on-line regulator's estimate as the health of step k asks: a
+        selection that drops it (the diagnosis recognized the failure) stops NF, its law and
+        the disturbance source; an unanticipated one starts them if they do not run."""
+        if not selection.keep_estimator:
+            self.estimator.stop()   # a fresh one on the next entry
+            self.online_law.stop()
+            if self.disturbance is not None:
+                self.disturbance.stop()
+        if selection.unanticipated and self.law != 'nominal' and not self.online_running:
+            self._start_estimator(k, y)
 
     def _start_estimator(self, step: int, y: np.ndarray) -> None:
         """A fresh NF at ``step`` (the first alarm, a new unanticipated episode), or the
