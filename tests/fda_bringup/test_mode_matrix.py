@@ -9,7 +9,8 @@ decided by the detector and the diagnosis on the samples themselves, at the same
 holds exactly in a run without deadline misses and late statuses. A missed deadline is a
 counted deviation: the plant held the last input, and from that sample on its trajectory is
 another one. So is a status that came late (``RegulatorState.status_step`` older than k - 1,
-``summary.json: late_statuses``): u(k) acted on older health than the documented delay. The test
+``summary.json: late_statuses``) and said other than the one of k - 1: u(k) acted on older
+health than the documented delay, and another one. The test
 then asks for the lock-step verdicts exactly up to that sample, and after it only for
 verdicts the lock-step run reaches too (a marginal decision, such as the bouncing of §6.2.1.3,
 may then bounce fewer times, but no status or source appears that lock-step never has). The
@@ -27,7 +28,8 @@ from fda_bringup.run import resolve_scenario  # noqa: E402
 from fda_bringup.scenario import load_scenario  # noqa: E402
 from fda_bringup.simulate import simulate  # noqa: E402
 from fda_msgs.msg import PlantOutput  # noqa: E402
-from fda_ros.topics import DIAGNOSIS_STATUS, PLANT_OUTPUT, REGULATOR_STATE  # noqa: E402
+from fda_ros.topics import DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT  # noqa: E402
+from fda_ros.topics import REGULATOR_STATE  # noqa: E402
 
 # (scenario, law override, steps): the steps reach past the text's last event of the scenario
 CASES = (
@@ -107,24 +109,32 @@ def test_real_time_reaches_the_lockstep_verdicts(name, law, steps, mode, lockste
     held = next((int(m.step) for _, m in bag[PLANT_OUTPUT]
                  if m.step > 0 and m.command_mode != PlantOutput.COMMANDED), steps + 1)
     assert (held > steps) is (summary['deadline_misses'] == 0)
-    # so does a decision on a status older than k - 1 (it came late): u(k) is then another
+    # so does a decision on a status older than k - 1 (it came late) where that status says
+    # other than the one of k - 1 would have: u(k) is then another
     late = [int(m.step) for _, m in bag[REGULATOR_STATE] if m.status_step < int(m.step) - 1]
     assert len(late) == summary['late_statuses']
-    parted = min([held] + late)
+    if ref['diagnosed']:
+        health = {int(m.step): (int(m.status), m.matched_model) for _, m in bag[DIAGNOSIS_STATUS]}
+        initial = (0, '')   # NOMINAL before the first diagnosis
+    else:
+        health = {int(m.step): bool(m.alarm) for _, m in bag[FAULT_STATUS]}
+        initial = False
+    acted_on = {int(m.step): int(m.status_step) for _, m in bag[REGULATOR_STATE]}
+    parted = min([held] + [k for k in late
+                           if health.get(acted_on[k], initial) != health.get(k - 1, initial)])
     margin = ref['evaluation_period']   # a decision due before the miss may come after it
     sources = {int(m.step): int(m.source) for _, m in bag[REGULATOR_STATE]}
     agree(sources, ref['source'], delay=REAL_TIME_DELAY, parted=parted, margin=margin)
     if ref['diagnosed']:
-        diagnoses = {int(m.step): (int(m.status), m.matched_model)
-                     for _, m in bag[DIAGNOSIS_STATUS]}
-        agree(diagnoses, ref['status'], delay=0, parted=parted, margin=margin)
+        agree(health, ref['status'], delay=0, parted=parted, margin=margin)
 
 
 def agree(real_time: dict, lockstep: dict, *, delay: int, parted: int, margin: int) -> None:
     """The real-time run's values: the lock-step ones, ``delay`` steps later, before step
     ``parted``; from it on, only values the lock-step run takes from ``parted - margin`` on."""
     before = changes({k: v for k, v in real_time.items() if k < parted})
-    expected = changes({k: v for k, v in lockstep.items() if k + delay < parted})
+    # real-time step k has lock-step's value of k - delay, step 0 its own
+    expected = changes({k: v for k, v in lockstep.items() if k < max(parted - delay, 1)})
     assert same_sequence(before, expected, delay=delay), (parted, before, expected)
     after = {v for k, v in real_time.items() if k >= parted}
     allowed = {v for k, v in lockstep.items() if k + delay >= parted - margin}
