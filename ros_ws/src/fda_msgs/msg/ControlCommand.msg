@@ -9,4 +9,4 @@ uint64 step                 # k, the plant sample this command answers
 float64[] u                 # control input u(k) (plant units, one per input)
 float64[] y_desired         # desired output y_d(k+1) this command aims at (plant units)
 uint8 source                # which source computed u: NOMINAL, POST_FAILURE or REGULATOR
-string law                  # name of the control law, e.g. 'nominal', 'first', 'corrective'
+string law                  # name of the control law, e.g. 'nominal', 'corrective', 'tde'

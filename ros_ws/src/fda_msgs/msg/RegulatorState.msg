@@ -6,7 +6,8 @@ int64 status_step           # step of the health u(k) acted on (the fault status
                             # chapter VI's diagnosis that): k in lock-step; in real time the
                             # newest in, k - 1 on time, older when late; -1 before any
 uint8 source                # ControlCommand source constant applied at this step
-string law                  # control law applied: 'nominal', 'first', 'corrective', 'search'
+string law                  # control law applied: 'nominal', 'first', 'corrective', 'search',
+                            # 'tde', 'adrc', or the post-failure bank's
 float64[] sliding_surface   # S(k) of (4.4), one per output (plant units/s)
 float64[] boundary_layer    # boundary layer thickness phi(k) = eta + epsilon (plant units/s)
 float64[] estimator_output  # NN estimate of the failure output f_hat(k) (plant units)
