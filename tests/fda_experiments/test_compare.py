@@ -101,3 +101,26 @@ def test_quick_report_end_to_end(tmp_path):
     assert '| s4_1_1_1_abrupt | 2/2 · ' in text and '| s4_4_1_abrupt | 0/2 · ' in text
     assert text.count('.png)') == len(list((tmp_path / 'comparison').glob('*.png'))) == 4
     assert np.isin(['n/a'], text.split()).all()   # 'first' on case 4
+
+
+def test_seed_free_laws_run_twice_on_a_row_with_nothing_random_and_stand_for_every_seed():
+    quiet = Row(group='g', label='quiet', scenario='s4_1_1_1_abrupt',
+                overrides={'steps': 150, 'noise.variance': 0.0, 'noise.std': None},
+                seeds=(0, 1, 2, 3))
+    noisy = Row(group='g', label='noisy', scenario='s4_1_1_1_abrupt',
+                overrides={'steps': 150, 'noise.variance': 1e-4, 'noise.std': None},
+                seeds=(0, 1, 2, 3))
+    comparison = compare.Comparison(laws=('tde',), rows=(quiet, noisy))
+    results = compare.run_all(comparison, jobs=1)
+    replicated = {(t.row, t.seed) for t, r in results.items() if r.get('replicated')}
+    assert replicated == {(0, 2), (0, 3)}           # the noisy row ran every seed
+    # what stands for seed 3 is what seed 3 gives when it runs
+    assert run_task(quiet, 'tde', 3)['digest'] == results[compare.Task(0, 'tde', 3)]['digest']
+    digests = {results[compare.Task(1, 'tde', s)]['digest'] for s in noisy.seeds}
+    assert len(digests) == 4
+
+
+def test_case_1_rows_leave_the_search_to_cases_2_to_4():
+    row = Row(group='g', label='l', scenario='s4_1_1_1_abrupt', overrides={'steps': 50})
+    assert run_task(row, 'search', 0)['admitted'] is False
+    assert run_task(row, 'corrective', 0)['admitted'] is True

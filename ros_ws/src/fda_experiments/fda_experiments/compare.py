@@ -11,6 +11,7 @@ n/a. The report is ``docs/comparison.md`` with a figure per group of rows.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
 import os
 import pathlib
@@ -26,6 +27,7 @@ from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
 from fda_core.config import Fields, load_yaml
 from fda_core.errors import FdaError, ScenarioError, command_exit
+from fda_core.models import LINEAR_IN_CONTROL
 from fda_regulator.spec import LAWS
 
 from .reproduce import provenance
@@ -188,11 +190,16 @@ def _noise_group(variance: float) -> str:
 
 # -- the runs ----------------------------------------------------------------------------------
 
+SEED_FREE_LAWS = ('nominal', 'tde', 'adrc')   # no NN: nothing of theirs draws on the seed
+CASE_1_LAWS, GENERAL_LAWS = ('first', 'corrective'), ('search',)
+
+
 def run_task(row: Row, law: str, seed: int) -> dict:
     """One run: ``bounded``, ``rms`` after the first fault (the whole run without a failure;
-    None when unbounded), ``us`` the
-    regulator's median compute per step after the first fault (µs); ``admitted`` False (and
-    nothing else) when the scenario does not admit ``law``."""
+    None when unbounded), ``us`` the regulator's median compute per step after the first
+    fault (µs), ``digest`` of y; ``admitted`` False (and nothing else) when the scenario does
+    not admit ``law`` or the text documents it for the other cases (case 1: first and
+    corrective; cases 2-4: the search)."""
     try:
         scenario = load_scenario(resolve_scenario(row.scenario), overrides={
             **row.overrides, 'seed': seed, 'regulator.law': law})
@@ -200,6 +207,10 @@ def run_task(row: Row, law: str, seed: int) -> dict:
         if err.field.startswith('regulator'):
             return {'admitted': False, 'reason': err.reason}
         raise
+    case_1 = (scenario.plant.model in LINEAR_IN_CONTROL
+              and scenario.regulator.nominal.model == 'analytic')
+    if law in (GENERAL_LAWS if case_1 else CASE_1_LAWS):
+        return {'admitted': False, 'reason': 'the text documents it for the other cases'}
     with warnings.catch_warnings(), np.errstate(all='ignore'):
         warnings.simplefilter('ignore')   # a diverging run overflows on its way out
         out = simulate(scenario)
@@ -209,7 +220,8 @@ def run_task(row: Row, law: str, seed: int) -> dict:
     rms = math.sqrt(float(np.mean(np.sum(error[first + 1:] ** 2, axis=1)))) if bounded else None
     times = out['compute_time'][first:]
     return {'admitted': True, 'bounded': bounded, 'rms': rms,
-            'us': float(np.median(times) * 1e6) if times.size else None}
+            'us': float(np.median(times) * 1e6) if times.size else None,
+            'digest': hashlib.sha256(np.ascontiguousarray(y).tobytes()).hexdigest()}
 
 
 def _run(row: Row, task: Task) -> tuple:
@@ -217,9 +229,32 @@ def _run(row: Row, task: Task) -> tuple:
 
 
 def run_all(comparison: Comparison, *, jobs: int, progress=None) -> dict:
-    """Every (row, law, seed) on ``jobs`` processes: {Task: result}."""
+    """Every (row, law, seed) on ``jobs`` processes: {Task: result}.
+
+    A seed-free law (SEED_FREE_LAWS) runs seeds 0 and 1 first; where they give the same y
+    bit for bit (no noise, no bursts, no uncertainty: nothing random) the other seeds would
+    too, and take seed 0's result (marked ``replicated``) instead of running."""
     tasks = [Task(i, law, seed) for i, row in enumerate(comparison.rows)
-             for law in comparison.laws for seed in row.seeds]
+             for law in comparison.laws
+             for seed in (row.seeds[:2] if law in SEED_FREE_LAWS else row.seeds)]
+    results = _run_tasks(comparison, tasks, jobs=jobs, progress=progress)
+    rest, copies = [], []
+    for i, row in enumerate(comparison.rows):
+        for law in SEED_FREE_LAWS:
+            if law not in comparison.laws or len(row.seeds) <= 2:
+                continue
+            a, b = (results[Task(i, law, s)] for s in row.seeds[:2])
+            same = a.get('digest') == b.get('digest')   # both None: not admitted
+            for seed in row.seeds[2:]:
+                (copies if same else rest).append(Task(i, law, seed))
+    for task in copies:
+        results[task] = {**results[Task(task.row, task.law, comparison.rows[task.row].seeds[0])],
+                         'replicated': True}
+    results.update(_run_tasks(comparison, rest, jobs=jobs, progress=progress))
+    return results
+
+
+def _run_tasks(comparison: Comparison, tasks: list, *, jobs: int, progress=None) -> dict:
     results = {}
     if jobs <= 1:
         for task in tasks:
@@ -362,20 +397,23 @@ def plot_group(group: str, rows: dict, laws: tuple, path: pathlib.Path) -> None:
     plt.close(fig)
 
 
-def header_lines(comparison: Comparison, *, runs: int, wall: float, jobs: int,
-                 quick: bool) -> list[str]:
+def header_lines(comparison: Comparison, *, runs: int, replicated: int, wall: float,
+                 jobs: int, quick: bool) -> list[str]:
     commit, stamp = provenance()
     return [
         '# The laws side by side with the classical baselines', '',
         f'Generated by `scripts/compare.sh{" --quick" if quick else ""}` on {stamp}, commit '
         f'{commit}: '
-        f'{runs} runs of the offline core in {wall:.0f} s on {jobs} processes. Rows and laws: '
-        '`fda_experiments/comparison.yaml`.', '',
+        f'{runs} runs of the offline core in {wall:.0f} s on {jobs} processes, and '
+        f'{replicated} more of a seed-free law (nominal, tde, adrc) on a row with nothing random, '
+        'which seeds 0 and 1 gave bit for bit the same (their result stands for every seed). '
+        'Rows and laws: `fda_experiments/comparison.yaml`.', '',
         'A cell: bounded runs / runs · mean / worst RMS tracking error after the first fault '
         '(over the bounded runs; "unb." when one was unbounded) · the regulator\'s median '
         'compute per step after the first fault. Bold: the lowest mean among the laws bounded '
         'on every run. n/a: the scenario does not admit the law (the regulator spec refuses '
-        'it). A random set\'s line pools its failures, one run each.']
+        'it), or the text documents it for the other cases (case 1: first and corrective; '
+        'cases 2-4: the search). A random set\'s line pools its failures, one run each.']
 
 
 def project_root() -> pathlib.Path:
@@ -414,9 +452,12 @@ def execute(args: argparse.Namespace) -> int:
     results = run_all(comparison, jobs=args.jobs, progress=_progress_lines(start))
     wall = time.monotonic() - start
     groups = table(comparison, results)
+    replicated = sum(1 for r in results.values() if r.get('replicated'))
     write_report(groups, comparison.laws, out, header=header_lines(
-        comparison, runs=len(results), wall=wall, jobs=args.jobs, quick=args.quick))
-    print(f'[compare] {len(results)} runs in {wall:.0f} s: wrote {out}')
+        comparison, runs=len(results) - replicated, replicated=replicated, wall=wall,
+        jobs=args.jobs, quick=args.quick))
+    print(f'[compare] {len(results) - replicated} runs (+{replicated} replicated) in '
+          f'{wall:.0f} s: wrote {out}')
     return 0
 
 
