@@ -60,6 +60,8 @@ SCENARIO_CASES = [
     ('ADRC bandwidth beyond Nyquist', b'regulator: {law: adrc, adrc: {bandwidth: 1000}}\n',
      'regulator.adrc.bandwidth'),
     ('ADRC order 5', b'regulator: {law: adrc, adrc: {order: 5}}\n', 'regulator.adrc.order'),
+    ('nf_tde noise variance < 0', b'regulator: {law: nf_tde, nf_tde: {noise_variance: -1}}\n',
+     'regulator.nf_tde.noise_variance'),
     ('threshold = 0', b'detector: {threshold: 0}\n', 'detector.threshold'),
     ('threshold < 0 (diagnosis)', b'diagnosis: {threshold: -1.0e-3}\n', 'diagnosis.threshold'),
     ('threshold NaN', b'detector: {threshold: .nan}\n', 'detector.threshold'),

@@ -174,6 +174,15 @@ BAD = [
     ('regulator: {adrc: {order: 1}}\n', 'regulator.adrc.order', 'must be >= 2'),
     ('regulator: {adrc: {order: 2.5}}\n', 'regulator.adrc.order', 'expected an integer'),
     ('regulator: {adrc: [100]}\n', 'regulator.adrc', 'expected a mapping'),
+    ('regulator: {law: nf_tde, nf_tde: {change_variance: -1.0e-4}}\n',
+     'regulator.nf_tde.change_variance', 'must be >= 0'),
+    ('regulator: {nf_tde: {change_variance: .nan}}\n', 'regulator.nf_tde.change_variance',
+     'must be finite'),
+    ('regulator: {nf_tde: {noise_variance: loud}}\n', 'regulator.nf_tde.noise_variance',
+     'expected a number'),
+    ('regulator: {nf_tde: {noise_variance: -1}}\n', 'regulator.nf_tde.noise_variance',
+     'must be >= 0'),
+    ('regulator: {nf_tde: {gain: 0.5}}\n', 'regulator.nf_tde.gain', 'unknown key'),
 ]
 
 

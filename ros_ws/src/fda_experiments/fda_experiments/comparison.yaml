@@ -3,7 +3,7 @@
 # show as n/a) on `seeds` seeds, noise-free and under each measurement-noise variance; the
 # random sets draw failures no scenario was tuned on (fda_experiments.compare.random_failures).
 seeds: 20
-laws: [nominal, first, corrective, search, tde, adrc]
+laws: [nominal, first, corrective, search, tde, adrc, nf_tde]
 noise_variances: [1.0e-4, 4.0e-4]    # besides noise-free: plant units^2, white on every sample
                                      # (noise.variance, replacing the scenario's own)
 rows:                                      # every accommodated scenario (a test checks);

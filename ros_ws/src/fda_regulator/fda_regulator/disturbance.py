@@ -1,5 +1,6 @@
 """Training-free estimates of a failure as a lumped disturbance, the classical baselines of
-fault-tolerant control: laws 'tde' and 'adrc' of the on-line regulator.
+fault-tolerant control: laws 'tde' and 'adrc' of the on-line regulator; and the
+correction of law 'nf_tde' (:class:`ResidualCorrection`), which adds one to NF.
 
 Both read the plant, per controlled output c, as
 
@@ -28,6 +29,7 @@ outputs, in the output's units.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -269,3 +271,179 @@ def make_disturbance_source(regulator, *, n_channels: int, dt: float):
         return DisturbanceSource(ExtendedStateObserver(
             n_channels, order=adrc.order, pole=bandwidth_pole(adrc.bandwidth, dt)))
     return None
+
+
+def local_level_gain(change_variance: float, noise_variance: float) -> float:
+    """K, the steady-state Kalman gain of the local-level model
+
+        c(k+1) = c(k) + w(k),   z(k) = c(k) + v(k),   var w = q, var v = r,
+
+    whose filter is c_hat(k) = c_hat(k-1) + K (z(k) - c_hat(k-1)), i.e. the low-pass filter of
+    :class:`TimeDelayEstimator` with beta = 1 - K. The prior variance P of the steady state
+    solves the Riccati equation P = P - P^2 / (P + r) + q, i.e. P^2 - q P - q r = 0:
+
+        P = (q + sqrt(q^2 + 4 q r)) / 2,    K = P / (P + r).
+
+    r = 0 (no noise): K = 1, the filter is the identity (the raw time-delay estimate); q = 0
+    (nothing to track): K = 0. For small q / r, K ~ sqrt(q / r)."""
+    q, r = float(change_variance), float(noise_variance)
+    if r <= 0.0:
+        return 1.0
+    p = 0.5 * (q + math.sqrt(q * q + 4.0 * q * r))
+    return p / (p + r)
+
+
+# sigma = MAD_SCALE * median |x - median x| for Gaussian x: 1 / Phi^-1(3/4)
+MAD_SCALE = 1.482602218505602
+
+
+class NoiseVariance:
+    """A robust variance of the residuals rho(k) of (D.2), per channel, while the plant is
+    taken as healthy (before the first alarm): in case 1, with an exact nominal model, they
+    are the measurement noise as it enters rho (noise-free: exactly 0); with an NN nominal
+    model they include its error. The detector raises the alarm some steps after the onset,
+    so the last residuals already carry the failure: the variance is taken from the median
+    absolute deviation of the last ``memory`` residuals, (MAD_SCALE * MAD)^2, which a few
+    such samples do not move (the sample variance would: on 4.1.2.1, noise-free, 3.4e-4 from
+    the one faulty residual before the alarm at 21).
+
+    Attributes
+    ----------
+    count : int
+        Residuals taken.
+    """
+
+    def __init__(self, n_channels: int, *, memory: int = 500) -> None:
+        self.count = 0
+        self.n_channels = int(n_channels)
+        self._samples: deque = deque(maxlen=int(memory))
+
+    def add(self, residual) -> None:
+        """Take rho(k), shape (n_c,); a non-finite one is skipped."""
+        x = np.asarray(residual, dtype=float).reshape(self.n_channels)
+        if np.all(np.isfinite(x)):
+            self.count += 1
+            self._samples.append(x)
+
+    @property
+    def variance(self) -> np.ndarray:
+        """(MAD_SCALE * MAD)^2 per channel, shape (n_c,); zeros before two residuals."""
+        if len(self._samples) < 2:
+            return np.zeros(self.n_channels)
+        x = np.array(self._samples)
+        mad = np.median(np.abs(x - np.median(x, axis=0)), axis=0)
+        return (MAD_SCALE * mad) ** 2
+
+
+class ResidualCorrection:
+    """Law 'nf_tde': the time-delay estimate of what the on-line NN estimator NF misses,
+    filtered by a gain fitted to the measurement noise. The law cancels
+
+        d_hat(k) = NF(k+1) + c(k),                                                  (D.3)
+        c(k) = c(k-1) + K [rho(k) - NF_prev(k) - c(k-1)],                           (D.4)
+
+    NF(k+1) NF's estimate for y(k+1) (at the candidate u(k)), NF_prev(k) its estimate for
+    step k made at k-1 (at the u(k-1) applied) and rho(k) of (D.2). (D.4) is the filter of
+    :class:`TimeDelayEstimator` (beta = 1 - K) on NF's one-step error, and c(k-1) + NF_prev(k)
+    is (D.3) of step k-1, so the innovation rho(k) - NF_prev(k) - c(k-1) is the error of the
+    whole last prediction of y(k). K is the steady-state gain of :func:`local_level_gain` with
+    r the variance of the residuals before the first alarm (:class:`NoiseVariance`; or a
+    given one) and q ``change_variance``, per channel. Noise-free, K = 1 and
+    c(k) = rho(k) - NF_prev(k):
+
+        d_hat(k) = rho(k) + [NF(k+1) - NF_prev(k)],
+
+    the time-delay estimate plus NF's predicted change of the failure over the step, which
+    removes the lag of the time-delay estimate as far as NF has learned the failure. A
+    constant failure d is cancelled exactly whatever NF gives as long as NF is constant.
+    Before NF drives (its warm-up) or after it diverged, NF_prev = NF = 0: the filtered
+    time-delay estimate itself. With K < 1 (noise) the law inverts at the first law's target
+    Desire(k) (:meth:`fda_regulator.online_law.OnlineLaw.combined`).
+
+    Parameters
+    ----------
+    n_channels : int
+        n_c, the controlled outputs.
+    change_variance : float
+        q >= 0, the variance of the change per step of what NF misses (plant units^2).
+    noise_variance : float or None
+        r >= 0; None: estimated from the residuals before the first alarm, and after it
+        until ``min_samples`` residuals are in.
+    min_samples : int
+        The fewest residuals the noise estimate is taken from.
+    """
+
+    def __init__(self, n_channels: int, *, change_variance: float,
+                 noise_variance: float | None = None, min_samples: int = 20) -> None:
+        self.n_channels = int(n_channels)
+        self.min_samples = int(min_samples)
+        self.change_variance = float(change_variance)
+        self.noise = None if noise_variance is not None else NoiseVariance(n_channels)
+        self.noise_variance = np.full(self.n_channels, float(noise_variance or 0.0))
+        self.gain = self._gain()
+        self.correction = np.zeros(self.n_channels)
+        self.started = False
+        self.with_nf = False
+
+    def _gain(self) -> np.ndarray:
+        return np.array([local_level_gain(self.change_variance, r)
+                         for r in self.noise_variance])
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """c(k), shape (n_c,)."""
+        return self.correction
+
+    @property
+    def noisy(self) -> bool:
+        """The noise dominates what the correction tracks, r > q (K < (sqrt(5) - 1) / 2)
+        on some channel."""
+        return bool(np.any(self.noise_variance > self.change_variance))
+
+    def calibrate(self, residual) -> None:
+        """rho(k) into the noise estimate: every step before the first alarm, and after it
+        until ``min_samples`` are in (an alarm the noise itself raised comes after a few
+        steps; the robust estimate of :class:`NoiseVariance` bears the failure's first
+        samples), K following the estimate."""
+        noise = self.noise
+        if noise is None or self.started and noise.count >= self.min_samples:
+            return
+        noise.add(residual)
+        if self.started:
+            self._settle()
+
+    def start(self) -> None:
+        """The first alarm: K from the noise estimate so far."""
+        if not self.started and self.noise is not None:
+            self._settle()
+        self.started = True
+
+    def _settle(self) -> None:
+        self.noise_variance = self.noise.variance
+        self.gain = self._gain()
+
+    def update(self, residual, nf_previous=None) -> np.ndarray:
+        """(D.4) with rho(k) and NF_prev(k) (None: NF does not drive, NF_prev = 0). The
+        first step with NF after steps without it starts c at rho(k) - NF_prev(k), so NF's
+        estimate is not counted twice. Returns c(k), shape (n_c,)."""
+        z = np.asarray(residual, dtype=float).reshape(self.n_channels)
+        with_nf = nf_previous is not None
+        if with_nf:
+            z = z - np.asarray(nf_previous, dtype=float).reshape(self.n_channels)
+        c = self.correction
+        if with_nf and not self.with_nf or not np.all(np.isfinite(c)):
+            self.correction = z.copy()
+        else:
+            self.correction = c + self.gain * (z - c)
+        self.with_nf = with_nf
+        return self.correction
+
+
+def make_correction(regulator, *, n_channels: int):
+    """The :class:`ResidualCorrection` of law 'nf_tde' of the regulator spec ``regulator``;
+    None for the other laws."""
+    if regulator.law != 'nf_tde':
+        return None
+    spec = regulator.nf_tde
+    return ResidualCorrection(n_channels, change_variance=spec.change_variance,
+                              noise_variance=spec.noise_variance)

@@ -75,6 +75,9 @@ class OnlineEstimator:
         The step of the last (re)start and of the first one (-1: none yet).
     samples_seen : int
         Samples trained on since the last start.
+    last_target : ndarray or None
+        The target of the last :meth:`train`, fy(k) or its block mean, shape (n_c,): less the
+        errors it returned, NF's estimate of it before the update.
     """
 
     def __init__(self, spec, *, n_controlled: int, n_inputs: int, seed: int,
@@ -91,6 +94,7 @@ class OnlineEstimator:
         self.start_step = -1
         self.first_start_step = -1
         self.samples_seen = 0
+        self.last_target = None    # the target of the last training step, shape (n_c,)
         self._zero_jacobian = np.zeros((n_controlled, n_inputs))
 
     @property
@@ -149,6 +153,7 @@ class OnlineEstimator:
         spec = self.spec
         if spec.target_average > 1:
             fy = self.target.update(fy)
+        self.last_target = fy
         errors = []
         for i, net in enumerate(self.networks):
             inputs = self.inputs[i]

@@ -8,7 +8,9 @@ estimate nfy(k+1) of the on-line estimator NF:
 - 'search': u(k) searched through the nominal model plus NF until (3.8)/(3.9) holds, the
   gradient search (3.10)-(3.15) (cases 2-4, steps 8-9 at the end of chapter III);
 - 'tde', 'adrc': the same inversions with the lumped-disturbance estimate d_hat(k) of
-  :mod:`~fda_regulator.disturbance` in place of nfy(k+1) (:meth:`OnlineLaw.cancel`).
+  :mod:`~fda_regulator.disturbance` in place of nfy(k+1) (:meth:`OnlineLaw.cancel`);
+- 'nf_tde': NF's estimate plus the filtered time-delay estimate of what NF misses, (D.3) of
+  :class:`~fda_regulator.disturbance.ResidualCorrection` (:meth:`OnlineLaw.combined`).
 """
 from __future__ import annotations
 
@@ -117,6 +119,28 @@ class OnlineLaw:
         return self._search(k, y, yd, yd_next, surface, u_nominal, estimate,
                             _ConstantEstimate(estimate, u_held.shape[0]), u_held, decision)
 
+    def combined(self, k: int, y, yd, yd_next, surface, *, u_nominal: np.ndarray,
+                 held_estimate: np.ndarray, correction: np.ndarray, noisy: bool,
+                 estimator: OnlineEstimator, u_held: np.ndarray, decision) -> np.ndarray:
+        """u(k), shape (n_u,), of law 'nf_tde': the inversions of :meth:`cancel` with
+        d_hat(k) = NF(k+1) + c(k) of (D.3), c(k) = ``correction`` (shape (n_c,)). NF without
+        u(k) among its inputs on an analytic model: d_hat at ``held_estimate``, inverted
+        exactly, at the nominal controller's target, or when ``noisy`` (the correction
+        filters, K < 1) at the first law's Desire(k) of (3.10), whose error pole
+        1 / (1 + a dt) does not chase every noisy sample as the deadbeat (4.3) does; else the
+        search through N^y + NF + c at Desire(k), NF's Jacobian its own."""
+        if self.inversion == 'direct' and not any(m.depends_on_u for m in estimator.inputs):
+            estimate = held_estimate + correction
+            if not noisy:
+                return self.cancel(k, y, yd, yd_next, surface, estimate=estimate,
+                                   u_nominal=u_nominal, u_held=u_held, decision=decision)
+            decision.estimator_output = estimate.tolist()
+            free, gain = self.nominal_model.free_gain
+            targets = self.nominal.targets(yd_next, yd, law='sliding')
+            return self.nominal.solve(targets - free[self.controlled] - estimate, gain)
+        return self._search(k, y, yd, yd_next, surface, u_nominal, held_estimate + correction,
+                            _ShiftedEstimate(estimator, correction), u_held, decision)
+
     def _corrective_command(self, k, y, yd, surface, u_nominal, errors, estimates, gain,
                             decision) -> np.ndarray:
         """u(k) = u1 + u2 of (3.51): u1 the nominal controller's ``u_nominal`` (changed in
@@ -190,3 +214,16 @@ class _ConstantEstimate:
 
     def estimate(self, u: np.ndarray, *, jacobian: bool = False):
         return self.value, self.jacobian if jacobian else None
+
+
+class _ShiftedEstimate:
+    """NF's estimate plus a constant c (shape (n_c,)), in the shape of
+    :meth:`OnlineEstimator.estimate` for the search: NF(u) + c and NF's own Jacobian."""
+
+    def __init__(self, estimator: OnlineEstimator, shift: np.ndarray) -> None:
+        self.estimator = estimator
+        self.shift = shift
+
+    def estimate(self, u: np.ndarray, *, jacobian: bool = False):
+        value, jac = self.estimator.estimate(u, jacobian=jacobian)
+        return value + self.shift, jac

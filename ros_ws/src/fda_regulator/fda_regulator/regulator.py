@@ -9,7 +9,9 @@ nominal model and the estimator (cases 2-4, steps 6-10 at the end of chapter III
 ``law`` 'tde' or 'adrc' no NN estimator runs: a training-free estimate of the failure as a
 lumped disturbance (:class:`~fda_regulator.disturbance.DisturbanceSource`: time-delay
 estimation, or the extended state observer of ADRC), which observes from step 1 on, is
-cancelled through the same inversions from the first alarm on.
+cancelled through the same inversions from the first alarm on. With ``law`` 'nf_tde' NF runs
+and the law cancels NF's estimate plus a filtered time-delay estimate of what NF misses
+(:class:`~fda_regulator.disturbance.ResidualCorrection`).
 
 :class:`Regulator` composes the parts, each step in this order: the measurement (a sensor
 fault holds the last command), :class:`~fda_regulator.source_selection.SourceSelection` (which
@@ -32,7 +34,7 @@ from fda_core.sliding import sliding_surface
 from fda_plant.build import make_reference
 from fda_plant.sensors import measurement_status
 
-from .disturbance import make_disturbance_source
+from .disturbance import make_correction, make_disturbance_source
 from .emergency import EmergencyMonitor
 from .estimator_supervision import EstimatorSupervision
 from .online_estimator import OnlineEstimator, warm_up_code
@@ -135,6 +137,8 @@ class Regulator:
                                          error_limit=2.0 * setup.plant.output_limit)
         self.disturbance = make_disturbance_source(setup.regulator,
                                                    n_channels=len(self.controlled), dt=self.dt)
+        self.correction = make_correction(setup.regulator, n_channels=len(self.controlled))
+        self._residual = None       # rho(k) of the controlled outputs (None: not usable)
         self.supervision = EstimatorSupervision(setup.regulator.supervisor, warmup=spec.warmup,
                                                 divergence_steps=spec.divergence_steps,
                                                 u_limits=setup.plant.u_limits)
@@ -307,6 +311,8 @@ class Regulator:
             self.disturbance.start(step)
         else:
             self.estimator.start(step)
+        if self.correction is not None:
+            self.correction.start()
         self.supervision.start()
         self.online_law.start(y)
 
@@ -388,14 +394,21 @@ class Regulator:
         """Laws 'tde', 'adrc': the residual rho(k) = y(k) - N^y(k) (the prediction made at
         k-1 with the applied u(k-1)) of the controlled outputs into the disturbance source,
         every step; held (no correction) while the history is not clean, as NF trains only on
-        patterns of real measurements."""
+        patterns of real measurements. Law 'nf_tde': rho(k) kept for the correction, and
+        before the first alarm taken into its noise estimate."""
         source = self.disturbance
-        if source is None or self._predicted is None:
+        self._residual = None
+        if source is None and self.correction is None or self._predicted is None:
             return
         if y is None or self._clean_steps < self.depth:
-            source.hold()
+            if source is not None:
+                source.hold()
             return
-        source.observe((y - self._predicted)[self.controlled])
+        self._residual = (y - self._predicted)[self.controlled]
+        if source is not None:
+            source.observe(self._residual)
+        else:
+            self.correction.calibrate(self._residual)
 
     def _predict_nominal(self, k: int, u: np.ndarray) -> np.ndarray:
         """N^y(k+1) at u(k) (all outputs); call with y(k) in the history, u(k) not yet."""
@@ -423,7 +436,7 @@ class Regulator:
         if self.supervision.warming_up(estimator):
             # Section 4.2.1: the search starts once the window holds its j samples.
             decision.estimator_error = errors
-            return self._warm_up_command(k, yd_next, yd, u_nominal, decision)
+            return self._warm_up_command(k, y, yd, yd_next, surface, u_nominal, decision)
         held_estimate = self.supervision.supervised_estimate(k, errors, estimator,
                                                              self.history.u[0])
         if held_estimate is None:
@@ -432,6 +445,12 @@ class Regulator:
         decision.estimator_error = errors
         decision.source = SOURCE_REGULATOR
         decision.law = self.law
+        if self.correction is not None:
+            return self.online_law.combined(
+                k, y, yd, yd_next, surface, u_nominal=u_nominal, held_estimate=held_estimate,
+                correction=self._correct(errors), noisy=self.correction.noisy,
+                estimator=estimator,
+                u_held=self.history.u[0], decision=decision)
         return self.online_law.command(k, y, yd, yd_next, surface, u_nominal=u_nominal,
                                        held_estimate=held_estimate, errors=errors,
                                        estimator=estimator, u_held=self.history.u[0],
@@ -463,11 +482,27 @@ class Regulator:
         fy = (y - self._predicted)[self.controlled]
         return self.estimator.train(k, fy, self.history.sampler(1), self.history.u[0])
 
-    def _warm_up_command(self, k, yd_next, yd, u_nominal, decision) -> np.ndarray:
+    def _correct(self, errors: list) -> np.ndarray:
+        """Law 'nf_tde': c(k) of (D.4) from rho(k) and NF_prev(k) = the target NF trained
+        on less ``errors`` (NF's estimate of it before the update); None for NF_prev while
+        NF does not drive (``errors`` None). Held without a usable rho(k)."""
+        if self._residual is None:
+            return self.correction.estimate
+        nf_previous = None if errors is None else (
+            np.asarray(self.estimator.last_target, dtype=float) - np.asarray(errors))
+        return self.correction.update(self._residual, nf_previous)
+
+    def _warm_up_command(self, k, y, yd, yd_next, surface, u_nominal, decision) -> np.ndarray:
         """What drives the plant while the estimator collects its first samples
-        (:meth:`SourceSelection.while_warming_up`): a post-failure action, else the nominal
+        (:meth:`SourceSelection.while_warming_up`): a post-failure action, else under law
+        'nf_tde' the filtered time-delay estimate alone (NF = 0 in (D.3)), else the nominal
         controller's ``u_nominal``."""
         selection = self.sources.while_warming_up()
+        if selection is None and self.correction is not None:
+            decision.source, decision.law = SOURCE_REGULATOR, self.law
+            return self.online_law.cancel(k, y, yd, yd_next, surface,
+                                          estimate=self._correct(None), u_nominal=u_nominal,
+                                          u_held=self.history.u[0], decision=decision)
         if selection is None:
             return u_nominal
         decision.source, decision.law = SOURCE_POST_FAILURE, selection.law

@@ -16,7 +16,7 @@ from fda_plant.spec import PlantSpec, ScenarioBase, ScenarioSetup
 
 from .disturbance import ESO_ORDERS
 
-LAWS = ('nominal', 'first', 'corrective', 'search', 'tde', 'adrc')
+LAWS = ('nominal', 'first', 'corrective', 'search', 'tde', 'adrc', 'nf_tde')
 # the laws that estimate the failure as a lumped disturbance, without training
 # (fda_regulator.disturbance); the others learn it with the on-line NN estimator NF
 DISTURBANCE_LAWS = ('tde', 'adrc')
@@ -116,6 +116,15 @@ class AdrcSpec:
 
 
 @dataclass(frozen=True)
+class NfTdeSpec:
+    """Law 'nf_tde': NF plus the filtered time-delay estimate of what NF misses
+    (fda_regulator.disturbance.ResidualCorrection)."""
+
+    change_variance: float          # q of the local-level model (plant units^2), >= 0
+    noise_variance: float | None    # r (plant units^2), >= 0; None: estimated before the alarm
+
+
+@dataclass(frozen=True)
 class EmergencySpec:
     """When the plant has left the controllable region (the emergency of the regulator)."""
 
@@ -139,6 +148,7 @@ REGULATOR_DEFAULTS: dict[str, Any] = {
                    'eta0_from_output': False},
     'tde': {'filter': 0.0},
     'adrc': {'bandwidth': None, 'order': 2},
+    'nf_tde': {'change_variance': 1.0e-4, 'noise_variance': None},
     'emergency': {'surface_bound': 1.0e4, 'saturation_steps': 20},
     'supervisor': asdict(SupervisorSpec()),
 }
@@ -157,6 +167,7 @@ class RegulatorSpec:
     supervisor: SupervisorSpec
     tde: TdeSpec
     adrc: AdrcSpec
+    nf_tde: NfTdeSpec
 
     @property
     def disturbance(self) -> bool:
@@ -179,7 +190,8 @@ class RegulatorSpec:
                    estimator=_estimator(block, f, law=law, model=plant.make_model()),
                    search=_search(block, f), corrective=_corrective(block, f),
                    emergency=_emergency(block, f), supervisor=_supervisor(block, f),
-                   tde=_tde(block, f), adrc=_adrc(block, f, dt=plant.dt))
+                   tde=_tde(block, f), adrc=_adrc(block, f, dt=plant.dt),
+                   nf_tde=_nf_tde(block, f))
 
 
 def _part(block: dict, f: Fields, name: str) -> dict:
@@ -348,6 +360,18 @@ def _adrc(block: dict, f: Fields, *, dt: float) -> AdrcSpec:
     order = f.integer(adrc['order'], where + 'order', low=min(ESO_ORDERS),
                       high=max(ESO_ORDERS))
     return AdrcSpec(bandwidth=bandwidth, order=order)
+
+
+def _nf_tde(block: dict, f: Fields) -> NfTdeSpec:
+    """``regulator.nf_tde``: the local-level model behind the correction's filter gain."""
+    part = _part(block, f, 'nf_tde')
+    where = 'regulator.nf_tde.'
+    noise = part['noise_variance']
+    return NfTdeSpec(
+        change_variance=f.number(part['change_variance'], where + 'change_variance',
+                                 nonnegative=True),
+        noise_variance=None if noise is None else f.number(noise, where + 'noise_variance',
+                                                           nonnegative=True))
 
 
 def _supervisor(block: dict, f: Fields) -> SupervisorSpec:

@@ -1,0 +1,152 @@
+"""Law 'nf_tde': NF plus the filtered time-delay estimate of what NF misses
+(fda_regulator.disturbance.ResidualCorrection, (D.3)-(D.4)).
+
+Rule: every expected value comes from a hand calculation or the theory (the Riccati recursion
+of the Kalman filter, the sample variance, the algebra of (D.3)-(D.4)), or from an independent
+run of another law; never from an earlier output of this law. No assertion depends on the
+last bits of a float."""
+import math
+import pathlib
+
+import numpy as np
+import pytest
+from fda_bringup.scenario import load_scenario
+from fda_bringup.simulate import simulate
+from fda_regulator.disturbance import NoiseVariance, ResidualCorrection, local_level_gain
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SCENARIOS = ROOT / 'scenarios'
+
+
+def kalman_steady_gain(q, r, steps=20_000):
+    """The Kalman gain of the local-level model after iterating the Riccati recursion of the
+    prior variance, P <- P - P^2 / (P + r) + q, from P = 1: the theory's steady state."""
+    p = 1.0
+    for _ in range(steps):
+        p = p - p * p / (p + r) + q
+    return p / (p + r)
+
+
+@pytest.mark.parametrize('q, r', [(1e-4, 2e-3), (1e-4, 4e-4), (1e-2, 1e-4), (1e-6, 1.0)])
+def test_gain_is_the_kalman_steady_state(q, r):
+    assert local_level_gain(q, r) == pytest.approx(kalman_steady_gain(q, r), rel=1e-9)
+
+
+def test_gain_limits():
+    # no noise: the identity filter (the raw time-delay estimate); nothing to track: frozen;
+    # small q / r: K ~ sqrt(q / r) (P ~ sqrt(q r))
+    assert local_level_gain(1e-4, 0.0) == 1.0
+    assert local_level_gain(0.0, 1e-3) == 0.0
+    assert local_level_gain(1e-10, 1.0) == pytest.approx(1e-5, rel=1e-4)
+
+
+def test_noise_variance_is_the_variance_of_gaussian_noise_and_robust():
+    # (1.4826 MAD)^2 estimates sigma^2 of Gaussian noise: 5000 samples, sigma = 0.02 and 0.05;
+    # the MAD's relative standard error is 1.167 / sqrt(n) = 1.65 %, 3.3 % on the variance,
+    # so 15 % is > 4 standard errors. Five samples of a failure (0.5) before the alarm do not move it by
+    # more than that either (the sample variance would grow ~25-fold for sigma = 0.02).
+    rng = np.random.default_rng(0)
+    samples = rng.normal(0.3, [0.02, 0.05], size=(5000, 2))
+    noise = NoiseVariance(2, memory=5000)
+    for row in samples:
+        noise.add(row)
+    noise.add([math.nan, 0.0])   # a non-finite residual is skipped
+    assert noise.count == 5000
+    np.testing.assert_allclose(noise.variance, [0.02 ** 2, 0.05 ** 2], rtol=0.15)
+    for _ in range(5):
+        noise.add([0.8, 0.8])
+    np.testing.assert_allclose(noise.variance, [0.02 ** 2, 0.05 ** 2], rtol=0.15)
+    exact = NoiseVariance(1)
+    for _ in range(30):
+        exact.add([0.0])
+    exact.add([0.5])   # noise-free: the one faulty residual before the alarm
+    assert exact.variance.tolist() == [0.0]
+
+
+def test_an_early_alarm_keeps_calibrating_until_min_samples():
+    # an alarm at the 4th residual: the estimate goes on over the next residuals until 20
+    corr = ResidualCorrection(1, change_variance=1e-4, min_samples=20)
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        corr.calibrate([rng.normal(0.0, 0.05)])
+    corr.start()
+    for _ in range(16):
+        corr.calibrate([rng.normal(0.0, 0.05)])
+    frozen = corr.gain.copy()
+    corr.calibrate([100.0])   # the 21st: not taken
+    assert corr.gain.tolist() == frozen.tolist()
+    assert corr.noisy and 0.0 < frozen[0] < 0.62
+
+
+def test_noise_free_correction_is_the_exact_residual_of_nf():
+    # residuals of a healthy, noise-free loop are exactly 0: r = 0, K = 1, and
+    # c(k) = rho(k) - NF_prev(k) sample by sample
+    corr = ResidualCorrection(1, change_variance=1e-4)
+    for _ in range(50):
+        corr.calibrate([0.0])
+    corr.start()
+    assert corr.gain.tolist() == [1.0] and not corr.noisy
+    for rho, nf in ((0.3, 0.1), (0.5, 0.45), (-0.2, 0.7)):
+        assert corr.update([rho], [nf])[0] == pytest.approx(rho - nf, abs=1e-15)
+
+
+def test_constant_failure_is_cancelled_exactly_whatever_nf_holds():
+    # d = 0.4 constant, NF stuck at 0.1: by (D.3) d_hat = NF + c = 0.1 + (0.4 - 0.1) = d,
+    # also with a filtering gain, once c has converged; the first step with NF after
+    # steps of the time-delay estimate alone starts c at rho - NF_prev (no double count)
+    corr = ResidualCorrection(1, change_variance=1e-4, noise_variance=1e-3)
+    corr.start()
+    k = local_level_gain(1e-4, 1e-3)
+    assert corr.noisy and corr.gain[0] == pytest.approx(k)
+    c = 0.0
+    for _ in range(5):   # NF warming up: the filtered TDE, c <- c + K (0.4 - c)
+        c += k * (0.4 - c)
+        assert corr.update([0.4])[0] == pytest.approx(c, abs=1e-12)
+    assert corr.update([0.4], [0.1])[0] + 0.1 == pytest.approx(0.4, abs=1e-12)
+    for _ in range(5):
+        assert corr.update([0.4], [0.1])[0] + 0.1 == pytest.approx(0.4, abs=1e-12)
+
+
+def test_filter_step_response():
+    # z jumps from 0 to 1: c(n) = 1 - (1 - K)^n, the first-order filter with beta = 1 - K
+    corr = ResidualCorrection(2, change_variance=1e-4, noise_variance=4e-4)
+    corr.start()
+    k = local_level_gain(1e-4, 4e-4)
+    for n in range(1, 20):
+        c = corr.update([1.0, -2.0], [0.0, 0.0]) if n > 1 else corr.update([0.0, 0.0])
+    # the first update was without NF (c = 0 after z = 0); the second starts c at z itself
+    np.testing.assert_allclose(c, [1.0, -2.0], rtol=0, atol=1e-12)
+    corr2 = ResidualCorrection(1, change_variance=1e-4, noise_variance=4e-4)
+    corr2.start()
+    for n in range(1, 20):
+        c2 = corr2.update([1.0])[0]
+        assert c2 == pytest.approx(1.0 - (1.0 - k) ** n, abs=1e-12)
+
+
+def run(name, law, **overrides):
+    s = load_scenario(SCENARIOS / f'{name}.yaml',
+                      overrides={'regulator.law': law, 'seed': 0, **overrides})
+    with np.errstate(all='ignore'):
+        out = simulate(s)
+    first = min(f.onset for f in s.failures)
+    ok = bool(np.all(np.abs(out['y']) < s.plant.output_limit))
+    err = (out['y_desired'] - out['y'])[first + 1:]
+    return ok, math.sqrt(float(np.mean(np.sum(err ** 2, axis=1)))) if ok else math.inf
+
+
+def test_case_1_bounded_and_below_the_time_delay_estimate():
+    # s4_1_1_1: noise-free, NF's predicted change removes most of TDE's one-step lag
+    # (measured 0.0016-0.0021 against TDE's 0.0094); the bound here leaves 2x room
+    ok, rms = run('s4_1_1_1_abrupt', 'nf_tde', steps=600)
+    ok_tde, rms_tde = run('s4_1_1_1_abrupt', 'tde', steps=600)
+    assert ok and ok_tde
+    assert rms < 0.5 * rms_tde
+
+
+def test_case_4_bounded_where_the_time_delay_estimate_is_not():
+    # s4_4_1 (4.13): f1 = c(k) y cos u with c(k) growing past 1; NF carries the dependence
+    # on u(k) inside the search, the correction is constant in u
+    ok, rms = run('s4_4_1_abrupt', 'nf_tde')
+    ok_tde, _ = run('s4_4_1_abrupt', 'tde')
+    assert ok and not ok_tde
+    assert rms < 0.1
