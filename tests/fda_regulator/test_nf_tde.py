@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
-from fda_regulator.disturbance import NoiseVariance, ResidualCorrection, local_level_gain
+from fda_regulator.disturbance import (ChangeWeight, NoiseVariance, ResidualCorrection,
+                                       local_level_gain)
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'scenarios'
@@ -43,8 +44,8 @@ def test_gain_limits():
 def test_noise_variance_is_the_variance_of_gaussian_noise_and_robust():
     # (1.4826 MAD)^2 estimates sigma^2 of Gaussian noise: 5000 samples, sigma = 0.02 and 0.05;
     # the MAD's relative standard error is 1.167 / sqrt(n) = 1.65 %, 3.3 % on the variance,
-    # so 15 % is > 4 standard errors. Five samples of a failure (0.5) before the alarm do not move it by
-    # more than that either (the sample variance would grow ~25-fold for sigma = 0.02).
+    # so 15 % is > 4 standard errors. Five samples of a failure (0.8) before the alarm do
+    # not move it by more than that either (the sample variance would, ~5-fold at 0.02).
     rng = np.random.default_rng(0)
     samples = rng.normal(0.3, [0.02, 0.05], size=(5000, 2))
     noise = NoiseVariance(2, memory=5000)
@@ -87,7 +88,8 @@ def test_noise_free_correction_is_the_exact_residual_of_nf():
     corr.start()
     assert corr.gain.tolist() == [1.0] and not corr.noisy
     for rho, nf in ((0.3, 0.1), (0.5, 0.45), (-0.2, 0.7)):
-        assert corr.update([rho], [nf])[0] == pytest.approx(rho - nf, abs=1e-15)
+        corr.update([rho], [nf])
+        assert corr.estimate[0] == pytest.approx(rho - nf, abs=1e-15)
 
 
 def test_constant_failure_is_cancelled_exactly_whatever_nf_holds():
@@ -101,26 +103,36 @@ def test_constant_failure_is_cancelled_exactly_whatever_nf_holds():
     c = 0.0
     for _ in range(5):   # NF warming up: the filtered TDE, c <- c + K (0.4 - c)
         c += k * (0.4 - c)
-        assert corr.update([0.4])[0] == pytest.approx(c, abs=1e-12)
-    assert corr.update([0.4], [0.1])[0] + 0.1 == pytest.approx(0.4, abs=1e-12)
-    for _ in range(5):
-        assert corr.update([0.4], [0.1])[0] + 0.1 == pytest.approx(0.4, abs=1e-12)
+        w, shift = corr.update([0.4])
+        assert w[0] == 0.0 and shift[0] == pytest.approx(c, abs=1e-12)
+    for nf_next in (0.1, 0.3, -0.2):   # d_hat = w NF + c + (1 - w) NF_prev = d, whatever w
+        w, shift = corr.update([0.4], [0.1], [nf_next])
+        assert w[0] * 0.1 + shift[0] == pytest.approx(0.4, abs=1e-12)
 
 
 def test_filter_step_response():
     # z jumps from 0 to 1: c(n) = 1 - (1 - K)^n, the first-order filter with beta = 1 - K
-    corr = ResidualCorrection(2, change_variance=1e-4, noise_variance=4e-4)
+    corr = ResidualCorrection(1, change_variance=1e-4, noise_variance=4e-4)
     corr.start()
     k = local_level_gain(1e-4, 4e-4)
     for n in range(1, 20):
-        c = corr.update([1.0, -2.0], [0.0, 0.0]) if n > 1 else corr.update([0.0, 0.0])
-    # the first update was without NF (c = 0 after z = 0); the second starts c at z itself
-    np.testing.assert_allclose(c, [1.0, -2.0], rtol=0, atol=1e-12)
-    corr2 = ResidualCorrection(1, change_variance=1e-4, noise_variance=4e-4)
-    corr2.start()
-    for n in range(1, 20):
-        c2 = corr2.update([1.0])[0]
-        assert c2 == pytest.approx(1.0 - (1.0 - k) ** n, abs=1e-12)
+        corr.update([1.0])
+        assert corr.estimate[0] == pytest.approx(1.0 - (1.0 - k) ** n, abs=1e-12)
+
+
+@pytest.mark.parametrize('ratio, expected', [(1.0, 1.0), (0.5, 0.5), (0.0, 0.0),
+                                             (-1.0, 0.0), (3.0, 1.0)])
+def test_change_weight_is_the_clipped_slope_of_the_change_on_its_prediction(ratio, expected):
+    # rho(k+1) - rho(k) = ratio * x(k) on every step: the least-squares slope is ratio,
+    # whatever the forgetting; clipped to [0, 1]. ratio 0: a false alarm, nothing changes
+    weight = ChangeWeight(1, memory=0.9)
+    predictions = [0.2, -0.1, 0.3, 0.05, -0.4]
+    assert weight.update([0.0], [predictions[0]])[0] == 0.0   # no evidence yet
+    rho = 0.0
+    for previous, following in zip(predictions, predictions[1:] + [None]):
+        rho += ratio * previous
+        w = weight.update([rho], None if following is None else [following])
+    assert w[0] == pytest.approx(expected, abs=1e-12)
 
 
 def run(name, law, **overrides):

@@ -382,6 +382,7 @@ class ResidualCorrection:
         self.noise_variance = np.full(self.n_channels, float(noise_variance or 0.0))
         self.gain = self._gain()
         self.correction = np.zeros(self.n_channels)
+        self.weight = ChangeWeight(self.n_channels)
         self.started = False
         self.with_nf = False
 
@@ -422,21 +423,81 @@ class ResidualCorrection:
         self.noise_variance = self.noise.variance
         self.gain = self._gain()
 
-    def update(self, residual, nf_previous=None) -> np.ndarray:
-        """(D.4) with rho(k) and NF_prev(k) (None: NF does not drive, NF_prev = 0). The
-        first step with NF after steps without it starts c at rho(k) - NF_prev(k), so NF's
-        estimate is not counted twice. Returns c(k), shape (n_c,)."""
+    def update(self, residual, nf_previous=None, nf_next=None) -> tuple:
+        """(D.4) with rho(k) and NF_prev(k) (None: NF does not drive, NF_prev = 0), and the
+        weight w(k) of NF's predicted change NF(k+1) - NF_prev(k) (``nf_next`` NF(k+1) at
+        u(k-1)), :class:`ChangeWeight`. The first step with NF after steps without it starts c
+        at rho(k) - NF_prev(k), so NF's estimate is not counted twice. Returns (w, s), each
+        shape (n_c,), of the estimate the law cancels,
+
+            d_hat(k) = w NF(k+1) + s,   s = c(k) + (1 - w) NF_prev(k),             (D.5)
+
+        (D.3) at w = 1, the filtered time-delay estimate c(k) + NF_prev(k) at w = 0."""
         z = np.asarray(residual, dtype=float).reshape(self.n_channels)
         with_nf = nf_previous is not None
+        nf_prev = np.zeros(self.n_channels)
         if with_nf:
-            z = z - np.asarray(nf_previous, dtype=float).reshape(self.n_channels)
+            nf_prev = np.asarray(nf_previous, dtype=float).reshape(self.n_channels)
+            z = z - nf_prev
         c = self.correction
         if with_nf and not self.with_nf or not np.all(np.isfinite(c)):
             self.correction = z.copy()
         else:
             self.correction = c + self.gain * (z - c)
         self.with_nf = with_nf
-        return self.correction
+        change = None if nf_next is None or not with_nf else np.asarray(nf_next) - nf_prev
+        w = self.weight.update(residual, change)
+        if self.noisy:
+            # the noise in NF's inputs dilutes the slope towards 0 (errors in x), and the
+            # filtered level lags: NF's predicted change is taken whole
+            w = np.ones(self.n_channels)
+        return w, self.correction + (1.0 - w) * nf_prev
+
+
+class ChangeWeight:
+    """How far NF's predicted change of the failure over a step has come true lately: the
+    least-squares slope, with forgetting factor lambda, of the residual's change on NF's
+    prediction of it, clipped to [0, 1],
+
+        w(k) = clip( sum_i lambda^i x(k-1-i) (rho(k-i) - rho(k-1-i))
+                     / sum_i lambda^i x(k-1-i)^2,  0, 1 ),                          (D.6)
+
+    x(k) = NF(k+1) - NF_prev(k) the change NF predicts at step k for rho(k+1) - rho(k)
+    (rho(k+1) = d(k), rho(k) = d(k-1) by (D.2)). w = 0 with no evidence yet (the
+    time-delay estimate alone), or where no change came (a false alarm: rho stays 0 whatever
+    NF's random start predicts); w ~ 1 where NF has learned the failure's shape.
+
+    Parameters
+    ----------
+    n_channels : int
+    memory : float
+        lambda, 0 < lambda < 1 (1 / (1 - lambda) steps).
+    """
+
+    def __init__(self, n_channels: int, *, memory: float = 0.95) -> None:
+        self.memory = float(memory)
+        self._sxy = np.zeros(int(n_channels))
+        self._sxx = np.zeros(int(n_channels))
+        self._rho = None
+        self._change = None
+        self.value = np.zeros(int(n_channels))
+
+    def update(self, residual, change) -> np.ndarray:
+        """Take rho(k) and x(k) (None: NF predicted nothing this step); returns w(k) from
+        the pairs up to (x(k-1), rho(k) - rho(k-1)), shape (n_c,)."""
+        rho = np.asarray(residual, dtype=float).reshape(self._sxy.shape)
+        if self._rho is not None and self._change is not None:
+            x, step = self._change, rho - self._rho
+            if np.all(np.isfinite(x * step)):
+                lam = self.memory
+                self._sxy = lam * self._sxy + x * step
+                self._sxx = lam * self._sxx + x * x
+        positive = self._sxx > 0.0
+        slope = np.divide(self._sxy, self._sxx, out=np.zeros_like(self._sxy), where=positive)
+        self.value = np.clip(slope, 0.0, 1.0)
+        self._rho = rho
+        self._change = None if change is None else np.asarray(change, dtype=float)
+        return self.value
 
 
 def make_correction(regulator, *, n_channels: int):
