@@ -447,7 +447,7 @@ class ResidualCorrection:
         self.with_nf = with_nf
         change = None if nf_next is None or not with_nf else np.asarray(nf_next) - nf_prev
         w = self.weight.update(residual, change)
-        if self.noisy:
+        if self.noisy and with_nf:
             # the noise in NF's inputs dilutes the slope towards 0 (errors in x), and the
             # filtered level lags: NF's predicted change is taken whole
             w = np.ones(self.n_channels)
