@@ -94,7 +94,7 @@ def test_noise_free_correction_is_the_exact_residual_of_nf():
 
 def test_constant_failure_is_cancelled_exactly_whatever_nf_holds():
     # d = 0.4 constant, NF stuck at 0.1: by (D.3) d_hat = NF + c = 0.1 + (0.4 - 0.1) = d,
-    # also with a filtering gain, once c has converged; the first step with NF after
+    # also with a filtering gain; the first step with NF after
     # steps of the time-delay estimate alone starts c at rho - NF_prev (no double count)
     corr = ResidualCorrection(1, change_variance=1e-4, noise_variance=1e-3)
     corr.start()
@@ -103,11 +103,36 @@ def test_constant_failure_is_cancelled_exactly_whatever_nf_holds():
     c = 0.0
     for _ in range(5):   # NF warming up: the filtered TDE, c <- c + K (0.4 - c)
         c += k * (0.4 - c)
-        w, shift = corr.update([0.4])
-        assert w[0] == 0.0 and shift[0] == pytest.approx(c, abs=1e-12)
-    for nf_next in (0.1, 0.3, -0.2):   # d_hat = w NF + c + (1 - w) NF_prev = d, whatever w
-        w, shift = corr.update([0.4], [0.1], [nf_next])
-        assert w[0] * 0.1 + shift[0] == pytest.approx(0.4, abs=1e-12)
+        assert corr.update([0.4])[0] == pytest.approx(c, abs=1e-12)
+    for _ in range(3):   # d_hat = NF(k+1) + s = d while NF holds its value
+        shift = corr.update([0.4], [0.1], [0.1])
+        assert 0.1 + shift[0] == pytest.approx(0.4, abs=1e-12)
+
+
+def test_noise_free_weighted_change():
+    # (D.5) noise-free (K = 1): d_hat = NF(k+1) + c - (1 - w) x = rho + w x, x the change
+    # NF predicts; w = 0 before any evidence (the time-delay estimate rho itself), w = 1 once
+    # the residual's changes followed NF's predictions exactly
+    corr = ResidualCorrection(1)
+    corr.start()
+    rho, nf_prev = 0.0, 0.0
+    for step, nf_next in enumerate((0.1, 0.25, 0.45, 0.7)):
+        shift = corr.update([rho], [nf_prev], [nf_next])[0]
+        w = 0.0 if step == 0 else 1.0
+        assert nf_next + shift == pytest.approx(rho + w * (nf_next - nf_prev), abs=1e-12)
+        rho, nf_prev = rho + (nf_next - nf_prev), nf_next   # the change came true
+
+
+def test_relative_change_variance_gives_a_fixed_gain_under_noise():
+    # q = r / 10: P / r = (0.1 + sqrt(0.01 + 0.4)) / 2, K = P / (P + r) ~ 0.27 for any r > 0
+    p = (0.1 + math.sqrt(0.41)) / 2.0
+    for r in (1e-6, 4e-4, 16.0):
+        corr = ResidualCorrection(1, noise_variance=r)
+        corr.start()
+        assert corr.gain[0] == pytest.approx(p / (p + 1.0), rel=1e-9) and corr.noisy
+    quiet = ResidualCorrection(1, noise_variance=0.0)
+    quiet.start()
+    assert quiet.gain[0] == 1.0 and not quiet.noisy
 
 
 def test_filter_step_response():
@@ -148,7 +173,7 @@ def run(name, law, **overrides):
 
 def test_case_1_bounded_and_below_the_time_delay_estimate():
     # s4_1_1_1: noise-free, NF's predicted change removes most of TDE's one-step lag
-    # (measured 0.0016-0.0021 against TDE's 0.0094); the bound here leaves 2x room
+    # (measured 0.0013-0.0016 against TDE's 0.0094); the bound here leaves > 2x room
     ok, rms = run('s4_1_1_1_abrupt', 'nf_tde', steps=600)
     ok_tde, rms_tde = run('s4_1_1_1_abrupt', 'tde', steps=600)
     assert ok and ok_tde
@@ -161,4 +186,4 @@ def test_case_4_bounded_where_the_time_delay_estimate_is_not():
     ok, rms = run('s4_4_1_abrupt', 'nf_tde')
     ok_tde, _ = run('s4_4_1_abrupt', 'tde')
     assert ok and not ok_tde
-    assert rms < 0.1
+    assert rms < 0.1   # measured 0.030

@@ -293,6 +293,10 @@ def local_level_gain(change_variance: float, noise_variance: float) -> float:
     return p / (p + r)
 
 
+# q / r of the local-level model when no change variance is given: K = 0.27 wherever there is
+# noise (measured best on the NARMA plant at 4e-4 and the motor at 4 rpm^2, where the best
+# absolute q, 1e-4 and 1 rpm^2, are both about r / 10), K = 1 without
+CHANGE_TO_NOISE = 0.1
 # sigma = MAD_SCALE * median |x - median x| for Gaussian x: 1 / Phi^-1(3/4)
 MAD_SCALE = 1.482602218505602
 
@@ -364,8 +368,9 @@ class ResidualCorrection:
     ----------
     n_channels : int
         n_c, the controlled outputs.
-    change_variance : float
-        q >= 0, the variance of the change per step of what NF misses (plant units^2).
+    change_variance : float or None
+        q >= 0, the variance of the change per step of what NF misses (plant units^2);
+        None: CHANGE_TO_NOISE r, a fixed signal-to-noise ratio (K = 0.27 under any noise).
     noise_variance : float or None
         r >= 0; None: estimated from the residuals before the first alarm, and after it
         until ``min_samples`` residuals are in.
@@ -373,11 +378,11 @@ class ResidualCorrection:
         The fewest residuals the noise estimate is taken from.
     """
 
-    def __init__(self, n_channels: int, *, change_variance: float,
+    def __init__(self, n_channels: int, *, change_variance: float | None = None,
                  noise_variance: float | None = None, min_samples: int = 20) -> None:
         self.n_channels = int(n_channels)
         self.min_samples = int(min_samples)
-        self.change_variance = float(change_variance)
+        self.fixed_change = None if change_variance is None else float(change_variance)
         self.noise = None if noise_variance is not None else NoiseVariance(n_channels)
         self.noise_variance = np.full(self.n_channels, float(noise_variance or 0.0))
         self.gain = self._gain()
@@ -387,8 +392,15 @@ class ResidualCorrection:
         self.with_nf = False
 
     def _gain(self) -> np.ndarray:
-        return np.array([local_level_gain(self.change_variance, r)
-                         for r in self.noise_variance])
+        return np.array([local_level_gain(q, r)
+                         for q, r in zip(self.change_variance, self.noise_variance)])
+
+    @property
+    def change_variance(self) -> np.ndarray:
+        """q per channel, shape (n_c,): the given one, else CHANGE_TO_NOISE r."""
+        if self.fixed_change is not None:
+            return np.full(self.n_channels, self.fixed_change)
+        return CHANGE_TO_NOISE * self.noise_variance
 
     @property
     def estimate(self) -> np.ndarray:
@@ -398,7 +410,7 @@ class ResidualCorrection:
     @property
     def noisy(self) -> bool:
         """The noise dominates what the correction tracks, r > q (K < (sqrt(5) - 1) / 2)
-        on some channel."""
+        on some channel (with q = CHANGE_TO_NOISE r: wherever r > 0)."""
         return bool(np.any(self.noise_variance > self.change_variance))
 
     def calibrate(self, residual) -> None:
@@ -423,19 +435,20 @@ class ResidualCorrection:
         self.noise_variance = self.noise.variance
         self.gain = self._gain()
 
-    def update(self, residual, nf_previous=None, nf_next=None) -> tuple:
+    def update(self, residual, nf_previous=None, nf_next=None) -> np.ndarray:
         """(D.4) with rho(k) and NF_prev(k) (None: NF does not drive, NF_prev = 0), and the
-        weight w(k) of NF's predicted change NF(k+1) - NF_prev(k) (``nf_next`` NF(k+1) at
-        u(k-1)), :class:`ChangeWeight`. The first step with NF after steps without it starts c
-        at rho(k) - NF_prev(k), so NF's estimate is not counted twice. Returns (w, s), each
+        weight w(k) of NF's predicted change NF(k+1) - NF_prev(k), ``nf_next`` NF(k+1) at
+        u(k-1) (:class:`ChangeWeight`). The first step with NF after steps without it starts
+        c at rho(k) - NF_prev(k), so NF's estimate is not counted twice. Returns the shift s,
         shape (n_c,), of the estimate the law cancels,
 
-            d_hat(k) = w NF(k+1) + s,   s = c(k) + (1 - w) NF_prev(k),             (D.5)
+            d_hat(k) = NF(k+1) + s,   s = c(k) - (1 - w) [NF(k+1) - NF_prev(k)],     (D.5)
 
-        (D.3) at w = 1, the filtered time-delay estimate c(k) + NF_prev(k) at w = 0."""
+        NF(k+1) and its change in the s taken at u(k-1): at u(k-1) the level c(k) + NF_prev(k)
+        plus w times NF's predicted change, and NF's dependence on u(k) whole. (D.3) at
+        w = 1; the filtered time-delay estimate c(k) + NF_prev(k) at w = 0."""
         z = np.asarray(residual, dtype=float).reshape(self.n_channels)
         with_nf = nf_previous is not None
-        nf_prev = np.zeros(self.n_channels)
         if with_nf:
             nf_prev = np.asarray(nf_previous, dtype=float).reshape(self.n_channels)
             z = z - nf_prev
@@ -445,13 +458,16 @@ class ResidualCorrection:
         else:
             self.correction = c + self.gain * (z - c)
         self.with_nf = with_nf
-        change = None if nf_next is None or not with_nf else np.asarray(nf_next) - nf_prev
+        if not with_nf or nf_next is None:
+            self.weight.update(residual, None)
+            return self.correction
+        change = np.asarray(nf_next, dtype=float).reshape(self.n_channels) - nf_prev
         w = self.weight.update(residual, change)
-        if self.noisy and with_nf:
+        if self.noisy:
             # the noise in NF's inputs dilutes the slope towards 0 (errors in x), and the
             # filtered level lags: NF's predicted change is taken whole
-            w = np.ones(self.n_channels)
-        return w, self.correction + (1.0 - w) * nf_prev
+            return self.correction
+        return self.correction - (1.0 - w) * change
 
 
 class ChangeWeight:

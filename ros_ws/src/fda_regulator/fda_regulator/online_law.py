@@ -120,18 +120,17 @@ class OnlineLaw:
                             _ConstantEstimate(estimate, u_held.shape[0]), u_held, decision)
 
     def combined(self, k: int, y, yd, yd_next, surface, *, u_nominal: np.ndarray,
-                 held_estimate: np.ndarray, correction: tuple, noisy: bool,
+                 held_estimate: np.ndarray, correction: np.ndarray, noisy: bool,
                  estimator: OnlineEstimator, u_held: np.ndarray, decision) -> np.ndarray:
         """u(k), shape (n_u,), of law 'nf_tde': the inversions of :meth:`cancel` with
-        d_hat(k) = w NF(k+1) + s of (D.5), (w, s) = ``correction`` (each shape (n_c,)). NF
+        d_hat(k) = NF(k+1) + s of (D.5), s = ``correction`` (shape (n_c,)). NF
         without u(k) among its inputs on an analytic model: d_hat at ``held_estimate``, inverted
         exactly, at the nominal controller's target, or when ``noisy`` (the noise dominates,
         r > q) at the first law's Desire(k) of (3.10), whose error pole 1 / (1 + a dt) does
         not chase every noisy sample as the deadbeat (4.3) does; else the search through
-        N^y + w NF + s at Desire(k), w times NF's Jacobian."""
-        if self.inversion == 'direct' and not any(m.depends_on_u for m in estimator.inputs):
-            weight, shift = correction
-            estimate = weight * held_estimate + shift
+        N^y + NF + s at Desire(k), NF's Jacobian its own."""
+        if self.exact(estimator):
+            estimate = held_estimate + correction
             if not noisy:
                 return self.cancel(k, y, yd, yd_next, surface, estimate=estimate,
                                    u_nominal=u_nominal, u_held=u_held, decision=decision)
@@ -139,10 +138,13 @@ class OnlineLaw:
             free, gain = self.nominal_model.free_gain
             targets = self.nominal.targets(yd_next, yd, law='sliding')
             return self.nominal.solve(targets - free[self.controlled] - estimate, gain)
-        weight, shift = correction
-        return self._search(k, y, yd, yd_next, surface, u_nominal,
-                            weight * held_estimate + shift,
-                            _ShiftedEstimate(estimator, shift, weight), u_held, decision)
+        return self._search(k, y, yd, yd_next, surface, u_nominal, held_estimate + correction,
+                            _ShiftedEstimate(estimator, correction), u_held, decision)
+
+    def exact(self, estimator: OnlineEstimator) -> bool:
+        """Law 'nf_tde' inverts exactly: an analytic model and NF without u(k) among its
+        inputs (case 1); else by the search."""
+        return self.inversion == 'direct' and not any(m.depends_on_u for m in estimator.inputs)
 
     def _corrective_command(self, k, y, yd, surface, u_nominal, errors, estimates, gain,
                             decision) -> np.ndarray:
@@ -220,18 +222,13 @@ class _ConstantEstimate:
 
 
 class _ShiftedEstimate:
-    """NF's estimate weighted by w plus a constant s (each shape (n_c,)), in the shape of
-    :meth:`OnlineEstimator.estimate` for the search: w NF(u) + s and w times NF's
-    Jacobian."""
+    """NF's estimate plus a constant s (shape (n_c,)), in the shape of
+    :meth:`OnlineEstimator.estimate` for the search: NF(u) + s and NF's own Jacobian."""
 
-    def __init__(self, estimator: OnlineEstimator, shift: np.ndarray,
-                 weight: np.ndarray) -> None:
+    def __init__(self, estimator: OnlineEstimator, shift: np.ndarray) -> None:
         self.estimator = estimator
         self.shift = shift
-        self.weight = weight
 
     def estimate(self, u: np.ndarray, *, jacobian: bool = False):
         value, jac = self.estimator.estimate(u, jacobian=jacobian)
-        if jac is not None:
-            jac = self.weight[:, None] * jac
-        return self.weight * value + self.shift, jac
+        return value + self.shift, jac

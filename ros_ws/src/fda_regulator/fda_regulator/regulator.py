@@ -448,7 +448,8 @@ class Regulator:
         if self.correction is not None:
             return self.online_law.combined(
                 k, y, yd, yd_next, surface, u_nominal=u_nominal, held_estimate=held_estimate,
-                correction=self._correct(errors, held_estimate), noisy=self.correction.noisy,
+                correction=self._correct(errors, held_estimate if self.online_law.exact(
+                    estimator) else None), noisy=self.correction.noisy,
                 estimator=estimator,
                 u_held=self.history.u[0], decision=decision)
         return self.online_law.command(k, y, yd, yd_next, surface, u_nominal=u_nominal,
@@ -482,14 +483,14 @@ class Regulator:
         fy = (y - self._predicted)[self.controlled]
         return self.estimator.train(k, fy, self.history.sampler(1), self.history.u[0])
 
-    def _correct(self, errors: list | None, nf_next=None) -> tuple:
-        """Law 'nf_tde': (w, s) of (D.5) from rho(k), NF_prev(k) = the target NF trained on
-        less ``errors`` (NF's estimate of it before the update) and ``nf_next`` NF(k+1) at
-        u(k-1); ``errors`` None while NF does not drive (NF_prev = 0). Held without a usable
-        rho(k)."""
+    def _correct(self, errors: list | None, nf_next=None) -> np.ndarray:
+        """Law 'nf_tde': the shift s of (D.5) from rho(k), NF_prev(k) = the target NF trained
+        on less ``errors`` (NF's estimate of it before the update) and ``nf_next`` NF(k+1) at
+        u(k-1); ``errors`` None while NF does not drive (NF_prev = 0, s = c(k)). c(k) held
+        without a usable rho(k). ``nf_next`` None (the search of cases 2-4, whose LM-BR NF is
+        fitted on its window, and whose u-dependence is what holds case 4): w = 1."""
         if self._residual is None:
-            weight = self.correction.weight.value
-            return weight, self.correction.estimate
+            return self.correction.estimate
         nf_previous = None if errors is None else (
             np.asarray(self.estimator.last_target, dtype=float) - np.asarray(errors))
         return self.correction.update(self._residual, nf_previous, nf_next)
@@ -503,7 +504,7 @@ class Regulator:
         if selection is None and self.correction is not None:
             decision.source, decision.law = SOURCE_REGULATOR, self.law
             return self.online_law.cancel(k, y, yd, yd_next, surface,
-                                          estimate=self._correct(None)[1], u_nominal=u_nominal,
+                                          estimate=self._correct(None), u_nominal=u_nominal,
                                           u_held=self.history.u[0], decision=decision)
         if selection is None:
             return u_nominal

@@ -120,7 +120,8 @@ class NfTdeSpec:
     """Law 'nf_tde': NF plus the filtered time-delay estimate of what NF misses
     (fda_regulator.disturbance.ResidualCorrection)."""
 
-    change_variance: float          # q of the local-level model (plant units^2), >= 0
+    # q of the local-level model (plant units^2), >= 0; None: a tenth of the noise variance r
+    change_variance: float | None
     noise_variance: float | None    # r (plant units^2), >= 0; None: estimated before the alarm
 
 
@@ -148,7 +149,7 @@ REGULATOR_DEFAULTS: dict[str, Any] = {
                    'eta0_from_output': False},
     'tde': {'filter': 0.0},
     'adrc': {'bandwidth': None, 'order': 2},
-    'nf_tde': {'change_variance': 1.0e-4, 'noise_variance': None},
+    'nf_tde': {'change_variance': None, 'noise_variance': None},
     'emergency': {'surface_bound': 1.0e4, 'saturation_steps': 20},
     'supervisor': asdict(SupervisorSpec()),
 }
@@ -366,10 +367,10 @@ def _nf_tde(block: dict, f: Fields) -> NfTdeSpec:
     """``regulator.nf_tde``: the local-level model behind the correction's filter gain."""
     part = _part(block, f, 'nf_tde')
     where = 'regulator.nf_tde.'
-    noise = part['noise_variance']
+    noise, change = part['noise_variance'], part['change_variance']
     return NfTdeSpec(
-        change_variance=f.number(part['change_variance'], where + 'change_variance',
-                                 nonnegative=True),
+        change_variance=None if change is None else f.number(
+            change, where + 'change_variance', nonnegative=True),
         noise_variance=None if noise is None else f.number(noise, where + 'noise_variance',
                                                            nonnegative=True))
 
