@@ -120,7 +120,10 @@ def test_seed_free_laws_run_twice_on_a_row_with_nothing_random_and_stand_for_eve
     assert len(digests) == 4
 
 
-def test_case_1_rows_leave_the_search_to_cases_2_to_4():
+def test_case_1_rows_leave_the_search_to_the_rows_that_document_it():
     row = Row(group='g', label='l', scenario='s4_1_1_1_abrupt', overrides={'steps': 50})
     assert run_task(row, 'search', 0)['admitted'] is False
     assert run_task(row, 'corrective', 0)['admitted'] is True
+    # §4.2 runs the search on the NARMA plant (case 2)
+    row = Row(group='g', label='l', scenario='s4_2_2_abrupt', overrides={'steps': 120})
+    assert run_task(row, 'search', 0)['admitted'] is True

@@ -210,9 +210,7 @@ def run_task(row: Row, law: str, seed: int) -> dict:
         if err.field.startswith('regulator'):
             return {'admitted': False, 'reason': err.reason}
         raise
-    case_1 = (scenario.plant.model in LINEAR_IN_CONTROL
-              and scenario.regulator.nominal.model == 'analytic')
-    if law in (GENERAL_LAWS if case_1 else CASE_1_LAWS):
+    if not _documented(row, law, scenario):
         return {'admitted': False, 'reason': 'the text documents it for the other cases'}
     with warnings.catch_warnings(), np.errstate(all='ignore'):
         warnings.simplefilter('ignore')   # a diverging run overflows on its way out
@@ -225,6 +223,21 @@ def run_task(row: Row, law: str, seed: int) -> dict:
     return {'admitted': True, 'bounded': bounded, 'rms': rms,
             'us': float(np.median(times) * 1e6) if times.size else None,
             'digest': hashlib.sha256(np.ascontiguousarray(y).tobytes()).hexdigest()}
+
+
+def _documented(row: Row, law: str, scenario) -> bool:
+    """Whether the text documents ``law`` for the row's case: first and corrective for case 1
+    (an analytic nominal model linear in u), the search for cases 2-4 and wherever the
+    scenario's own law is the search (§4.2 runs it on the NARMA plant); the other laws
+    everywhere."""
+    case_1 = (scenario.plant.model in LINEAR_IN_CONTROL
+              and scenario.regulator.nominal.model == 'analytic')
+    if law in CASE_1_LAWS:
+        return case_1
+    if law in GENERAL_LAWS and case_1:
+        own = load_scenario(resolve_scenario(row.scenario), overrides=row.overrides)
+        return own.regulator.law in GENERAL_LAWS
+    return True
 
 
 def _run(row: Row, task: Task) -> tuple:
