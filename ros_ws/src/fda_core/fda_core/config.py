@@ -154,20 +154,20 @@ class Fields:
             raise self.error(name, f'must be >= 0, got {value}')
         return value
 
-    def boolean(self, value: Any, name: str) -> bool:
-        if not isinstance(value, bool):
-            raise self.error(name, f'expected true or false, got {value!r}')
+    def expect(self, value: Any, name: str, ok: bool, expected: str) -> Any:
+        """``value`` if ``ok``, else the error ``expected <expected>, got <value>``."""
+        if not ok:
+            raise self.error(name, f'expected {expected}, got {value!r}')
         return value
+
+    def boolean(self, value: Any, name: str) -> bool:
+        return self.expect(value, name, isinstance(value, bool), 'true or false')
 
     def choice(self, value: Any, name: str, choices: tuple) -> str:
-        if value not in choices:
-            raise self.error(name, f'expected one of {", ".join(choices)}, got {value!r}')
-        return value
+        return self.expect(value, name, value in choices, f'one of {", ".join(choices)}')
 
     def string(self, value: Any, name: str) -> str:
-        if not isinstance(value, str):
-            raise self.error(name, f'expected a string, got {value!r}')
-        return value
+        return self.expect(value, name, isinstance(value, str), 'a string')
 
     def numbers(self, value: Any, name: str, *, length: int | None = None) -> list:
         if not isinstance(value, list):

@@ -9,6 +9,7 @@ from typing import Any
 
 from fda_core.bank import BANK_DEFAULTS, BankSpec
 from fda_core.config import MAX_STEPS, Fields
+from fda_core.delegate import delegate
 from fda_core.nominal import NominalSpec
 from fda_plant.spec import ScenarioBase, ScenarioSetup
 
@@ -78,18 +79,10 @@ class DiagnosisSpec:
     confirm_windows: int  # quiet detector evaluations that revoke an alarm
     bank: BankSpec        # whether the run diagnoses, and against which bank
 
-    @property
-    def enabled(self) -> bool:
-        return self.bank.enabled
-
-    @property
-    def use_bank(self) -> bool:
-        return self.bank.use_bank
-
-    @property
-    def threshold(self) -> float:
-        """The threshold of (6.2) of bank entries without their own (plant units^2)."""
-        return self.bank.threshold
+    enabled = delegate('bank.enabled', 'Whether the run diagnoses at all.')
+    use_bank = delegate('bank.use_bank', 'Whether the diagnosis matches against the bank.')
+    threshold = delegate('bank.threshold', 'The threshold of (6.2) of bank entries without '
+                         'their own (plant units^2).')
 
     @classmethod
     def from_mapping(cls, raw: dict, f: Fields, *, detector: DetectorSpec, n_outputs: int,

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from fda_core.codes import MEASUREMENT_OK
+from fda_core.delegate import delegate
 from fda_plant.build import make_reference
 from fda_plant.sensors import measurement_status
 
@@ -25,17 +26,9 @@ class StageOutput:
     detection: Detection
     y_desired: np.ndarray   # what y(k) was compared with: y_d(k), or ny(k) for (6.1)
 
-    @property
-    def alarm(self) -> bool:
-        return self.detection.alarm
-
-    @property
-    def measurement(self) -> int:
-        return self.detection.measurement
-
-    @property
-    def sensor_fault(self) -> bool:
-        return self.detection.sensor_fault
+    alarm = delegate('detection.alarm', 'The detector\'s alarm of step k.')
+    measurement = delegate('detection.measurement', 'MEASUREMENT_* code of y(k).')
+    sensor_fault = delegate('detection.sensor_fault', 'y(k) unusable (NaN, inf, out of range).')
 
 
 class DetectionStage:

@@ -18,7 +18,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticStatus
 from fda_core.config import MODES
 from fda_msgs.msg import ControlCommand, PlantOutput, PlantTruth
-from fda_ros.endpoints import publisher, stamp
+from fda_ros.endpoints import copy_fields, publisher, stamp
 from fda_ros.health import health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, Param, declare_node_setup
@@ -35,6 +35,10 @@ from .spec import PlantSetup
 
 # the scenario blocks the plant runs on besides plant: (read-only parameters, prefixed)
 PLANT_BLOCKS = ('failures', 'sensor_faults', 'noise')
+
+# PlantOutput fields taken as they are from the loop's Sample
+SAMPLE_FIELDS = ('step', 'command_step', 'deadline_misses', 'late_ticks', 'final', 'command_mode',
+                 'safe_steps')
 
 PARAMS = (
     SCENARIO,
@@ -298,15 +302,9 @@ class PlantNode(Node):
     def publish(self, sample: Sample) -> None:
         msg = self._msg
         stamp(self, msg.header)
-        msg.step = sample.step
+        copy_fields(msg, sample, SAMPLE_FIELDS)
         msg.y = sample.y.tolist()
         msg.u_applied = sample.u_applied.tolist()
-        msg.command_step = sample.command_step
-        msg.deadline_misses = sample.deadline_misses
-        msg.late_ticks = sample.late_ticks
-        msg.final = sample.final
-        msg.command_mode = sample.command_mode
-        msg.safe_steps = sample.safe_steps
         msg.foreign_commands = self.sources.rejected
         msg.unverified_commands = self.sources.unknown
         msg.rejected_commands = self.loop.malformed_commands

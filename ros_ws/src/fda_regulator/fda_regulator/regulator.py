@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from fda_core.codes import MEASUREMENT_OK, SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR
+from fda_core.delegate import delegate
 from fda_core.history import SignalHistory
 from fda_core.nominal import make_nominal
 from fda_core.sliding import sliding_surface
@@ -42,7 +43,6 @@ from .online_law import OnlineLaw
 from .post_failure import PostFailureBank
 from .source_selection import SourceSelection
 from .spec import RegulatorSetup
-from .supervisor import EstimatorSupervisor
 
 
 @dataclass
@@ -187,35 +187,17 @@ class Regulator:
         """The on-line regulator's estimate runs: NF, or the engaged disturbance source."""
         return (self.disturbance or self.estimator).running
 
-    @property
-    def corrective(self) -> list | None:
-        """Law 'corrective': the CorrectiveLaw of each controlled output while NF runs."""
-        return self.online_law.corrective
-
-    @property
-    def supervisor(self) -> EstimatorSupervisor:
-        """The supervisor's tests and restart count (``restarts``, ``last_reason``)."""
-        return self.supervision.supervisor
-
-    @property
-    def fallback_reason(self) -> str:
-        """Why NF diverged with no restart left ('' while it may drive)."""
-        return self.supervision.fallback_reason
-
-    @property
-    def fallback_step(self) -> int:
-        """The step of that divergence (-1 none)."""
-        return self.supervision.fallback_step
-
-    @property
-    def emergency_reason(self) -> str:
-        """Why and at which step the emergency came ('' none)."""
-        return self.emergency.reason
-
-    @property
-    def emergency_step(self) -> int:
-        """The step of the emergency (-1 none)."""
-        return self.emergency.step
+    corrective = delegate('online_law.corrective', "Law 'corrective': the CorrectiveLaw of "
+                          'each controlled output while NF runs (None otherwise).')
+    supervisor = delegate('supervision.supervisor', "The supervisor's tests and restart count "
+                          '(``restarts``, ``last_reason``).')
+    fallback_reason = delegate('supervision.fallback_reason', "Why NF diverged with no "
+                               "restart left ('' while it may drive).")
+    fallback_step = delegate('supervision.fallback_step', 'The step of that divergence (-1 '
+                             'none).')
+    emergency_reason = delegate('emergency.reason', "Why and at which step the emergency came "
+                                "('' none).")
+    emergency_step = delegate('emergency.step', 'The step of the emergency (-1 none).')
 
     # ------------------------------------------------------------------------ the step
     def decide(self, step: int, y, alarm: bool, *, status: int | None = None,

@@ -6,7 +6,8 @@ import sys
 from diagnostic_msgs.msg import DiagnosticStatus
 from fda_core.codes import STATUS_ANTICIPATED, STATUS_UNANTICIPATED
 from fda_msgs.msg import ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput, RegulatorState
-from fda_ros.endpoints import Answer, publisher, sample_subscription, stamp, subscription
+from fda_ros.endpoints import (Answer, copy_fields, publisher, sample_subscription, stamp,
+                               subscription)
 from fda_ros.health import diagnostic_status, health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, Param, declare_node_setup
@@ -18,6 +19,13 @@ from rclpy.node import Node
 
 from .regulator import Decision, Regulator
 from .spec import RegulatorSetup
+
+# RegulatorState fields taken as they are from the core's Decision
+STATE_FIELDS = ('step', 'source', 'law', 'sliding_surface', 'boundary_layer', 'estimator_output',
+                'estimator_error', 'converged', 'convergence_step', 'search_iterations',
+                'inequality_held', 'compute_time', 'emergency', 'emergency_reason',
+                'sensor_fault', 'estimator_fallback', 'fallback_reason', 'estimator_restarts',
+                'restart_reason')
 
 PARAMS = (
     SCENARIO,
@@ -153,34 +161,14 @@ class RegulatorNode(Node):
     def publish(self, d: Decision, status_step: int) -> None:
         cmd = self._command
         stamp(self, cmd.header)
-        cmd.step = d.step
+        copy_fields(cmd, d, ('step', 'source', 'law'))
         cmd.u = d.u.tolist()
         cmd.y_desired = d.y_desired_next.tolist()
-        cmd.source = d.source
-        cmd.law = d.law
         self._answer.publish(cmd)
         st = self._state
         st.header = cmd.header
-        st.step = d.step
         st.status_step = status_step
-        st.source = d.source
-        st.law = d.law
-        st.sliding_surface = d.sliding_surface
-        st.boundary_layer = d.boundary_layer
-        st.estimator_output = d.estimator_output
-        st.estimator_error = d.estimator_error
-        st.converged = d.converged
-        st.convergence_step = d.convergence_step
-        st.search_iterations = d.search_iterations
-        st.inequality_held = d.inequality_held
-        st.compute_time = d.compute_time
-        st.emergency = d.emergency
-        st.emergency_reason = d.emergency_reason
-        st.sensor_fault = d.sensor_fault
-        st.estimator_fallback = d.estimator_fallback
-        st.fallback_reason = d.fallback_reason
-        st.estimator_restarts = d.estimator_restarts
-        st.restart_reason = d.restart_reason
+        copy_fields(st, d, STATE_FIELDS)
         self.state_pub.publish(st)
         changed = (d.sensor_fault != self._held or d.fallback_reason != self._fallback_sent
                    or d.estimator_restarts != self._restarts_sent)

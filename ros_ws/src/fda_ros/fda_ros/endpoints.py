@@ -1,8 +1,9 @@
-"""Publishers and subscriptions without rclpy's default QoS-event handlers, and the answer to a
-re-sent sample (:class:`Answer`)."""
+"""Publishers and subscriptions without rclpy's default QoS-event handlers, the answer to a
+re-sent sample (:class:`Answer`), and filling a message from a core's result."""
 from __future__ import annotations
 
 import time
+from typing import Sequence
 
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -77,6 +78,13 @@ class Answer:
             return False
         self.publish(self._msg)
         return True
+
+
+def copy_fields(msg, source, names: Sequence[str]) -> None:
+    """Set each field ``names`` of message ``msg`` from the same-named attribute of
+    ``source`` (a core's dataclass: the node only converts)."""
+    for name in names:
+        setattr(msg, name, getattr(source, name))
 
 
 def stamp(node: Node, header) -> None:
