@@ -14,21 +14,12 @@ from fda_bringup.simulate import simulate
 from fda_core.codes import (SOURCE_NOMINAL, SOURCE_POST_FAILURE, SOURCE_REGULATOR,
                             STATUS_UNANTICIPATED)
 from fda_regulator.regulator import Regulator
+from run_metrics import bounded, rms_after_fault
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'scenarios'
 LAWS = ('tde', 'adrc')
 NARMA_FAULT = 'failures: [{T: 100, expression: "0.5*sin(y(k)*y(k-1))"}]\n'
-
-
-def rms_after_fault(out, scenario):
-    first = min(f.onset for f in scenario.failures)
-    err = (out['y_desired'] - out['y'])[first + 1:]
-    return math.sqrt(float(np.mean(np.sum(err ** 2, axis=1))))
-
-
-def bounded(out, scenario):
-    return bool(np.all(np.abs(out['y']) < scenario.plant.output_limit))
 
 
 def test_tde_estimate_is_the_failure_output_that_entered_y():

@@ -15,6 +15,7 @@ from fda_core.errors import ScenarioError
 from fda_core.nn_models import MODELS_DIR
 from fda_core.nominal import NnNominalController
 from fda_regulator.regulator import Regulator
+from run_metrics import bounded, rms_after_fault
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'scenarios'
@@ -32,16 +33,6 @@ def cached_run(name, seed=None, law=None):
     if law is not None:
         overrides['regulator.law'] = law
     return run(name, **overrides)
-
-
-def rms_after_fault(out, scenario):
-    first = min(f.onset for f in scenario.failures)
-    err = (out['y_desired'] - out['y'])[first + 1:]
-    return math.sqrt(float(np.mean(np.sum(err ** 2, axis=1))))
-
-
-def bounded(out, scenario):
-    return bool(np.all(np.abs(out['y']) < scenario.plant.output_limit))
 
 
 def _window_rms(j):

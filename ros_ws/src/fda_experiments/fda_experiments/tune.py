@@ -848,6 +848,32 @@ def main(argv=None) -> int:
     return command_exit(execute, args)
 
 
+def _load_recordings(bags: list, jobs: int) -> list:
+    """The BAG arguments read and prepared, on up to ``jobs`` processes."""
+    if jobs > 1 and len(bags) > 1:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(bags))) as p:
+            recordings = list(p.map(load_recording, bags))
+    else:
+        recordings = [load_recording(b) for b in bags]
+    return [_sorted_truth(r) for r in recordings]
+
+
+def _print_recording(rec: Recording, keys: list) -> None:
+    """What a recording holds, its notes and its self-check."""
+    failures = ', '.join(f'{n} at {t}' + (f' ({b})' if b else '') for n, t, b in
+                         zip(rec.failure_names, rec.onsets, rec.bank_models)) or 'none'
+    print(f'[tune] {rec.label}: {rec.steps} steps, bank {len(rec.names)} models, '
+          f'failures: {failures}; ground truth: {rec.truth_source}')
+    for note in rec.notes:
+        print(f'[tune]   {note}')
+    check = self_check(rec)
+    if check:
+        print(f'[tune]   {check}')
+    if 'diagnosis.threshold' in keys and rec.own_thresholds:
+        print('[tune]   warning: the bank gives its models their own thresholds; the tuned '
+              'global diagnosis.threshold replaces them here, but a run keeps them')
+
+
 def execute(args: argparse.Namespace) -> int:
     keys, points = expand_plan(args.plan)
     if args.jobs < 1:
@@ -856,12 +882,7 @@ def execute(args: argparse.Namespace) -> int:
     for bag in args.bags:
         resolve_bag(bag)                 # a missing path fails before any work
     start = time.monotonic()
-    if jobs > 1 and len(args.bags) > 1:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(args.bags))) as p:
-            recordings = list(p.map(load_recording, args.bags))
-    else:
-        recordings = [load_recording(b) for b in args.bags]
-    recordings = [_sorted_truth(r) for r in recordings]
+    recordings = _load_recordings(args.bags, jobs)
     prep_s = time.monotonic() - start
     own_types = {rec.defaults.det_type for rec in recordings}
     own_type = own_types.pop() if len(own_types) == 1 else "runs' own"
@@ -872,18 +893,7 @@ def execute(args: argparse.Namespace) -> int:
           'and the diagnoser; a run with another setting would have moved the closed loop. '
           'Confirm the choice with scripts/run.sh --params.')
     for rec in recordings:
-        failures = ', '.join(f'{n} at {t}' + (f' ({b})' if b else '') for n, t, b in
-                             zip(rec.failure_names, rec.onsets, rec.bank_models)) or 'none'
-        print(f'[tune] {rec.label}: {rec.steps} steps, bank {len(rec.names)} models, '
-              f'failures: {failures}; ground truth: {rec.truth_source}')
-        for note in rec.notes:
-            print(f'[tune]   {note}')
-        check = self_check(rec)
-        if check:
-            print(f'[tune]   {check}')
-        if 'diagnosis.threshold' in keys and rec.own_thresholds:
-            print('[tune]   warning: the bank gives its models their own thresholds; the tuned '
-                  'global diagnosis.threshold replaces them here, but a run keeps them')
+        _print_recording(rec, keys)
     total = len(points) * len(recordings)
     bar = Progress(total, quiet=args.quiet, label='[tune] ')
     start = time.monotonic()
