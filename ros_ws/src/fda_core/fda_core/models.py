@@ -11,13 +11,50 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import ClassVar, Mapping, Sequence
 
 import numpy as np
 
+from .delegate import delegate
+
 
 @dataclass(frozen=True)
-class NarmaPlant:
+class Structure:
+    """The sizes of a model that the plant, the detector and the regulator size themselves by.
+
+    Parameters
+    ----------
+    n_outputs, n_inputs : int
+        Numbers of outputs y and inputs u.
+    output_lags : int
+        How many outputs y(k), y(k-1), ... the model reads.
+    controlled_outputs : tuple of int
+        The outputs u steers, one per input.
+    state_bounds : tuple of float
+        (low, high) of every output; the plant clips to it (tank levels, m).
+    """
+
+    n_outputs: int
+    n_inputs: int
+    output_lags: int
+    controlled_outputs: tuple
+    state_bounds: tuple = (-np.inf, np.inf)
+
+
+class LinearInControl:
+    """A model y(k+1) = F(Y_k) + G(Y_k) u(k) of fixed structure: a subclass states its
+    :class:`Structure` once and defines ``free_response`` (F) and ``input_gain`` (G)."""
+
+    structure: ClassVar[Structure]
+    n_outputs = delegate('structure.n_outputs')
+    n_inputs = delegate('structure.n_inputs')
+    output_lags = delegate('structure.output_lags')
+    controlled_outputs = delegate('structure.controlled_outputs')
+    state_bounds = delegate('structure.state_bounds')
+
+
+@dataclass(frozen=True)
+class NarmaPlant(LinearInControl):
     """SISO NARMA plant (4.1): y(k+1) = y(k) - dt/m (c y(k)^3 + k1 y(k-1)) + dt/m u(k).
 
     Parameters
@@ -32,11 +69,8 @@ class NarmaPlant:
     c: float = 5.0
     k1: float = 100.0
     m: float = 1.0
-    n_outputs: int = field(default=1, init=False)
-    n_inputs: int = field(default=1, init=False)
-    output_lags: int = field(default=2, init=False)  # uses y(k), y(k-1)
-    controlled_outputs: tuple = field(default=(0,), init=False)  # outputs u steers, one per input
-    state_bounds: tuple = field(default=(-np.inf, np.inf), init=False)
+    structure: ClassVar[Structure] = Structure(
+        n_outputs=1, n_inputs=1, output_lags=2, controlled_outputs=(0,))  # y(k), y(k-1)
 
     def free_response(self, y_hist: Sequence[float]) -> np.ndarray:
         """F(Y_k) of (4.1): the next output with u(k) = 0. Shape (1,)."""
@@ -49,7 +83,7 @@ class NarmaPlant:
 
 
 @dataclass(frozen=True)
-class ThreeTank:
+class ThreeTank(LinearInControl):
     """Three-tank benchmark (4.6), forward Euler (4.7): levels x1, x2, x3 (m), pump flows u1, u2
     (m^3/s) into tanks 1 and 2, outflow from tank 2.
 
@@ -75,11 +109,9 @@ class ThreeTank:
     c2: float = 0.8
     c3: float = 1.0
     g: float = 9.81
-    n_outputs: int = field(default=3, init=False)
-    n_inputs: int = field(default=2, init=False)
-    output_lags: int = field(default=1, init=False)
-    controlled_outputs: tuple = field(default=(0, 1), init=False)
-    state_bounds: tuple = field(default=(0.0, 0.69), init=False)  # levels (m)
+    structure: ClassVar[Structure] = Structure(
+        n_outputs=3, n_inputs=2, output_lags=1, controlled_outputs=(0, 1),
+        state_bounds=(0.0, 0.69))  # levels (m)
 
     def _flow(self, c: float, dh: float) -> float:
         return c * self.Sp * math.copysign(math.sqrt(2.0 * self.g * abs(dh)), dh)
@@ -142,7 +174,7 @@ class ExpressionModel:
 
 
 @dataclass(frozen=True)
-class DcMotorModel:
+class DcMotorModel(LinearInControl):
     """The identified nominal model (5.3) of the DC motor of chapter V:
     w(k+1) = f_linear w(k) + g_linear V(k), w in rpm, V in V. The plant itself is the simulated
     motor (:class:`fda_plant.motor.MotorPlant`) or the real one behind the motor bridge; this
@@ -162,11 +194,8 @@ class DcMotorModel:
     dt: float = 0.01
     f_linear: float = 0.7126606
     g_linear: float = 6.0750315
-    n_outputs: int = field(default=1, init=False)
-    n_inputs: int = field(default=1, init=False)
-    output_lags: int = field(default=1, init=False)
-    controlled_outputs: tuple = field(default=(0,), init=False)
-    state_bounds: tuple = field(default=(-np.inf, np.inf), init=False)
+    structure: ClassVar[Structure] = Structure(
+        n_outputs=1, n_inputs=1, output_lags=1, controlled_outputs=(0,))
 
     def free_response(self, y_hist: Sequence[float]) -> np.ndarray:
         """F = f_linear w(k) (rpm). Shape (1,)."""

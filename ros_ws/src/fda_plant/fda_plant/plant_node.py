@@ -19,7 +19,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from fda_core.config import MODES
 from fda_msgs.msg import ControlCommand, PlantOutput, PlantTruth
 from fda_ros.endpoints import copy_fields, publisher, stamp
-from fda_ros.health import health_reporter
+from fda_ros.health import first_rule, health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, Param, declare_node_setup
 from fda_ros.qos import command_qos
@@ -242,24 +242,21 @@ class PlantNode(Node):
 
     def _watch_health(self) -> tuple:
         loop, src, w = self.loop, self.sources, self.watch
-        if loop.in_safe:
-            level, message = DiagnosticStatus.ERROR, (
-                f'commands lost: safe command ({loop.safe}) applied on {loop.safe_steps} steps')
-        elif not loop.commanded and w['startup_missed']:
-            level, message = DiagnosticStatus.ERROR, 'no command since start-up'
-        elif w['alive'] == 0 and w['liveliness_changes'] and not loop.done:
-            level, message = DiagnosticStatus.STALE, 'no live command publisher (liveliness)'
-        elif w['publishers'] == 0 and loop.commanded and not loop.done:
-            level, message = DiagnosticStatus.STALE, 'no command publisher matched'
-        elif w['late']:
-            level, message = DiagnosticStatus.STALE, (
-                f'no command for more than {self.watch_deadline:g} s (deadline missed)')
-        elif src.rejected or src.unknown or self.loop.malformed_commands:
-            level, message = DiagnosticStatus.WARN, (
-                f'{src.rejected} commands from other publishers rejected, {src.unknown} of '
-                f'unverified publishers dropped, {self.loop.malformed_commands} malformed')
-        else:
-            level, message = DiagnosticStatus.OK, f'commands at step {loop.step}'
+        level, message = first_rule((
+            (loop.in_safe, DiagnosticStatus.ERROR,
+             f'commands lost: safe command ({loop.safe}) applied on {loop.safe_steps} steps'),
+            (not loop.commanded and w['startup_missed'], DiagnosticStatus.ERROR,
+             'no command since start-up'),
+            (w['alive'] == 0 and w['liveliness_changes'] and not loop.done,
+             DiagnosticStatus.STALE, 'no live command publisher (liveliness)'),
+            (w['publishers'] == 0 and loop.commanded and not loop.done,
+             DiagnosticStatus.STALE, 'no command publisher matched'),
+            (w['late'], DiagnosticStatus.STALE,
+             f'no command for more than {self.watch_deadline:g} s (deadline missed)'),
+            (src.rejected or src.unknown or loop.malformed_commands, DiagnosticStatus.WARN,
+             f'{src.rejected} commands from other publishers rejected, {src.unknown} of '
+             f'unverified publishers dropped, {loop.malformed_commands} malformed'),
+        ), (DiagnosticStatus.OK, f'commands at step {loop.step}'))
         return level, message, {
             'step': loop.step, 'safe': loop.in_safe, 'safe_steps': loop.safe_steps,
             'losses': loop.losses, 'resumes': loop.resumes,

@@ -8,7 +8,7 @@ from fda_core.codes import STATUS_ANTICIPATED, STATUS_UNANTICIPATED
 from fda_msgs.msg import ControlCommand, DiagnosisStatus, FaultStatus, PlantOutput, RegulatorState
 from fda_ros.endpoints import (Answer, copy_fields, publisher, sample_subscription, stamp,
                                subscription)
-from fda_ros.health import diagnostic_status, health_reporter
+from fda_ros.health import diagnostic_status, first_rule, health_reporter
 from fda_ros.node_main import run_node
 from fda_ros.parameters import SCENARIO, Param, declare_node_setup
 from fda_ros.qos import command_qos
@@ -201,21 +201,16 @@ class RegulatorNode(Node):
         estimator divergence with no restart left is one), WARN while a sensor fault holds the
         command or once the estimator has restarted, else OK."""
         reg = self.regulator
-        reason = reg.emergency_reason
-        if reason:
-            level = DiagnosticStatus.ERROR
-            message = f'plant out of the controllable region: {reason}'
-            if reg.fallback_reason:
-                message += f'; nominal controller since {reg.fallback_reason}'
-        elif self._held:
-            level, message = DiagnosticStatus.WARN, (
-                f'sensor fault at step {self.next_step - 1}: holding the last command')
-        elif reg.supervisor.restarts:
-            level, message = DiagnosticStatus.WARN, (
-                f'estimator restarted {reg.supervisor.restarts} times, the last: '
-                f'{reg.supervisor.last_reason}')
-        else:
-            level, message = DiagnosticStatus.OK, f'law {reg.law}, step {self.next_step}'
+        emergency = f'plant out of the controllable region: {reg.emergency_reason}' + (
+            f'; nominal controller since {reg.fallback_reason}' if reg.fallback_reason else '')
+        level, message = first_rule((
+            (reg.emergency_reason, DiagnosticStatus.ERROR, emergency),
+            (self._held, DiagnosticStatus.WARN,
+             f'sensor fault at step {self.next_step - 1}: holding the last command'),
+            (reg.supervisor.restarts, DiagnosticStatus.WARN,
+             f'estimator restarted {reg.supervisor.restarts} times, the last: '
+             f'{reg.supervisor.last_reason}'),
+        ), (DiagnosticStatus.OK, f'law {reg.law}, step {self.next_step}'))
         return level, message, {
             'law': reg.law, 'step': self.next_step,
             'estimator_start_step': reg.estimator_start_step,

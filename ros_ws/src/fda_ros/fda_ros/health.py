@@ -28,6 +28,23 @@ def health_reporter(node: Node, report: Callable[[], tuple], *, period: float = 
     return publish
 
 
+def first_rule(rules, otherwise: tuple) -> tuple:
+    """The (level, message) of the first of ``rules`` whose condition holds, else
+    ``otherwise``: a node's health is its worst condition, its rules listed worst first.
+
+    Parameters
+    ----------
+    rules : iterable of (bool, int, str)
+        (condition, DiagnosticStatus level, message), worst first.
+    otherwise : (int, str)
+        The level and message when no condition holds.
+    """
+    for condition, level, message in rules:
+        if condition:
+            return level, message
+    return otherwise
+
+
 def diagnostic_status(node: Node, report: tuple, *, name: str = '', hardware_id: str = ''):
     """``report`` = (level, message, {key: value}) as a diagnostic_msgs/DiagnosticStatus
     named after the node ('node: name' with ``name``), the values as strings."""
