@@ -11,8 +11,9 @@ from fda_experiments import compare
 from fda_experiments.compare import Cell, Row, load_comparison, random_failures, run_task
 from fda_experiments.robustness import documented_combinations
 
-TERM = re.compile(r'^-?[0-9.e-]+\*(tanh|sin)\(-?[0-9.e-]+\*(y\(k\)|y\(k-1\)|u\(k\))\)$'
-                  r'|^-?[0-9.e-]+\*(y\(k\)|y\(k-1\)|u\(k\))\*(y\(k\)|y\(k-1\)|u\(k\))$')
+NUMBER = r'(-?[0-9.]+(?:e-?[0-9]+)?)'
+SMOOTH = re.compile(rf'^{NUMBER}\*(tanh|sin)\({NUMBER}\*(y\(k\)|y\(k-1\)|u\(k\))\)$')
+POLY = re.compile(rf'^{NUMBER}\*(y\(k\)|y\(k-1\))\*(y\(k\)|y\(k-1\))$')   # none of u
 
 
 def test_the_spec_lists_every_accommodated_scenario():
@@ -27,8 +28,8 @@ def test_every_row_runs_noise_free_and_under_each_variance():
 
 
 def test_random_failures_are_the_family_reproducible_and_disjoint():
-    a, b = random_failures(101, 50), random_failures(202, 50)
-    assert a == random_failures(101, 50)
+    a, b = (random_failures(seed, 50, input_slope=0.006) for seed in (101, 202))
+    assert a == random_failures(101, 50, input_slope=0.006)
     exprs_a = {f['expression'] for fs in a for f in fs}
     assert not exprs_a & {f['expression'] for fs in b for f in fs}
     failures = [f for fs in a for f in fs]
@@ -40,7 +41,13 @@ def test_random_failures_are_the_family_reproducible_and_disjoint():
             assert 100 <= fs[1]['T'] - fs[0]['T'] < 200
         for failure in fs:
             terms = failure['expression'].split(' + ')
-            assert 1 <= len(terms) <= 3 and all(TERM.match(t) for t in terms), failure
+            assert 1 <= len(terms) <= 3 and all(
+                SMOOTH.match(t) or POLY.match(t) for t in terms), failure
+    # a list's terms of u(k) change the input gain by at most input_slope together: <= 1/6
+    # each (at most two failures of three terms); slope of a*tanh(b*u) and a*sin(b*u): |a b|
+    slopes = [abs(float(m[1]) * float(m[3])) for fs in a for f in fs
+              for m in map(SMOOTH.match, f['expression'].split(' + ')) if m and m[4] == 'u(k)']
+    assert slopes and max(slopes) <= 0.006 / 6 * (1 + 1e-3)   # 4 significant digits printed
     # each draw is a valid scenario failure block of the NARMA and the case-4 plant
     for name in ('s4_1_0_no_failure', 's4_4_1_abrupt'):
         scenario = load_scenario(resolve_scenario(name), overrides={'failures': a[0]})

@@ -63,42 +63,55 @@ class Task:
 # -- the random failure family -----------------------------------------------------------------
 
 TERMS = ('tanh', 'sin', 'poly')
-SIGNALS = ('y(k)', 'y(k-1)', 'u(k)')
+OUTPUTS, INPUT = ('y(k)', 'y(k-1)'), 'u(k)'
 
 
-def random_term(rng: np.random.Generator, *, amplitude: float) -> str:
-    """One term of the family: a*tanh(b*s), a*sin(b*s) or a*s1*s2 (a polynomial of degree 2),
-    s of y(k), y(k-1) and u(k); |a| in [amplitude/4, amplitude], b in [0.5, 3]."""
+def random_term(rng: np.random.Generator, *, amplitude: float, input_slope: float) -> str:
+    """One term of the family: a*tanh(b*s) or a*sin(b*s) of s in y(k), y(k-1), u(k), or a
+    degree-2 polynomial a*s1*s2 of the outputs; |a| in [amplitude/4, amplitude], b in [0.5, 3].
+
+    A term of u(k) changes the input gain dy(k+1)/du(k) by at most |a b|: it is drawn with
+    |a b| <= ``input_slope``, so that the failed plant keeps the sign of its input gain (no law
+    tracks a plant whose failure cancels its input); a polynomial of u, of unbounded slope, is
+    not drawn."""
     kind = TERMS[rng.integers(len(TERMS))]
-    a = float(rng.uniform(0.25, 1.0) * amplitude * rng.choice((-1.0, 1.0)))
+    a = float(rng.uniform(0.25, 1.0) * rng.choice((-1.0, 1.0)))
     if kind == 'poly':
-        s1, s2 = (SIGNALS[i] for i in rng.integers(len(SIGNALS), size=2))
-        return f'{a:.4g}*{s1}*{s2}'
+        s1, s2 = (OUTPUTS[i] for i in rng.integers(len(OUTPUTS), size=2))
+        return f'{a * amplitude:.4g}*{s1}*{s2}'
     b = float(rng.uniform(0.5, 3.0))
-    signal = SIGNALS[rng.integers(len(SIGNALS))]
-    return f'{a:.4g}*{kind}({b:.4g}*{signal})'
+    signal = (*OUTPUTS, INPUT)[rng.integers(len(OUTPUTS) + 1)]
+    scale = min(amplitude, input_slope / b) if signal == INPUT else amplitude
+    return f'{a * scale:.4g}*{kind}({b:.4g}*{signal})'
 
 
-def random_failures(seed: int, count: int, *, amplitude: float = 0.5,
+def random_failures(seed: int, count: int, *, amplitude: float = 0.5, input_slope: float,
                     onsets: tuple = (50, 200), gap: tuple = (100, 200)) -> list[list[dict]]:
     """``count`` failure lists (the ``failures`` block of a scenario) drawn from ``seed``: each
     a sum of one to three :func:`random_term`, abrupt or incipient (alpha in [0.01, 0.1]),
     onset uniform in ``onsets``; half of them followed by a second failure ``gap`` steps
-    later (consecutive failures). Onsets in samples."""
+    later (consecutive failures). Onsets in samples.
+
+    ``input_slope`` bounds the change of the input gain dy(k+1)/du(k) of a failure list, all
+    its terms together (each of the at most 2 x 3 terms takes a sixth of it); a set takes half
+    the plant's least input gain."""
     rng = np.random.default_rng(seed)
     sets = []
+    per_term = input_slope / 6.0
     for i in range(count):
         onset = int(rng.integers(*onsets))
-        failures = [_random_failure(rng, f'r{i}a', onset, amplitude)]
+        failures = [_random_failure(rng, f'r{i}a', onset, amplitude, per_term)]
         if rng.random() < 0.5:
             failures.append(_random_failure(rng, f'r{i}b', onset + int(rng.integers(*gap)),
-                                            amplitude))
+                                            amplitude, per_term))
         sets.append(failures)
     return sets
 
 
-def _random_failure(rng: np.random.Generator, name: str, onset: int, amplitude: float) -> dict:
-    terms = [random_term(rng, amplitude=amplitude) for _ in range(int(rng.integers(1, 4)))]
+def _random_failure(rng: np.random.Generator, name: str, onset: int, amplitude: float,
+                    input_slope: float) -> dict:
+    terms = [random_term(rng, amplitude=amplitude, input_slope=input_slope)
+             for _ in range(int(rng.integers(1, 4)))]
     failure = {'name': name, 'T': onset, 'expression': ' + '.join(terms)}
     if rng.random() < 0.5:
         failure.update(profile='incipient', alpha=round(float(rng.uniform(0.01, 0.1)), 4))
@@ -149,14 +162,17 @@ def load_comparison(path: pathlib.Path = SPEC, *, quick: bool = False,
 
 def _random_rows(item, f: Fields, where: str, variances: list, *, quick: bool) -> list[Row]:
     item = f.mapping(item, where, {'name': None, 'scenario': None, 'steps': None,
-                                   'failures': None, 'seeds': None, 'amplitude': 0.5})
+                                   'failures': None, 'seeds': None, 'amplitude': 0.5,
+                                   'input_slope': None})
     name = f.string(item['name'], f'{where}.name')
     count = QUICK_FAILURES if quick else f.integer(item['failures'], f'{where}.failures', low=1)
     draws = [int(s) for s in f.numbers(item['seeds'], f'{where}.seeds')]
     if len(set(draws)) != len(draws):
         raise f.error(f'{where}.seeds', f'one seed a set, each another: got {draws}')
     amplitude = f.number(item['amplitude'], f'{where}.amplitude', positive=True)
-    drawn = {seed: random_failures(seed, count, amplitude=amplitude) for seed in draws}
+    slope = f.number(item['input_slope'], f'{where}.input_slope', positive=True)
+    drawn = {seed: random_failures(seed, count, amplitude=amplitude, input_slope=slope)
+             for seed in draws}
     expressions = [{x['expression'] for fs in sets for x in fs} for sets in drawn.values()]
     if any(a & b for i, a in enumerate(expressions) for b in expressions[i + 1:]):
         raise f.error(f'{where}.seeds', 'two sets share a failure: draw them from other seeds')

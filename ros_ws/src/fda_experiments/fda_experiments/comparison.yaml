@@ -50,8 +50,11 @@ random_sets:
     steps: 500
     failures: 50
     seeds: [101, 202]                      # set A and set B: disjoint draws
+    input_slope: 0.005                     # the most a failure changes dy(k+1)/du(k): half
+                                           # of the plant's dt/m = 0.01
   - name: case 4 (4.13)
     scenario: s4_4_1_abrupt
     steps: 500
     failures: 20
     seeds: [303, 404]
+    input_slope: 1.0                       # half of |2 u - 5| >= 2 on the limits [-1.5, 1.5]
