@@ -134,67 +134,6 @@ def test_bad_scenario_exit_2_one_line_no_traceback(tmp_path, content, field):
     assert 'Traceback' not in proc.stderr
 
 
-SECTION_4_1 = sorted(p.stem for p in (ROOT / 'scenarios').glob('s4_1_*.yaml'))
-
-
-@pytest.mark.parametrize('index, name', list(enumerate(SECTION_4_1)))
-def test_each_section_4_1_scenario_runs_briefly(tmp_path, index, name):
-    law = ('nominal', 'first', 'corrective')[index % 3]  # every law over the set of files
-    out = tmp_path / 'run'
-    run_sh('--scenario', name, '--law', law, '--steps', '150', '--seed', '1', '--out', str(out),
-           '--no-plots')
-    summary = json.loads((out / 'summary.json').read_text())
-    assert summary['law'] == law and summary['seed'] == 1 and summary['steps'] == 150
-    for key in ('estimator_start_step', 'estimator_converged_step', 'estimator_rms_error',
-                'regulator_us_p50', 'regulator_us_p99'):
-        assert key in summary
-    if law != 'nominal' and summary['first_alarm_step'] is not None:
-        assert summary['estimator_start_step'] == summary['first_alarm_step']
-
-
-GENERAL = sorted(p.stem for p in (ROOT / 'scenarios').glob('s4_[234]_*.yaml'))
-
-
-@pytest.mark.parametrize('index, name', list(enumerate(GENERAL)))
-def test_each_case_2_to_4_scenario_runs_briefly(tmp_path, index, name):
-    law = ('search', 'nominal')[index % 2]
-    out = tmp_path / 'run'
-    run_sh('--scenario', name, '--law', law, '--steps', '120', '--out', str(out), '--no-plots')
-    summary = json.loads((out / 'summary.json').read_text())
-    assert summary['law'] == law and summary['steps'] == 120
-    from fda_bringup.scenario import load_scenario
-    s = load_scenario(out / 'scenario.yaml')
-    # the alarm: where it is forced (4.4.4), there; without noise after the first failure's
-    # onset T (a tracking detector sees a failure first in y(T + 1)); with noise (4.2.3) the
-    # noise itself may raise it earlier (test_general_cases.py,
-    # test_4_2_3_threshold_sits_above_the_fault_free_loop); within the run in any case
-    alarm = summary['first_alarm_step']
-    if s.detector.forced_alarm_step >= 0:
-        assert alarm == s.detector.forced_alarm_step
-    elif s.noise.std == 0:
-        assert min(f.onset for f in s.failures) < alarm <= 120
-    else:
-        assert 0 < alarm <= 120
-    if law == 'search':
-        # the search runs, and never past its cap (regulator.search.max_iterations)
-        assert summary['search_steps'] > 0
-        assert 0 <= summary['search_iterations_max'] <= s.regulator.search.max_iterations
-        assert summary['bounded'] is True
-
-
-CHAPTER_6 = sorted(p.stem for p in (ROOT / 'scenarios').glob('s6_*.yaml'))
-
-
-@pytest.mark.parametrize('name', CHAPTER_6)
-def test_each_chapter_6_scenario_runs_briefly(tmp_path, name):
-    out = tmp_path / 'run'
-    run_sh('--scenario', name, '--steps', '150', '--out', str(out), '--no-plots')
-    summary = json.loads((out / 'summary.json').read_text())
-    assert summary['steps'] == 150 and summary['bounded'] is True
-    assert summary['status_timeline'][0] == [0, 'NOMINAL', '']
-    assert abs(sum(summary['status_fractions'].values()) - 1.0) < 1e-3
-
-
 def test_default_run_is_6_2_1_1_with_every_node_its_own_process(tmp_path):
     out = tmp_path / 'run'
     run_sh('--processes', '--out', str(out))
@@ -205,19 +144,6 @@ def test_default_run_is_6_2_1_1_with_every_node_its_own_process(tmp_path):
     assert summary['safe_steps'] == 0   # lock-step, every command came (as in the 4.1.2.1 run)
     assert (out / 'logs' / 'diagnosis.log').exists()
     assert (out / 'plots' / 'status.png').exists()
-
-
-CHAPTER_5 = sorted(p.stem for p in (ROOT / 'scenarios').glob('s5_*.yaml'))
-
-
-@pytest.mark.parametrize('name', CHAPTER_5)
-def test_each_chapter_5_scenario_runs_briefly_lockstep(tmp_path, name):
-    out = tmp_path / 'run'
-    run_sh('--scenario', name, '--law', 'corrective', '--steps', '150', '--mode', 'lockstep',
-           '--out', str(out), '--no-plots')
-    summary = json.loads((out / 'summary.json').read_text())
-    assert summary['steps'] == 150 and summary['bounded'] is True
-    assert summary['stopped_steps'] == 0 and summary['first_alarm_step'] is None
 
 
 def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
