@@ -14,6 +14,7 @@ from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
 from fda_regulator.disturbance import (ChangeWeight, NoiseVariance, ResidualCorrection,
                                        local_level_gain)
+from numpy.testing import assert_allclose
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / 'scenarios'
@@ -145,6 +146,36 @@ def test_filter_step_response():
         assert corr.estimate[0] == pytest.approx(1.0 - (1.0 - k) ** n, abs=1e-12)
 
 
+def test_without_nf_the_level_is_the_adrc_observer():
+    # (D.4) at w = 0: order 2, p_o = 0.5, so l1 = 1 - 2p = 0, l2 = (1 - p)^2 = 0.25; from
+    # x_hat = 0 on rho = 1: e = 1, D = 0, d = 0.25; e = 1, D = 0.25, d = 0.5;
+    # e = 0.75, D = 0.5, d = 0.6875; e = 0.5, D = 0.6875, d = 0.8125
+    corr = ResidualCorrection(1, observer_pole=0.5)
+    corr.start()
+    assert not corr.noisy
+    levels = [corr.update([1.0])[0] for _ in range(4)]
+    assert_allclose(levels, [0.0, 0.25, 0.5, 0.6875], rtol=0, atol=1e-15)
+    # NF drives with its change taken whole (w = 1): this step still at p_o (e = 0.3125,
+    # D = 0.8125, d = 0.890625), then p = 0, deadbeat: e = 0.1875, D = d = 1.078125;
+    # e = -0.078125, D = 1 = rho. c = D - NF_prev
+    shifts = [corr.update([1.0], [0.25])[0] for _ in range(3)]
+    assert_allclose(shifts, [0.8125 - 0.25, 1.078125 - 0.25, 1.0 - 0.25], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize('std, noisy', [(1e-4, False), (1e-2, True)])
+def test_a_residual_variance_below_the_floor_is_not_noise(std, noisy):
+    # floor 1e-6: a residual of std 1e-4 (variance 1e-8) is rounding, K = 1; std 1e-2
+    # (1e-4) is noise, K < 1
+    rng = np.random.default_rng(0)
+    corr = ResidualCorrection(1, noise_floor=1e-6)
+    for x in rng.normal(0.0, std, 200):
+        corr.calibrate([x])
+    corr.start()
+    assert corr.noisy == noisy
+    assert (corr.noise_variance[0] == 0.0) == (not noisy)
+    assert (corr.gain[0] == 1.0) == (not noisy)
+
+
 @pytest.mark.parametrize('ratio, expected', [(1.0, 1.0), (0.5, 0.5), (0.0, 0.0),
                                              (-1.0, 0.0), (3.0, 1.0)])
 def test_change_weight_is_the_clipped_slope_of_the_change_on_its_prediction(ratio, expected):
@@ -173,7 +204,7 @@ def run(name, law, **overrides):
 
 def test_case_1_bounded_and_below_the_time_delay_estimate():
     # s4_1_1_1: noise-free, NF's predicted change removes most of TDE's one-step lag
-    # (measured 0.0013-0.0016 against TDE's 0.0094); the bound here leaves > 2x room
+    # (measured 0.0026 against TDE's 0.0094); the bound here leaves > 1.5x room
     ok, rms = run('s4_1_1_1_abrupt', 'nf_tde', steps=600)
     ok_tde, rms_tde = run('s4_1_1_1_abrupt', 'tde', steps=600)
     assert ok and ok_tde

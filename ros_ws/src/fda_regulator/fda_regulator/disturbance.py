@@ -107,8 +107,10 @@ def observer_gains(order: int, pole: float) -> np.ndarray:
 
         n = 2:  l1 = 1 - 2p,  l2 = (1 - p)^2;
         n = 3:  l1 = 2 - 3p,  l2 = 3 (1 - p)^2,  l3 = (1 - p)^3.
+
+    A vector of poles, one per channel, gives the gains of each: shape (n, n_c).
     """
-    p = float(pole)
+    p = float(pole) if np.ndim(pole) == 0 else np.asarray(pole, dtype=float)
     if order == 2:
         return np.array([1.0 - 2.0 * p, (1.0 - p) ** 2])
     if order == 3:
@@ -188,11 +190,14 @@ class ExtendedStateObserver:
         y(k). Call before :meth:`update` of rho(k)."""
         return np.asarray(residual, dtype=float).reshape(self.n_channels) - self.state[0]
 
-    def update(self, residual) -> np.ndarray:
+    def update(self, residual, *, pole=None) -> np.ndarray:
         """Take rho(k) (shape (n_c,)): correct on e(k) and predict one step (the y row
-        without N(k)). Returns D(k), shape (n_c,)."""
+        without N(k)). ``pole``: this step's pole per channel (shape (n_c,)) in place of
+        ``self.pole`` (a time-varying observer). Returns D(k), shape (n_c,)."""
         e = self.innovation(residual)
-        self.state = self.transition @ self.state + np.outer(self.gains, e)
+        correction = (np.outer(self.gains, e) if pole is None
+                      else observer_gains(self.order, pole) * e)
+        self.state = self.transition @ self.state + correction
         return self.state[0]
 
     def hold(self) -> None:
@@ -340,29 +345,40 @@ class NoiseVariance:
 
 
 class ResidualCorrection:
-    """Law 'nf_tde': the time-delay estimate of what the on-line NN estimator NF misses,
-    filtered by a gain fitted to the measurement noise. The law cancels
+    """Law 'nf_tde': what the on-line NN estimator NF misses, estimated from the residual as
+    the training-free laws do. The law cancels
 
         d_hat(k) = NF(k+1) + c(k),                                                  (D.3)
-        c(k) = c(k-1) + K [rho(k) - NF_prev(k) - c(k-1)],                           (D.4)
 
-    NF(k+1) NF's estimate for y(k+1) (at the candidate u(k)), NF_prev(k) its estimate for
-    step k made at k-1 (at the u(k-1) applied) and rho(k) of (D.2). (D.4) is the filter of
-    :class:`TimeDelayEstimator` (beta = 1 - K) on NF's one-step error, and c(k-1) + NF_prev(k)
-    is (D.3) of step k-1, so the innovation rho(k) - NF_prev(k) - c(k-1) is the error of the
-    whole last prediction of y(k). K is the steady-state gain of :func:`local_level_gain` with
-    r the variance of the residuals before the first alarm (:class:`NoiseVariance`; or a
-    given one) and q ``change_variance``, per channel. Noise-free, K = 1 and
-    c(k) = rho(k) - NF_prev(k):
+    NF(k+1) NF's estimate for y(k+1) (at the candidate u(k)) and c(k) the correction, from
+    rho(k) of (D.2) and NF_prev(k), NF's estimate for step k made at k-1 (at the u(k-1)
+    applied), in one of two ways:
 
-        d_hat(k) = rho(k) + [NF(k+1) - NF_prev(k)],
+    - noise-free (r = 0): c(k) = L(k) - NF_prev(k), L(k) the level of rho of an extended
+      state observer (:class:`ExtendedStateObserver`, the one of law 'adrc') whose pole
+      follows how far NF's predicted change of the failure has come true (the weight w of
+      :class:`ChangeWeight`):
 
-    the time-delay estimate plus NF's predicted change of the failure over the step, which
-    removes the lag of the time-delay estimate as far as NF has learned the failure. A
-    constant failure d is cancelled exactly whatever NF gives as long as NF is constant.
-    Before NF drives (its warm-up) or after it diverged, NF_prev = NF = 0: the filtered
-    time-delay estimate itself. With K < 1 (noise) the law inverts at the first law's target
-    Desire(k) (:meth:`fda_regulator.online_law.OnlineLaw.combined`).
+          p(k) = p_o (1 - w(k-1)),                                                 (D.4)
+
+      p_o the ADRC observer's own pole. Where NF predicts nothing (w = 0, its warm-up, a
+      failure it has not learned) the level is ADRC's estimate, whose lag damps a failure
+      that feeds back through y; where NF predicts the change (w = 1) the pole is 0, the
+      level is rho(k) itself, the time-delay estimate, and NF's predicted change removes its
+      lag: d_hat(k) = rho(k) + [NF(k+1) - NF_prev(k)];
+    - under measurement noise (r > 0): the filter of :class:`TimeDelayEstimator` on NF's
+      one-step error,
+
+          c(k) = c(k-1) + K [rho(k) - NF_prev(k) - c(k-1)],                        (D.4n)
+
+      K the steady-state gain of :func:`local_level_gain` with r and q
+      ``change_variance``, per channel; the law then inverts at the first law's target
+      Desire(k) (:meth:`fda_regulator.online_law.OnlineLaw.combined`).
+
+    r is the variance of the residuals before the first alarm (:class:`NoiseVariance`; or a
+    given one); an estimate below ``noise_floor`` is taken as 0 (the rounding of the nominal
+    model, an NN model's fit error: nothing a filter should wait for). Before NF drives or
+    after it diverged, NF_prev = NF = 0 and the correction alone is cancelled.
 
     Parameters
     ----------
@@ -376,18 +392,32 @@ class ResidualCorrection:
         until ``min_samples`` residuals are in.
     min_samples : int
         The fewest residuals the noise estimate is taken from.
+    observer_pole : float
+        p_o, 0 <= p_o < 1.
+    observer_order : int
+        The level observer's order (:data:`ESO_ORDERS`).
+    noise_floor : float or array of shape (n_c,)
+        The least estimated r taken as noise (plant units^2).
     """
 
     def __init__(self, n_channels: int, *, change_variance: float | None = None,
-                 noise_variance: float | None = None, min_samples: int = 20) -> None:
+                 noise_variance: float | None = None, min_samples: int = 20,
+                 observer_pole: float = 0.0, observer_order: int = 2,
+                 noise_floor=0.0) -> None:
         self.n_channels = int(n_channels)
         self.min_samples = int(min_samples)
         self.fixed_change = None if change_variance is None else float(change_variance)
         self.noise = None if noise_variance is not None else NoiseVariance(n_channels)
         self.noise_variance = np.full(self.n_channels, float(noise_variance or 0.0))
+        self.noise_floor = np.broadcast_to(np.asarray(noise_floor, dtype=float),
+                                           (self.n_channels,)).copy()
         self.gain = self._gain()
+        self.level = ExtendedStateObserver(self.n_channels, order=observer_order,
+                                           pole=observer_pole)
         self.correction = np.zeros(self.n_channels)
+        self.shift = np.zeros(self.n_channels)   # s of the last update, (D.5)
         self.weight = ChangeWeight(self.n_channels)
+        self._pole_weight = np.zeros(self.n_channels)   # w(k-1) of (D.4)
         self.started = False
         self.with_nf = False
 
@@ -414,16 +444,24 @@ class ResidualCorrection:
         return bool(np.any(self.noise_variance > self.change_variance))
 
     def calibrate(self, residual) -> None:
-        """rho(k) into the noise estimate: every step before the first alarm, and after it
-        until ``min_samples`` are in (an alarm the noise itself raised comes after a few
-        steps; the robust estimate of :class:`NoiseVariance` bears the failure's first
-        samples), K following the estimate."""
+        """rho(k) before the first alarm: into the level observer (it has converged when the
+        alarm comes, as ADRC's has) and the noise estimate; after the alarm into the noise
+        estimate until ``min_samples`` are in (an alarm the noise itself raised comes after
+        a few steps; the robust estimate of :class:`NoiseVariance` bears the failure's
+        first samples), K following the estimate."""
+        if not self.started:
+            self.level.update(residual)
         noise = self.noise
         if noise is None or self.started and noise.count >= self.min_samples:
             return
         noise.add(residual)
         if self.started:
             self._settle()
+
+    def hold(self) -> None:
+        """No usable residual this step (a sensor fault): the level observer predicts
+        without correction."""
+        self.level.hold()
 
     def start(self) -> None:
         """The first alarm: K from the noise estimate so far."""
@@ -432,42 +470,54 @@ class ResidualCorrection:
         self.started = True
 
     def _settle(self) -> None:
-        self.noise_variance = self.noise.variance
+        variance = self.noise.variance
+        self.noise_variance = np.where(variance > self.noise_floor, variance, 0.0)
         self.gain = self._gain()
 
     def update(self, residual, nf_previous=None, nf_next=None) -> np.ndarray:
-        """(D.4) with rho(k) and NF_prev(k) (None: NF does not drive, NF_prev = 0), and the
-        weight w(k) of NF's predicted change NF(k+1) - NF_prev(k), ``nf_next`` NF(k+1) at
-        u(k-1) (:class:`ChangeWeight`). The first step with NF after steps without it starts
-        c at rho(k) - NF_prev(k), so NF's estimate is not counted twice. Returns the shift s,
-        shape (n_c,), of the estimate the law cancels,
+        """c(k) of (D.4) or (D.4n) with rho(k) and NF_prev(k) (None: NF does not drive,
+        NF_prev = 0), and the weight w(k) of NF's predicted change NF(k+1) - NF_prev(k),
+        ``nf_next`` NF(k+1) at u(k-1) (:class:`ChangeWeight`); ``nf_next`` None while NF
+        drives (the search of cases 2-4, NF's change taken whole): w = 1. Returns the shift
+        s, shape (n_c,), of the estimate the law cancels,
 
             d_hat(k) = NF(k+1) + s,   s = c(k) - (1 - w) [NF(k+1) - NF_prev(k)],     (D.5)
 
         NF(k+1) and its change in the s taken at u(k-1): at u(k-1) the level c(k) + NF_prev(k)
-        plus w times NF's predicted change, and NF's dependence on u(k) whole. (D.3) at
-        w = 1; the filtered time-delay estimate c(k) + NF_prev(k) at w = 0."""
-        z = np.asarray(residual, dtype=float).reshape(self.n_channels)
+        plus w times NF's predicted change, and NF's dependence on u(k) whole. Under noise
+        NF's change is taken whole (w = 1: the noise in NF's inputs dilutes the slope
+        towards 0, errors in x, and the filtered level lags)."""
+        rho = np.asarray(residual, dtype=float).reshape(self.n_channels)
         with_nf = nf_previous is not None
-        if with_nf:
-            nf_prev = np.asarray(nf_previous, dtype=float).reshape(self.n_channels)
-            z = z - nf_prev
-        c = self.correction
-        if with_nf and not self.with_nf or not np.all(np.isfinite(c)):
-            self.correction = z.copy()
-        else:
-            self.correction = c + self.gain * (z - c)
+        nf_prev = (np.asarray(nf_previous, dtype=float).reshape(self.n_channels) if with_nf
+                   else np.zeros(self.n_channels))
+        self.correction = self._correction(rho, nf_prev, first_with_nf=with_nf and not
+                                           self.with_nf)
         self.with_nf = with_nf
         if not with_nf or nf_next is None:
             self.weight.update(residual, None)
-            return self.correction
+            self._pole_weight = np.full(self.n_channels, 1.0 if with_nf else 0.0)
+            self.shift = self.correction
+            return self.shift
         change = np.asarray(nf_next, dtype=float).reshape(self.n_channels) - nf_prev
-        w = self.weight.update(residual, change)
-        if self.noisy:
-            # the noise in NF's inputs dilutes the slope towards 0 (errors in x), and the
-            # filtered level lags: NF's predicted change is taken whole
-            return self.correction
-        return self.correction - (1.0 - w) * change
+        w = self._pole_weight = self.weight.update(residual, change)
+        self.shift = self.correction if self.noisy else self.correction - (1.0 - w) * change
+        return self.shift
+
+    def _correction(self, rho: np.ndarray, nf_prev: np.ndarray, *,
+                    first_with_nf: bool) -> np.ndarray:
+        """c(k): (D.4) noise-free, else (D.4n), which the first step with NF after steps
+        without it starts at rho(k) - NF_prev(k), so NF's estimate is not counted twice."""
+        if not self.noisy:
+            level = self.level.update(rho, pole=self.level.pole * (1.0 - self._pole_weight))
+            if not np.all(np.isfinite(level)):
+                self.level.reset()
+                level = self.level.update(rho)
+            return level - nf_prev
+        z, c = rho - nf_prev, self.correction
+        if first_with_nf or not np.all(np.isfinite(c)):
+            return z.copy()
+        return c + self.gain * (z - c)
 
 
 class ChangeWeight:
@@ -516,11 +566,14 @@ class ChangeWeight:
         return self.value
 
 
-def make_correction(regulator, *, n_channels: int):
-    """The :class:`ResidualCorrection` of law 'nf_tde' of the regulator spec ``regulator``;
-    None for the other laws."""
+def make_correction(regulator, *, n_channels: int, dt: float, noise_floor=0.0):
+    """The :class:`ResidualCorrection` of law 'nf_tde' of the regulator spec ``regulator`` at
+    the period ``dt`` (s), its level observer that of ``regulator.adrc``; None for the other
+    laws."""
     if regulator.law != 'nf_tde':
         return None
-    spec = regulator.nf_tde
+    spec, adrc = regulator.nf_tde, regulator.adrc
     return ResidualCorrection(n_channels, change_variance=spec.change_variance,
-                              noise_variance=spec.noise_variance)
+                              noise_variance=spec.noise_variance,
+                              observer_pole=bandwidth_pole(adrc.bandwidth, dt),
+                              observer_order=adrc.order, noise_floor=noise_floor)

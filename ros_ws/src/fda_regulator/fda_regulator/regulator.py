@@ -10,7 +10,7 @@ nominal model and the estimator (cases 2-4, steps 6-10 at the end of chapter III
 lumped disturbance (:class:`~fda_regulator.disturbance.DisturbanceSource`: time-delay
 estimation, or the extended state observer of ADRC), which observes from step 1 on, is
 cancelled through the same inversions from the first alarm on. With ``law`` 'nf_tde' NF runs
-and the law cancels NF's estimate plus a filtered time-delay estimate of what NF misses
+and the law cancels NF's estimate plus an estimate of what NF misses from the residual
 (:class:`~fda_regulator.disturbance.ResidualCorrection`).
 
 :class:`Regulator` composes the parts, each step in this order: the measurement (a sensor
@@ -43,6 +43,11 @@ from .online_law import OnlineLaw
 from .post_failure import PostFailureBank
 from .source_selection import SourceSelection
 from .spec import RegulatorSetup
+
+# law 'nf_tde': a residual standard deviation below this fraction of the reference's peak is
+# not measurement noise (finer than a 13-bit sensor resolves) but the nominal model's
+# rounding or an NN model's fit error
+NOISE_RESOLUTION = 1e-4
 
 
 @dataclass
@@ -137,7 +142,9 @@ class Regulator:
                                          error_limit=2.0 * setup.plant.output_limit)
         self.disturbance = make_disturbance_source(setup.regulator,
                                                    n_channels=len(self.controlled), dt=self.dt)
-        self.correction = make_correction(setup.regulator, n_channels=len(self.controlled))
+        self.correction = make_correction(
+            setup.regulator, n_channels=len(self.controlled), dt=self.dt,
+            noise_floor=self._noise_floor())
         self._residual = None       # rho(k) of the controlled outputs (None: not usable)
         self.supervision = EstimatorSupervision(setup.regulator.supervisor, warmup=spec.warmup,
                                                 divergence_steps=spec.divergence_steps,
@@ -155,6 +162,12 @@ class Regulator:
         self.sources = SourceSelection(self.post_failure_bank)
         if self.law != 'nominal' and self.disturbance is None:
             warm_up_code(spec)
+
+    def _noise_floor(self) -> np.ndarray:
+        """Law 'nf_tde': the least residual variance taken as measurement noise per
+        controlled output, (NOISE_RESOLUTION x the reference's peak)^2 (plant units^2)."""
+        peak = np.max(np.abs(self.y_desired[:, self.controlled]), axis=0)
+        return (NOISE_RESOLUTION * peak) ** 2
 
     def _history_depth(self) -> int:
         """2 + the largest lag of any estimator or nominal-model input."""
@@ -383,8 +396,7 @@ class Regulator:
         if source is None and self.correction is None or self._predicted is None:
             return
         if y is None or self._clean_steps < self.depth:
-            if source is not None:
-                source.hold()
+            (source or self.correction).hold()
             return
         self._residual = (y - self._predicted)[self.controlled]
         if source is not None:
