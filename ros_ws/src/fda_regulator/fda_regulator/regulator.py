@@ -165,7 +165,12 @@ class Regulator:
 
     def _noise_floor(self) -> np.ndarray:
         """Law 'nf_tde': the least residual variance taken as measurement noise per
-        controlled output, (NOISE_RESOLUTION x the reference's peak)^2 (plant units^2)."""
+        controlled output, (NOISE_RESOLUTION x the reference's peak)^2 (plant units^2), with
+        an analytic nominal model; 0 with an NN one, whose fit error the correction's filter
+        must smooth as it does noise (case 4, 4.4.2: the filter holds 5 of 5 seeds, the
+        deadbeat level 2 of 5)."""
+        if self.setup.regulator.nominal.model != 'analytic':
+            return np.zeros(len(self.controlled))
         peak = np.max(np.abs(self.y_desired[:, self.controlled]), axis=0)
         return (NOISE_RESOLUTION * peak) ** 2
 
