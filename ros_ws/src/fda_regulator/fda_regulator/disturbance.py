@@ -376,8 +376,9 @@ class ResidualCorrection:
       Desire(k) (:meth:`fda_regulator.online_law.OnlineLaw.combined`).
 
     r is the variance of the residuals before the first alarm (:class:`NoiseVariance`; or a
-    given one); an estimate below ``noise_floor`` is taken as 0 (the rounding of the nominal
-    model, an NN model's fit error: nothing a filter should wait for). Before NF drives or
+    given one); an estimate below ``noise_floor`` is taken as 0 (an analytic nominal model's
+    rounding: nothing a filter should wait for; with an NN model the regulator sets no floor,
+    and the fit error is filtered as noise). Before NF drives or
     after it diverged, NF_prev = NF = 0 and the correction alone is cancelled.
 
     Parameters
@@ -415,7 +416,6 @@ class ResidualCorrection:
         self.level = ExtendedStateObserver(self.n_channels, order=observer_order,
                                            pole=observer_pole)
         self.correction = np.zeros(self.n_channels)
-        self.shift = np.zeros(self.n_channels)   # s of the last update, (D.5)
         self.weight = ChangeWeight(self.n_channels)
         self._pole_weight = np.zeros(self.n_channels)   # w(k-1) of (D.4)
         self.started = False
@@ -497,12 +497,10 @@ class ResidualCorrection:
         if not with_nf or nf_next is None:
             self.weight.update(residual, None)
             self._pole_weight = np.full(self.n_channels, 1.0 if with_nf else 0.0)
-            self.shift = self.correction
-            return self.shift
+            return self.correction
         change = np.asarray(nf_next, dtype=float).reshape(self.n_channels) - nf_prev
         w = self._pole_weight = self.weight.update(residual, change)
-        self.shift = self.correction if self.noisy else self.correction - (1.0 - w) * change
-        return self.shift
+        return self.correction if self.noisy else self.correction - (1.0 - w) * change
 
     def _correction(self, rho: np.ndarray, nf_prev: np.ndarray, *,
                     first_with_nf: bool) -> np.ndarray:

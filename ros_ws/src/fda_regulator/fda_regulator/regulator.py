@@ -44,9 +44,9 @@ from .post_failure import PostFailureBank
 from .source_selection import SourceSelection
 from .spec import RegulatorSetup
 
-# law 'nf_tde': a residual standard deviation below this fraction of the reference's peak is
-# not measurement noise (finer than a 13-bit sensor resolves) but the nominal model's
-# rounding or an NN model's fit error
+# law 'nf_tde' with an analytic nominal model: a residual standard deviation below this
+# fraction of the reference's peak is not measurement noise (finer than a 13-bit sensor
+# resolves) but the model's rounding
 NOISE_RESOLUTION = 1e-4
 
 
