@@ -233,3 +233,30 @@ def test_hardware_mode_refuses_a_plant_that_is_no_motor(tmp_path):
                   check=False)
     assert proc.returncode == 2
     assert 'plant.model' in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_inject_puts_a_relay_on_the_command_path_across_processes(tmp_path):
+    # issue 18's acceptance, shortened: 3 % of the commands lost, the rest delayed 0-2 periods
+    out = tmp_path / 'run'
+    proc = run_sh('--scenario', 's4_1_1_1_abrupt', '--law', 'corrective', '--processes',
+                  '--steps', '400', '--inject', 'regulator/command:drop=0.03,max_delay=2',
+                  '--out', str(out), '--no-plots')
+    # not a terminal: plain progress lines, the last with every step
+    assert re.search(r'^\[run s4_1_1_1_abrupt\] 400/400 steps \(100 %\), \d+ s done$',
+                     proc.stderr, re.M)
+    summary = json.loads((out / 'summary.json').read_text())
+    (injected,) = summary['inject']
+    assert injected['topic'] == 'regulator/command' and injected['drop'] == 0.03
+    assert injected['counts']['dropped'] > 0 and injected['counts']['forwarded'] == 400
+    assert summary['bounded'] is True and summary['steps'] == 400
+    assert (out / 'logs' / 'relay_regulator_command.log').is_file()
+
+
+def test_a_bad_inject_option_is_one_line_and_exit_2(tmp_path):
+    proc = run_sh('--scenario', 's4_1_1_1_abrupt', '--inject', 'regulator/command:drop=2',
+                  '--out', str(tmp_path / 'run'), check=False)
+    assert proc.returncode == 2
+    errors = [line for line in proc.stderr.splitlines() if not line.startswith('[setup]')]
+    assert errors == ['error: --inject regulator/command:drop=2: inject.drop: a probability: '
+                      'must be <= 1, got 2.0']
+    assert not (tmp_path / 'run').exists()

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
-from fda_bringup.bag import BagRecorder, RunCompletion, read_bag, step_of  # noqa: E402
+from fda_bringup.bag import (BagRecorder, RunCompletion, read_bag, read_progress,  # noqa: E402
+                             step_of, write_progress)
 from fda_msgs.msg import ControlCommand, FaultStatus, PlantOutput  # noqa: E402
 from fda_ros.topics import COMMAND, FAULT_STATUS, PLANT_OUTPUT, TYPES  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
@@ -42,6 +43,20 @@ def test_run_completion():
     assert not done.done
     done.observe(PLANT_OUTPUT, 3)
     assert done.done
+
+
+def test_steps_done_is_the_slowest_topic_against_its_final_step(tmp_path):
+    # N = 5: outputs end at step 5, commands at 4 (they answer samples 0 .. 4)
+    done = RunCompletion(5, [PLANT_OUTPUT, COMMAND])
+    assert done.steps_done == 0
+    done.observe(PLANT_OUTPUT, 0)
+    assert done.steps_done == 0          # no command yet: 5 - (4 - -1) = 0
+    for k in range(3):
+        done.observe(COMMAND, k)
+    done.observe(PLANT_OUTPUT, 3)
+    assert done.steps_done == 3          # commands 0..2: 5 - (4 - 2); outputs 0..3: 5 - 2
+    write_progress(tmp_path / 'p', done)
+    assert read_progress(tmp_path / 'p') == 3 and read_progress(tmp_path / 'none') is None
 
 
 def write_bag(path):

@@ -6,6 +6,7 @@ files, so the bag embeds full schemas and opens in any MCAP tool (Foxglove, mcap
 from __future__ import annotations
 
 import functools
+import os
 import pathlib
 import struct
 from typing import Iterable, Mapping
@@ -65,6 +66,7 @@ class RunCompletion:
     """Knows when every recorded topic has delivered its last step of an N-step run."""
 
     def __init__(self, steps: int, topics: Iterable[str]) -> None:
+        self.steps = steps
         self.expected = {t: steps + FINAL_STEP_OFFSET.get(t, 0) for t in topics}
         self.last = {t: -1 for t in self.expected}
         self.counts = {t: 0 for t in self.expected}
@@ -80,8 +82,32 @@ class RunCompletion:
     def done(self) -> bool:
         return all(self.last[t] >= n for t, n in self.expected.items())
 
+    @property
+    def steps_done(self) -> int:
+        """Steps of the run that every topic has delivered (0 .. N): the slowest topic's last
+        step, counted against its final one."""
+        if not self.expected:
+            return 0
+        return max(0, min(self.steps - (n - self.last[t]) for t, n in self.expected.items()))
+
     def missing(self) -> dict:
         return {t: (self.last[t], n) for t, n in self.expected.items() if self.last[t] < n}
+
+
+def write_progress(path, completion: RunCompletion) -> None:
+    """``"done total"`` of ``completion`` at ``path``, whole or not at all (renamed over)."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(path.name + '.tmp')
+    tmp.write_text(f'{completion.steps_done} {completion.steps}\n')
+    os.replace(tmp, path)
+
+
+def read_progress(path) -> int | None:
+    """The steps done that :func:`write_progress` last wrote at ``path``; None before."""
+    try:
+        return int(pathlib.Path(path).read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 class BagRecorder:

@@ -11,7 +11,8 @@ import yaml
 from ament_index_python.packages import get_package_prefix
 from fda_core.errors import FdaError
 from fda_ros.parameters import read_params_file
-from fda_ros.topics import COMMANDS, DIAGNOSIS_STATUS, JOINT_STATES, PLANT_TRUTH, TYPES
+from fda_ros.topics import (COMMAND, COMMANDS, DIAGNOSIS_STATUS, JOINT_STATES, PLANT_OUTPUT,
+                            PLANT_TRUTH, TYPES)
 
 
 @dataclass(frozen=True)
@@ -41,15 +42,20 @@ BRIDGE = NodeSpec('fda_plant', 'motor_bridge', 'motor_bridge', command_path=True
 DRIVER = NodeSpec('fda_plant', 'motor_driver', 'motor_driver', command_path=True)
 
 
-def graph_nodes(*, diagnosis: bool, hardware: bool = False, driver: bool = True) -> tuple:
+def graph_nodes(*, diagnosis: bool, hardware: bool = False, driver: bool = True,
+                inject=()) -> tuple:
     """The nodes of a run: the diagnosis node only with the multiple-model FDA (chapter VI);
     in hardware mode the motor bridge (and, with ``driver``, the simulated motor driver)
-    instead of the plant."""
+    instead of the plant; a relay for each of ``inject`` (fda_bringup.inject.InjectSpec), on
+    the command path when its topic is."""
     nodes = tuple(n for n in NODES if diagnosis or n.name != 'diagnosis')
     if hardware:
         nodes = tuple(n for n in nodes if n.name != 'plant') + (BRIDGE,) + (
             (DRIVER,) if driver else ())
-    return nodes
+    relays = tuple(NodeSpec('fda_bringup', 'relay', spec.relay,
+                            command_path=spec.topic in (COMMAND, PLANT_OUTPUT))
+                   for spec in inject)
+    return nodes + relays
 
 
 def cpu_affinity(nodes, setting: str, *, cpus=None) -> dict | None:
@@ -181,13 +187,21 @@ def merge_ros_params(params: dict, path) -> dict:
     node by node and parameter by parameter: e.g. a real driver's joint name and topics for
     ``motor_bridge``. Raises FdaError naming the file on anything but that layout."""
     user = read_params_file(str(path))   # unreadable, not YAML, not that layout: FdaError
-    merged = {name: {'ros__parameters': dict(node['ros__parameters'])}
-              for name, node in params.items()}
     for name, node in user.items():
         values = node.get('ros__parameters') if isinstance(node, dict) else None
         if not isinstance(name, str) or not isinstance(values, dict) or len(node) != 1:
             raise FdaError(f'{path}: {name}: expected {{ros__parameters: {{name: value}}}}')
-        merged.setdefault(name, {'ros__parameters': {}})['ros__parameters'].update(values)
+    return merge_params(params, user)
+
+
+def merge_params(params: dict, over: dict) -> dict:
+    """``params`` with ``over`` (both node -> {'ros__parameters': {...}}) over it, node by
+    node and parameter by parameter; neither is changed."""
+    merged = {name: {'ros__parameters': dict(node['ros__parameters'])}
+              for name, node in params.items()}
+    for name, node in over.items():
+        merged.setdefault(name, {'ros__parameters': {}})['ros__parameters'].update(
+            node['ros__parameters'])
     return merged
 
 
@@ -195,9 +209,15 @@ def write_params(path: pathlib.Path, params: dict) -> None:
     path.write_text(yaml.safe_dump(params, sort_keys=False))
 
 
-def node_command(spec: NodeSpec, params_file: str) -> list[str]:
-    """How a ROS user starts the node: ``ros2 run`` where it exists, else the installed exe."""
+def node_command(spec: NodeSpec, params_file: str, remaps=()) -> list[str]:
+    """How a ROS user starts the node: ``ros2 run`` where it exists, else the installed exe;
+    ``remaps``: rules passed on as ``-r`` (node-scoped ones reach only their node). A node
+    whose name is not its executable's (a relay of fda_bringup.inject) is renamed."""
     ros_args = ['--ros-args', '--params-file', params_file]
+    if spec.name != spec.executable:
+        ros_args += ['-r', f'__node:={spec.name}']
+    for rule in remaps:
+        ros_args += ['-r', rule]
     if shutil.which('ros2') and os.environ.get('FDA_NO_ROS2_RUN') != '1':
         return ['ros2', 'run', spec.package, spec.executable] + ros_args
     exe = pathlib.Path(get_package_prefix(spec.package)) / 'lib' / spec.package / spec.executable

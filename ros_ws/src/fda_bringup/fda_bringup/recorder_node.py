@@ -22,7 +22,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
-from .bag import BagRecorder, RunCompletion, message_class, step_of
+from .bag import BagRecorder, RunCompletion, message_class, step_of, write_progress
 from .scenario import load_scenario
 
 BATCH_PERIOD = 0.002  # s
@@ -39,6 +39,8 @@ PARAMS = (
           "motor driver's joint_states=sensor_msgs/msg/JointState); not step-counted"),
     Param('scenario', '', 'scenario file of a simulated run: its failure schedule is written '
           'into the bag as ground truth (topic ground_truth); empty: none'),
+    Param('progress_file', '', 'write "done total" (steps every topic delivered, of N) here '
+          'at every flush, for a parent process to show; empty: none'),
     Param('flush_period', 1.0, 'close the open bag chunk this often, so a recorder killed '
           'with SIGKILL loses at most this long (s)', low=0.01, high=3600.0),
 )
@@ -75,6 +77,7 @@ class RecorderNode(Node):
         except Exception as err:  # rosbags raises its own errors for an existing folder etc.
             raise FdaError(f'parameter bag: cannot write {p["bag"]}: {err}') from err
         self.completion = RunCompletion(p['steps'], topics) if p['steps'] else None
+        self.progress_file = p['progress_file']
         self.finished = False
         self._clock = self.get_clock()
         if schedule is not None:
@@ -95,6 +98,8 @@ class RecorderNode(Node):
     def flush(self) -> None:
         if self.recorder.flush():
             self._log_committed()
+        if self.progress_file and self.completion is not None:
+            write_progress(self.progress_file, self.completion)
 
     def _log_committed(self) -> None:
         self.get_logger().debug(f'bag: {self.recorder.committed} messages committed')
@@ -126,6 +131,8 @@ class RecorderNode(Node):
     def close(self) -> None:
         if not self.recorder.closed:
             self.recorder.close()
+            if self.progress_file and self.completion is not None:
+                write_progress(self.progress_file, self.completion)
             # What it received, to compare with what the bag gives back (fault-injection suite).
             self.get_logger().info(f'bag finalized: {self.recorder.count} messages in '
                                    f'{self.recorder.path}')

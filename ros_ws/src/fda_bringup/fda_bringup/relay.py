@@ -7,8 +7,12 @@ probability ``drop``, else delayed by a whole number of periods drawn uniformly 
 """
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import itertools
+import json
+import os
+import pathlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,3 +82,12 @@ class DelayLine:
         while self._heap and self._heap[0][0] <= now:
             out.append(heapq.heappop(self._heap)[2])
         return out
+
+
+def write_counts(path, counts: RelayCounts, *, waiting: int) -> None:
+    """``counts`` and the messages still ``waiting`` in the delay line as JSON at ``path``,
+    written whole or not at all (a temporary file renamed over it)."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(path.name + '.tmp')
+    tmp.write_text(json.dumps({**dataclasses.asdict(counts), 'waiting': waiting}))
+    os.replace(tmp, path)

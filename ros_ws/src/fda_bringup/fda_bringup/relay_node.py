@@ -19,7 +19,7 @@ from fda_ros.qos import command_qos
 from rclpy.node import Node
 
 from .bag import message_class
-from .relay import DelayLine, RelaySchedule
+from .relay import DelayLine, RelaySchedule, write_counts
 from diagnostic_msgs.msg import DiagnosticStatus
 
 PARAMS = (
@@ -28,14 +28,16 @@ PARAMS = (
     Param('max_delay', 0, 'largest delay of a forwarded message (periods)', low=0, high=1000),
     Param('period', 0.01, 'the period the delays count in (s)', low=1e-4, high=60.0),
     Param('seed', 0, 'seed of the drop and delay schedule', low=0, high=2**31 - 1),
+    Param('counts_file', '', 'write the counts here as JSON when the relay stops (a run\'s '
+          'summary.json reads them); empty: none'),
 )
 
 
 class RelayNode(Node):
     """Thin wrapper of :class:`fda_bringup.relay.RelaySchedule`."""
 
-    def __init__(self) -> None:
-        super().__init__('relay', start_parameter_services=False)
+    def __init__(self, name: str = 'relay') -> None:
+        super().__init__(name, start_parameter_services=False)
         p = declare(self, PARAMS)
         try:
             msg_type = message_class(p['type'])
@@ -43,6 +45,7 @@ class RelayNode(Node):
             raise FdaError(f'parameter type: unknown message type {p["type"]!r}') from err
         self.schedule = RelaySchedule(drop=p['drop'], max_delay=p['max_delay'], seed=p['seed'])
         self.period = p['period']
+        self.counts_file = p['counts_file']
         self.line = DelayLine()
         # Offers what command publishers offer, which every fda subscriber accepts.
         self.pub = publisher(self, msg_type, 'out', command_qos())
@@ -74,6 +77,8 @@ class RelayNode(Node):
 
     def close(self) -> None:
         c = self.schedule.counts
+        if self.counts_file:
+            write_counts(self.counts_file, c, waiting=len(self.line))
         self.get_logger().info(f'relay done: {c.received} in, {c.dropped} dropped, '
                                f'{c.delayed} delayed, {c.forwarded} forwarded, '
                                f'{len(self.line)} still waiting')

@@ -15,8 +15,9 @@ import sys
 import time
 
 import rclpy
-from fda_core.config import MODES
+from fda_core.config import MODES, Fields
 from fda_core.errors import FdaError, ScenarioError, command_exit
+from fda_core.progress import Progress
 from fda_diagnosis.detector_node import DetectorNode
 from fda_diagnosis.detectors import scenario_detector
 from fda_diagnosis.diagnosis import DiagnosisCore, replay_signatures
@@ -32,9 +33,13 @@ from fda_ros.executor import make_executor
 from fda_ros.node_main import check_dds_profile, freeze_heap
 from rclpy.executors import ExternalShutdownException
 
-from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_ros_params, node_command,
-                    node_params, write_params)
+from .bag import read_progress
+from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_params, merge_ros_params,
+                    node_command, node_params, write_params)
+from .inject import (InjectSpec, inject_report, merge_inject, parse_inject_option, relay_params,
+                     relay_remaps)
 from .recorder_node import RecorderNode
+from .relay_node import RelayNode
 from .scenario import Scenario, dump_scenario, load_params_file, load_scenario
 from .simulate import compute_saving
 from .summary import plot_run, run_arrays, summarize, table, write_summary
@@ -105,6 +110,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help='real time with --processes: pin the nodes from a sample to its '
                     'command (plant or bridge and driver, regulator) to one CPU and the others '
                     'to the rest; auto: the highest CPU (default: %(default)s)')
+    ap.add_argument('--inject', action='append', default=[], metavar='TOPIC:drop=F,max_delay=N',
+                    help='a relay on TOPIC (regulator/command, plant/output, '
+                    'diagnosis/fault_status, diagnosis/status) drops each message with '
+                    'probability F and delays the others by 0..N periods (optionally '
+                    ',seed=S); repeatable; replaces the scenario\'s inject entry of that topic')
     ap.add_argument('--params', default=None, metavar='FILE',
                     help='YAML mapping of dotted scenario fields to values (e.g. the params.yaml '
                     'of scripts/tune.sh), applied over the scenario; the flags above win')
@@ -137,16 +147,24 @@ def execute(args: argparse.Namespace) -> int:
     bag = run_dir / 'bag'
     timeout = args.timeout or 60.0 + scenario.run.steps * max(scenario.run.period, 0.005) * 4
     nodes = graph_nodes(diagnosis=scenario.diagnosis.enabled, hardware=args.hardware,
-                        driver=not args.no_driver)
+                        driver=not args.no_driver, inject=scenario.inject)
+    remaps = relay_remaps(scenario.inject, [n.name for n in nodes])
     pinned, how = _placement(args, scenario, nodes)
+    injected = ''.join(f', {s.topic} drop {s.drop:g} delay 0-{s.max_delay}'
+                       for s in scenario.inject)
     print(f'[run] {scenario.run.name}: {scenario.run.steps} steps, {scenario.run.mode}, {how}, '
-          f'law {scenario.regulator.law}, seed {scenario.run.seed} -> {run_dir}', flush=True)
+          f'law {scenario.regulator.law}, seed {scenario.run.seed}{injected} -> {run_dir}',
+          flush=True)
     start = time.monotonic()
-    if args.processes:
-        code = run_processes(params_file, run_dir, timeout, nodes=nodes, affinity=pinned)
-    else:
-        code = run_in_process(params_file, timeout, nodes=nodes)
+    with Progress(scenario.run.steps, desc=f'run {scenario.run.name}', unit='step') as shown:
+        if args.processes:
+            code = run_processes(params_file, run_dir, timeout, nodes=nodes, affinity=pinned,
+                                 remaps=remaps, progress=shown)
+        else:
+            code = run_in_process(params_file, timeout, nodes=nodes, remaps=remaps,
+                                  progress=shown)
     wall = time.monotonic() - start
+    (run_dir / 'progress').unlink(missing_ok=True)   # the recorder's count, shown above
     if not (bag / 'metadata.yaml').exists():
         print(f'error: the run left no finalized bag in {bag}', file=sys.stderr)
         return code or 1
@@ -174,6 +192,12 @@ def load_run_scenario(args: argparse.Namespace) -> tuple[Scenario, pathlib.Path]
         sources = {k: str(args.params) for k in from_file if k not in overrides}
         overrides = {**from_file, **overrides}
     source = resolve_scenario(args.scenario)
+    if args.inject:
+        options = [parse_inject_option(text) for text in args.inject]
+        for text, entry in zip(args.inject, options):   # errors name the flag, not the file
+            InjectSpec.from_mapping(entry, Fields(f'--inject {text}'), 'inject')
+        own = load_scenario(source, overrides=overrides, override_sources=sources).raw
+        overrides['inject'] = merge_inject(own['inject'], options)
     if args.hardware:
         if args.mode == 'lockstep':
             raise FdaError('--hardware runs in real time: the driver samples the motor on its '
@@ -211,6 +235,14 @@ def write_run_folder(args: argparse.Namespace, scenario: Scenario,
     params = node_params(scenario_file=str(scenario_file.resolve()), bag=str(bag.resolve()),
                          steps=scenario.run.steps, mode=scenario.run.mode,
                          diagnosis=scenario.diagnosis.enabled, hardware=hardware)
+    params['recorder']['ros__parameters']['progress_file'] = str((run_dir / 'progress').resolve())
+    if scenario.inject:
+        (run_dir / 'relays').mkdir(exist_ok=True)
+        names = [n.name for n in graph_nodes(diagnosis=scenario.diagnosis.enabled,
+                                             hardware=args.hardware, driver=not args.no_driver)]
+        params = merge_params(params, relay_params(
+            scenario.inject, names, period=scenario.run.period, mode=scenario.run.mode,
+            counts_dir=str((run_dir / 'relays').resolve())))
     if args.ros_params:
         params = merge_ros_params(params, args.ros_params)
     params_file = run_dir / 'params.yaml'
@@ -250,6 +282,8 @@ def write_results(args: argparse.Namespace, scenario: Scenario, run_dir: pathlib
         baseline = compute_saving(scenario)
     summary = summarize(scenario, arrays, mode=scenario.run.mode, wall_s=wall,
                         bag=str(bag), baseline=baseline)
+    if scenario.inject:
+        summary['inject'] = inject_report(scenario.inject, run_dir / 'relays')
     write_summary(run_dir / 'summary.json', summary)
     if not args.no_plots and len(arrays['step']):
         if arrays['diagnosed']:
@@ -270,28 +304,36 @@ def preflight(scenario) -> None:
         DiagnosisCore(scenario.detection_setup)
 
 
-def _node_class(name: str):
-    """The Node class of graph node ``name`` (see :data:`fda_bringup.graph.NODES`)."""
+def make_node(spec):
+    """The node of graph node ``spec`` (a NodeSpec of :mod:`fda_bringup.graph`), in this
+    process."""
     classes = {'recorder': RecorderNode, 'detector': DetectorNode, 'diagnosis': DiagnosisNode,
                'regulator': RegulatorNode, 'plant': PlantNode, 'motor_bridge': BridgeNode,
                'motor_driver': MotorDriverNode}
-    if name not in classes:
-        raise ValueError(f'unknown node {name!r}')
-    return classes[name]
+    if spec.executable == 'relay':
+        return RelayNode(spec.name)
+    if spec.name not in classes:
+        raise ValueError(f'unknown node {spec.name!r}')
+    return classes[spec.name]()
 
 
-def run_in_process(params_file: pathlib.Path, timeout: float, *, nodes=None) -> int:
+def run_in_process(params_file: pathlib.Path, timeout: float, *, nodes=None, remaps=(),
+                   progress: Progress | None = None) -> int:
     """All ``nodes`` (NodeSpecs; default: the simulated graph without the diagnosis) in this
-    process, one executor (see fda_ros.executor)."""
+    process, one executor (see fda_ros.executor); ``remaps``: rules for ``-r``; ``progress``
+    shows the steps recorded."""
 
     specs = graph_nodes(diagnosis=False) if nodes is None else nodes
-    rclpy.init(args=['--ros-args', '--params-file', str(params_file)])
+    args = ['--ros-args', '--params-file', str(params_file)]
+    for rule in remaps:
+        args += ['-r', rule]
+    rclpy.init(args=args)
     nodes = []
     try:
         for spec in specs:
-            nodes.append(_node_class(spec.name)())
+            nodes.append(make_node(spec))
         recorder = nodes[0]
-        if not spin_until_recorded(nodes, recorder, timeout):
+        if not spin_until_recorded(nodes, recorder, timeout, progress=progress):
             print(f'error: run timed out after {timeout:.0f} s; missing: '
                   f'{recorder.completion.missing()}', file=sys.stderr)
             return 1
@@ -304,16 +346,20 @@ def run_in_process(params_file: pathlib.Path, timeout: float, *, nodes=None) -> 
         rclpy.try_shutdown()
 
 
-def spin_until_recorded(nodes, recorder, timeout: float) -> bool:
+def spin_until_recorded(nodes, recorder, timeout: float, *,
+                        progress: Progress | None = None) -> bool:
     """Spin ``nodes`` in one executor until ``recorder`` has every step; False on timeout."""
     executor = make_executor()
     for node in nodes:
         executor.add_node(node)
     freeze_heap()
     deadline = time.monotonic() + timeout
+    completion = recorder.completion
     try:
         while rclpy.ok() and not recorder.finished:
             executor.spin_once(timeout_sec=0.1)
+            if progress is not None and completion is not None:
+                progress.set(completion.steps_done)
             if time.monotonic() > deadline:
                 return False
         return True
@@ -332,17 +378,20 @@ def close_nodes(nodes) -> None:
 
 
 def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: float, *,
-                  nodes=None, affinity: dict | None = None) -> int:
+                  nodes=None, affinity: dict | None = None, remaps=(),
+                  progress: Progress | None = None) -> int:
     """Each node in its own process; the recorder ends the run when it has every step.
     ``affinity``: node name to the CPUs its process may use (see
-    :func:`fda_bringup.graph.cpu_affinity`); ``ros2 run`` passes it on to the node."""
+    :func:`fda_bringup.graph.cpu_affinity`); ``ros2 run`` passes it on to the node.
+    ``remaps``: rules for ``-r``; ``progress`` shows the steps the recorder reports in
+    ``run_dir/progress``."""
     logs = run_dir / 'logs'
     logs.mkdir(exist_ok=True)
     procs = {}
     interrupted = False
     try:
         for spec in (graph_nodes(diagnosis=False) if nodes is None else nodes):
-            cmd = node_command(spec, str(params_file))
+            cmd = node_command(spec, str(params_file), remaps)
             with open(logs / f'{spec.name}.log', 'wb') as log:
                 cpus = (affinity or {}).get(spec.name)
                 procs[spec.name] = subprocess.Popen(
@@ -362,7 +411,11 @@ def run_processes(params_file: pathlib.Path, run_dir: pathlib.Path, timeout: flo
             if time.monotonic() > deadline:
                 print(f'error: run timed out after {timeout:.0f} s', file=sys.stderr)
                 return 1
+            if progress is not None:
+                progress.set(read_progress(run_dir / 'progress') or 0)
             time.sleep(0.05)
+        if progress is not None:
+            progress.set(read_progress(run_dir / 'progress') or 0)
         if recorder.returncode != 0:
             print(f'error: recorder exited with {recorder.returncode}', file=sys.stderr)
             _tail(logs / 'recorder.log')

@@ -1,7 +1,8 @@
 """Scenario files: one YAML file describes a run. A scenario is the composition of the specs
 each package owns (run fields: fda_core.config; plant, failures, sensor faults, noise,
 reference: fda_plant.spec; detector, diagnosis: fda_diagnosis.spec; regulator:
-fda_regulator.spec); loading validates every field and names the file and the field on error.
+fda_regulator.spec; message loss and delay: fda_bringup.inject); loading validates every
+field and names the file and the field on error.
 
 The schema is documented field by field in docs/scenarios.md. A scenario never executes code.
 Each node reads only the blocks it consumes (its package's setup); the run composes them all,
@@ -23,10 +24,12 @@ from fda_plant.spec import (NOISE_DEFAULTS, PLANT_DEFAULTS, REFERENCE_DEFAULTS, 
                             PlantSetup, PlantSpec, ReferenceSpec, ScenarioBase)
 from fda_regulator.spec import REGULATOR_DEFAULTS, RegulatorSetup, RegulatorSpec
 
+from .inject import inject_specs
+
 DEFAULTS: dict[str, Any] = {
     **RUN_DEFAULTS, 'plant': PLANT_DEFAULTS, 'failures': [], 'sensor_faults': [],
     'noise': NOISE_DEFAULTS, 'reference': REFERENCE_DEFAULTS, 'regulator': REGULATOR_DEFAULTS,
-    'detector': DETECTOR_DEFAULTS, 'diagnosis': DIAGNOSIS_DEFAULTS}
+    'detector': DETECTOR_DEFAULTS, 'diagnosis': DIAGNOSIS_DEFAULTS, 'inject': []}
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,7 @@ class Scenario:
     regulator: RegulatorSpec
     detector: DetectorSpec
     diagnosis: DiagnosisSpec
+    inject: tuple = ()      # fda_bringup.inject.InjectSpec: relays of the run graph
     raw: dict = field(repr=False, default_factory=dict)
 
     name = property(lambda self: self.run.name)
@@ -120,7 +124,7 @@ def compose(raw: dict, f: Fields) -> Scenario:
     return Scenario(run=base.run, plant=plant, failures=failures,
                     sensor_faults=plant_setup.sensor_faults, noise=plant_setup.noise,
                     reference=plant_setup.reference, regulator=regulator, detector=detector,
-                    diagnosis=diagnosis, raw=raw)
+                    diagnosis=diagnosis, inject=inject_specs(raw, f), raw=raw)
 
 
 def _override_source(field_name: str, sources: Mapping[str, str]) -> str | None:
