@@ -15,6 +15,7 @@ import time
 
 import rclpy
 from fda_core.errors import FdaError, command_exit
+from fda_core.progress import Progress
 from fda_diagnosis.detector_node import DetectorNode
 from fda_diagnosis.diagnosis_node import DiagnosisNode
 from fda_ros.endpoints import publisher, subscription
@@ -194,16 +195,18 @@ def _publish_in_lockstep(executor, pubs: dict, steps: list, answers: Answers,
     answered step k-1; the number of messages published, None (after an error line) if a step
     is not answered within ``timeout`` s."""
     count = 0
-    for k, items in steps:
-        for topic, raw in items:
-            pubs[topic].publish(raw)
-            count += 1
-        deadline = time.monotonic() + timeout   # per step: answered or stuck
-        while any(answers.answered[t] < k for t in awaits):
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                print(f'error: step {k} not answered on {awaits} in time', file=sys.stderr)
-                return None
+    with Progress(len(steps), desc='replay', unit='step') as shown:
+        for k, items in steps:
+            for topic, raw in items:
+                pubs[topic].publish(raw)
+                count += 1
+            deadline = time.monotonic() + timeout   # per step: answered or stuck
+            while any(answers.answered[t] < k for t in awaits):
+                executor.spin_once(timeout_sec=0.05)
+                if time.monotonic() > deadline:
+                    print(f'error: step {k} not answered on {awaits} in time', file=sys.stderr)
+                    return None
+            shown.update()
     return count
 
 
@@ -213,12 +216,14 @@ def _publish_timed(executor, pubs: dict, messages: list, rate: float) -> int:
     count = 0
     t0 = messages[0][1] if messages else 0
     start = time.monotonic()
-    for topic, ts, raw in messages:
-        due = start + (ts - t0) * 1e-9 / rate
-        while time.monotonic() < due:
-            executor.spin_once(timeout_sec=max(0.0, min(0.01, due - time.monotonic())))
-        pubs[topic].publish(raw)
-        count += 1
+    with Progress(len(messages), desc='replay', unit='message') as shown:
+        for topic, ts, raw in messages:
+            due = start + (ts - t0) * 1e-9 / rate
+            while time.monotonic() < due:
+                executor.spin_once(timeout_sec=max(0.0, min(0.01, due - time.monotonic())))
+            pubs[topic].publish(raw)
+            count += 1
+            shown.update()
     end = time.monotonic() + 0.5
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.05)
