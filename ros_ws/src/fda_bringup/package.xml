@@ -22,6 +22,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- the live view: pip foxglove-sdk (requirements/python.txt), imported as foxglove -->
+  <exec_depend>foxglove</exec_depend>
   <!-- the bags: pip packages (requirements/python.txt), no rosdep key in every distribution -->
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-mcap-ros2</exec_depend>
