@@ -260,3 +260,53 @@ def test_a_bad_inject_option_is_one_line_and_exit_2(tmp_path):
     assert errors == ['error: --inject regulator/command:drop=2: inject.drop: a probability: '
                       'must be <= 1, got 2.0']
     assert not (tmp_path / 'run').exists()
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize('how', ['--in-process', '--processes'])
+def test_foxglove_serves_every_fda_topic_of_a_running_graph(tmp_path, how):
+    # issue 18, point 2: a client of the Foxglove protocol, connected while a real-time run
+    # goes on, sees every fda topic advertised and decodes plant/output with k increasing
+    pytest.importorskip('websockets')
+    from fda_msgs.msg import PlantOutput
+    from fda_ros.topics import TYPES
+    from foxglove_client import Client
+    from rclpy.serialization import deserialize_message
+    port = _free_port()
+    out = tmp_path / 'run'
+    proc = subprocess.Popen(
+        ['bash', str(ROOT / 'scripts' / 'run.sh'), '--scenario', 's4_1_1_1_abrupt', how,
+         '--mode', 'realtime', '--steps', '500', '--foxglove', str(port), '--out', str(out),
+         '--no-plots'], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        client = None
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            client = Client(f'ws://127.0.0.1:{port}', '/plant/output', count=50)
+            client.start()
+            client.join(30)
+            if client.error is None and len(client.frames) >= 50:
+                break
+            time.sleep(0.2)       # the server was not up yet: connect again
+        output = proc.communicate(timeout=120)[0]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, output[-3000:]
+    assert f'live view: ws://127.0.0.1:{port}' in output
+    assert client is not None and client.error is None and len(client.frames) >= 50, output
+    advertised = {c['topic']: c for c in client.channels}
+    for topic, msgtype in TYPES.items():
+        assert advertised['/' + topic]['schemaName'] == msgtype
+        assert advertised['/' + topic]['encoding'] == 'cdr'
+    k = [deserialize_message(payload, PlantOutput).step for _, _, payload in client.frames]
+    # in order; y(0) may come more than once (re-sent until the first command is in)
+    assert k == sorted(k) and len(set(k)) >= 40 and k[-1] > k[0]
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['steps'] == 500

@@ -1,13 +1,10 @@
 """The Foxglove live view: schemas and channels of the pure module, the WebSocket protocol as a
 client speaks it (serverInfo, advertise, subscribe, binary messageData), and the bridge node
 spun in-process with a lock-step graph while a client decodes plant/output."""
-import asyncio
 import json
 import pathlib
 import socket
-import struct
 import subprocess
-import threading
 import time
 
 import pytest
@@ -16,11 +13,7 @@ from fda_bringup.foxglove_bridge import LIVE_TOPICS, ClientDemand, LiveView, ros
 from fda_ros.topics import TYPES
 
 websockets = pytest.importorskip('websockets')
-
-# foxglove-sdk serves the protocol as foxglove.sdk.v1; foxglove.websocket.v1 is its old name
-SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
-MESSAGE_DATA = 0x01   # opcode of a binary messageData frame
-TIMEOUT = 20.0        # s
+from foxglove_client import TIMEOUT, Client  # noqa: E402
 
 SCENARIO = '''
 name: foxglove_live
@@ -70,55 +63,6 @@ def test_demand_follows_subscriptions_of_every_client():
     demand.on_unsubscribe(_Ref(1), _Ref(10, '/plant/output'))
     demand.on_unsubscribe(_Ref(1), _Ref(10, '/plant/output'))   # twice: no harm
     assert demand.topics() == frozenset() and demand.clients() == 0
-
-
-class Client(threading.Thread):
-    """A Foxglove WebSocket client in a thread of its own: reads serverInfo and advertise,
-    subscribes to ``topic``, and keeps each messageData frame's (subscription id, log time,
-    payload) until it has ``count`` of them, a payload ``ends(payload)``, or ``stop``."""
-
-    SUBSCRIPTION = 7
-
-    def __init__(self, url: str, topic: str, *, count: int = 10 ** 9, ends=None) -> None:
-        super().__init__(daemon=True)
-        self.url, self.topic, self.count, self.ends = url, topic, count, ends or (lambda p: 0)
-        self.server_info = None
-        self.channels: list = []
-        self.frames: list = []
-        self.subscribed = threading.Event()
-        self.stop = threading.Event()
-        self.error = None
-
-    def run(self) -> None:
-        try:
-            asyncio.run(self._session())
-        except Exception as err:   # the test asserts on it
-            self.error = err
-        finally:
-            self.subscribed.set()
-
-    async def _session(self) -> None:
-        async with websockets.connect(self.url, subprotocols=SUBPROTOCOLS, proxy=None,
-                                      open_timeout=TIMEOUT) as ws:
-            assert ws.subprotocol in SUBPROTOCOLS
-            self.server_info = json.loads(await asyncio.wait_for(ws.recv(), TIMEOUT))
-            advertise = json.loads(await asyncio.wait_for(ws.recv(), TIMEOUT))
-            assert advertise['op'] == 'advertise', advertise
-            self.channels = advertise['channels']
-            channel = next(c['id'] for c in self.channels if c['topic'] == self.topic)
-            await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                {'id': self.SUBSCRIPTION, 'channelId': channel}]}))
-            self.subscribed.set()
-            while not self.stop.is_set() and len(self.frames) < self.count:
-                try:
-                    frame = await asyncio.wait_for(ws.recv(), 0.2)
-                except asyncio.TimeoutError:
-                    continue
-                if isinstance(frame, bytes) and frame[0] == MESSAGE_DATA:
-                    sub, log_time = struct.unpack_from('<IQ', frame, 1)
-                    self.frames.append((sub, log_time, frame[13:]))
-                    if self.ends(frame[13:]):
-                        break
 
 
 def test_a_logged_message_reaches_a_subscribed_client_unchanged():

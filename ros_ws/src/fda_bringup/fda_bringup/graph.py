@@ -40,14 +40,16 @@ NODES = (
 # driver (the simulated one here, or a real ros2_control driver started by the user).
 BRIDGE = NodeSpec('fda_plant', 'motor_bridge', 'motor_bridge', command_path=True)
 DRIVER = NodeSpec('fda_plant', 'motor_driver', 'motor_driver', command_path=True)
+# The live view (run.sh --foxglove): off the command path, it subscribes only for a client.
+FOXGLOVE = NodeSpec('fda_bringup', 'foxglove_bridge', 'foxglove_bridge')
 
 
 def graph_nodes(*, diagnosis: bool, hardware: bool = False, driver: bool = True,
-                inject=()) -> tuple:
+                inject=(), foxglove: bool = False) -> tuple:
     """The nodes of a run: the diagnosis node only with the multiple-model FDA (chapter VI);
     in hardware mode the motor bridge (and, with ``driver``, the simulated motor driver)
     instead of the plant; a relay for each of ``inject`` (fda_bringup.inject.InjectSpec), on
-    the command path when its topic is."""
+    the command path when its topic is; with ``foxglove`` the live view's bridge."""
     nodes = tuple(n for n in NODES if diagnosis or n.name != 'diagnosis')
     if hardware:
         nodes = tuple(n for n in nodes if n.name != 'plant') + (BRIDGE,) + (
@@ -55,7 +57,7 @@ def graph_nodes(*, diagnosis: bool, hardware: bool = False, driver: bool = True,
     relays = tuple(NodeSpec('fda_bringup', 'relay', spec.relay,
                             command_path=spec.topic in (COMMAND, PLANT_OUTPUT))
                    for spec in inject)
-    return nodes + relays
+    return nodes + relays + ((FOXGLOVE,) if foxglove else ())
 
 
 def cpu_affinity(nodes, setting: str, *, cpus=None) -> dict | None:

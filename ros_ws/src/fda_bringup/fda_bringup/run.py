@@ -34,6 +34,8 @@ from fda_ros.node_main import check_dds_profile, freeze_heap
 from rclpy.executors import ExternalShutdownException
 
 from .bag import read_progress
+from .foxglove_bridge import DEFAULT_HOST, DEFAULT_PORT
+from .foxglove_bridge_node import FoxgloveBridgeNode
 from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_params, merge_ros_params,
                     node_command, node_params, write_params)
 from .inject import (InjectSpec, inject_report, merge_inject, parse_inject_option, relay_params,
@@ -115,6 +117,13 @@ def parse_args(argv=None) -> argparse.Namespace:
                     'diagnosis/fault_status, diagnosis/status) drops each message with '
                     'probability F and delays the others by 0..N periods (optionally '
                     ',seed=S); repeatable; replaces the scenario\'s inject entry of that topic')
+    ap.add_argument('--foxglove', nargs='?', type=int, const=DEFAULT_PORT, default=None,
+                    metavar='PORT', help='serve the running graph to Foxglove over its '
+                    'WebSocket protocol on PORT (default %(const)s); open '
+                    'ws://HOST:PORT in Foxglove and import docs/foxglove/fda.json')
+    ap.add_argument('--foxglove-host', default=DEFAULT_HOST, metavar='HOST',
+                    help='address the live view binds to (default: %(default)s, this machine '
+                    'only)')
     ap.add_argument('--params', default=None, metavar='FILE',
                     help='YAML mapping of dotted scenario fields to values (e.g. the params.yaml '
                     'of scripts/tune.sh), applied over the scenario; the flags above win')
@@ -147,7 +156,8 @@ def execute(args: argparse.Namespace) -> int:
     bag = run_dir / 'bag'
     timeout = args.timeout or 60.0 + scenario.run.steps * max(scenario.run.period, 0.005) * 4
     nodes = graph_nodes(diagnosis=scenario.diagnosis.enabled, hardware=args.hardware,
-                        driver=not args.no_driver, inject=scenario.inject)
+                        driver=not args.no_driver, inject=scenario.inject,
+                        foxglove=args.foxglove is not None)
     remaps = relay_remaps(scenario.inject, [n.name for n in nodes])
     pinned, how = _placement(args, scenario, nodes)
     injected = ''.join(f', {s.topic} drop {s.drop:g} delay 0-{s.max_delay}'
@@ -155,6 +165,9 @@ def execute(args: argparse.Namespace) -> int:
     print(f'[run] {scenario.run.name}: {scenario.run.steps} steps, {scenario.run.mode}, {how}, '
           f'law {scenario.regulator.law}, seed {scenario.run.seed}{injected} -> {run_dir}',
           flush=True)
+    if args.foxglove is not None:
+        print(f'[run] live view: ws://{args.foxglove_host}:{args.foxglove} (Foxglove: Open '
+              f'connection > Foxglove WebSocket; layout docs/foxglove/fda.json)', flush=True)
     start = time.monotonic()
     with Progress(scenario.run.steps, desc=f'run {scenario.run.name}', unit='step') as shown:
         if args.processes:
@@ -243,6 +256,9 @@ def write_run_folder(args: argparse.Namespace, scenario: Scenario,
         params = merge_params(params, relay_params(
             scenario.inject, names, period=scenario.run.period, mode=scenario.run.mode,
             counts_dir=str((run_dir / 'relays').resolve())))
+    if args.foxglove is not None:
+        params['foxglove_bridge'] = {'ros__parameters': {'host': args.foxglove_host,
+                                                         'port': args.foxglove}}
     if args.ros_params:
         params = merge_ros_params(params, args.ros_params)
     params_file = run_dir / 'params.yaml'
@@ -309,7 +325,7 @@ def make_node(spec):
     process."""
     classes = {'recorder': RecorderNode, 'detector': DetectorNode, 'diagnosis': DiagnosisNode,
                'regulator': RegulatorNode, 'plant': PlantNode, 'motor_bridge': BridgeNode,
-               'motor_driver': MotorDriverNode}
+               'motor_driver': MotorDriverNode, 'foxglove_bridge': FoxgloveBridgeNode}
     if spec.executable == 'relay':
         return RelayNode(spec.name)
     if spec.name not in classes:
