@@ -77,7 +77,8 @@ def test_a_core_module_reaches_no_rclpy(module):
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'scipy': 'python3-scipy',
                'torch': 'python3-torch', 'matplotlib': 'python3-matplotlib',
                'PIL': 'python3-pil', 'mcap': 'python3-mcap', 'mcap_ros2': 'python3-mcap-ros2',
-               'rosbags': 'python3-rosbags', 'tqdm': 'python3-tqdm'}
+               'rosbags': 'python3-rosbags', 'tqdm': 'python3-tqdm', 'dask': 'python3-dask',
+               'distributed': 'python3-distributed'}
 
 
 def imported_distributions(package: str) -> set[str]:

@@ -16,11 +16,14 @@
   <exec_depend>fda_bringup</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>python3-dask</exec_depend>  <!-- campaigns on a cluster; pip: dask==2026.11.0 -->
+  <exec_depend>python3-distributed</exec_depend>  <!-- pip: distributed==2026.11.0 -->
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-torch</exec_depend>  <!-- training and bench; pip: torch==2.13.0, CPU -->
+  <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <export>
