@@ -293,20 +293,11 @@ def test_scores_of_a_case_with_known_delays_and_false_alarms():
     assert not tune.aggregate([s3])[0]['feasible']
 
 
-def test_pareto_front_and_progress_bar(capsys):
+def test_pareto_front():
     rows = [{'feasible': True, 'false_alarms': fa, 'delay_mean': d}
             for fa, d in [(0, 9.0), (1, 4.0), (1, 6.0), (3, 2.0), (3, 2.0)]]
     rows.append({'feasible': False, 'false_alarms': 0, 'delay_mean': 1.0})
     assert tune.pareto(rows) == [0, 1, 3, 4]
-    bar = tune.Progress(4, label='[t] ')
-    bar.enabled = True
-    bar(2)
-    bar(2)
-    err = capsys.readouterr().err
-    assert err.startswith('\r[t] [') and err.endswith('] 4/4\n')
-    quiet = tune.Progress(4, quiet=True)
-    quiet(4)
-    assert capsys.readouterr().err == ''
 
 
 # -- the acceptance flow on real runs ---------------------------------------------------------
@@ -345,6 +336,36 @@ def test_tuning_both_runs_and_reproducing_the_choice(runs, tmp_path, capsys):
             assert summary['status_timeline'][-1][1] == 'NOMINAL'
         else:
             assert summary['first_recognition_step']['f1'] is not None
+
+
+SMALL_GRID = ['--grid', 'detector.threshold=3e-5,7e-5,2e-4,1e-3', '--grid',
+              'diagnosis.confirm_windows=2,3']
+
+
+def test_a_grid_on_a_local_dask_cluster_gives_the_same_scores_csv(runs, tmp_path, capsys):
+    bags = [str(runs[S1]), str(runs[S3])]
+    assert tune.main([*bags, *SMALL_GRID, '--out', str(tmp_path / 'pool'), '--jobs', '2',
+                      '--quiet']) == 0
+    assert '2 process(es): ' in capsys.readouterr().out
+    assert tune.main([*bags, *SMALL_GRID, '--out', str(tmp_path / 'dask'), '--jobs', '2',
+                      '--quiet', '--cluster', 'local']) == 0
+    assert '2 process(es) of a local Dask cluster: ' in capsys.readouterr().out
+    pool, dask = ((tmp_path / kind / 'scores.csv').read_bytes() for kind in ('pool', 'dask'))
+    assert pool == dask and pool.count(b'\n') == 9
+    assert ((tmp_path / 'pool' / 'params.yaml').read_text().splitlines()[-2:]
+            == (tmp_path / 'dask' / 'params.yaml').read_text().splitlines()[-2:])
+
+
+def test_a_grid_shows_plain_progress_lines_where_stderr_is_no_terminal(runs, tmp_path, capsys,
+                                                                       monkeypatch):
+    monkeypatch.delenv('FDA_PROGRESS', raising=False)
+    assert tune.main([str(runs[S1]), str(runs[S3]), *SMALL_GRID, '--out', str(tmp_path),
+                      '--jobs', '2']) == 0
+    err = capsys.readouterr().err
+    assert '\r' not in err
+    assert '[tune: reading] 2/2 bags (100 %)' in err
+    last = err.splitlines()[-1]
+    assert last.startswith('[tune] 16/16 (setting, bag) pairs (100 %), ') and last.endswith('done')
 
 
 def test_a_cusum_grid_beside_the_runs_own_detector(runs, tmp_path, capsys):

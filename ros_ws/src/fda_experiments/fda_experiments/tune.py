@@ -3,7 +3,7 @@
     scripts/tune.sh BAG... --grid 'detector.threshold=1e-6:1e-3:log:13' \\
         --grid 'diagnosis.window=5,10,20' [--detector residual_cusum \\
         --grid 'detector.drift=0.002:0.02:log:4' --grid 'detector.threshold=0.01:1:log:9']
-        [--out DIR] [--jobs N] [--quiet]
+        [--out DIR] [--jobs N] [--quiet] [--cluster local|tcp://HOST:PORT]
 
 Each BAG is a run folder of scripts/run.sh, its bag/ folder or the .mcap file; the run folder's
 scenario.yaml gives the nominal model and the post-failure bank. Once per bag, from the recorded
@@ -12,10 +12,10 @@ residual r(k) = y(k) - ny(k) and the bank's signatures pf_i(k), by the nodes' ow
 (DetectionStage, DiagnosisCore). Then, for every grid point, the detector (the windowed MSE
 (6.1), or Page's two-sided CUSUM of the same residual) and the status logic of Fig. 6.2 replayed
 over the recorded data by their vectorized forms (fda_diagnosis.stage.replay_series), over
-evaluation steps and grid points, on all cores. This
-is open-loop scoring: the recorded y and u stay what the recorded setting made them, while in a
-run the regulator follows the status. Re-run the chosen setting (params.yaml) with
-scripts/run.sh --params to confirm it.
+evaluation steps and grid points, on all cores (with --cluster, on the workers of a Dask
+cluster: fda_experiments.campaign; the scores are the same). This is open-loop scoring: the
+recorded y and u stay what the recorded setting made them, while in a run the regulator follows
+the status. Re-run the chosen setting (params.yaml) with scripts/run.sh --params to confirm it.
 
 Scores per grid point, over all bags: mean and max detection delay (first alarm at or after
 each onset T, minus T), missed detections (no alarm from T to the next onset or the end), false
@@ -46,7 +46,6 @@ feasible (outputs still written), 2 for bad arguments or an unreadable bag.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import csv
 import dataclasses
 import datetime
@@ -67,6 +66,8 @@ from fda_diagnosis.stage import Series, Setting, record_series, replay_series, s
 from fda_ros.topics import (DIAGNOSIS_STATUS, GROUND_TRUTH, PLANT_OUTPUT)
 from fda_bringup.bag import BagReadError, message_class, read_raw
 from rclpy.serialization import deserialize_message
+
+from .campaign import LOCAL, Campaign, add_cluster_argument, run_tasks
 
 # Grid keys: dotted scenario field -> (type, Setting attribute).
 KEYS = {
@@ -640,18 +641,23 @@ def _task(rec: Recording, settings: list, indices: list) -> tuple:
     return indices, scores
 
 
-def run_grid(recordings: list, points: list, *, jobs: int, progress=None) -> list:
-    """Scores (one dict per bag, arrays over the points) of every grid point on every bag."""
-    tasks = []
-    for b, rec in enumerate(recordings):
-        settings = [setting_for(p, rec.defaults) for p in points]
-        # chunks of points sharing detector schedules, a few per worker
-        order = sorted(range(len(points)),
-                       key=lambda i: (settings[i].det_type, settings[i].det_window,
-                                      settings[i].det_every, settings[i].det_drift))
-        size = max(1, math.ceil(len(points) * len(recordings) / max(1, jobs * 3)))
-        for start in range(0, len(order), size):
-            tasks.append((b, settings, order[start:start + size]))
+def run_grid(recordings: list, points: list, *, jobs: int, cluster: str | None = None,
+             quiet: bool = False) -> list:
+    """Scores (one dict per bag, arrays over the points) of every grid point on every bag.
+
+    Parameters
+    ----------
+    recordings : list of Recording
+        The prepared bags.
+    points : list of dict
+        The grid points (dotted scenario fields).
+    jobs : int
+        Processes (or local cluster workers) scoring at once.
+    cluster : str, optional
+        Where the chunks of points are scored (:class:`fda_experiments.campaign.Campaign`).
+    quiet : bool
+        No progress shown.
+    """
     results = [None] * len(recordings)
 
     def merge(b, indices, scores):
@@ -662,40 +668,30 @@ def run_grid(recordings: list, points: list, *, jobs: int, progress=None) -> lis
         for k, v in scores.items():
             if isinstance(v, np.ndarray) and k != 'recognizable':
                 results[b][k][indices] = v
-        if progress:
-            progress(len(indices))
 
-    if jobs <= 1 or len(tasks) == 1:
-        for b, settings, indices in tasks:
-            merge(b, *_task(recordings[b], settings, indices))
-    else:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(_task, recordings[b], settings, indices): b
-                       for b, settings, indices in tasks}
-            for fut in concurrent.futures.as_completed(futures):
-                merge(futures[fut], *fut.result())
+    with Campaign(jobs=jobs, cluster=cluster, quiet=quiet) as campaign:
+        bags, tasks = _grid_tasks(recordings, points, workers=campaign.workers)
+        for n, (indices, scores) in campaign.run(
+                _task, tasks, desc='tune', unit='(setting, bag) pair',
+                sizes=[len(indices) for _, _, indices in tasks]):
+            merge(bags[n], indices, scores)
     return results
 
 
-class Progress:
-    """A text progress bar on stderr (silent when stderr is not a terminal or ``quiet``)."""
-
-    def __init__(self, total: int, *, quiet: bool = False, label: str = '') -> None:
-        self.total, self.done, self.label = max(1, total), 0, label
-        self.enabled = not quiet and sys.stderr.isatty()
-        self._last = 0.0
-
-    def __call__(self, count: int = 1) -> None:
-        self.done += count
-        now = time.monotonic()
-        if self.enabled and (now - self._last > 0.1 or self.done >= self.total):
-            self._last = now
-            filled = int(30 * self.done / self.total)
-            sys.stderr.write(f'\r{self.label}[{"#" * filled}{"." * (30 - filled)}] '
-                             f'{self.done}/{self.total}')
-            if self.done >= self.total:
-                sys.stderr.write('\n')
-            sys.stderr.flush()
+def _grid_tasks(recordings: list, points: list, *, workers: int) -> tuple[list, list]:
+    """The bag of each task and the tasks (recording, its settings, the indices of a chunk of
+    points sharing detector schedules): a few chunks per worker."""
+    bags, tasks = [], []
+    size = max(1, math.ceil(len(points) * len(recordings) / max(1, workers * 3)))
+    for b, rec in enumerate(recordings):
+        settings = [setting_for(p, rec.defaults) for p in points]
+        order = sorted(range(len(points)),
+                       key=lambda i: (settings[i].det_type, settings[i].det_window,
+                                      settings[i].det_every, settings[i].det_drift))
+        for start in range(0, len(order), size):
+            bags.append(b)
+            tasks.append((rec, settings, order[start:start + size]))
+    return bags, tasks
 
 
 # -- outputs ----------------------------------------------------------------------------------
@@ -840,6 +836,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help='worker processes (default: all cores, %(default)s)')
     ap.add_argument('--top', type=int, default=15, help='table rows printed (default 15)')
     ap.add_argument('--quiet', action='store_true', help='no progress bar')
+    add_cluster_argument(ap)
     return ap.parse_args(argv)
 
 
@@ -848,13 +845,12 @@ def main(argv=None) -> int:
     return command_exit(execute, args)
 
 
-def _load_recordings(bags: list, jobs: int) -> list:
-    """The BAG arguments read and prepared, on up to ``jobs`` processes."""
-    if jobs > 1 and len(bags) > 1:
-        with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(bags))) as p:
-            recordings = list(p.map(load_recording, bags))
-    else:
-        recordings = [load_recording(b) for b in bags]
+def _load_recordings(bags: list, jobs: int, *, quiet: bool = False) -> list:
+    """The BAG arguments read and prepared, on up to ``jobs`` processes of this machine (the
+    bags are this machine's files, whatever cluster scores them)."""
+    recordings = run_tasks(load_recording, [(bag,) for bag in bags],
+                           jobs=min(jobs, len(bags)), desc='tune: reading', unit='bag',
+                           quiet=quiet)
     return [_sorted_truth(r) for r in recordings]
 
 
@@ -874,6 +870,15 @@ def _print_recording(rec: Recording, keys: list) -> None:
               'global diagnosis.threshold replaces them here, but a run keeps them')
 
 
+def _where(jobs: int, cluster: str | None) -> str:
+    """Where the grid was scored, for the summary line."""
+    if cluster is None:
+        return f'{jobs} process(es)'
+    if cluster == LOCAL:
+        return f'{jobs} process(es) of a local Dask cluster'
+    return f'the Dask cluster at {cluster}'
+
+
 def execute(args: argparse.Namespace) -> int:
     keys, points = expand_plan(args.plan)
     if args.jobs < 1:
@@ -882,7 +887,7 @@ def execute(args: argparse.Namespace) -> int:
     for bag in args.bags:
         resolve_bag(bag)                 # a missing path fails before any work
     start = time.monotonic()
-    recordings = _load_recordings(args.bags, jobs)
+    recordings = _load_recordings(args.bags, jobs, quiet=args.quiet)
     prep_s = time.monotonic() - start
     own_types = {rec.defaults.det_type for rec in recordings}
     own_type = own_types.pop() if len(own_types) == 1 else "runs' own"
@@ -894,10 +899,8 @@ def execute(args: argparse.Namespace) -> int:
           'Confirm the choice with scripts/run.sh --params.')
     for rec in recordings:
         _print_recording(rec, keys)
-    total = len(points) * len(recordings)
-    bar = Progress(total, quiet=args.quiet, label='[tune] ')
     start = time.monotonic()
-    per_bag = run_grid(recordings, points, jobs=jobs, progress=bar)
+    per_bag = run_grid(recordings, points, jobs=jobs, cluster=args.cluster, quiet=args.quiet)
     grid_s = time.monotonic() - start
     rows = aggregate(per_bag)
     near = [distance_to_own(p, recordings) for p in points]
@@ -912,7 +915,7 @@ def execute(args: argparse.Namespace) -> int:
         r['chosen'] = i == chosen
     steps = sum(r.steps for r in recordings)
     print(f'[tune] {len(points)} grid points x {len(recordings)} bags ({steps} steps) scored in '
-          f'{grid_s:.2f} s on {jobs} process(es): '
+          f'{grid_s:.2f} s on {_where(jobs, args.cluster)}: '
           f'{steps * len(points) / max(grid_s, 1e-9):,.0f} steps x points/s '
           f'(bags read and prepared in {prep_s:.2f} s)')
     print(table(keys, points, rows, order, args.top))
@@ -974,4 +977,6 @@ def _bag_line(rec: Recording, scores: dict, i: int) -> str:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # as fda_experiments.tune, not __main__: a cluster's workers import _task by that name
+    from fda_experiments.tune import main as tune_main
+    sys.exit(tune_main())
