@@ -17,6 +17,7 @@ claims, scenarios and models it was generated from (``reproduction_inputs``);
                                           # default folder runs/reproduction-quick/
                          --out DIR        # figures folder; the report is DIR.md beside it
                          --jobs N         # experiments in N processes (default 2)
+                         --cluster ADDR   # on a Dask cluster: local, or tcp://HOST:PORT
                          --graph          # every run through the node graph (lock-step,
                                           # in-process) instead of the offline core
                          --seeds N        # seeds 0 .. N-1 where a claim is judged over seeds
@@ -28,14 +29,12 @@ Exit code 0 when every check passes or is a known deviation, 1 otherwise.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import contextlib
 import dataclasses
 import datetime
 import fnmatch
 import io
 import math
-import multiprocessing
 import os
 import pathlib
 import shutil
@@ -58,6 +57,7 @@ from fda_diagnosis.diagnosis import replay_signatures, status_changes
 from fda_plant.motor import STOPPED_RPM, stopped
 from fda_ros.domain import claim_ros_domain
 
+from .campaign import LOCAL, Campaign, add_cluster_argument, echo
 from .reproduction_claims import Experiment, load_claims
 from .reproduction_inputs import inputs_digest
 
@@ -1121,12 +1121,14 @@ def run_experiment(index: int, options: dict) -> dict:
     index : int
         Index into :data:`EXPERIMENTS`.
     options : dict
-        ``graph``, ``seeds``, ``quick`` and ``figures`` (the figures folder, a str).
+        ``graph``, ``seeds`` and ``quick`` (``figures``, the figures folder, and ``cluster``
+        are :func:`run_all`'s).
 
     Returns
     -------
     dict
-        ``index``, ``measured``, ``status``, ``figures`` (paths of the written PNGs, str) and
+        ``index``, ``measured``, ``status``, ``figures`` (the PNGs, a list of (file name,
+        bytes): the worker may be another machine, :func:`run_all` writes them) and
         ``wall_s``.
     """
     exp = EXPERIMENTS[index]
@@ -1142,8 +1144,9 @@ def run_experiment(index: int, options: dict) -> dict:
         try:
             scenario, out = ctx.run(exp.scenario, law=exp.law)
             mode = 'graph' if options['graph'] else 'offline'
-            figures = [str(p) for p in write_figures(
-                scenario, out, pathlib.Path(options['figures']) / exp.id, mode=mode)]
+            with tempfile.TemporaryDirectory(prefix='fda-figures-') as tmp:
+                figures = [(p.name, p.read_bytes()) for p in write_figures(
+                    scenario, out, pathlib.Path(tmp) / exp.id, mode=mode)]
         except Exception as err:
             verdict = Verdict(f'{verdict.measured}; figures failed: {type(err).__name__}: '
                               f'{err}', FAIL)
@@ -1163,31 +1166,39 @@ def select(quick: bool, patterns: list[str] | None) -> list[int]:
     return chosen
 
 
-def run_all(indexes: list[int], options: dict, jobs: int) -> list[dict]:
-    """Run the experiments in ``jobs`` processes; results in table order."""
+def run_all(indexes: list[int], options: dict, jobs: int, *,
+            cluster: str | None = None) -> list[dict]:
+    """Run the experiments in ``jobs`` processes, or on a Dask ``cluster``
+    (:class:`fda_experiments.campaign.Campaign`); write their figures into
+    ``options['figures']``/<id>/. Results in table order, ``figures`` the paths written (str).
+    """
     results = []
-
-    def report(result):
-        exp = EXPERIMENTS[result['index']]
-        print(f'[reproduce] {len(results):>3}/{len(indexes)} {exp.id:<28} {result["status"]:<16}'
-              f' {result["wall_s"]:6.1f} s', flush=True)
-
-    if jobs <= 1 or len(indexes) <= 1:
-        if options['graph']:
-            _claim_domain()
-        for i in indexes:
-            results.append(run_experiment(i, options))
-            report(results[-1])
-    else:
-        context = multiprocessing.get_context('fork')
-        init = _claim_domain if options['graph'] else None
-        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=context,
-                                                    initializer=init) as pool:
-            futures = [pool.submit(run_experiment, i, options) for i in indexes]
-            for future in concurrent.futures.as_completed(futures):
-                results.append(future.result())
-                report(results[-1])
+    init = _claim_domain if options['graph'] else None
+    with Campaign(jobs=jobs, cluster=cluster, start_method='fork',
+                  initializer=init) as campaign:
+        for _, result in campaign.run(run_experiment, [(i, options) for i in indexes],
+                                      desc='reproduce', unit='experiment'):
+            exp = EXPERIMENTS[result['index']]
+            result['figures'] = _write_experiment_figures(
+                pathlib.Path(options['figures']) / exp.id, result['figures'])
+            results.append(result)
+            echo(f'[reproduce] {len(results):>3}/{len(indexes)} {exp.id:<28} '
+                 f'{result["status"]:<16} {result["wall_s"]:6.1f} s')
     return sorted(results, key=lambda r: r['index'])
+
+
+def _write_experiment_figures(folder: pathlib.Path, figures: list) -> list[str]:
+    """Write an experiment's PNGs ((file name, bytes)) into ``folder`` (emptied first); their
+    paths (str), in the same order."""
+    if folder.exists():
+        shutil.rmtree(folder)
+    if figures:
+        folder.mkdir(parents=True)
+    paths = []
+    for name, data in figures:
+        (folder / name).write_bytes(data)
+        paths.append(str(folder / name))
+    return paths
 
 
 # -- the report --------------------------------------------------------------------------------
@@ -1260,9 +1271,9 @@ def write_report(path: pathlib.Path, results: list[dict], *, wall_s: float, opti
     wall_s : float
         Wall time of the whole run (s).
     options : dict
-        The run's options (``graph``, ``seeds``, ``quick``).
+        The run's options (``graph``, ``seeds``, ``quick``, ``cluster``).
     jobs : int
-        Worker processes used.
+        Worker processes used (of this machine, or of a local cluster).
 
     Returns
     -------
@@ -1292,6 +1303,16 @@ def provenance() -> tuple[str, str]:
     return commit, stamp
 
 
+def _workers(jobs: int, cluster: str | None) -> str:
+    """What ran the experiments, for the report's header."""
+    processes = f'{jobs} worker process{"es" if jobs != 1 else ""}'
+    if cluster is None:
+        return f'{_cores()} with {processes}'
+    if cluster == LOCAL:
+        return f'{_cores()} with {processes} of a local Dask cluster'
+    return f'the Dask cluster at {cluster}'
+
+
 def _report_header(counts: dict, n_checks: int, scenarios_doc: str, *, wall_s: float,
                    options: dict, jobs: int) -> list[str]:
     """The title, how and from what the report was generated, and the counts per status."""
@@ -1305,8 +1326,8 @@ def _report_header(counts: dict, n_checks: int, scenarios_doc: str, *, wall_s: f
     return [
         '# Reproduction report: chapters IV, V and VI',
         '',
-        f'Generated by `{command}` ({scope}) on {stamp}, commit {commit}, on {_cores()} with '
-        f'{jobs} worker process{"es" if jobs != 1 else ""}: {wall_s:.0f} s wall time.',
+        f'Generated by `{command}` ({scope}) on {stamp}, commit {commit}, on '
+        f'{_workers(jobs, options.get("cluster"))}: {wall_s:.0f} s wall time.',
         '',
         f'- Mode: {MODE_GRAPH if options["graph"] else MODE_OFFLINE}.',
         f'- Seeds: checks judged "over seeds" use {seeds} (the scenario\'s seed otherwise); '
@@ -1398,6 +1419,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument('--only', action='append', default=None, metavar='PATTERN',
                     help='only experiments whose id matches (fnmatch; repeatable)')
     ap.add_argument('--list', action='store_true', help='list the experiments and exit')
+    add_cluster_argument(ap)
     return ap.parse_args(argv)
 
 
@@ -1425,7 +1447,7 @@ def main(argv=None) -> int:
     report = figures.parent / f'{figures.name}.md'
     seeds = args.seeds if args.seeds is not None else (1 if args.quick else FULL_SEEDS)
     options = {'graph': args.graph, 'seeds': seeds, 'quick': args.quick,
-               'figures': str(figures)}
+               'figures': str(figures), 'cluster': args.cluster}
     jobs = max(1, args.jobs)
     figures.mkdir(parents=True, exist_ok=True)
     known = {exp.id for exp in EXPERIMENTS}
@@ -1435,7 +1457,7 @@ def main(argv=None) -> int:
     print(f'[reproduce] {len(indexes)} checks, {"graph" if args.graph else "offline core"}, '
           f'{seeds} seed{"s" if seeds != 1 else ""}, {jobs} jobs -> {report}', flush=True)
     start = time.monotonic()
-    results = run_all(indexes, options, jobs)
+    results = run_all(indexes, options, jobs, cluster=options['cluster'])
     wall = time.monotonic() - start
     counts = write_report(report, results, wall_s=wall, options=options, jobs=jobs)
     size, n_files = _size(figures)
@@ -1449,4 +1471,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # as fda_experiments.reproduce, not __main__: a cluster's workers import run_experiment by
+    # that name
+    from fda_experiments.reproduce import main as reproduce_main
+    sys.exit(reproduce_main())
