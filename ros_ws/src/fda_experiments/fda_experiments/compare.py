@@ -6,7 +6,9 @@ each law on every seed through the offline core (:func:`fda_bringup.simulate.sim
 bit-identical to a lock-step graph run). A cell gives the bounded seeds, the RMS tracking error
 after the first fault (mean over the bounded seeds and the worst seed) and the regulator's
 compute per step. A law the row's scenario does not admit (the regulator spec refuses it) is
-n/a. The report is ``docs/comparison.md`` with a figure per group of rows.
+n/a. The report is ``docs/comparison.md`` with a figure per group of rows. The runs go to
+``--jobs`` processes, or with ``--cluster`` to a Dask cluster (:mod:`fda_experiments.campaign`),
+with the same results.
 """
 from __future__ import annotations
 
@@ -18,7 +20,6 @@ import pathlib
 import sys
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +31,7 @@ from fda_core.errors import FdaError, ScenarioError, command_exit
 from fda_core.models import LINEAR_IN_CONTROL
 from fda_regulator.spec import LAWS
 
+from .campaign import Campaign, add_cluster_argument
 from .reproduce import provenance
 
 SPEC = pathlib.Path(__file__).with_name('comparison.yaml')
@@ -256,12 +258,10 @@ def _documented(row: Row, law: str, scenario) -> bool:
     return True
 
 
-def _run(row: Row, task: Task) -> tuple:
-    return task, run_task(row, task.law, task.seed)
-
-
-def run_all(comparison: Comparison, *, jobs: int, progress=None) -> dict:
-    """Every (row, law, seed) on ``jobs`` processes: {Task: result}.
+def run_all(comparison: Comparison, *, jobs: int, cluster: str | None = None,
+            quiet: bool = False) -> dict:
+    """Every (row, law, seed) on ``jobs`` processes, or on a Dask ``cluster``
+    (:class:`fda_experiments.campaign.Campaign`): {Task: result}.
 
     A seed-free law (SEED_FREE_LAWS) runs seeds 0 and 1 first; where they give the same y
     bit for bit (no noise, no bursts, no uncertainty: nothing random) the other seeds would
@@ -269,7 +269,21 @@ def run_all(comparison: Comparison, *, jobs: int, progress=None) -> dict:
     tasks = [Task(i, law, seed) for i, row in enumerate(comparison.rows)
              for law in comparison.laws
              for seed in (row.seeds[:2] if law in SEED_FREE_LAWS else row.seeds)]
-    results = _run_tasks(comparison, tasks, jobs=jobs, progress=progress)
+    with Campaign(jobs=jobs, cluster=cluster, quiet=quiet) as campaign:
+        results = _run_tasks(campaign, comparison, tasks, desc='compare')
+        rest, copies = _seeds_to_run(comparison, results)
+        for task in copies:
+            results[task] = {**results[Task(task.row, task.law,
+                                            comparison.rows[task.row].seeds[0])],
+                             'replicated': True}
+        results.update(_run_tasks(campaign, comparison, rest,
+                                  desc='compare: the other seeds'))
+    return results
+
+
+def _seeds_to_run(comparison: Comparison, results: dict) -> tuple[list, list]:
+    """The tasks of the seeds after 0 and 1 of a seed-free law: those to run (seeds 0 and 1
+    gave another y) and those seed 0's result stands for (the same y, bit for bit)."""
     rest, copies = [], []
     for i, row in enumerate(comparison.rows):
         for law in SEED_FREE_LAWS:
@@ -279,27 +293,14 @@ def run_all(comparison: Comparison, *, jobs: int, progress=None) -> dict:
             same = a.get('digest') == b.get('digest')   # both None: not admitted
             for seed in row.seeds[2:]:
                 (copies if same else rest).append(Task(i, law, seed))
-    for task in copies:
-        results[task] = {**results[Task(task.row, task.law, comparison.rows[task.row].seeds[0])],
-                         'replicated': True}
-    results.update(_run_tasks(comparison, rest, jobs=jobs, progress=progress))
-    return results
+    return rest, copies
 
 
-def _run_tasks(comparison: Comparison, tasks: list, *, jobs: int, progress=None) -> dict:
-    results = {}
-    if jobs <= 1:
-        for task in tasks:
-            results[task] = run_task(comparison.rows[task.row], task.law, task.seed)
-            progress and progress(len(results), len(tasks))
-        return results
-    with ProcessPoolExecutor(jobs) as pool:
-        futures = [pool.submit(_run, comparison.rows[task.row], task) for task in tasks]
-        for future in as_completed(futures):
-            task, result = future.result()
-            results[task] = result
-            progress and progress(len(results), len(tasks))
-    return results
+def _run_tasks(campaign: Campaign, comparison: Comparison, tasks: list, *, desc: str) -> dict:
+    """{Task: run_task's result} of ``tasks``, in task order."""
+    done = dict(campaign.run(run_task, [(comparison.rows[t.row], t.law, t.seed) for t in tasks],
+                             desc=desc, unit='run'))
+    return {task: done[n] for n, task in enumerate(tasks)}
 
 
 # -- the table ---------------------------------------------------------------------------------
@@ -467,6 +468,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help='report (default docs/comparison.md; --quick: runs/comparison-quick.md)')
     ap.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
                     help='worker processes (default: all cores, %(default)s)')
+    add_cluster_argument(ap)
     return ap.parse_args(argv)
 
 
@@ -486,7 +488,7 @@ def execute(args: argparse.Namespace) -> int:
                                          else 'docs/comparison.md'))
     out.parent.mkdir(parents=True, exist_ok=True)
     start = time.monotonic()
-    results = run_all(comparison, jobs=args.jobs, progress=_progress_lines(start))
+    results = run_all(comparison, jobs=args.jobs, cluster=args.cluster)
     wall = time.monotonic() - start
     groups = table(comparison, results)
     replicated = sum(1 for r in results.values() if r.get('replicated'))
@@ -500,21 +502,12 @@ def execute(args: argparse.Namespace) -> int:
     return 0
 
 
-def _progress_lines(start: float, every: float = 5.0):
-    last = [start]
-
-    def progress(done: int, total: int) -> None:
-        now = time.monotonic()
-        if now - last[0] >= every or done == total:
-            last[0] = now
-            print(f'[compare] {done}/{total} runs, {now - start:.0f} s', file=sys.stderr,
-                  flush=True)
-    return progress
-
-
 def main(argv=None) -> int:
     return command_exit(execute, parse_args(argv))
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # as fda_experiments.compare, not __main__: a cluster's workers import run_task and Row by
+    # that name
+    from fda_experiments.compare import main as compare_main
+    sys.exit(compare_main())
