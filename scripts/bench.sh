@@ -10,6 +10,7 @@
 #   scripts/bench.sh motor     [--scenario S] [--law L] [--steps N]  chapter V hardware mode at 100 Hz
 #        (bridge, driver, regulator as processes): deadline misses vs bare timer late ticks
 #   scripts/bench.sh robustness [--quick] [--seeds N] [--kernels default,Sandybridge,Prescott]
+#        [--cluster local|tcp://HOST:PORT]
 #        every accommodated scenario x documented law: bounded seeds and RMS after the first
 #        fault under each OpenBLAS kernel (OPENBLAS_CORETYPE set in its subprocesses only)
 #   scripts/bench.sh all       graph and realtime

@@ -10,6 +10,12 @@ place the project sets it), and every scenario x documented law x seed runs the 
 
 The scenarios are every accommodated one of scenarios/, each under the laws the text documents
 for it (:func:`documented_combinations`).
+
+A kernel's runs go to ``--jobs`` processes of its subprocess, or with ``--cluster local`` to a
+Dask cluster that subprocess starts (its workers inherit ``OPENBLAS_CORETYPE``). The workers of a
+running cluster (``--cluster tcp://HOST:PORT``) loaded their OpenBLAS kernel when they started:
+start them with ``OPENBLAS_CORETYPE`` set and pass ``--kernels default``; the report names the
+kernels the runs reported.
 """
 from __future__ import annotations
 
@@ -25,13 +31,14 @@ import sys
 import tempfile
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from fda_bringup.run import resolve_scenario, scenario_dirs
 from fda_bringup.scenario import load_scenario
 from fda_bringup.simulate import simulate
 from fda_core.models import LINEAR_IN_CONTROL
+
+from .campaign import LOCAL, add_cluster_argument, run_tasks
 
 KERNELS = ('default', 'Sandybridge', 'Prescott')
 SEEDS = 20
@@ -80,7 +87,8 @@ def blas_core() -> str:
 
 def run_one(task: tuple[str, str, int]) -> dict:
     """One run of ``(scenario, law, seed)``: bounded, first step out of bounds, RMS error
-    after the first fault (bounded runs), estimator restarts."""
+    after the first fault (bounded runs), estimator restarts, and ``core``, the OpenBLAS kernel
+    of the process that ran it."""
     name, law, seed = task
     scenario = load_scenario(resolve_scenario(name),
                              overrides={'seed': seed, 'regulator.law': law})
@@ -94,16 +102,19 @@ def run_one(task: tuple[str, str, int]) -> dict:
     rms = math.sqrt(float(np.mean(np.sum(error[first + 1:] ** 2, axis=1)))) if bounded else None
     return {'scenario': name, 'law': law, 'seed': seed, 'bounded': bounded, 'rms': rms,
             'out_of_bounds_step': None if bounded else int(np.argmin(inside)),
-            'restarts': int(out['estimator_restarts'].max(initial=0))}
+            'restarts': int(out['estimator_restarts'].max(initial=0)), 'core': blas_core()}
 
 
 def worker(args) -> int:
-    """The runs of one kernel (this process's ``OPENBLAS_CORETYPE``), written as JSON."""
-    tasks = [(name, law, seed) for name, law in _combinations(args.quick)
+    """The runs of one kernel (this process's ``OPENBLAS_CORETYPE``), written as JSON: ``core``
+    the kernels the runs reported (comma-separated), ``runs`` in task order."""
+    tasks = [((name, law, seed),) for name, law in _combinations(args.quick)
              for seed in range(args.seeds)]
-    with ProcessPoolExecutor(args.jobs) as pool:
-        runs = list(pool.map(run_one, tasks, chunksize=1))
-    pathlib.Path(args.worker).write_text(json.dumps({'core': blas_core(), 'runs': runs}))
+    kernel = os.environ.get('OPENBLAS_CORETYPE', 'default')
+    runs = run_tasks(run_one, tasks, jobs=args.jobs, cluster=args.cluster,
+                     desc=f'robustness {kernel}', unit='run')
+    cores = sorted({run.pop('core') for run in runs})
+    pathlib.Path(args.worker).write_text(json.dumps({'core': ','.join(cores), 'runs': runs}))
     return 0
 
 
@@ -111,8 +122,10 @@ def _combinations(quick: bool) -> list[tuple[str, str]]:
     return list(QUICK) if quick else documented_combinations()
 
 
-def run_kernel(kernel: str, *, seeds: int, jobs: int, quick: bool) -> dict:
-    """The runs under ``kernel`` ('default': the machine's own choice), in a subprocess."""
+def run_kernel(kernel: str, *, seeds: int, jobs: int, quick: bool,
+               cluster: str | None = None) -> dict:
+    """The runs under ``kernel`` ('default': the machine's own choice), in a subprocess (its
+    runs on ``jobs`` processes, or on ``cluster``)."""
     env = dict(os.environ)
     env.pop('OPENBLAS_CORETYPE', None)
     if kernel != 'default':
@@ -121,6 +134,8 @@ def run_kernel(kernel: str, *, seeds: int, jobs: int, quick: bool) -> dict:
         result = pathlib.Path(tmp) / 'runs.json'
         command = [sys.executable, '-m', 'fda_experiments.robustness', '--worker', str(result),
                    '--seeds', str(seeds), '--jobs', str(jobs)] + (['--quick'] if quick else [])
+        if cluster:
+            command += ['--cluster', cluster]
         subprocess.run(command, env=env, check=True)
         return json.loads(result.read_text())
 
@@ -167,11 +182,17 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help='worker processes per kernel (default: all cores)')
     parser.add_argument('--json', type=pathlib.Path, help='also write every run here')
     parser.add_argument('--worker', help=argparse.SUPPRESS)
+    add_cluster_argument(parser)
     args = parser.parse_args(argv)
     if args.seeds is None:
         args.seeds = QUICK_SEEDS if args.quick else SEEDS
     if args.seeds < 1 or args.jobs < 1:
         parser.error('--seeds and --jobs must be >= 1')
+    kernels = [k.strip() for k in args.kernels.split(',') if k.strip()]
+    if args.cluster not in (None, LOCAL) and kernels != ['default']:
+        parser.error("--cluster ADDRESS: a running cluster's workers keep the OpenBLAS kernel "
+                     'they started with; start them with OPENBLAS_CORETYPE set and pass '
+                     '--kernels default')
     return args
 
 
@@ -184,7 +205,8 @@ def main(argv=None) -> int:
     results = {}
     for kernel in kernels:
         t0 = time.monotonic()
-        results[kernel] = run_kernel(kernel, seeds=args.seeds, jobs=args.jobs, quick=args.quick)
+        results[kernel] = run_kernel(kernel, seeds=args.seeds, jobs=args.jobs, quick=args.quick,
+                                     cluster=args.cluster)
         print(f'[robustness] {kernel} ({results[kernel]["core"]}): '
               f'{len(results[kernel]["runs"])} runs in {time.monotonic() - t0:.0f} s', flush=True)
     lines, short = table(results, seeds=args.seeds)
@@ -197,4 +219,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # as fda_experiments.robustness, not __main__: a cluster's workers import run_one by that
+    # name
+    from fda_experiments.robustness import main as robustness_main
+    sys.exit(robustness_main())
