@@ -43,6 +43,7 @@ from fda_bringup.recorder_node import RecorderNode
 from fda_bringup.run import close_nodes, spin_until_recorded
 from fda_bringup.summary import run_arrays
 from fda_core.errors import FdaError
+from fda_core.progress import Progress
 from fda_msgs.msg import ControlCommand, PlantOutput
 from fda_plant.bridge_node import BridgeNode
 from fda_plant.motor_driver_node import MotorDriverNode
@@ -384,7 +385,8 @@ def identify_bag(bag, *, margin: float = MARGIN, provenance: dict | None = None)
 
 
 # -- the ROS run -------------------------------------------------------------------------------
-def _excitation_node(scale: float):
+def _excitation_node(scale: float, on_step=None):
+    """The node answering the bridge; ``on_step(k)`` after each answer (the progress)."""
 
     class ExcitationNode(Node):
         """Answers every plant/output sample k with a ControlCommand of V(k) (5.4)."""
@@ -403,6 +405,8 @@ def _excitation_node(scale: float):
             msg.u = [excitation(int(out.step), scale=scale)]
             self.pub.publish(msg)
             self.last_step = max(self.last_step, int(out.step))
+            if on_step is not None:
+                on_step(self.last_step)
 
     return ExcitationNode()
 
@@ -469,17 +473,20 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     timeout = timeout or 30.0 + 3.0 * steps * period
     rclpy.init(args=args)
     nodes = []
+    progress = Progress(steps, desc='identify', unit='step')
     try:
         recorder = RecorderNode()
         nodes.append(recorder)
-        nodes.append(_excitation_node(scale))
+        nodes.append(_excitation_node(scale, on_step=progress.set))
         nodes.append(BridgeNode())
         if driver:
             nodes.append(MotorDriverNode())
         if not spin_until_recorded(nodes, recorder, timeout):
+            progress.style = 'off'   # no closing "done" line for a run that timed out
             raise FdaError(f'identification run timed out after {timeout:.0f} s; '
                            f'missing: {recorder.completion.missing()}')
     finally:
+        progress.close()
         close_nodes(nodes)
         rclpy.try_shutdown()
     return bag

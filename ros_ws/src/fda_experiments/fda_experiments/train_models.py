@@ -36,6 +36,7 @@ import torch
 import yaml
 from fda_core.errors import FdaError
 from fda_core.expr import compile_expression
+from fda_core.progress import Progress
 from fda_plant.reference import filtered_reference
 
 from fda_core.sliding import first_law_target
@@ -268,7 +269,8 @@ def _normalize(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
 
 
 def fit_mlp(xn: np.ndarray, yn: np.ndarray, hidden: int, *, seed: int,
-            optimizer: Mapping[str, Any]) -> tuple[list, list, dict]:
+            optimizer: Mapping[str, Any],
+            on_epoch: Callable[[int], None] | None = None) -> tuple[list, list, dict]:
     """Fit a 1-hidden-layer tanh MLP to normalized data in float64 with torch.
 
     Parameters
@@ -282,6 +284,9 @@ def fit_mlp(xn: np.ndarray, yn: np.ndarray, hidden: int, *, seed: int,
         Seed of the torch generator drawing the initial weights (uniform in +-1/sqrt(fan_in)).
     optimizer : mapping
         method ('levenberg_marquardt' or 'lbfgs'), iterations, weight_decay, mu, mu_max.
+    on_epoch : callable, optional
+        Called with the iterations done so far as they advance (each one a pass over the whole
+        batch: an epoch); for a progress display, it changes nothing of the fit.
 
     Returns
     -------
@@ -309,11 +314,11 @@ def fit_mlp(xn: np.ndarray, yn: np.ndarray, hidden: int, *, seed: int,
     wd = float(optimizer.get('weight_decay', 0.0))
     iterations = int(optimizer['iterations'])
     if optimizer['method'] == 'lbfgs':
-        theta, info = _lbfgs(theta, net, wd, iterations)
+        theta, info = _lbfgs(theta, net, wd, iterations, on_epoch)
     else:
         theta, info = _levenberg_marquardt(theta, net, wd, iterations,
                                            float(optimizer.get('mu', 1e-3)),
-                                           float(optimizer.get('mu_max', 1e10)))
+                                           float(optimizer.get('mu_max', 1e10)), on_epoch)
     a, v = (t.numpy().copy() for t in net.parts(theta))
     return [a[:, :-1], v[:, :-1]], [a[:, -1], v[:, -1]], info
 
@@ -363,10 +368,11 @@ class _Net:
         return normal, grad
 
 
-def _levenberg_marquardt(theta, net, wd, iterations, mu, mu_max):
+def _levenberg_marquardt(theta, net, wd, iterations, mu, mu_max, on_epoch=None):
     """Minimize |r(theta)|^2 + wd |theta|^2 by Levenberg-Marquardt: the damping mu is
     multiplied by 10 on a rejected step and divided by 10 on an accepted one; stops after
-    ``iterations`` accepted steps or when mu exceeds mu_max."""
+    ``iterations`` accepted steps or when mu exceeds mu_max. ``on_epoch(done)`` after each
+    accepted step."""
     r = net.residual(theta)
     cost = (r * r).sum() + wd * (theta @ theta)
     done = 0
@@ -394,10 +400,15 @@ def _levenberg_marquardt(theta, net, wd, iterations, mu, mu_max):
             mu *= 10.0
         if not accepted:
             break
+        if on_epoch is not None:
+            on_epoch(done)
     return theta, {'iterations_run': done, 'objective': float(cost), 'final_mu': mu}
 
 
-def _lbfgs(theta, net, wd, iterations):
+def _lbfgs(theta, net, wd, iterations, on_epoch=None):
+    """Minimize the mean of the squared residuals plus the weight term by torch's L-BFGS
+    (strong Wolfe line search); ``on_epoch(done)`` at each evaluation, with the iterations
+    done so far."""
     theta = theta.clone().requires_grad_(True)
     opt = torch.optim.LBFGS([theta], lr=1.0, max_iter=iterations, max_eval=2 * iterations,
                             history_size=50, tolerance_grad=0.0, tolerance_change=0.0,
@@ -409,6 +420,8 @@ def _lbfgs(theta, net, wd, iterations):
         r = net.residual(theta)
         loss = ((r * r).sum() + wd * (theta @ theta)) / count
         loss.backward()
+        if on_epoch is not None:
+            on_epoch(int(opt.state[theta].get('n_iter', 0)))
         return loss
 
     opt.step(closure)
@@ -661,8 +674,10 @@ def _common_record(c, seed, box, info) -> dict:
             'torch': torch.__version__, 'numpy': np.__version__}
 
 
-def train_model(name: str, c: Mapping[str, Any], seed: int) -> dict:
-    """Train one nominal model; returns the content of its file."""
+def train_model(name: str, c: Mapping[str, Any], seed: int,
+                on_epoch: Callable[[int], None] | None = None) -> dict:
+    """Train one nominal model; returns the content of its file (``on_epoch``: see
+    :func:`fit_mlp`)."""
     rng_train, rng_test, *rng_regions = _rngs(seed, name, 2 + len(c['regions']) + 1)
     torch_seed = int(rng_regions.pop().integers(2 ** 62))
     box = _box(c, len(c['inputs']))
@@ -675,7 +690,8 @@ def train_model(name: str, c: Mapping[str, Any], seed: int) -> dict:
         x_min, x_max = X.min(axis=0), X.max(axis=0)
     y_min, y_max = Y.min(axis=0), Y.max(axis=0)
     weights, biases, info = fit_mlp(_normalize(X, x_min, x_max), _normalize(Y, y_min, y_max),
-                                    c['layers'][1], seed=torch_seed, optimizer=c['optimizer'])
+                                    c['layers'][1], seed=torch_seed, optimizer=c['optimizer'],
+                                    on_epoch=on_epoch)
     record = _common_record(c, seed, box, info)
     record['equations'] = list(c['equations'])
     data = _artifact(name, c, weights, biases, x_min, x_max, y_min, y_max, record)
@@ -694,9 +710,11 @@ def train_model(name: str, c: Mapping[str, Any], seed: int) -> dict:
 
 
 def train_post_failure_model(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
-                             model_config: Mapping[str, Any], model_sha256: str) -> dict:
+                             model_config: Mapping[str, Any], model_sha256: str,
+                             on_epoch: Callable[[int], None] | None = None) -> dict:
     """Train one post-failure model, the residual of a failure on top of the trained NN nominal
-    ``model`` (section 6.2.2); returns the content of its file.
+    ``model`` (section 6.2.2); returns the content of its file (``on_epoch``: see
+    :func:`fit_mlp`).
 
     The operating point [y(k), y(k-1), u(k)] (the nominal model's inputs) is drawn uniformly,
     the post-failure model's own inputs in its box, the others in the nominal model's domain.
@@ -725,7 +743,7 @@ def train_post_failure_model(name: str, c: Mapping[str, Any], seed: int, model: 
     y_min, y_max = target.min(axis=0), target.max(axis=0)
     weights, biases, info = fit_mlp(_normalize(Xf, x_min, x_max),
                                     _normalize(target, y_min, y_max), c['layers'][1],
-                                    seed=torch_seed, optimizer=c['optimizer'])
+                                    seed=torch_seed, optimizer=c['optimizer'], on_epoch=on_epoch)
     record = _common_record(c, seed, box, info)
     record['sampling'] = 'box'      # post-failure models always sample the box
     record['sampled_inputs'] = m_inputs
@@ -758,14 +776,15 @@ def train_post_failure_model(name: str, c: Mapping[str, Any], seed: int, model: 
 
 def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
                      model_config: Mapping[str, Any], model_sha256: str,
-                     failure: tuple | None = None) -> dict:
+                     failure: tuple | None = None,
+                     on_epoch: Callable[[int], None] | None = None) -> dict:
     """Train one nominal controller through the trained NN ``model``, or one post-failure
     controller through the NN plant with failure (``model`` plus the NN post-failure model);
     returns the content of its file.
 
     ``failure`` is (post-failure NnModel, its configuration, the sha256 of its file) for a
     post_failure_controller. Errors through the plant are over the reachable samples (those
-    the search solved).
+    the search solved). ``on_epoch``: see :func:`fit_mlp`.
     """
     rng_train, rng_test, *rng_regions = _rngs(seed, name, 2 + len(c['regions']) + 1)
     torch_seed = int(rng_regions.pop().integers(2 ** 62))
@@ -782,7 +801,7 @@ def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
     u_min, u_max = U[ok].min(axis=0), U[ok].max(axis=0)
     weights, biases, info = fit_mlp(_normalize(Xc[ok], x_min, x_max),
                                     _normalize(U[ok], u_min, u_max), c['layers'][1],
-                                    seed=torch_seed, optimizer=c['optimizer'])
+                                    seed=torch_seed, optimizer=c['optimizer'], on_epoch=on_epoch)
     record = _common_record(c, seed, box, info)
     record['sampling'] = 'box'      # controllers always sample their input box
     record['model'] = model.name
@@ -913,7 +932,8 @@ def train_artifacts(out_dir=MODELS_DIR, *, spec_path=SPEC_PATH, seed: int | None
     threads : int
         torch threads (1 keeps the files byte-reproducible).
     log : callable
-        Receives one line of progress per call.
+        Receives one line of progress per call (each artifact's epochs are shown on stderr by
+        :class:`fda_core.progress.Progress`).
 
     Returns
     -------
@@ -939,7 +959,10 @@ def train_artifacts(out_dir=MODELS_DIR, *, spec_path=SPEC_PATH, seed: int | None
     try:
         for n in order:
             start = time.perf_counter()
-            data = _train_artifact(n, configs, seed, results, search_dirs)
+            with Progress(int(configs[n]['optimizer']['iterations']), desc=f'train {n}',
+                          unit='epoch') as progress:
+                data = _train_artifact(n, configs, seed, results, search_dirs,
+                                       on_epoch=progress.set)
             seconds = time.perf_counter() - start
             path = out_dir / f'{n}.json'
             _write(path, format_model_json(data))
@@ -989,20 +1012,23 @@ def _trained(dep: str, configs: Mapping[str, dict], results: Mapping[str, dict],
 
 
 def _train_artifact(name: str, configs: Mapping[str, dict], seed: int,
-                    results: Mapping[str, dict], search_dirs: Sequence[Path]) -> dict:
+                    results: Mapping[str, dict], search_dirs: Sequence[Path], *,
+                    on_epoch: Callable[[int], None] | None = None) -> dict:
     """Train artifact ``name`` by its kind, through the dependencies it names (see
-    :func:`_trained`); returns the content of its file."""
+    :func:`_trained`); returns the content of its file (``on_epoch``: see :func:`fit_mlp`)."""
     c = configs[name]
     if c['kind'] == 'nominal_model':
-        return train_model(name, c, seed)
+        return train_model(name, c, seed, on_epoch=on_epoch)
     model, sha = _trained(c['model'], configs, results, search_dirs)
     if c['kind'] == 'post_failure_model':
-        return train_post_failure_model(name, c, seed, model, configs[c['model']], sha)
+        return train_post_failure_model(name, c, seed, model, configs[c['model']], sha,
+                                        on_epoch=on_epoch)
     failure = None
     if c['kind'] == 'post_failure_controller':
         f_net, f_sha = _trained(c['failure_model'], configs, results, search_dirs)
         failure = (f_net, configs[c['failure_model']], f_sha)
-    return train_controller(name, c, seed, model, configs[c['model']], sha, failure)
+    return train_controller(name, c, seed, model, configs[c['model']], sha, failure,
+                            on_epoch=on_epoch)
 
 
 def _write(path: Path, text: str) -> None:
