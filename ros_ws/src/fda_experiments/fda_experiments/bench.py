@@ -1,7 +1,8 @@
 """Benchmarks of the graph; they print figures (ratios measured in the same run), never assert.
 
   bench graph     lock-step steps/s of the multi-process graph (plant, detector, regulator,
-                  recorder) against the bare rclpy round-trip rate between two processes
+                  recorder) against the bare rclpy round-trip rate between two processes;
+                  --foxglove: also with the live view and no client, against without
   bench realtime  deadline-miss rate of the graph in real-time mode at 100 Hz and 1 kHz against
                   the late-tick rate of a bare rclpy timer at the same rate
   bench regulator per-law p50/p99 compute time of one regulator step (in-process, no DDS), and
@@ -25,6 +26,7 @@ import json
 import math
 import os
 import pathlib
+import socket
 import statistics
 import subprocess
 import sys
@@ -133,8 +135,10 @@ def bare_timer_late_fraction(rate: float, ticks: int) -> float:
     return sum(g > 1.5 * period for g in gaps) / len(gaps)
 
 
-def graph_run(*, steps: int, mode: str, processes: bool, rate: float | None = None) -> dict:
-    """One run of the fault-free NARMA scenario through the graph; its summary.json."""
+def graph_run(*, steps: int, mode: str, processes: bool, rate: float | None = None,
+              extra=()) -> dict:
+    """One run of the fault-free NARMA scenario through the graph (``extra``: more run.sh
+    options); its summary.json."""
     with tempfile.TemporaryDirectory(prefix='fda-bench-') as tmp:
         scenario = pathlib.Path(tmp) / 'bench.yaml'
         text = (f'name: bench\nsteps: {steps}\nmode: {mode}\n'
@@ -143,9 +147,11 @@ def graph_run(*, steps: int, mode: str, processes: bool, rate: float | None = No
         out = pathlib.Path(tmp) / 'run'
         args = ['--scenario', str(scenario), '--out', str(out), '--no-plots']
         args.append('--processes' if processes else '--in-process')
+        args += list(extra)
         # Runs in a child so that each one has a fresh rclpy context (same ROS_DOMAIN_ID).
         code = subprocess.call([sys.executable, '-m', 'fda_bringup.run'] + args,
-                               stdout=subprocess.DEVNULL)
+                               stdout=subprocess.DEVNULL,
+                               env={**os.environ, 'FDA_PROGRESS': 'off'})
         if code != 0:
             raise RuntimeError(f'bench run failed with exit code {code}')
         return json.loads((out / 'summary.json').read_text())
@@ -165,6 +171,34 @@ def bench_graph(args) -> None:
               f'({inproc / bare:.2f}x)', flush=True)
     print(f'graph multi-process / bare round trip: median {statistics.median(ratios):.2f}x '
           f'(target >= 0.30x)')
+    if args.foxglove:
+        bench_live_view(args)
+
+
+def free_port() -> int:
+    """A TCP port of 127.0.0.1 free now."""
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def bench_live_view(args) -> None:
+    """Lock-step speed with ``run.sh --foxglove`` and no client, against the same run
+    without it, pairs interleaved so that the machine's drift hits both."""
+    print(f'lock-step graph with the Foxglove live view, no client ({args.steps} steps, '
+          f'{args.repeats} pairs per placement)')
+    for processes in (False, True):
+        ratios = []
+        for i in range(args.repeats):
+            plain = graph_run(steps=args.steps, mode='lockstep', processes=processes)
+            live = graph_run(steps=args.steps, mode='lockstep', processes=processes,
+                             extra=['--foxglove', str(free_port())])
+            ratios.append(live['steps_per_s'] / plain['steps_per_s'])
+            print(f'  [{i + 1}] {"processes " if processes else "in-process"} steps/s '
+                  f'{plain["steps_per_s"]:8.0f} without, {live["steps_per_s"]:8.0f} with: '
+                  f'{ratios[-1]:.3f}', flush=True)
+        print(f'{"processes" if processes else "in-process"}: with / without median '
+              f'{statistics.median(ratios):.3f} (target >= 0.90)')
 
 
 def start_bare_timers(rate: float, ticks: int) -> dict:
@@ -598,6 +632,8 @@ def main(argv=None) -> int:
     g.add_argument('--steps', type=int, default=5000)
     g.add_argument('--round-trips', type=int, default=5000)
     g.add_argument('--repeats', type=int, default=3)
+    g.add_argument('--foxglove', action='store_true',
+                   help='also: the speed with run.sh --foxglove and no client against without')
     r = sub.add_parser('realtime', help='deadline misses vs bare timer late ticks')
     r.add_argument('--steps', type=int, default=10000)
     r.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0])
