@@ -252,6 +252,17 @@ def test_inject_puts_a_relay_on_the_command_path_across_processes(tmp_path):
     assert (out / 'logs' / 'relay_regulator_command.log').is_file()
 
 
+def test_inject_in_real_time_across_processes_counts_each_lost_command_as_a_miss(tmp_path):
+    out = tmp_path / 'run'
+    run_sh('--scenario', 's4_1_1_1_abrupt', '--law', 'corrective', '--processes', '--mode',
+           'realtime', '--steps', '400', '--inject', 'regulator/command:drop=0.05,seed=2',
+           '--out', str(out), '--no-plots')
+    summary = json.loads((out / 'summary.json').read_text())
+    counts = summary['inject'][0]['counts']
+    assert summary['steps'] == 400 and counts['dropped'] > 5
+    assert summary['deadline_misses'] >= counts['dropped']   # no re-sends in real time
+
+
 def test_a_bad_inject_option_is_one_line_and_exit_2(tmp_path):
     proc = run_sh('--scenario', 's4_1_1_1_abrupt', '--inject', 'regulator/command:drop=2',
                   '--out', str(tmp_path / 'run'), check=False)
