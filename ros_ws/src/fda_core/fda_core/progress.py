@@ -31,7 +31,18 @@ def progress_style(stream: TextIO, environ=None) -> str:
             raise ValueError(f'FDA_PROGRESS: expected one of {", ".join(STYLES)}, got {chosen!r}')
         return chosen
     isatty = getattr(stream, 'isatty', None)
-    return 'bar' if isatty is not None and isatty() else 'lines'
+    if isatty is None or not isatty():
+        return 'lines'
+    # a terminal of no width (a pseudo-terminal nobody sized): a bar would draw nothing
+    return 'bar' if _columns(stream) != 0 else 'lines'
+
+
+def _columns(stream) -> int | None:
+    """Columns of the terminal ``stream`` is, or None where it cannot say."""
+    try:
+        return os.get_terminal_size(stream.fileno()).columns
+    except (AttributeError, OSError, ValueError):
+        return None
 
 
 class Progress:
