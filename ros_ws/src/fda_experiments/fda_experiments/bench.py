@@ -356,7 +356,7 @@ def _bench_case1(args) -> None:
     print(f'regulator compute per step, {path.stem}, {args.steps} steps (offline core, no DDS), '
           f'{args.repeats} runs per law')
     corrective_p99 = []
-    for law in ('nominal', 'first', 'corrective'):
+    for law in ('nominal', 'first', 'corrective', 'tde', 'adrc', 'nf_tde'):
         s = load_scenario(path, overrides={'regulator.law': law, 'steps': args.steps})
         for _ in range(args.repeats):
             out = simulate(s)
@@ -390,9 +390,32 @@ def _bench_case4(args) -> None:
     fits, layers, options = _case4_compute(path, args.case4_steps, max(args.case4_runs, 1))
     _case4_lm_vs_scipy(fits, layers, options, windows=args.case4_windows,
                        repeats=args.case4_repeats)
+    _case4_nf_tde(path, args.case4_steps, max(args.case4_runs, 1))
     bounded = _case4_memory(path, args.memory_steps, steady=False)
     if not bounded:
         _case4_memory(resolve_scenario(STEADY_SCENARIO), args.memory_steps, steady=True)
+
+
+def _after_alarm_p99(scenario, runs: int) -> float:
+    """p99 of the regulator's compute per step from the first alarm on (us), per step the
+    median over ``runs`` identical runs."""
+    outs = [simulate(scenario) for _ in range(runs)]
+    alarm = max(outs[0]['first_alarm_step'], 0)
+    us = np.median([o['compute_time'] for o in outs], axis=0) * 1e6
+    return _pct(us[alarm:], 99)
+
+
+def _case4_nf_tde(path, steps: int | None, runs: int) -> None:
+    """Issue 16's compute budget: nf_tde on the case-4 run against the search law's figure,
+    both from the first alarm on, measured here one after the other."""
+    overrides = {} if steps is None else {'steps': steps}
+    p99 = {}
+    for law in ('search', 'nf_tde'):
+        scenario = load_scenario(path, overrides={**overrides, 'regulator.law': law})
+        p99[law] = _after_alarm_p99(scenario, runs)
+    print(f'  nf_tde on {path.stem}: p99 {p99["nf_tde"]:6.1f} us from the alarm on, against '
+          f'the search law\'s {p99["search"]:6.1f} us: {p99["nf_tde"] / p99["search"]:.2f}x '
+          f'(target <= 1.00x)')
 
 
 def _case4_compute(path, steps: int | None, runs: int):
