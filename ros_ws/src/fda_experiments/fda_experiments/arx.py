@@ -1,0 +1,188 @@
+"""ARX identification of a nominal model from recorded samples (issue 19, point 3).
+
+The model of one output y driven by n_u inputs u_1 … u_nu, with na past outputs and nb past
+samples of every input::
+
+    y(k+1) = sum_{i=0}^{na-1} a_i y(k-i) + sum_{j=1}^{nu} sum_{l=0}^{nb-1} b_{j,l} u_j(k-l) + c
+
+fitted by linear least squares on the regressors of the recorded y and u (the input u(k) is the
+one applied over [k, k+1), as PlantOutput.u_applied of sample k+1 reports it). The orders are
+chosen on a validation split: the model run free over the held-out part (its own past outputs,
+the recorded inputs) with the least RMS error, the smallest orders within ``tolerance`` of it
+(a larger model that fits the noise better does not win). :meth:`ArxModel.expression` writes
+the fitted model as a scenario expression (``plant.model: expression``), which the regulator
+and the detector already take as their nominal model.
+
+No rclpy here; the command line is :mod:`fda_experiments.identify`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ArxModel:
+    """y(k+1) = a · [y(k) … y(k−na+1)] + Σ_j b_j · [u_j(k) … u_j(k−nb+1)] + c.
+
+    Parameters
+    ----------
+    a : ndarray, shape (na,)
+        Output coefficients, a[i] multiplies y(k−i).
+    b : ndarray, shape (nu, nb)
+        Input coefficients, b[j, l] multiplies u_{j+1}(k−l).
+    c : float
+        Constant term (plant units).
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: float = 0.0
+
+    @property
+    def na(self) -> int:
+        return len(self.a)
+
+    @property
+    def nb(self) -> int:
+        return self.b.shape[1]
+
+    @property
+    def lag(self) -> int:
+        """Samples of history one prediction needs."""
+        return max(self.na, self.nb)
+
+    def predict(self, y: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One-step predictions of y(k+1) for k = lag−1 … N−2, from the recorded y and u.
+
+        Parameters
+        ----------
+        y : ndarray, shape (N,)
+            Recorded output.
+        u : ndarray, shape (N, nu)
+            Recorded inputs, u[k] applied over [k, k+1).
+
+        Returns
+        -------
+        ndarray, shape (N − lag,)
+            The prediction of y[lag:], each from the samples before it.
+        """
+        phi, _ = regressors(y, u, na=self.na, nb=self.nb, lag=self.lag)
+        return phi @ self.theta
+
+    def free_run(self, y_start: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The model driven by the recorded inputs ``u`` alone, from the first ``lag`` outputs
+        ``y_start`` (shape (lag,)); returns y, shape (N,), its first ``lag`` values y_start."""
+        u = _inputs(u, len(u))
+        y = np.empty(len(u))
+        y[:self.lag] = y_start[:self.lag]
+        for k in range(self.lag - 1, len(u) - 1):
+            past_y = y[k - self.na + 1:k + 1][::-1]
+            past_u = u[k - self.nb + 1:k + 1][::-1].T        # (nu, nb)
+            y[k + 1] = self.a @ past_y + np.sum(self.b * past_u) + self.c
+        return y
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The coefficients in the order of :func:`regressors`' columns."""
+        return np.concatenate([self.a, self.b.ravel(), [self.c]])
+
+    def expression(self) -> str:
+        """The model as a scenario expression of ``y(k-i)`` and ``u(k-l)`` (``u1``, ``u2`` …
+        with several inputs): ``plant.equations`` of a ``plant.model: expression``."""
+        terms = [f'{float(a)!r}*y(k{_lag(i)})' for i, a in enumerate(self.a)]
+        names = ['u'] if self.b.shape[0] == 1 else [f'u{j + 1}' for j in range(self.b.shape[0])]
+        for name, row in zip(names, self.b):
+            terms += [f'{float(b)!r}*{name}(k{_lag(lag)})' for lag, b in enumerate(row)]
+        terms.append(repr(float(self.c)))
+        return ' + '.join(terms).replace('+ -', '- ')
+
+
+def _lag(i: int) -> str:
+    return f'-{i}' if i else ''
+
+
+def _inputs(u: np.ndarray, n: int) -> np.ndarray:
+    u = np.asarray(u, dtype=float)
+    u = u.reshape(n, -1) if u.ndim != 2 else u
+    if len(u) != n:
+        raise ValueError(f'u has {len(u)} samples, y {n}')
+    return u
+
+
+def regressors(y: np.ndarray, u: np.ndarray, *, na: int, nb: int,
+               lag: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares problem of an (na, nb) model: rows for k = lag−1 … N−2.
+
+    Returns
+    -------
+    phi : ndarray, shape (N − lag, na + nu·nb + 1)
+        y(k) … y(k−na+1), then u_1(k) … u_1(k−nb+1), …, then 1.
+    target : ndarray, shape (N − lag,)
+        y(k+1).
+    """
+    y = np.asarray(y, dtype=float)
+    u = _inputs(u, len(y))
+    lag = max(na, nb) if lag is None else lag
+    ks = np.arange(lag - 1, len(y) - 1)
+    cols = [y[ks - i] for i in range(na)]
+    for j in range(u.shape[1]):
+        cols += [u[ks - i, j] for i in range(nb)]
+    cols.append(np.ones(len(ks)))
+    return np.column_stack(cols), y[ks + 1]
+
+
+def fit_arx(y: np.ndarray, u: np.ndarray, *, na: int, nb: int) -> ArxModel:
+    """The (na, nb) ARX model of y and u by linear least squares (see :func:`regressors`).
+
+    Raises
+    ------
+    ValueError
+        If there are fewer samples than coefficients, or na, nb < 1.
+    """
+    if na < 1 or nb < 1:
+        raise ValueError(f'orders must be >= 1, got na={na}, nb={nb}')
+    phi, target = regressors(y, u, na=na, nb=nb)
+    if len(target) <= phi.shape[1]:
+        raise ValueError(f'{len(target)} samples for {phi.shape[1]} coefficients')
+    theta = np.linalg.lstsq(phi, target, rcond=None)[0]
+    nu = _inputs(u, len(y)).shape[1]
+    return ArxModel(a=theta[:na], b=theta[na:na + nu * nb].reshape(nu, nb), c=float(theta[-1]))
+
+
+def free_run_rms(model: ArxModel, y: np.ndarray, u: np.ndarray) -> float:
+    """RMS error of the model run free over y, u from y's first ``lag`` samples."""
+    with np.errstate(all='ignore'):   # an unstable candidate runs off to inf: it loses
+        run = model.free_run(np.asarray(y, dtype=float), u)
+        return float(np.sqrt(np.mean((run[model.lag:] - y[model.lag:]) ** 2)))
+
+
+def select_orders(y: np.ndarray, u: np.ndarray, *, max_na: int = 4, max_nb: int = 4,
+                  split: float = 0.7, tolerance: float = 0.01) -> tuple[ArxModel, list]:
+    """Fit every (na, nb) up to the maxima on the first ``split`` of the samples, score each by
+    its free-run RMS error on the rest, and keep the smallest na + nb whose score is within
+    ``tolerance`` (relative) of the best.
+
+    Returns
+    -------
+    model : ArxModel
+        The chosen orders, refitted on the first part only (the rest stays held out).
+    table : list of dict
+        ``{'na', 'nb', 'one_step_rms', 'free_run_rms'}`` of every candidate (validation part).
+    """
+    y = np.asarray(y, dtype=float)
+    u = _inputs(u, len(y))
+    cut = int(split * len(y))
+    table = []
+    for na in range(1, max_na + 1):
+        for nb in range(1, max_nb + 1):
+            model = fit_arx(y[:cut], u[:cut], na=na, nb=nb)
+            one_step = model.predict(y[cut:], u[cut:]) - y[cut + model.lag:]
+            free = free_run_rms(model, y[cut:], u[cut:])
+            table.append({'na': na, 'nb': nb, 'one_step_rms': float(np.sqrt(np.mean(
+                one_step ** 2))), 'free_run_rms': free if np.isfinite(free) else np.inf})
+    best = min(row['free_run_rms'] for row in table)
+    chosen = min((r for r in table if r['free_run_rms'] <= best * (1 + tolerance)),
+                 key=lambda r: (r['na'] + r['nb'], r['free_run_rms']))
+    return fit_arx(y[:cut], u[:cut], na=chosen['na'], nb=chosen['nb']), table
