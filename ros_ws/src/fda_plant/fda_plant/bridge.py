@@ -36,12 +36,16 @@ from typing import Sequence
 import numpy as np
 
 from fda_core.codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
-from fda_core.errors import FdaError
+from fda_core.errors import FdaError, ParameterError, ScenarioError
 
-from .bridge_channels import SAFE_COMMANDS, ChannelBridgeConfig, InputChannel, OutputChannel
+from .bridge_channels import (SAFE_COMMANDS, ChannelBridgeConfig, InputChannel, OutputChannel,
+                              read_bridge_file)
 
 UNITS = ('rpm', 'rad_s')
 SAFE = SAFE_COMMANDS
+# the fields of a BridgeConfig, which are also the bridge node's parameters of the same name
+MOTOR_FIELDS = ('joint', 'units', 'v_min', 'v_max', 'rate_limit', 'period', 'stale_periods',
+                'safe_command', 'command_timeout_periods')
 
 
 @dataclass(frozen=True)
@@ -614,3 +618,85 @@ class MotorBridge:
         """The safe command to send (V): 0 V (clamped to the limits) or the last voltage sent,
         as ``config.safe_command`` says; counted in ``safe_commands``."""
         return float(self.core.safe()[0])
+
+
+@dataclass(frozen=True, kw_only=True)
+class BridgeSetup:
+    """What a bridge node runs (:func:`bridge_setup`): the configuration and the topics.
+
+    Parameters
+    ----------
+    config : ChannelBridgeConfig
+        The channels and timing.
+    state_topic : str
+        The driver's topic the outputs read: ``sensor_msgs/JointState`` for joint channels,
+        ``std_msgs/Float64MultiArray`` for array channels (``config.source``).
+    command_topic : str
+        The forward command controller's topic (``std_msgs/Float64MultiArray``).
+    motor : BridgeConfig or None
+        The motor configuration the parameters gave (no bridge file), else None.
+    path : str
+        The bridge file, or empty.
+    """
+
+    config: ChannelBridgeConfig
+    state_topic: str
+    command_topic: str
+    motor: BridgeConfig | None = None
+    path: str = ''
+
+    def build(self, *, start_s: float) -> tuple:
+        """``(face, core)`` started at ``start_s`` (s): a :class:`MotorBridge` and its
+        :class:`ChannelBridge` for the motor configuration, else the ChannelBridge twice."""
+        if self.motor is not None:
+            face = MotorBridge(self.motor, start_s=start_s)
+            return face, face.core
+        core = ChannelBridge(self.config, start_s=start_s)
+        return core, core
+
+
+def bridge_setup(values: dict, *, defaults: dict) -> BridgeSetup:
+    """The bridge a node's parameter ``values`` ask for (``defaults``: the parameters' own).
+
+    Without ``config`` (empty), the motor of :class:`BridgeConfig` from the parameters of
+    :data:`MOTOR_FIELDS`, on the topics ``joint_states_topic`` and ``command_topic``. With
+    ``config``, the bridge file's channels and timing (:func:`read_bridge_file`); the file
+    holds them alone, so a parameter of :data:`MOTOR_FIELDS` set away from its default is
+    refused. The topics are the file's ``bridge.state_topic`` and ``bridge.command_topic``
+    where it gives them, else the parameters; a parameter set away from its default to
+    another topic than the file's is refused. An array bridge names its state topic (the
+    default ``joint_states`` is a JointState topic).
+
+    Raises
+    ------
+    FdaError
+        One line: ``parameters: ...`` for a bad motor configuration, a ParameterError naming
+        a parameter given twice, or the file's ScenarioError naming the file and the field.
+    """
+    path = values['config']
+    if not path:
+        try:
+            motor = BridgeConfig(**{name: values[name] for name in MOTOR_FIELDS})
+        except ValueError as err:
+            raise FdaError(f'parameters: {err}') from err
+        return BridgeSetup(config=motor.channels, state_topic=values['joint_states_topic'],
+                           command_topic=values['command_topic'], motor=motor)
+    for name in MOTOR_FIELDS:
+        if values[name] != defaults[name]:
+            raise ParameterError(f'{values[name]!r}, but config names a bridge file ({path}), '
+                                 'which holds the channels and timing: set it there',
+                                 name=name)
+    file = read_bridge_file(path)
+    topics = {}
+    for field_name, param in (('state_topic', 'joint_states_topic'),
+                              ('command_topic', 'command_topic')):
+        mine, given = getattr(file, field_name), values[param]
+        if mine and given != defaults[param] and given != mine:
+            raise ParameterError(f'{given!r}, but {path} gives bridge.{field_name}: {mine!r}; '
+                                 'name the topic in one place', name=param)
+        topics[field_name] = mine or given
+    if (file.config.source == 'array' and not file.state_topic
+            and values['joint_states_topic'] == defaults['joint_states_topic']):
+        raise ScenarioError('missing: the topic of the std_msgs/Float64MultiArray the array '
+                            'channels read', path=path, field='bridge.state_topic')
+    return BridgeSetup(config=file.config, path=path, **topics)

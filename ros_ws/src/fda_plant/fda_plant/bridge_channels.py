@@ -28,7 +28,7 @@ import math
 from types import MappingProxyType
 from typing import Any, Mapping
 
-from fda_core.config import Fields
+from fda_core.config import Fields, load_params_yaml
 from fda_core.errors import FdaError
 
 from .motor import RPM
@@ -36,6 +36,9 @@ from .motor import RPM
 SOURCES = ('joint', 'array')
 FIELDS = ('position', 'velocity', 'effort')
 SAFE_COMMANDS = ('zero', 'hold')
+# the blocks a bridge params file may hold, and the topic fields of its bridge block
+FILE_BLOCKS = ('bridge',)
+TOPIC_FIELDS = ('state_topic', 'command_topic')
 # the SI unit of each JointState field: a revolute joint's first, a prismatic joint's second
 FIELD_UNITS = MappingProxyType({'position': ('rad', 'm'), 'velocity': ('rad/s', 'm/s'),
                                 'effort': ('N·m', 'N')})
@@ -495,3 +498,72 @@ def load_bridge_config(params: Mapping, *, path: str, block: str = '') -> Channe
                                               f'{prefix}command_timeout_periods', low=1))
     except ChannelError as err:
         raise f.error(prefix + err.field, err.reason) from err
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BridgeFile:
+    """A bridge params file, read: its configuration and the topics it names.
+
+    Parameters
+    ----------
+    path : str
+        The file.
+    config : ChannelBridgeConfig
+        Its ``bridge`` block's channels and timing.
+    state_topic : str
+        ``bridge.state_topic``: the driver's topic the outputs read (``sensor_msgs/JointState``
+        for joint channels, ``std_msgs/Float64MultiArray`` for array channels); empty: not
+        given (the node's parameter then names it).
+    command_topic : str
+        ``bridge.command_topic``: the forward command controller's topic
+        (``std_msgs/Float64MultiArray``); empty: not given.
+    """
+
+    path: str
+    config: ChannelBridgeConfig
+    state_topic: str = ''
+    command_topic: str = ''
+
+
+def _topic(f: Fields, value: Any, name: str) -> str:
+    ok = isinstance(value, str) and bool(value) and not any(c.isspace() for c in value)
+    return f.expect(value, name, ok, 'a topic name (relative, such as joint_states)')
+
+
+def read_bridge_file(path: str) -> BridgeFile:
+    """The bridge params file ``path``: a YAML mapping whose ``bridge`` block holds the fields
+    of :func:`load_bridge_config` and, optionally, the topics (``state_topic``,
+    ``command_topic``). Example: ``config/bridges/pendulum.yaml``.
+
+    Parameters
+    ----------
+    path : str
+        The file.
+
+    Returns
+    -------
+    BridgeFile
+        The configuration and the topics the file names.
+
+    Raises
+    ------
+    FdaError
+        One line naming the file and the field (a :class:`fda_core.errors.ScenarioError` but
+        for an empty file): unreadable, not YAML, a block other than :data:`FILE_BLOCKS`, no
+        ``bridge`` block, a bad topic, or any error of :func:`load_bridge_config`.
+    """
+    path = str(path)
+    f = Fields(path)
+    content = load_params_yaml(path, if_empty='empty bridge params file (expected a bridge '
+                                              'block: outputs, inputs, period, ...)')
+    blocks = f.mapping(content, '', dict.fromkeys(FILE_BLOCKS))
+    block = blocks['bridge']
+    if block is None:
+        raise f.error('bridge', 'missing: the bridge block (outputs, inputs, period, ...)')
+    topics = {}
+    if isinstance(block, dict):
+        block = dict(block)
+        topics = {name: _topic(f, block.pop(name), f'bridge.{name}')
+                  for name in TOPIC_FIELDS if name in block}
+    config = load_bridge_config(block, path=path, block='bridge')
+    return BridgeFile(path=path, config=config, **topics)
