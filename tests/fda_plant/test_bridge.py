@@ -7,21 +7,13 @@ import pytest
 from fda_core.codes import MODE_COMMANDED, MODE_HELD, MODE_NO_COMMAND, MODE_SAFE
 from fda_plant.bridge import BridgeConfig, MotorBridge
 from fda_plant.motor import RPM, DcMotorParams
+from spinning import spin_executor_until
 
 JOINT = 'motor_joint'
 
 
 def bridge(**kwargs):
     return MotorBridge(BridgeConfig(**kwargs), start_s=0.0)
-
-
-def spin_executor_until(executor, done, timeout, what):
-    """Spin until ``done()``; fail naming ``what`` after ``timeout`` s (a generous bound: the
-    machine is shared, nothing is timed)."""
-    start = time.monotonic()
-    while not done():
-        executor.spin_once(timeout_sec=0.02)
-        assert time.monotonic() - start < timeout, what
 
 
 def test_commands_are_clamped_to_the_limits():

@@ -4,7 +4,6 @@ and a bad file refused in one line with exit code 2."""
 import math
 import pathlib
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -13,6 +12,7 @@ from fda_core.errors import FdaError, ParameterError, ScenarioError
 from fda_plant.bridge import BridgeConfig, bridge_setup
 from fda_plant.bridge_channels import read_bridge_file
 from fda_plant.pendulum import PendulumParams
+from spinning import spin_executor_until
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 BRIDGES = ROOT / 'config' / 'bridges'
@@ -151,15 +151,6 @@ def test_the_bridge_exe_refuses_a_bad_file_in_one_line(tmp_path, change, field, 
 
 
 # -- the pendulum through the bridge, in one process -------------------------------------------
-def spin_executor_until(executor, done, timeout, what):
-    """Spin until ``done()``; fail naming ``what`` after ``timeout`` s (a generous bound: the
-    machine is shared, nothing is timed)."""
-    start = time.monotonic()
-    while not done():
-        executor.spin_once(timeout_sec=0.02)
-        assert time.monotonic() - start < timeout, what
-
-
 def test_the_bridge_drives_the_pendulum_driver_with_the_pendulum_file():
     rclpy = pytest.importorskip('rclpy')
     from fda_msgs.msg import ControlCommand, PlantOutput
