@@ -1,16 +1,17 @@
 """The node graph of a run (fda_bringup.graph): which nodes, and where their processes run."""
 import pytest
 from fda_bringup.graph import cpu_affinity, graph_nodes
+from fda_plant.spec import HardwareSpec
 
-HARDWARE = graph_nodes(diagnosis=False, hardware=True)
+HARDWARE = graph_nodes(diagnosis=False, hardware=HardwareSpec())
 SIMULATED = graph_nodes(diagnosis=True)
 
 
 def test_hardware_mode_is_bridge_and_driver_in_place_of_the_plant():
     names = [n.name for n in HARDWARE]
     assert 'plant' not in names and {'motor_bridge', 'motor_driver'} <= set(names)
-    assert [n.name for n in graph_nodes(diagnosis=False, hardware=True, driver=False)][-1] == \
-        'motor_bridge'
+    without_driver = graph_nodes(diagnosis=False, hardware=HardwareSpec(), driver=False)
+    assert without_driver[-1].name == 'motor_bridge'
     assert 'diagnosis' in [n.name for n in SIMULATED]
 
 

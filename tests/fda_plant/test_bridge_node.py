@@ -92,7 +92,7 @@ def test_the_file_or_the_parameters_name_the_topics_and_nothing_is_given_twice(t
 
 @pytest.mark.parametrize('text, field', [
     ('bridge: {outputs: [{joint: j}], inputs: [{limits: [0, 1]}]}\nbrigde: {}\n', 'brigde'),
-    ('excitation: {}\n', 'excitation'),
+    ('excite: {}\n', 'excite'),
     ('bridge:\n', 'bridge'),
     ('bridge: {state_topic: "joint states", outputs: [{joint: j}], inputs: [{limits: [0, 1]}]}',
      'bridge.state_topic'),
@@ -196,7 +196,7 @@ def test_the_bridge_drives_the_pendulum_driver_with_the_pendulum_file():
 
         def settled():
             last = [m.y[0] for m in outputs[-50:] if m.command_step >= 0]
-            return len(last) == 50 and all(abs(y - target) < 0.3 for y in last)
+            return len(last) == 50 and all(abs(y - target) < 0.08 for y in last)
         spin_executor_until(executor, settled, 60.0, f'not settled at {target:.2f} deg: '
                             f'{[round(m.y[0], 2) for m in outputs[-5:]]}')
         commanded = [m for m in outputs if m.command_step >= 0]

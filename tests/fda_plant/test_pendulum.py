@@ -14,7 +14,8 @@ from fda_plant.pendulum import FieldValueError, Pendulum, PendulumFailures, Pend
 M, L, G = 1.0, 0.5, 9.81          # the defaults, written out: kg, m, m/s^2
 J = M * L ** 2                    # 0.25 kg*m^2
 MGL = M * G * L                   # 4.905 N*m
-QUIET = PendulumParams(noise_std_position=0.0, noise_std_velocity=0.0)
+# the physics tests below take a lightly damped pendulum, b = 0.1 N*m*s/rad (zeta = 0.045)
+QUIET = PendulumParams(damping=0.1, noise_std_position=0.0, noise_std_velocity=0.0)
 
 
 def quiet(**changes):
@@ -65,7 +66,7 @@ def test_small_angle_period_is_2_pi_sqrt_l_over_g():
     t, theta, _ = swing(quiet(damping=0.0), 10.0, angle=0.01)
     period = np.mean(np.diff(upward_crossings(t, theta)))
     assert period == pytest.approx(2 * math.pi * math.sqrt(L / G), rel=0.01)   # 1.4185 s
-    # the default light damping moves it by gamma^2 / (2 omega_n^2) = 0.1 %, still within 1 %
+    # a light damping moves it by gamma^2 / (2 omega_n^2) = 0.1 %, still within 1 %
     t, theta, _ = swing(QUIET, 10.0, angle=0.01)
     assert np.mean(np.diff(upward_crossings(t, theta))) == pytest.approx(
         2 * math.pi * math.sqrt(L / G), rel=0.01)

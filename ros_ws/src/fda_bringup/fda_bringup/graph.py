@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import yaml
 from ament_index_python.packages import get_package_prefix
 from fda_core.errors import FdaError
+from fda_plant.bridge_channels import read_bridge_file
 from fda_ros.parameters import read_params_file
 from fda_ros.topics import (COMMAND, COMMANDS, DIAGNOSIS_STATUS, JOINT_STATES, PLANT_OUTPUT,
                             PLANT_TRUTH, TYPES)
@@ -36,24 +37,37 @@ NODES = (
 )
 
 
-# Hardware mode (chapter V): the motor bridge stands where the plant stands, in front of a motor
-# driver (the simulated one here, or a real ros2_control driver started by the user).
-BRIDGE = NodeSpec('fda_plant', 'motor_bridge', 'motor_bridge', command_path=True)
-DRIVER = NodeSpec('fda_plant', 'motor_driver', 'motor_driver', command_path=True)
+# Hardware mode: a bridge stands where the plant stands, in front of a ros2_control driver (a
+# simulated one here, or the user's): the motor bridge of chapter V, or the generic bridge of a
+# bridge params file (scenario block hardware).
+MOTOR_BRIDGE = NodeSpec('fda_plant', 'motor_bridge', 'motor_bridge', command_path=True)
+BRIDGE = NodeSpec('fda_plant', 'bridge', 'bridge', command_path=True)
+DRIVERS = {'dc_motor': NodeSpec('fda_plant', 'motor_driver', 'motor_driver', command_path=True),
+           'pendulum': NodeSpec('fda_plant', 'pendulum_driver', 'pendulum_driver',
+                                command_path=True)}
+BRIDGE_NAMES = (MOTOR_BRIDGE.name, BRIDGE.name)
 # The live view (run.sh --foxglove): off the command path, it subscribes only for a client.
 FOXGLOVE = NodeSpec('fda_bringup', 'foxglove_bridge', 'foxglove_bridge')
 
 
-def graph_nodes(*, diagnosis: bool, hardware: bool = False, driver: bool = True,
+def hardware_nodes(hardware, *, driver: bool = True) -> tuple:
+    """The bridge of ``hardware`` (fda_plant.spec.HardwareSpec) and, with ``driver``, its
+    simulated driver."""
+    bridge = BRIDGE if hardware.bridge else MOTOR_BRIDGE
+    return (bridge,) + ((DRIVERS[hardware.driver],) if driver and hardware.driver else ())
+
+
+def graph_nodes(*, diagnosis: bool, hardware=None, driver: bool = True,
                 inject=(), foxglove: bool = False) -> tuple:
     """The nodes of a run: the diagnosis node only with the multiple-model FDA (chapter VI);
-    in hardware mode the motor bridge (and, with ``driver``, the simulated motor driver)
-    instead of the plant; a relay for each of ``inject`` (fda_bringup.inject.InjectSpec), on
-    the command path when its topic is; with ``foxglove`` the live view's bridge."""
+    with ``hardware`` (fda_plant.spec.HardwareSpec) its bridge (and, with ``driver``, the
+    simulated driver) instead of the plant; a relay for each of ``inject``
+    (fda_bringup.inject.InjectSpec), on the command path when its topic is; with ``foxglove``
+    the live view's bridge."""
     nodes = tuple(n for n in NODES if diagnosis or n.name != 'diagnosis')
-    if hardware:
-        nodes = tuple(n for n in nodes if n.name != 'plant') + (BRIDGE,) + (
-            (DRIVER,) if driver else ())
+    if hardware is not None:
+        nodes = tuple(n for n in nodes if n.name != 'plant') + hardware_nodes(
+            hardware, driver=driver)
     relays = tuple(NodeSpec('fda_bringup', 'relay', spec.relay,
                             command_path=spec.topic in (COMMAND, PLANT_OUTPUT))
                    for spec in inject)
@@ -126,31 +140,58 @@ def command_path_cpu(setting: str, *, cpus=None) -> int | None:
 
 
 def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
-    """ROS params of the motor bridge (and the simulated driver) for a dc_motor ``scenario``:
-    the scenario's period and voltage limits; a slew limit of 5000 V/s (50 V a sample at 100
-    Hz: the nominal controller's first step to speed must pass, or the start-up lag trips the
-    detector); the stale alarm and the command watchdog after max(5, 0.3 s) periods, since this
-    kind of VM pauses for 50-60 ms at times."""
-    rate = 1.0 / scenario.run.period
-    params = {'motor_bridge': {'ros__parameters': {
-        'period': float(scenario.run.period), 'units': 'rpm', 'rate_limit': 5000.0,
-        'v_min': float(scenario.plant.u_limits[0]), 'v_max': float(scenario.plant.u_limits[1]),
-        'stale_periods': max(5, math.ceil(0.3 * rate)),
-        'command_timeout_periods': max(5, math.ceil(0.3 * rate)),
-        'joint_states_topic': JOINT_STATES, 'command_topic': COMMANDS}}}
-    if driver:
-        params['motor_driver'] = {'ros__parameters': {'scenario': scenario_file,
-                                                      'rate': float(rate)}}
+    """ROS params of the bridge (and the simulated driver) of ``scenario``'s hardware block.
+
+    The motor (no bridge file): the scenario's period and voltage limits; a slew limit of 5000
+    V/s (50 V a sample at 100 Hz: the nominal controller's first step to speed must pass, or
+    the start-up lag trips the detector); the stale alarm and the command watchdog after
+    max(5, 0.3 s) periods, since this kind of VM pauses for 50-60 ms at times. A bridge file
+    states all of that itself; the pendulum driver takes the scenario's seed, the file's rate
+    and ``hardware.driver_params``."""
+    hardware = scenario.hardware
+    if hardware.bridge:
+        bridge = read_bridge_file(hardware.bridge)
+        params = {BRIDGE.name: {'ros__parameters': {'config': hardware.bridge}}}
+        if driver and hardware.driver == 'pendulum':
+            params['pendulum_driver'] = {'ros__parameters': {
+                'rate': 1.0 / bridge.config.period, 'seed': int(scenario.run.seed),
+                **hardware.driver_params}}
+    else:
+        rate = 1.0 / scenario.run.period
+        params = {MOTOR_BRIDGE.name: {'ros__parameters': {
+            'period': float(scenario.run.period), 'units': 'rpm', 'rate_limit': 5000.0,
+            'v_min': float(scenario.plant.u_limits[0]),
+            'v_max': float(scenario.plant.u_limits[1]),
+            'stale_periods': max(5, math.ceil(0.3 * rate)),
+            'command_timeout_periods': max(5, math.ceil(0.3 * rate)),
+            'joint_states_topic': JOINT_STATES, 'command_topic': COMMANDS}}}
+        if driver:
+            params['motor_driver'] = {'ros__parameters': {'scenario': scenario_file,
+                                                          'rate': float(rate)}}
     # the regulator answers y(k) at once, with the newest fault status it has: a sample's
     # command then crosses two hops (bridge, regulator) instead of three within the period
     params['regulator'] = {'ros__parameters': {'wait_for_fault_status': False}}
     return params
 
 
+def driver_topics(hardware) -> list:
+    """The driver's topics as the recorder's ``extra_topics`` entries (``topic=type``)."""
+    state, command, kind = JOINT_STATES, COMMANDS, 'joint'
+    if hardware.bridge:
+        bridge = read_bridge_file(hardware.bridge)
+        state = bridge.state_topic or state
+        command = bridge.command_topic or command
+        kind = bridge.config.source
+    state_type = ('sensor_msgs/msg/JointState' if kind == 'joint'
+                  else 'std_msgs/msg/Float64MultiArray')
+    return [f'{state}={state_type}', f'{command}=std_msgs/msg/Float64MultiArray']
+
+
 def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
-                diagnosis: bool = False, hardware=None) -> dict:
+                diagnosis: bool = False, hardware=None, driver_topics=()) -> dict:
     """ROS params YAML content (``--ros-args --params-file``) for every node of a run;
-    ``hardware``: the params of :func:`hardware_params` (the bridge replaces the plant)."""
+    ``hardware``: the params of :func:`hardware_params` (the bridge replaces the plant),
+    ``driver_topics``: what of the driver the recorder records too (:func:`driver_topics`)."""
     # detector, regulator (+ diagnosis) (+ recorder) listen to plant/output
     plant_subscribers = 2 + (1 if diagnosis else 0) + (1 if bag else 0)
     params = {
@@ -173,12 +214,12 @@ def node_params(*, scenario_file: str, bag: str | None, steps: int, mode: str,
         topics = [t for t in TYPES if (diagnosis or t != DIAGNOSIS_STATUS)
                   and (hardware is None or t != PLANT_TRUTH)]   # no truth from hardware
         recorder = {'bag': bag, 'steps': steps, 'topics': topics, 'scenario': scenario_file}
-        if hardware is not None:
-            recorder['extra_topics'] = [f'{JOINT_STATES}=sensor_msgs/msg/JointState',
-                                        f'{COMMANDS}=std_msgs/msg/Float64MultiArray']
+        if hardware is not None and driver_topics:
+            recorder['extra_topics'] = list(driver_topics)
             # both are volatile (as a ros2_control driver has them): the bridge starts once the
             # recorder listens to them as well
-            params['motor_bridge']['ros__parameters'].update(
+            bridge = next(name for name in BRIDGE_NAMES if name in hardware)
+            params[bridge]['ros__parameters'].update(
                 {'expected_command_subscribers': 2, 'expected_state_subscribers': 2})
         params['recorder'] = {'ros__parameters': recorder}
     return params

@@ -23,7 +23,7 @@ from fda_ros.topics import COMMAND, DIAGNOSIS_STATUS, FAULT_STATUS, PLANT_OUTPUT
 # The nodes that act on each topic that can be injected (the recorder only records).
 CONSUMERS = {
     PLANT_OUTPUT: ('detector', 'diagnosis', 'regulator'),
-    COMMAND: ('plant', 'motor_bridge'),
+    COMMAND: ('plant', 'motor_bridge', 'bridge'),
     FAULT_STATUS: ('diagnosis', 'regulator'),
     DIAGNOSIS_STATUS: ('regulator',),
 }
@@ -152,7 +152,7 @@ def relay_params(specs, node_names, *, period: float, mode: str, counts_dir: str
             'period': float(period), 'seed': spec.seed,
             'counts_file': str(pathlib.Path(counts_dir) / f'{spec.relay}.json')}}
     command = [s.relay for s in specs if s.topic == COMMAND]
-    for node in ('plant', 'motor_bridge'):
+    for node in ('plant', 'motor_bridge', 'bridge'):
         if node not in node_names:
             continue
         own = {'command_publisher': command[0]} if command else {}

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import os
 import pathlib
 import signal
@@ -25,6 +26,7 @@ from fda_diagnosis.diagnosis_node import DiagnosisNode
 from fda_plant.bridge_node import BridgeNode
 from fda_plant.build import make_plant
 from fda_plant.motor_driver_node import MotorDriverNode
+from fda_plant.pendulum_driver_node import PendulumDriverNode
 from fda_plant.plant_node import PlantNode
 from fda_regulator.regulator import Regulator
 from fda_regulator.regulator_node import RegulatorNode
@@ -36,8 +38,8 @@ from rclpy.executors import ExternalShutdownException
 from .bag import read_progress
 from .foxglove_bridge import DEFAULT_HOST, DEFAULT_PORT
 from .foxglove_bridge_node import FoxgloveBridgeNode
-from .graph import (cpu_affinity, graph_nodes, hardware_params, merge_params, merge_ros_params,
-                    node_command, node_params, write_params)
+from .graph import (cpu_affinity, driver_topics, graph_nodes, hardware_params, merge_params,
+                    merge_ros_params, node_command, node_params, write_params)
 from .inject import (InjectSpec, inject_report, merge_inject, parse_inject_option, relay_params,
                      relay_remaps)
 from .recorder_node import RecorderNode
@@ -98,11 +100,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument('--timeout', type=float, default=None,
                     help='give up after this many seconds (default: generous, from the steps)')
     ap.add_argument('--hardware', action='store_true',
-                    help='chapter V hardware mode (dc_motor scenarios): the motor bridge instead '
-                    'of the plant, in front of a motor driver on joint_states / '
-                    'voltage_controller/commands; real time')
+                    help='hardware mode: the bridge instead of the plant, in front of a '
+                    'ros2_control driver (chapter V\'s motor bridge on joint_states / '
+                    'voltage_controller/commands, or the scenario\'s hardware.bridge file); '
+                    'real time')
     ap.add_argument('--no-driver', action='store_true',
-                    help='with --hardware: do not start the simulated motor driver (your '
+                    help='with --hardware: do not start the simulated driver (your '
                     'ros2_control driver serves those topics)')
     ap.add_argument('--ros-params', default=None, metavar='FILE',
                     help='ROS params YAML (node: {ros__parameters: ...}) merged over the ones '
@@ -155,7 +158,7 @@ def execute(args: argparse.Namespace) -> int:
     run_dir, params_file = write_run_folder(args, scenario, source)
     bag = run_dir / 'bag'
     timeout = args.timeout or 60.0 + scenario.run.steps * max(scenario.run.period, 0.005) * 4
-    nodes = graph_nodes(diagnosis=scenario.diagnosis.enabled, hardware=args.hardware,
+    nodes = graph_nodes(diagnosis=scenario.diagnosis.enabled, hardware=_hardware(args, scenario),
                         driver=not args.no_driver, inject=scenario.inject,
                         foxglove=args.foxglove is not None)
     remaps = relay_remaps(scenario.inject, [n.name for n in nodes])
@@ -219,11 +222,16 @@ def load_run_scenario(args: argparse.Namespace) -> tuple[Scenario, pathlib.Path]
     elif args.no_driver:
         raise FdaError('--no-driver goes with --hardware')
     scenario = load_scenario(source, overrides=overrides, override_sources=sources)
-    if args.hardware and scenario.plant.model != 'dc_motor':
-        raise ScenarioError(f'--hardware drives a motor: plant.model is '
-                            f'{scenario.plant.model!r}, not dc_motor', path=str(source),
-                            field='plant.model')
+    if args.hardware and not scenario.hardware.available:
+        raise ScenarioError(f'--hardware needs a bridge: a {scenario.plant.model!r} plant '
+                            f'takes a bridge params file here (the motor bridge is for '
+                            f'dc_motor plants)', path=str(source), field='hardware.bridge')
     return scenario, source
+
+
+def _hardware(args: argparse.Namespace, scenario: Scenario):
+    """What stands for the plant: the scenario's hardware block with --hardware, else None."""
+    return scenario.hardware if args.hardware else None
 
 
 def write_run_folder(args: argparse.Namespace, scenario: Scenario,
@@ -247,12 +255,14 @@ def write_run_folder(args: argparse.Namespace, scenario: Scenario,
                                    driver=not args.no_driver)
     params = node_params(scenario_file=str(scenario_file.resolve()), bag=str(bag.resolve()),
                          steps=scenario.run.steps, mode=scenario.run.mode,
-                         diagnosis=scenario.diagnosis.enabled, hardware=hardware)
+                         diagnosis=scenario.diagnosis.enabled, hardware=hardware,
+                         driver_topics=driver_topics(scenario.hardware) if hardware else ())
     params['recorder']['ros__parameters']['progress_file'] = str((run_dir / 'progress').resolve())
     if scenario.inject:
         (run_dir / 'relays').mkdir(exist_ok=True)
         names = [n.name for n in graph_nodes(diagnosis=scenario.diagnosis.enabled,
-                                             hardware=args.hardware, driver=not args.no_driver)]
+                                             hardware=_hardware(args, scenario),
+                                             driver=not args.no_driver)]
         params = merge_params(params, relay_params(
             scenario.inject, names, period=scenario.run.period, mode=scenario.run.mode,
             counts_dir=str((run_dir / 'relays').resolve())))
@@ -271,7 +281,8 @@ def _placement(args: argparse.Namespace, scenario: Scenario, nodes) -> tuple[dic
     words the start line says it with."""
     how = 'processes' if args.processes else 'in-process'
     if args.hardware:
-        driven = 'motor bridge' if args.no_driver else 'motor bridge + simulated driver'
+        bridge = 'bridge' if scenario.hardware.bridge else 'motor bridge'
+        driven = bridge if args.no_driver else f'{bridge} + simulated driver'
         how += f', hardware mode ({driven})'
     pinned = None
     # auto pins in real time only; a CPU named on the command line pins in lock-step too
@@ -325,7 +336,9 @@ def make_node(spec):
     process."""
     classes = {'recorder': RecorderNode, 'detector': DetectorNode, 'diagnosis': DiagnosisNode,
                'regulator': RegulatorNode, 'plant': PlantNode, 'motor_bridge': BridgeNode,
-               'motor_driver': MotorDriverNode, 'foxglove_bridge': FoxgloveBridgeNode}
+               'bridge': functools.partial(BridgeNode, name='bridge'),
+               'motor_driver': MotorDriverNode, 'pendulum_driver': PendulumDriverNode,
+               'foxglove_bridge': FoxgloveBridgeNode}
     if spec.executable == 'relay':
         return RelayNode(spec.name)
     if spec.name not in classes:

@@ -1,6 +1,6 @@
 """Scenario files: one YAML file describes a run. A scenario is the composition of the specs
 each package owns (run fields: fda_core.config; plant, failures, sensor faults, noise,
-reference: fda_plant.spec; detector, diagnosis: fda_diagnosis.spec; regulator:
+reference, hardware: fda_plant.spec; detector, diagnosis: fda_diagnosis.spec; regulator:
 fda_regulator.spec; message loss and delay: fda_bringup.inject); loading validates every
 field and names the file and the field on error.
 
@@ -20,8 +20,9 @@ from fda_core.config import (RUN_DEFAULTS, Fields, RunSpec, load_params_yaml, pa
 from fda_core.errors import FdaError, ScenarioError
 from fda_diagnosis.spec import (DETECTOR_DEFAULTS, DIAGNOSIS_DEFAULTS, DetectionSetup,
                                 DetectorSpec, DiagnosisSpec)
-from fda_plant.spec import (NOISE_DEFAULTS, PLANT_DEFAULTS, REFERENCE_DEFAULTS, NoiseSpec,
-                            PlantSetup, PlantSpec, ReferenceSpec, ScenarioBase)
+from fda_plant.spec import (HARDWARE_DEFAULTS, NOISE_DEFAULTS, PLANT_DEFAULTS,
+                            REFERENCE_DEFAULTS, HardwareSpec, NoiseSpec, PlantSetup, PlantSpec,
+                            ReferenceSpec, ScenarioBase)
 from fda_regulator.spec import REGULATOR_DEFAULTS, RegulatorSetup, RegulatorSpec
 
 from .inject import inject_specs
@@ -29,7 +30,8 @@ from .inject import inject_specs
 DEFAULTS: dict[str, Any] = {
     **RUN_DEFAULTS, 'plant': PLANT_DEFAULTS, 'failures': [], 'sensor_faults': [],
     'noise': NOISE_DEFAULTS, 'reference': REFERENCE_DEFAULTS, 'regulator': REGULATOR_DEFAULTS,
-    'detector': DETECTOR_DEFAULTS, 'diagnosis': DIAGNOSIS_DEFAULTS, 'inject': []}
+    'detector': DETECTOR_DEFAULTS, 'diagnosis': DIAGNOSIS_DEFAULTS, 'inject': [],
+    'hardware': HARDWARE_DEFAULTS}
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,7 @@ class Scenario:
     detector: DetectorSpec
     diagnosis: DiagnosisSpec
     inject: tuple = ()      # fda_bringup.inject.InjectSpec: relays of the run graph
+    hardware: HardwareSpec = HardwareSpec()   # what --hardware runs against
     raw: dict = field(repr=False, default_factory=dict)
 
     name = property(lambda self: self.run.name)
@@ -124,7 +127,8 @@ def compose(raw: dict, f: Fields) -> Scenario:
     return Scenario(run=base.run, plant=plant, failures=failures,
                     sensor_faults=plant_setup.sensor_faults, noise=plant_setup.noise,
                     reference=plant_setup.reference, regulator=regulator, detector=detector,
-                    diagnosis=diagnosis, inject=inject_specs(raw, f), raw=raw)
+                    diagnosis=diagnosis, inject=inject_specs(raw, f),
+                    hardware=HardwareSpec.from_mapping(raw, f, plant=plant), raw=raw)
 
 
 def _override_source(field_name: str, sources: Mapping[str, str]) -> str | None:

@@ -206,10 +206,60 @@ class DcMotorModel(LinearInControl):
         return np.array([[self.g_linear]])
 
 
+ARX_MAX_LAGS = 4   # output lags an 'arx' model may have (fda_experiments.arx selects up to 4)
+
+
+@dataclass(frozen=True)
+class ArxPlant(LinearInControl):
+    """An identified ARX nominal model, linear in control:
+    y(k+1) = a1 y(k) + a2 y(k-1) + a3 y(k-2) + a4 y(k-3) + b u(k) + c.
+
+    What ``scripts/identify.sh --model arx`` fits to a recorded plant the project does not
+    model (:mod:`fda_experiments.arx`); the regulator inverts F = a . Y_k + c, G = b like any
+    case-1 model. Unused lags keep a coefficient of 0.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling period (s).
+    a1, a2, a3, a4 : float
+        Coefficients of y(k), y(k-1), y(k-2), y(k-3) (dimensionless).
+    b : float
+        Input gain dy(k+1)/du(k) (output units per input unit), non-zero.
+    c : float
+        Constant term (output units).
+    """
+
+    dt: float = 0.01
+    a1: float = 0.0
+    a2: float = 0.0
+    a3: float = 0.0
+    a4: float = 0.0
+    b: float = 1.0
+    c: float = 0.0
+    structure: ClassVar[Structure] = Structure(
+        n_outputs=1, n_inputs=1, output_lags=ARX_MAX_LAGS, controlled_outputs=(0,))
+    # the coefficients may take either sign (the dt must be positive)
+    signed_params: ClassVar[tuple] = ('a1', 'a2', 'a3', 'a4', 'b', 'c')
+
+    def __post_init__(self) -> None:
+        if self.b == 0:
+            raise ValueError('b must be non-zero: the input must reach the output')
+
+    def free_response(self, y_hist: Sequence[float]) -> np.ndarray:
+        """F = a1 y(k) + ... + a4 y(k-3) + c (output units). Shape (1,)."""
+        a = (self.a1, self.a2, self.a3, self.a4)
+        return np.array([sum(ai * yi for ai, yi in zip(a, y_hist)) + self.c])
+
+    def input_gain(self, y_hist: Sequence[float]) -> np.ndarray:
+        """G = b. Shape (1, 1)."""
+        return np.array([[self.b]])
+
+
 MODELS = {'narma': NarmaPlant, 'three_tank': ThreeTank, 'expression': ExpressionModel,
-          'dc_motor': DcMotorModel}
+          'dc_motor': DcMotorModel, 'arx': ArxPlant}
 # models with F, G: the case-1 laws invert them
-LINEAR_IN_CONTROL = ('narma', 'three_tank', 'dc_motor')
+LINEAR_IN_CONTROL = ('narma', 'three_tank', 'dc_motor', 'arx')
 
 
 def history_rows(values, n_outputs: int) -> np.ndarray:

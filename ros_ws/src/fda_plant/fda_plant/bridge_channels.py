@@ -37,7 +37,8 @@ SOURCES = ('joint', 'array')
 FIELDS = ('position', 'velocity', 'effort')
 SAFE_COMMANDS = ('zero', 'hold')
 # the blocks a bridge params file may hold, and the topic fields of its bridge block
-FILE_BLOCKS = ('bridge',)
+# excitation: what scripts/identify.sh --excite sends (fda_experiments.excitation)
+FILE_BLOCKS = ('bridge', 'excitation')
 TOPIC_FIELDS = ('state_topic', 'command_topic')
 # the SI unit of each JointState field: a revolute joint's first, a prismatic joint's second
 FIELD_UNITS = MappingProxyType({'position': ('rad', 'm'), 'velocity': ('rad/s', 'm/s'),

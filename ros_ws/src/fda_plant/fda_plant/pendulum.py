@@ -69,7 +69,9 @@ class PendulumParams:
     frequency sqrt(g/l) = 4.43 rad/s (small-angle period 1.42 s, 1.89 s at a 2 rad swing),
     inertia m l^2 = 0.25 kg*m^2, gravity torque m g l = 4.905 N*m at 90 degrees (so that
     ``tau_max`` = 10 N*m can hold it at any angle below the horizontal, or swing it over the
-    top), damping ratio b / (2 m l^2 sqrt(g/l)) = 0.045 (lightly damped).
+    top), damping ratio b / (2 m l^2 sqrt(g/l)) = 0.23 (damped: a bounded excitation near the
+    resonance does not swing it over the top), and the angle read to 2e-4 rad (a 15-bit
+    encoder's 1.9e-4 rad per count).
 
     Parameters
     ----------
@@ -99,12 +101,12 @@ class PendulumParams:
 
     mass: float = _bounded(1.0, 0.0, 1e6, 'mass of the bob (kg)', low_open=True)
     length: float = _bounded(0.5, 0.0, 1e3, 'joint to bob distance (m)', low_open=True)
-    damping: float = _bounded(0.1, 0.0, 1e6, 'viscous friction b (N*m*s/rad)')
+    damping: float = _bounded(0.5, 0.0, 1e6, 'viscous friction b (N*m*s/rad)')
     coulomb: float = _bounded(0.0, 0.0, 1e6, 'Coulomb friction c (N*m)')
     gravity: float = _bounded(9.81, 0.0, 1e3, 'gravity g (m/s^2)', low_open=True)
     tau_max: float = _bounded(10.0, 0.0, 1e6, 'actuator torque limit (N*m)', low_open=True)
-    noise_std_position: float = _bounded(1e-3, 0.0, 1e3, 'angle noise (rad)')
-    noise_std_velocity: float = _bounded(1e-2, 0.0, 1e3, 'velocity noise (rad/s)')
+    noise_std_position: float = _bounded(2e-4, 0.0, 1e3, 'angle noise (rad)')
+    noise_std_velocity: float = _bounded(2e-3, 0.0, 1e3, 'velocity noise (rad/s)')
     substeps: int = _bounded(10, 1, 100000, 'RK4 steps per sample, at least')
     dt: float = _bounded(0.01, 0.0, 10.0, 'sampling period (s)', low_open=True)
 

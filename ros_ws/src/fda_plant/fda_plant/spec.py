@@ -1,6 +1,7 @@
 """The scenario blocks the plant consumes: ``plant``, ``failures``, ``sensor_faults``,
-``noise`` and ``reference``, each a typed spec with its defaults stated once, read from the
-resolved mapping with errors that name the file and the dotted field (docs/scenarios.md).
+``noise``, ``reference`` and ``hardware`` (what stands for the plant in hardware mode), each
+a typed spec with its defaults stated once, read from the resolved mapping with errors that
+name the file and the dotted field (docs/scenarios.md).
 
 :class:`PlantSetup` is what the plant node and the plant's core run on; the detector and the
 regulator read the plant and reference specs too (the model, its widths, y_d(k)).
@@ -35,6 +36,9 @@ SENSOR_FAULT_DEFAULTS: dict[str, Any] = {'step': None, 'duration': 1, 'kind': No
                                          'value': None, 'channel': None}
 NOISE_DEFAULTS: dict[str, Any] = {'std': None, 'variance': None, 'bursts': []}
 BURST_DEFAULTS: dict[str, Any] = {'from': None, 'to': None, 'amplitude': None}
+HARDWARE_DEFAULTS: dict[str, Any] = {'bridge': None, 'driver': None, 'driver_params': {}}
+# the simulated ros2_control drivers run.sh --hardware starts in front of the bridge
+DRIVERS = ('dc_motor', 'pendulum')
 REFERENCE_DEFAULTS: dict[str, Any] = {'r': '0.2*sin(k*pi/100)', 'a': [0.6, 0.2],
                                       'y_initial': []}
 
@@ -71,10 +75,15 @@ class PlantSpec:
         plant = raw['plant'] = f.mapping(raw.get('plant'), 'plant', PLANT_DEFAULTS)
         model = f.choice(plant['model'], 'plant.model', tuple(MODELS))
         params = f.mapping(plant['params'], 'plant.params', _model_defaults(model))
-        params = {k: f.number(v, f'plant.params.{k}', positive=True) for k, v in params.items()}
+        signed = getattr(MODELS[model], 'signed_params', ())
+        params = {k: f.number(v, f'plant.params.{k}', positive=k not in signed)
+                  for k, v in params.items()}
         plant['params'] = params
         equations, n_inputs = _plant_equations(plant, model, f)
-        nominal = make_model(model, params, equations=equations, n_inputs=n_inputs)
+        try:
+            nominal = make_model(model, params, equations=equations, n_inputs=n_inputs)
+        except ValueError as err:      # a model's own check (an arx b of 0)
+            raise f.error('plant.params', str(err)) from err
         y_initial = _y_initial(plant['y_initial'], nominal.n_outputs, f)
         u_limits = tuple(f.numbers(plant['u_limits'], 'plant.u_limits', length=2))
         if u_limits[0] >= u_limits[1]:
@@ -343,6 +352,102 @@ class ReferenceSpec:
             bad = next((k for k, v in enumerate(values) if not math.isfinite(v)), None)
             if bad is not None:
                 raise f.error(where, f'r({bad}) = {values[bad]} is not finite')
+
+
+@dataclass(frozen=True)
+class HardwareSpec:
+    """The ``hardware`` block: what stands where the plant stands in hardware mode
+    (``scripts/run.sh --hardware``).
+
+    Attributes
+    ----------
+    bridge : str
+        Absolute path of the bridge params file (:func:`fda_plant.bridge_channels.
+        read_bridge_file`); the scenario gives it relative to its own folder. Empty: the motor
+        bridge of chapter V, configured from the dc_motor plant block.
+    driver : str
+        The simulated driver started unless ``--no-driver``: one of :data:`DRIVERS`.
+    driver_params : dict
+        ROS parameters of that driver (the pendulum's constants and failure schedule,
+        :mod:`fda_plant.pendulum_driver_node`).
+    """
+
+    bridge: str = ''
+    driver: str = 'dc_motor'
+    driver_params: dict = field(default_factory=dict)
+
+    @property
+    def available(self) -> bool:
+        """A bridge to run against: a bridge file, or the motor's own bridge."""
+        return bool(self.bridge) or self.driver == 'dc_motor'
+
+    @classmethod
+    def from_mapping(cls, raw: dict, f: Fields, *, plant: PlantSpec) -> 'HardwareSpec':
+        """From the scenario mapping ``raw``; the resolved block (absolute bridge path) goes
+        back in."""
+        block = raw['hardware'] = f.mapping(raw.get('hardware'), 'hardware', HARDWARE_DEFAULTS)
+        bridge = ''
+        if block['bridge'] is not None:
+            bridge = _bridge_file(block['bridge'], f)
+            block['bridge'] = bridge
+        default = 'dc_motor' if plant.model == 'dc_motor' and not bridge else None
+        driver = block['driver'] if block['driver'] is not None else default
+        if driver is None:
+            if bridge:
+                driver = ''
+            else:
+                return cls(bridge='', driver='', driver_params={})
+        elif driver not in DRIVERS:
+            raise f.error('hardware.driver', f'expected one of {", ".join(DRIVERS)}, got '
+                          f'{driver!r}')
+        if driver == 'dc_motor' and bridge:
+            raise f.error('hardware.driver', 'the dc_motor driver goes with the motor bridge '
+                          'of the plant block: drop hardware.bridge')
+        params = _driver_params(block['driver_params'], driver, f)
+        return cls(bridge=bridge, driver=driver, driver_params=params)
+
+
+def _bridge_file(value: Any, f: Fields) -> str:
+    """The absolute path of ``hardware.bridge``, read and checked
+    (errors of the bridge file name that file)."""
+    from .bridge_channels import read_bridge_file   # the bridge's own reader and its errors
+    name = f.string(value, 'hardware.bridge')
+    path = pathlib.Path(name)
+    if not path.is_absolute():
+        path = pathlib.Path(f.path).resolve().parent / path
+    if not path.is_file():
+        raise f.error('hardware.bridge', f'no bridge params file {path}')
+    read_bridge_file(str(path))
+    return str(path)
+
+
+def _driver_params(value: Any, driver: str, f: Fields) -> dict:
+    """``hardware.driver_params``, checked against the pendulum's own bounds."""
+    params = f.part(value, 'hardware.driver_params')
+    if not params:
+        return {}
+    if driver != 'pendulum':
+        raise f.error('hardware.driver_params', 'only the pendulum driver takes parameters '
+                      'here (the motor driver reads the scenario itself)')
+    from .pendulum import FieldValueError, PendulumFailures, PendulumParams
+    fields = {fl.name: cls for cls in (PendulumParams, PendulumFailures)
+              for fl in dataclasses.fields(cls) if fl.name != 'dt'}
+    out = {}
+    for key, item in params.items():
+        name = f'hardware.driver_params.{key}'
+        if key == 'initial_angle':
+            out[key] = f.number(item, name)
+        elif key not in fields:
+            raise f.error(name, f'unknown; one of initial_angle, {", ".join(fields)}')
+        else:
+            out[key] = (f.integer(item, name, low=1, high=100000) if key == 'substeps'
+                        else f.number(item, name))
+    for cls in (PendulumParams, PendulumFailures):
+        try:
+            cls(**{k: v for k, v in out.items() if fields.get(k) is cls})
+        except FieldValueError as err:
+            raise f.error(f'hardware.driver_params.{err.field}', err.reason) from err
+    return out
 
 
 @dataclass(frozen=True)
