@@ -57,7 +57,7 @@ def test_the_pendulum_file_reads_the_angle_and_sends_the_torque():
     assert angle.convert(math.pi / 2) == pytest.approx(90.0)
     tau_max = PendulumParams().tau_max
     assert -tau_max <= torque.limits[0] < torque.limits[1] <= tau_max and torque.slew_rate > 0
-    assert config.period == 0.01 == PendulumParams().dt
+    assert config.period == 0.02     # 50 Hz: the driver runs at the bridge's rate (rate:=50)
     assert (file.state_topic, file.command_topic) == ('joint_states',
                                                       'effort_controller/commands')
 
@@ -166,7 +166,7 @@ def test_the_bridge_drives_the_pendulum_driver_with_the_pendulum_file():
     # the pendulum settles within a second or two instead of the default's 20 s
     rclpy.init(args=['--ros-args', '-p', f'bridge:config:={PENDULUM}',
                      '-p', 'bridge:command_publisher:=torque_regulator',
-                     '-p', 'pendulum_driver:damping:=1.5'])
+                     '-p', 'pendulum_driver:damping:=1.5', '-p', 'pendulum_driver:rate:=50.0'])
     nodes = []
     try:
         driver = PendulumDriverNode()
@@ -200,7 +200,7 @@ def test_the_bridge_drives_the_pendulum_driver_with_the_pendulum_file():
         spin_executor_until(executor, settled, 60.0, f'not settled at {target:.2f} deg: '
                             f'{[round(m.y[0], 2) for m in outputs[-5:]]}')
         commanded = [m for m in outputs if m.command_step >= 0]
-        assert all(m.dt == 0.01 and len(m.y) == len(m.u_applied) == 1 for m in outputs)
+        assert all(m.dt == 0.02 and len(m.y) == len(m.u_applied) == 1 for m in outputs)
         # y is the joint's angle in the file's degrees: the sample the driver stamped
         assert node.core.config.outputs[0].units == 'deg'
         matched = [(m.y[0], states[m.header.stamp.sec, m.header.stamp.nanosec])
@@ -210,7 +210,7 @@ def test_the_bridge_drives_the_pendulum_driver_with_the_pendulum_file():
         # u_applied: the clamped command, reached at the slew rate from 0 N*m
         applied = np.array([m.u_applied[0] for m in commanded])
         assert applied[-1] == high and node.core.counters.clamped > 0
-        assert np.all(np.diff(applied) <= torque.max_step(0.01) + 1e-12)
+        assert np.all(np.diff(applied) <= torque.max_step(0.02) + 1e-12)
         assert applied.min() >= low
         assert np.mean([m.y[0] for m in outputs[-50:]]) == pytest.approx(target, abs=0.1)
         assert driver.command == high

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from fda_core.models import ARX_MAX_LAGS
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,24 @@ class ArxModel:
         """The coefficients in the order of :func:`regressors`' columns."""
         return np.concatenate([self.a, self.b.ravel(), [self.c]])
 
+    def plant_params(self, dt: float) -> dict:
+        """The model as the ``plant.params`` of a ``plant.model: arx`` scenario (one input,
+        nb = 1, na <= :data:`fda_core.models.ARX_MAX_LAGS`): what the regulator's laws invert.
+
+        Raises
+        ------
+        ValueError
+            If the model has more inputs, input lags or output lags than that.
+        """
+        if self.b.shape != (1, 1) or self.na > ARX_MAX_LAGS:
+            raise ValueError(f'an arx plant takes one input, nb = 1 and na <= {ARX_MAX_LAGS}; '
+                             f'this model has {self.b.shape[0]} input(s), nb = {self.nb}, '
+                             f'na = {self.na}')
+        params = {'dt': float(dt)}
+        params.update({f'a{i + 1}': float(a) for i, a in enumerate(self.a)})
+        params.update({'b': float(self.b[0, 0]), 'c': float(self.c)})
+        return params
+
     def expression(self) -> str:
         """The model as a scenario expression of ``y(k-i)`` and ``u(k-l)`` (``u1``, ``u2`` …
         with several inputs): ``plant.equations`` of a ``plant.model: expression``."""
@@ -133,36 +152,73 @@ def regressors(y: np.ndarray, u: np.ndarray, *, na: int, nb: int,
     return np.column_stack(cols), y[ks + 1]
 
 
-def fit_arx(y: np.ndarray, u: np.ndarray, *, na: int, nb: int) -> ArxModel:
+def fit_arx(y: np.ndarray, u: np.ndarray, *, na: int, nb: int,
+            noise_std: float = 0.0) -> ArxModel:
     """The (na, nb) ARX model of y and u by linear least squares (see :func:`regressors`).
+
+    Rows with a non-finite entry (a sample missing, a command that came late: NaN in y or u)
+    are left out. With ``noise_std`` s > 0, white measurement noise of variance s^2 on y is
+    compensated: it inflates each y-lag diagonal entry of phi'phi by n s^2 and, left alone,
+    drags the y coefficients towards 0 (a slow excitation, where y(k) ~ K u(k), suffers most);
+    theta = (phi'phi - n s^2 I_y)^-1 phi' target is the bias-compensated least squares
+    estimate (Soderstrom & Stoica, System Identification, sec. 7.6), consistent for white
+    noise since y(k+1)'s own noise is uncorrelated with the regressors.
 
     Raises
     ------
     ValueError
-        If there are fewer samples than coefficients, or na, nb < 1.
+        If there are fewer usable rows than coefficients, na, nb < 1, or ``noise_std`` is
+        negative or leaves the corrected normal equations singular.
     """
     if na < 1 or nb < 1:
         raise ValueError(f'orders must be >= 1, got na={na}, nb={nb}')
+    if not noise_std >= 0:
+        raise ValueError(f'noise_std must be >= 0, got {noise_std!r}')
     phi, target = regressors(y, u, na=na, nb=nb)
+    ok = np.isfinite(target) & np.all(np.isfinite(phi), axis=1)
+    phi, target = phi[ok], target[ok]
     if len(target) <= phi.shape[1]:
-        raise ValueError(f'{len(target)} samples for {phi.shape[1]} coefficients')
-    theta = np.linalg.lstsq(phi, target, rcond=None)[0]
+        raise ValueError(f'{len(target)} usable samples for {phi.shape[1]} coefficients')
+    if noise_std == 0:
+        theta = np.linalg.lstsq(phi, target, rcond=None)[0]
+    else:
+        normal = phi.T @ phi
+        normal[np.arange(na), np.arange(na)] -= len(target) * noise_std ** 2
+        if not np.all(np.linalg.eigvalsh(normal) > 0):
+            raise ValueError(f'noise_std {noise_std:g} exceeds what the data can hold')
+        theta = np.linalg.solve(normal, phi.T @ target)
     nu = _inputs(u, len(y)).shape[1]
     return ArxModel(a=theta[:na], b=theta[na:na + nu * nb].reshape(nu, nb), c=float(theta[-1]))
+
+
+def held(u: np.ndarray) -> np.ndarray:
+    """``u`` with each non-finite sample replaced by the last finite one before it (0 at the
+    start): a command that came late leaves the driver holding the one before."""
+    u = np.array(u, dtype=float)
+    flat = u.reshape(len(u), -1)
+    for col in flat.T:
+        last = 0.0
+        for i, value in enumerate(col):
+            if np.isfinite(value):
+                last = value
+            else:
+                col[i] = last
+    return flat.reshape(u.shape)
 
 
 def free_run_rms(model: ArxModel, y: np.ndarray, u: np.ndarray) -> float:
     """RMS error of the model run free over y, u from y's first ``lag`` samples."""
     with np.errstate(all='ignore'):   # an unstable candidate runs off to inf: it loses
-        run = model.free_run(np.asarray(y, dtype=float), u)
+        run = model.free_run(np.asarray(y, dtype=float), held(u))
         return float(np.sqrt(np.mean((run[model.lag:] - y[model.lag:]) ** 2)))
 
 
 def select_orders(y: np.ndarray, u: np.ndarray, *, max_na: int = 4, max_nb: int = 4,
-                  split: float = 0.7, tolerance: float = 0.01) -> tuple[ArxModel, list]:
+                  split: float = 0.7, tolerance: float = 0.01,
+                  noise_std: float = 0.0) -> tuple[ArxModel, list]:
     """Fit every (na, nb) up to the maxima on the first ``split`` of the samples, score each by
     its free-run RMS error on the rest, and keep the smallest na + nb whose score is within
-    ``tolerance`` (relative) of the best.
+    ``tolerance`` (relative) of the best. ``noise_std``: see :func:`fit_arx`.
 
     Returns
     -------
@@ -177,12 +233,26 @@ def select_orders(y: np.ndarray, u: np.ndarray, *, max_na: int = 4, max_nb: int 
     table = []
     for na in range(1, max_na + 1):
         for nb in range(1, max_nb + 1):
-            model = fit_arx(y[:cut], u[:cut], na=na, nb=nb)
-            one_step = model.predict(y[cut:], u[cut:]) - y[cut + model.lag:]
-            free = free_run_rms(model, y[cut:], u[cut:])
-            table.append({'na': na, 'nb': nb, 'one_step_rms': float(np.sqrt(np.mean(
-                one_step ** 2))), 'free_run_rms': free if np.isfinite(free) else np.inf})
+            try:
+                model = fit_arx(y[:cut], u[:cut], na=na, nb=nb, noise_std=noise_std)
+            except ValueError:       # the compensation leaves this order singular: it loses
+                continue
+            table.append({'na': na, 'nb': nb, **validation_errors(model, y[cut:], u[cut:])})
+    if not table:
+        raise ValueError('no order could be fitted')
     best = min(row['free_run_rms'] for row in table)
     chosen = min((r for r in table if r['free_run_rms'] <= best * (1 + tolerance)),
                  key=lambda r: (r['na'] + r['nb'], r['free_run_rms']))
-    return fit_arx(y[:cut], u[:cut], na=chosen['na'], nb=chosen['nb']), table
+    return fit_arx(y[:cut], u[:cut], na=chosen['na'], nb=chosen['nb'],
+                   noise_std=noise_std), table
+
+
+def validation_errors(model: ArxModel, y: np.ndarray, u: np.ndarray) -> dict:
+    """``one_step_rms`` (rows with finite entries) and ``free_run_rms`` (inf if the model runs
+    off) of ``model`` on held-out y, u (output units)."""
+    with np.errstate(all='ignore'):
+        one_step = model.predict(y, u) - y[model.lag:]
+    one_step = one_step[np.isfinite(one_step)]
+    free = free_run_rms(model, y, u)
+    return {'one_step_rms': float(np.sqrt(np.mean(one_step ** 2))) if one_step.size
+            else float('inf'), 'free_run_rms': free if np.isfinite(free) else float('inf')}

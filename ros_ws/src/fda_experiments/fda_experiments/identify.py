@@ -134,18 +134,21 @@ def fit_first_order(w, v, *, noise_std: float = 0.0) -> tuple:
     return float(theta[0]), float(theta[1])
 
 
-def noise_std_estimate(w) -> float:
-    """Standard deviation of white measurement noise on ``w`` (w-units), from its second
-    differences: w(k+1) - 2 w(k) + w(k-1) has variance 6 s^2 for white noise, and a smooth
-    response adds next to nothing; the median absolute deviation keeps the rare transient
-    (a voltage step) out. Non-finite samples are left out."""
+def noise_std_estimate(w, *, order: int = 2) -> float:
+    """Standard deviation of white measurement noise on ``w`` (w-units), from its differences
+    of ``order``: the second, w(k+1) - 2 w(k) + w(k-1), has variance 6 s^2 for white noise
+    (C(2n, n) for the n-th), and a smooth response adds next to nothing; the median absolute
+    deviation keeps the rare transient (a voltage step) out. A second-order plant (a
+    pendulum: its acceleration jumps with each torque step and is of the noise's size per
+    sample) needs ``order`` 3. Non-finite samples are left out."""
     w = np.asarray(w, dtype=float)
-    d2 = w[2:] - 2.0 * w[1:-1] + w[:-2]
-    d2 = d2[np.isfinite(d2)]
-    if len(d2) < 10:
-        raise ValueError(f'need at least 12 samples to estimate the noise, got {len(w)}')
-    mad = float(np.median(np.abs(d2 - np.median(d2))))
-    return 1.4826 * mad / math.sqrt(6.0)
+    d = np.diff(w, n=order)
+    d = d[np.isfinite(d)]
+    if len(d) < 10:
+        raise ValueError(f'need at least {10 + order} samples to estimate the noise, got '
+                         f'{len(w)}')
+    mad = float(np.median(np.abs(d - np.median(d))))
+    return 1.4826 * mad / math.sqrt(math.comb(2 * order, order))
 
 
 def fit_first_order_trimmed(w, v, *, noise_std: float, reject_sigma: float = REJECT_SIGMA,
@@ -385,11 +388,13 @@ def identify_bag(bag, *, margin: float = MARGIN, provenance: dict | None = None)
 
 
 # -- the ROS run -------------------------------------------------------------------------------
-def _excitation_node(scale: float, on_step=None):
-    """The node answering the bridge; ``on_step(k)`` after each answer (the progress)."""
+def excitation_node(signal, *, on_step=None):
+    """The node answering the bridge: every ``plant/output`` sample k gets a ControlCommand of
+    u = ``signal(k)`` (a list, one value per input); ``on_step(k)`` after each answer (the
+    progress)."""
 
     class ExcitationNode(Node):
-        """Answers every plant/output sample k with a ControlCommand of V(k) (5.4)."""
+        """Answers every plant/output sample k with a ControlCommand of signal(k)."""
 
         def __init__(self) -> None:
             super().__init__('excitation', start_parameter_services=False)
@@ -402,13 +407,39 @@ def _excitation_node(scale: float, on_step=None):
             msg = self._msg
             msg.header.stamp = self.get_clock().now().to_msg()
             msg.step = out.step
-            msg.u = [excitation(int(out.step), scale=scale)]
+            msg.u = signal(int(out.step))
             self.pub.publish(msg)
             self.last_step = max(self.last_step, int(out.step))
             if on_step is not None:
                 on_step(self.last_step)
 
     return ExcitationNode()
+
+
+def record_excitation_run(nodes_factory, *, recorder_params: dict, params: dict, out,
+                          steps: int, timeout: float) -> None:
+    """Spin the nodes of an excitation run in this process until the recorder has ``steps``
+    steps: ``params`` (node -> ros__parameters, with ``recorder_params`` added as the
+    recorder's) written to ``out/identify_params.yaml``; ``nodes_factory(on_step)`` makes
+    every node but the recorder once rclpy is up (``on_step``: the progress)."""
+    params = {**params, 'recorder': {'ros__parameters': recorder_params}}
+    params_file = pathlib.Path(out) / 'identify_params.yaml'
+    write_ros_params(params_file, params)
+    rclpy.init(args=['--ros-args', '--params-file', str(params_file)])
+    nodes = []
+    progress = Progress(steps, desc='identify', unit='step')
+    try:
+        recorder = RecorderNode()
+        nodes.append(recorder)
+        nodes += nodes_factory(progress.set)
+        if not spin_until_recorded(nodes, recorder, timeout):
+            progress.style = 'off'   # no closing "done" line for a run that timed out
+            raise FdaError(f'identification run timed out after {timeout:.0f} s; '
+                           f'missing: {recorder.completion.missing()}')
+    finally:
+        progress.close()
+        close_nodes(nodes)
+        rclpy.try_shutdown()
 
 
 def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed: int = 0,
@@ -457,8 +488,6 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     # a loaded host pauses tens of ms at times: the stale alarm stays well above that
     stale = max(5, math.ceil(0.3 * rate))
     params = {
-        'recorder': {'ros__parameters': {'bag': str(bag.resolve()), 'steps': int(steps),
-                                         'topics': ['plant/output', 'regulator/command']}},
         # the excitation node commands the bridge (it accepts only its command_publisher)
         'motor_bridge': {'ros__parameters': {'period': period, 'stale_periods': stale,
                                              'command_publisher': 'excitation'}},
@@ -467,28 +496,14 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
         params['motor_driver']['ros__parameters']['noise_std_rpm'] = float(noise_std_rpm)
     if ros_params:
         params = merge_ros_params(params, ros_params)
-    params_file = out / 'identify_params.yaml'
-    write_ros_params(params_file, params)
-    args = ['--ros-args', '--params-file', str(params_file)]
-    timeout = timeout or 30.0 + 3.0 * steps * period
-    rclpy.init(args=args)
-    nodes = []
-    progress = Progress(steps, desc='identify', unit='step')
-    try:
-        recorder = RecorderNode()
-        nodes.append(recorder)
-        nodes.append(_excitation_node(scale, on_step=progress.set))
-        nodes.append(BridgeNode())
-        if driver:
-            nodes.append(MotorDriverNode())
-        if not spin_until_recorded(nodes, recorder, timeout):
-            progress.style = 'off'   # no closing "done" line for a run that timed out
-            raise FdaError(f'identification run timed out after {timeout:.0f} s; '
-                           f'missing: {recorder.completion.missing()}')
-    finally:
-        progress.close()
-        close_nodes(nodes)
-        rclpy.try_shutdown()
+
+    def nodes(on_step):
+        return [excitation_node(lambda k: [excitation(k, scale=scale)], on_step=on_step),
+                BridgeNode()] + ([MotorDriverNode()] if driver else [])
+    record_excitation_run(
+        nodes, recorder_params={'bag': str(bag.resolve()), 'steps': int(steps),
+                                'topics': ['plant/output', 'regulator/command']},
+        params=params, out=out, steps=steps, timeout=timeout or 30.0 + 3.0 * steps * period)
     return bag
 
 

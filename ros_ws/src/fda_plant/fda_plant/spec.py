@@ -414,7 +414,7 @@ def _bridge_file(value: Any, f: Fields) -> str:
     name = f.string(value, 'hardware.bridge')
     path = pathlib.Path(name)
     if not path.is_absolute():
-        path = pathlib.Path(f.path).resolve().parent / path
+        path = (pathlib.Path(f.path).resolve().parent / path).resolve()
     if not path.is_file():
         raise f.error('hardware.bridge', f'no bridge params file {path}')
     read_bridge_file(str(path))
