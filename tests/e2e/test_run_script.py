@@ -228,11 +228,11 @@ def test_hardware_mode_bridge_driver_and_regulator_as_processes(tmp_path):
     assert {tuple(m.name) for _, m in topics['joint_states']} == {('spindle',)}
 
 
-def test_hardware_mode_refuses_a_plant_that_is_no_motor(tmp_path):
+def test_hardware_mode_refuses_a_plant_without_a_bridge(tmp_path):
     proc = run_sh('--scenario', 's4_1_1_1_abrupt', '--hardware', '--out', str(tmp_path / 'r'),
                   check=False)
     assert proc.returncode == 2
-    assert 'plant.model' in proc.stderr and 'Traceback' not in proc.stderr
+    assert 'hardware.bridge' in proc.stderr and 'Traceback' not in proc.stderr
 
 
 def test_inject_puts_a_relay_on_the_command_path_across_processes(tmp_path):

@@ -104,6 +104,7 @@ def test_ros_run_through_the_bridge_recovers_the_model_within_2_percent(tmp_path
     # at 100 Hz, recorded, fitted from the bag (20 s: the first 2,000 of the text's 20,000)
     pytest.importorskip('rclpy')
     from fda_experiments.identify import identify_bag, run_identification
+    from fda_experiments.identify_bridge import main as bridged_main
     bag = run_identification(tmp_path / 'run', steps=2000, rate=100)
     assert (bag / 'metadata.yaml').exists()
     first = identify_bag(bag)
@@ -117,6 +118,14 @@ def test_ros_run_through_the_bridge_recovers_the_model_within_2_percent(tmp_path
     assert doc['g_linear'] == pytest.approx(first['g'], rel=1e-12)
     assert doc['detection']['threshold'] == pytest.approx(first['residuals']['threshold'])
     assert 'threshold on the model residual' in capsys.readouterr().out
+    # the same bag through the path of any bridged plant (identify.sh --from-bag --model arx):
+    # ARX(1, 1) fitted on 70 % of it agrees with (5.5) within 1 % (issue 19)
+    assert bridged_main(['--from-bag', str(bag), '--model', 'arx',
+                         '--out', str(tmp_path / 'arx')]) == 0
+    arx = yaml.safe_load((tmp_path / 'arx' / 'nominal_model.yaml').read_text())['plant']
+    assert arx['params']['a1'] == pytest.approx(first['f'], rel=0.01)
+    assert arx['params']['b'] == pytest.approx(first['g'], rel=0.01)
+    assert arx['params']['a2'] == 0.0
 
 
 def test_cli_run_writes_the_params_file_after_the_nominal_check(tmp_path, capsys):
