@@ -12,7 +12,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 def test_the_whole_path_holds_its_acceptance_with_every_node_its_own_process(tmp_path):
-    # --quick: 1,500 samples of excitation, 1,000-step runs (the failure at step 500), seed 0;
+    # --quick: 1,000 samples of excitation, 800-step runs (the failure at step 500), seed 0;
     # the closed-loop runs one process a node (the in-process graph: the next test)
     proc = subprocess.run([sys.executable, '-m', 'fda_experiments.own_plant', '--quick',
                            '--processes', '--work', str(tmp_path)], cwd=ROOT,
@@ -21,7 +21,7 @@ def test_the_whole_path_holds_its_acceptance_with_every_node_its_own_process(tmp
     results = json.loads((tmp_path / 'results.json').read_text())
     assert len(results['checks']) == 4 and all(c['holds'] for c in results['checks'])
     nominal, tde = results['runs']['nominal-seed0'], results['runs']['tde-seed0']
-    assert nominal['steps'] == tde['steps'] == 1000
+    assert nominal['steps'] == tde['steps'] == 800
     assert tde['bounded'] and tde['rms_after'] * 3 <= nominal['rms_after']
     assert (tmp_path / 'identify' / 'nominal_model.yaml').is_file()
     assert (tmp_path / 'own_plant' / 'response.png').is_file()

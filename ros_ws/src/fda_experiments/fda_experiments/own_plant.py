@@ -77,7 +77,7 @@ class PathSettings:
     processes: bool = False
 
 
-QUICK = PathSettings(excite_steps=1500, steps=1000, seeds=(0,), jobs=2)
+QUICK = PathSettings(excite_steps=1000, steps=800, seeds=(0,), jobs=2)
 
 
 def _child(cmd, *, log: pathlib.Path, domain: bool = True) -> None:

@@ -13,7 +13,6 @@ until then), so its onsets count from when the graph took over.
 """
 from __future__ import annotations
 
-import math
 import sys
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -28,6 +27,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from .driver_command import HeldCommand
 from .build import make_plant
 from .motor import RPM, DcMotor, DcMotorParams, experiment_load
 from .spec import PlantSetup
@@ -64,9 +64,7 @@ class MotorDriverNode(Node):
         else:
             params = DcMotorParams(noise_std_rpm=p['noise_std_rpm'], dt=1.0 / p['rate'])
             self.motor = DcMotor(params, seed=p['seed'], v_max=p['v_max'])
-        self.command = 0.0       # held armature voltage (V)
-        self.commands = 0
-        self.ignored = 0         # non-finite or empty commands
+        self.held = HeldCommand()   # held armature voltage (V)
         self.brake_fraction = 0.0
         self.velocity = 0.0      # last measured speed (rad/s)
         self._msg = JointState(name=[self.joint])
@@ -79,11 +77,11 @@ class MotorDriverNode(Node):
                                f'{self.experiment}, v_max {self.motor.v_max:g} V')
 
     def on_command(self, msg: Float64MultiArray) -> None:
-        if len(msg.data) < 1 or not math.isfinite(msg.data[0]):
-            self.ignored += 1
-            return
-        self.command = float(msg.data[0])
-        self.commands += 1
+        self.held.take(msg.data)
+
+    command = property(lambda self: self.held.value, doc='the command held')
+    commands = property(lambda self: self.held.received, doc='valid commands taken')
+    ignored = property(lambda self: self.held.ignored, doc='commands left out')
 
     def on_tick(self) -> None:
         if self.plant is not None:

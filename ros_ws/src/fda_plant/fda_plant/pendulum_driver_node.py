@@ -34,6 +34,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from .driver_command import HeldCommand
 from .pendulum import FieldValueError, Pendulum, PendulumFailures, PendulumParams, failure_fields
 
 COMMAND_TOPIC = 'effort_controller/commands'
@@ -90,9 +91,7 @@ class PendulumDriverNode(Node):
             raise ParameterError('must name a topic', name='command_topic')
         self.joint = p['joint']
         self.pendulum = make_pendulum(p)
-        self.command = 0.0       # held torque command (N*m)
-        self.commands = 0
-        self.ignored = 0         # non-finite or empty commands
+        self.held = HeldCommand()   # held torque command (N*m)
         self._msg = JointState(name=[self.joint])
         self.state_pub = publisher(self, JointState, JOINT_STATES, DRIVER_QOS)
         self.command_sub = subscription(self, Float64MultiArray, p['command_topic'],
@@ -104,11 +103,11 @@ class PendulumDriverNode(Node):
                                f'{self.command_sub.topic_name}, {self.pendulum.failures}')
 
     def on_command(self, msg: Float64MultiArray) -> None:
-        if len(msg.data) < 1 or not math.isfinite(msg.data[0]):
-            self.ignored += 1
-            return
-        self.command = float(msg.data[0])
-        self.commands += 1
+        self.held.take(msg.data)
+
+    command = property(lambda self: self.held.value, doc='the command held')
+    commands = property(lambda self: self.held.received, doc='valid commands taken')
+    ignored = property(lambda self: self.held.ignored, doc='commands left out')
 
     def on_tick(self) -> None:
         if self.commands:            # the pendulum and its failure clock start with a command
