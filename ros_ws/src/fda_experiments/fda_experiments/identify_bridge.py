@@ -155,14 +155,8 @@ def fit_records(records, *, split: float = SPLIT, max_na: int = ARX_MAX_LAGS,
     fit_y, fit_u, held_out = _split(records, split)
     noise_std = noise_std_of(records) if noise else 0.0
     model, table = _choose(fit_y, fit_u, held_out, max_na=max_na, noise_std=noise_std)
-    figures = []
-    for y, u in held_out:
-        errors = validation_errors(model, y, u)
-        span = float(np.nanmax(y) - np.nanmin(y))
-        figures.append({**errors, 'range': span,
-                        'free_run_percent': 100.0 * errors['free_run_rms'] / span
-                        if span > 0 else math.inf})
-    return {'model': model, 'orders': table, 'noise_std': noise_std, 'held_out': figures}
+    return {'model': model, 'orders': table, 'noise_std': noise_std,
+            'held_out': [_figures(model, y, u) for y, u in held_out]}
 
 
 def _choose(fit_y, fit_u, held_out, *, max_na: int, noise_std: float,
@@ -227,32 +221,61 @@ def model_params(model: ArxModel, dt: float) -> dict:
 
 
 def write_outputs(out, result: dict, *, dt: float, provenance: dict) -> dict:
-    """Write the model file, the run params file, the report and the plots into ``out``;
-    returns their paths by role (``model``, ``params``, ``report``, ``plots``)."""
+    """Write the model files, the run params file, the report and the plots into ``out``;
+    returns their paths by role (``model``, ``params``, ``report``, ``plots``; with an NN
+    model also ``nn_model`` and ``nn_controller``)."""
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    params = model_params(result['model'], dt)
-    threshold = result['residuals']['threshold']
-    summary = {'orders': {'na': result['model'].na, 'nb': 1},
+    threshold = float(result['residuals']['threshold'])
+    summary = {'kind': result['kind'], 'orders': {'na': result['model'].na, 'nb': 1},
                'noise_std': result['noise_std'], 'held_out': result['held_out'],
                'residuals': result['residuals'], 'provenance': provenance}
-    model_file = out / MODEL_FILE
-    model_file.write_text(
-        '# Nominal model identified by scripts/identify.sh --model arx: the plant block of a\n'
-        '# scenario (plant.model arx, docs/scenarios.md); identification: how it was found\n'
-        + yaml.safe_dump({'plant': {'model': 'arx', 'params': params},
-                          'identification': _plain(summary)}, sort_keys=False))
-    run_params = out / RUN_PARAMS_FILE
-    run_params.write_text(
+    written = {}
+    if result['kind'] == 'nn':
+        block, overrides, header = _nn_files(out, result, dt=dt, written=written)
+    else:
+        params = model_params(result['model'], dt)
+        block = {'plant': {'model': 'arx', 'params': params}}
+        overrides = {'plant.model': 'arx', **{f'plant.params.{k}': v for k, v in params.items()}}
+        header = ('# Nominal model identified by scripts/identify.sh --model arx: the plant '
+                  'block of a\n# scenario (plant.model arx, docs/scenarios.md); identification: '
+                  'how it was found\n')
+    written['model'] = out / MODEL_FILE
+    written['model'].write_text(header + yaml.safe_dump(
+        {**block, 'identification': _plain(summary)}, sort_keys=False))
+    written['params'] = out / RUN_PARAMS_FILE
+    written['params'].write_text(
         '# The identified model and the suggested threshold of detector residual_abs, for\n'
         '# scripts/run.sh --scenario SCENARIO --params FILE\n'
-        + yaml.safe_dump({'plant.model': 'arx',
-                          **{f'plant.params.{k}': v for k, v in params.items()},
-                          'detector.threshold': float(threshold)}, sort_keys=False))
-    plots = plot_validation(result, dt=dt, out_dir=out / 'plots')
-    report = out / REPORT_FILE
-    report.write_text(report_text(result, dt=dt, provenance=provenance, plots=plots, out=out))
-    return {'model': model_file, 'params': run_params, 'report': report, 'plots': plots}
+        + yaml.safe_dump({**overrides, 'detector.threshold': threshold}, sort_keys=False))
+    written['plots'] = plot_validation(result, dt=dt, out_dir=out / 'plots')
+    written['report'] = out / REPORT_FILE
+    written['report'].write_text(report_text(result, dt=dt, provenance=provenance,
+                                             plots=written['plots'], out=out))
+    return written
+
+
+def _nn_files(out: pathlib.Path, result: dict, *, dt: float, written: dict) -> tuple:
+    """Write the NN model and controller files; returns the scenario blocks that use them, the
+    run params that set them, and the model file's header."""
+    from fda_core.nn_models import format_model_json
+    paths = {}
+    for role, data in (('nn_model', result['model'].data), ('nn_controller',
+                                                            result['controller'])):
+        paths[role] = written[role] = (out / f'{data["name"]}.json').resolve()
+        paths[role].write_text(format_model_json(data))
+    # the plant block sizes the graph in hardware mode and is the simulated plant in lock-step:
+    # the ARX fit of the same records; the regulator and the detector predict with the NN
+    params = model_params(result['arx'], dt)
+    plant = {'model': 'arx', 'params': params}
+    regulator = {'nominal': 'nn', 'nominal_model': str(paths['nn_model']),
+                 'nominal_controller': str(paths['nn_controller'])}
+    overrides = {'plant.model': 'arx', **{f'plant.params.{k}': v for k, v in params.items()},
+                 **{f'regulator.{k}': v for k, v in regulator.items()}}
+    header = ('# Nominal NN model and controller identified by scripts/identify.sh --model nn '
+              '(4.12), 4.3.1:\n# the plant and regulator blocks of a scenario that uses them '
+              '(docs/scenarios.md)\n')
+    return {'plant': plant, 'regulator': regulator}, overrides, header
 
 
 def _plain(value):
@@ -306,12 +329,12 @@ def plot_validation(result: dict, *, dt: float, out_dir) -> list:
 def report_text(result: dict, *, dt: float, provenance: dict, plots, out) -> str:
     """The report: the chosen model, the order table, the held-out errors, the threshold."""
     model, res = result['model'], result['residuals']
-    params = model_params(model, dt)
+    params = model_params(result.get('arx', model), dt)
     lines = ['# Identification of a bridged plant', '',
              f'Records: {", ".join(provenance["bags"])} ({provenance["samples"]} samples at '
              f'{dt:g} s); the first {100 * provenance["split"]:.0f} % of each fits, the rest '
              f'validates.', '',
-             f'Model (`plant.model: arx`): y(k+1) = {_equation(params, model.na)}', '',
+             _model_line(result, params), '',
              f'Measurement noise on y estimated at {result["noise_std"]:.4g} (output units, '
              'from the third differences); the fit compensates its bias.', '',
              '| na | one-step RMS | free-run RMS |', '|---|---|---|']
@@ -334,19 +357,55 @@ def report_text(result: dict, *, dt: float, provenance: dict, plots, out) -> str
     return '\n'.join(lines)
 
 
+def _model_line(result: dict, params: dict) -> str:
+    arx = result.get('arx', result['model'])
+    line = f'ARX (`plant.model: arx`): y(k+1) = {_equation(params, arx.na)}'
+    if result['kind'] != 'nn':
+        return 'Model: ' + line
+    layers = result['model'].data['layers']
+    return (f'Model: the NN (4.12) {"-".join(map(str, layers))} on '
+            f'{", ".join(result["model"].data["inputs"])} (`regulator.nominal_model`), with its '
+            f'NN controller (section 4.3.1, `regulator.nominal_controller`: '
+            f'{result["controller"]["training"]["kept"]} rows sampled through the model). The '
+            f'ARX fit that chose the lags: {line}. The table below scores the NN on the '
+            'held-out data.')
+
+
 def _equation(params: dict, na: int) -> str:
     terms = [f'{params[f"a{i + 1}"]:.6g} y(k{"-" + str(i) if i else ""})' for i in range(na)]
     terms += [f'{params["b"]:.6g} u(k)', f'{params["c"]:.4g}']
     return ' + '.join(terms).replace('+ -', '- ')
 
 
-def identify_records(records, *, dt: float, split: float = SPLIT,
-                     margin: float = MARGIN) -> dict:
-    """:func:`fit_records` with the suggested threshold and the held-out parts."""
+def identify_records(records, *, dt: float, split: float = SPLIT, margin: float = MARGIN,
+                     kind: str = 'arx', hidden: int | None = None, seed: int = 0) -> dict:
+    """The nominal model of ``records`` of ``kind`` (``'arx'``, or ``'nn'``: the (4.12) MLP
+    with the output lags the ARX selection found, and its NN controller, see
+    :mod:`fda_experiments.identify_nn`), the suggested threshold and the held-out parts."""
     result = fit_records(records, split=split)
-    result['residuals'] = residual_threshold(records, result['model'], margin=margin)
+    result['kind'] = kind
     result['held_out_records'] = _split(records, split)[2]
+    if kind == 'nn':
+        from .identify_nn import HIDDEN, NnPredictor, fit_nn_controller, fit_nn_model
+        fit_parts = [(y[:int(split * len(y))], u[:int(split * len(y))]) for y, u in records]
+        hidden = hidden or HIDDEN
+        data = fit_nn_model(fit_parts, result['model'].na, hidden=hidden, seed=seed)
+        result['arx'] = result['model']
+        result['model'] = NnPredictor(data)
+        result['controller'] = fit_nn_controller(data, fit_parts, hidden=hidden, seed=seed)
+        result['held_out'] = [_figures(result['model'], y, u)
+                              for y, u in result['held_out_records']]
+    elif kind != 'arx':
+        raise FdaError(f'--model: arx or nn, got {kind!r}')
+    result['residuals'] = residual_threshold(records, result['model'], margin=margin)
     return result
+
+
+def _figures(model, y, u) -> dict:
+    errors = validation_errors(model, y, u)
+    span = float(np.nanmax(y) - np.nanmin(y))
+    return {**errors, 'range': span,
+            'free_run_percent': 100.0 * errors['free_run_rms'] / span if span > 0 else math.inf}
 
 
 # -- the ROS run -----------------------------------------------------------------------------
@@ -431,9 +490,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help='ROS params YAML merged over the generated one')
     ap.add_argument('--from-bag', nargs='+', default=None, metavar='RUN',
                     help='fit these recorded runs (run or bag folders); runs nothing')
-    ap.add_argument('--model', default=None, choices=('arx',),
+    ap.add_argument('--model', default=None, choices=('arx', 'nn'),
                     help='fit the nominal model: arx (least squares, orders on the held-out '
-                    'data)')
+                    'data), or nn (the (4.12) MLP with those lags and its NN controller)')
+    ap.add_argument('--hidden', type=int, default=None,
+                    help='--model nn: hidden neurons of both networks (default: 10)')
     ap.add_argument('--margin', type=float, default=MARGIN,
                     help='threshold = margin x max windowed residual (default: %(default)s)')
     ap.add_argument('--out', default=None, help='folder of the run and the model files '
@@ -448,7 +509,7 @@ def main(argv=None) -> int:
             raise FdaError('give either --excite (with --bridge) or --from-bag RUN ...')
         if args.from_bag:
             if args.model is None:
-                raise FdaError('--from-bag needs --model arx')
+                raise FdaError('--from-bag needs --model arx or nn')
             bags = [pathlib.Path(b) for b in args.from_bag]
             first = bags[0]
             out = pathlib.Path(args.out) if args.out else (
@@ -468,7 +529,8 @@ def main(argv=None) -> int:
         if args.model is None:
             return 0
         records, dt = read_records(bags)
-        result = identify_records(records, dt=dt, margin=args.margin)
+        result = identify_records(records, dt=dt, margin=args.margin, kind=args.model,
+                                  hidden=args.hidden, seed=args.seed)
         provenance = {'bags': [str(b) for b in bags], 'split': SPLIT,
                       'samples': int(sum(len(y) for y, _ in records)),
                       'date': datetime.datetime.now().isoformat(timespec='seconds')}
@@ -477,7 +539,7 @@ def main(argv=None) -> int:
         print(f'error: {err}', file=sys.stderr)
         return 2
     worst = max(h['free_run_percent'] for h in result['held_out'])
-    print(f'[identify] arx na = {result["model"].na}: held-out free-run RMS at most '
+    print(f'[identify] {args.model} na = {result["model"].na}: held-out free-run RMS at most '
           f'{worst:.2f} % of the output range; threshold {result["residuals"]["threshold"]:.4g}'
           f'\n[identify] wrote {written["model"]}, {written["params"]}, {written["report"]}',
           flush=True)

@@ -652,7 +652,9 @@ def _rngs(seed: int, name: str, count: int) -> list:
     return [np.random.Generator(np.random.PCG64(c)) for c in children]
 
 
-def _artifact(name, c, weights, biases, x_min, x_max, y_min, y_max, training) -> dict:
+def artifact(name, c, weights, biases, x_min, x_max, y_min, y_max, training) -> dict:
+    """The content of a model file (:mod:`fda_core.nn_models`): ``c`` gives its kind, layers,
+    inputs and outputs; the weights act on signals normalized by the min/max vectors."""
     return {'format': FORMAT, 'version': VERSION, 'name': name, 'kind': c['kind'],
             'layers': list(c['layers']), 'activation': 'tanh', 'inputs': list(c['inputs']),
             'outputs': list(c['outputs']), 'input_min': [float(v) for v in x_min],
@@ -694,7 +696,7 @@ def train_model(name: str, c: Mapping[str, Any], seed: int,
                                     on_epoch=on_epoch)
     record = _common_record(c, seed, box, info)
     record['equations'] = list(c['equations'])
-    data = _artifact(name, c, weights, biases, x_min, x_max, y_min, y_max, record)
+    data = artifact(name, c, weights, biases, x_min, x_max, y_min, y_max, record)
     model = model_from_dict(data, source=name)
     record['train_rmse'], record['train_max_abs'] = _errors(model.predict_batch(X), Y)
     X_test = _uniform(rng_test, box, c['test_samples'])
@@ -752,7 +754,7 @@ def train_post_failure_model(name: str, c: Mapping[str, Any], seed: int, model: 
     record['model_sha256'] = model_sha256
     record['equations'] = list(c['equations'])
     record['nominal_equations'] = list(model_config['equations'])
-    data = _artifact(name, c, weights, biases, x_min, x_max, y_min, y_max, record)
+    data = artifact(name, c, weights, biases, x_min, x_max, y_min, y_max, record)
     net = model_from_dict(data, source=name)
     # train_*: against the target fitted; test_*: against the failure equations; test_target_*:
     # against the target; test_nominal_error_*: the NN nominal model's own error in the target.
@@ -813,7 +815,7 @@ def train_controller(name: str, c: Mapping[str, Any], seed: int, model: NnModel,
         record['failure_equations'] = list(f_config['equations'])
     record['search'] = dict(search)
     record['search'].update({'dropped': int(np.sum(~ok)), 'kept': int(np.sum(ok))})
-    data = _artifact(name, c, weights, biases, x_min, x_max, u_min, u_max, record)
+    data = artifact(name, c, weights, biases, x_min, x_max, u_min, u_max, record)
     ctl = model_from_dict(data, source=name)
     record.update(_controller_errors(ctl, plant, c, box, (Xc, U, ok), rng_test, rng_regions))
     record['closed_loop'] = plant.closed_loop_figures(ctl, c['closed_loop'])
