@@ -5,7 +5,6 @@ import math
 import pathlib
 
 import numpy as np
-import pytest
 import yaml
 from fda_bringup.scenario import parse_scenario
 from fda_bringup.simulate import simulate

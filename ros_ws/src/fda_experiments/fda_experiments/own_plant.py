@@ -68,6 +68,9 @@ class PathSettings:
         Real-time runs at once.
     processes : bool
         Run each graph with one process per node (``--processes``) instead of one process.
+    nn : bool
+        Also fit the NN model and controller (``--model nn``) from the same bag and run both
+        laws with them on the first seed.
     """
 
     excite_steps: int = 3000
@@ -75,9 +78,10 @@ class PathSettings:
     seeds: tuple = (0, 1, 2, 3, 4)
     jobs: int = 2
     processes: bool = False
+    nn: bool = True
 
 
-QUICK = PathSettings(excite_steps=1000, steps=800, seeds=(0,), jobs=2)
+QUICK = PathSettings(excite_steps=1000, steps=800, seeds=(0,), jobs=2, nn=False)
 
 
 def _child(cmd, *, log: pathlib.Path, domain: bool = True) -> None:
@@ -110,19 +114,27 @@ def identify(work: pathlib.Path, settings: PathSettings, *, root: pathlib.Path) 
             str(settings.excite_steps), '--seed', '0', '--model', 'arx', '--out', str(out)],
            log=work / 'identify.log')
     doc = yaml.safe_load((out / 'nominal_model.yaml').read_text())
-    return {'model': doc, 'params': out / 'params.yaml', 'folder': out}
+    ident = {'model': doc, 'params': out / 'params.yaml', 'folder': out}
+    if settings.nn:
+        nn = work / 'identify-nn'
+        _child(['fda_experiments.identify_bridge', '--from-bag', str(out), '--model', 'nn',
+                '--out', str(nn)], log=work / 'identify-nn.log', domain=False)
+        ident['nn'] = {'model': yaml.safe_load((nn / 'nominal_model.yaml').read_text()),
+                       'params': nn / 'params.yaml'}
+    return ident
 
 
 def closed_loop(work: pathlib.Path, params: pathlib.Path, law: str, seed: int,
-                settings: PathSettings, *, root: pathlib.Path) -> pathlib.Path:
-    """Steps 3-4: one real-time run of the scenario with the identified ``params``."""
-    out = work / f'{law}-seed{seed}'
+                settings: PathSettings, *, root: pathlib.Path, tag: str = '') -> pathlib.Path:
+    """Steps 3-4: one real-time run of the scenario with the identified ``params``
+    (``tag``: a prefix of the run's folder)."""
+    out = work / f'{tag}{law}-seed{seed}'
     cmd = ['fda_bringup.run', '--scenario', str(root / 'scenarios' / f'{SCENARIO}.yaml'),
            '--hardware', '--params', str(params), '--law', law, '--seed', str(seed),
            '--steps', str(settings.steps), '--out', str(out), '--no-plots']
     if settings.processes:
         cmd.append('--processes')
-    _child(cmd, log=work / f'{law}-seed{seed}.log')
+    _child(cmd, log=work / f'{tag}{law}-seed{seed}.log')
     return out
 
 
@@ -175,7 +187,8 @@ def verdicts(ident: dict, results: dict) -> list:
 def run_path(work: pathlib.Path, settings: PathSettings, *, root: pathlib.Path,
              progress=print) -> tuple:
     """Steps 1-4 into ``work``: the identification and every (law, seed) run, ``jobs`` at a
-    time; returns (identification, {(law, seed): measure(run)})."""
+    time; returns (identification, {(law, seed): measure(run)}); with ``settings.nn`` the
+    NN model's runs on the first seed go into ``identification['nn']['results']``."""
     work.mkdir(parents=True, exist_ok=True)
     progress(f'[own-plant] excite and identify ({settings.excite_steps} steps, real time) '
              f'-> {work / "identify"}')
@@ -186,7 +199,12 @@ def run_path(work: pathlib.Path, settings: PathSettings, *, root: pathlib.Path,
     with concurrent.futures.ThreadPoolExecutor(max_workers=settings.jobs) as pool:
         runs = {job: pool.submit(closed_loop, work, ident['params'], *job, settings, root=root)
                 for job in jobs}
+        nn_runs = {law: pool.submit(closed_loop, work, ident['nn']['params'], law,
+                                    settings.seeds[0], settings, root=root, tag='nn-')
+                   for law in LAWS} if settings.nn else {}
         results = {job: measure(future.result()) for job, future in runs.items()}
+        if nn_runs:
+            ident['nn']['results'] = {law: measure(f.result()) for law, f in nn_runs.items()}
     return ident, results
 
 
@@ -262,12 +280,33 @@ def report(ident: dict, results: dict, checks: list, figures: list, *, settings:
         lines.append(f'| {seed} | {law} | {m["rms_before"]:.3f} | {m["rms_after"]:.3f} | '
                      f'{"yes" if m["bounded"] else "no"} | {m["first_alarm"]} | '
                      f'{m["deadline_misses"]} |')
+    lines += _nn_section(ident, settings)
     lines += ['', '## Acceptance', '', '| claim | holds | measured |', '|---|---|---|']
     lines += [f'| {claim} | {"yes" if ok else "**no**"} | {detail} |'
               for claim, ok, detail in checks]
     lines += ['']
     lines += [f'![{p.stem}]({os.path.relpath(p, report_file.parent)})' for p in figures]
     return '\n'.join(lines) + '\n'
+
+
+def _nn_section(ident: dict, settings: PathSettings) -> list:
+    """The rows of the NN model's runs (``identify.sh --model nn`` on the same bag)."""
+    nn = ident.get('nn')
+    if not nn or 'results' not in nn:
+        return []
+    held = nn['model']['identification']['held_out'][0]
+    lines = ['', '### The same with the NN model (`--model nn`)', '',
+             f'The (4.12) MLP fitted to the same bag runs free on the held-out part with an RMS '
+             f'of {held["free_run_rms"]:.3g} deg, **{held["free_run_percent"]:.2f} %** of the '
+             'range (the ARX: above); the regulator inverts it through its NN controller '
+             f'(section 4.3.1). Seed {settings.seeds[0]}:', '',
+             '| law | RMS before the onset | RMS after the onset | bounded | first alarm | '
+             'deadline misses |', '|---|---|---|---|---|---|']
+    for law, m in nn['results'].items():
+        lines.append(f'| {law} | {m["rms_before"]:.3f} | {m["rms_after"]:.3f} | '
+                     f'{"yes" if m["bounded"] else "no"} | {m["first_alarm"]} | '
+                     f'{m["deadline_misses"]} |')
+    return lines
 
 
 def main(argv=None) -> int:
@@ -293,7 +332,8 @@ def execute(args: argparse.Namespace) -> int:
     settings = QUICK if args.quick else PathSettings()
     seeds = settings.seeds if args.seeds is None else tuple(range(args.seeds))
     settings = PathSettings(excite_steps=settings.excite_steps, steps=settings.steps,
-                            seeds=seeds, jobs=max(1, args.jobs), processes=args.processes)
+                            seeds=seeds, jobs=max(1, args.jobs), processes=args.processes,
+                            nn=settings.nn)
     stamp = datetime.datetime.now().strftime('%Y%m%d-%H%M%S')
     work = pathlib.Path(args.work) if args.work else root / 'runs' / (
         'own-plant-quick' if args.quick else f'own-plant-{stamp}')
