@@ -20,6 +20,9 @@ step for a plant behind ros2_control topics, configured by a bridge params file
    ``scripts/run.sh --params``, with the suggested ``detector.threshold``),
    ``<out>/identification.md`` and ``<out>/plots/*.png`` (one-step and free-run predictions on
    the held-out data).
+3. ``--model nn``: the same lags, then the (4.12) MLP and its NN nominal controller (§4.3.1)
+   (:mod:`fda_experiments.identify_nn`) as versioned model files; ``params.yaml`` sets
+   ``regulator.nominal: nn`` with both over the ARX plant block, which sizes the graph.
 
 The detection threshold is suggested from the nominal residuals as §5.2 and chapter VI do: the
 mean of |y(k+1) - N(y(k), ..., u(k))| over a time-shifting window (the detector
