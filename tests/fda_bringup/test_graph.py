@@ -42,3 +42,24 @@ def test_a_bad_setting_names_the_option(setting, match):
     with pytest.raises(ValueError, match=match) as err:
         cpu_affinity(HARDWARE, setting, cpus={0, 1})
     assert str(err.value).startswith('--cpu-affinity')
+
+
+def test_a_bridge_file_puts_the_generic_bridge_and_its_driver_in_place_of_the_plant():
+    import pathlib
+
+    from fda_bringup.graph import driver_topics, hardware_params
+    from fda_bringup.scenario import load_scenario
+    root = pathlib.Path(__file__).resolve().parents[2]
+    scenario = load_scenario(root / 'scenarios' / 'own_pendulum_added_friction.yaml')
+    names = [n.name for n in graph_nodes(diagnosis=False, hardware=scenario.hardware)]
+    assert 'plant' not in names and {'bridge', 'pendulum_driver'} <= set(names)
+    params = hardware_params(scenario, scenario_file='scenario.yaml', driver=True)
+    assert params['bridge']['ros__parameters'] == {
+        'config': str((root / 'config' / 'bridges' / 'pendulum.yaml').resolve())}
+    driver = params['pendulum_driver']['ros__parameters']
+    assert driver['rate'] == 50.0 and driver['seed'] == 0       # the file's 0.02 s period
+    assert driver['friction_onset'] == 10.0 and driver['coulomb_added'] == 1.5
+    assert 'pendulum_driver' not in hardware_params(scenario, scenario_file='s', driver=False)
+    assert driver_topics(scenario.hardware) == [
+        'joint_states=sensor_msgs/msg/JointState',
+        'effort_controller/commands=std_msgs/msg/Float64MultiArray']
