@@ -247,7 +247,13 @@ def test_inject_puts_a_relay_on_the_command_path_across_processes(tmp_path):
     summary = json.loads((out / 'summary.json').read_text())
     (injected,) = summary['inject']
     assert injected['topic'] == 'regulator/command' and injected['drop'] == 0.03
-    assert injected['counts']['dropped'] > 0 and injected['counts']['forwarded'] == 400
+    counts = injected['counts']
+    # every step's command got through at least once. A machine stall longer than the plant's
+    # re-send timeout (60 ms here) while a command waits in the relay has the regulator answer
+    # the re-sent sample too, and that copy is forwarded as well (the plant ignores it as
+    # stale): forwarded is then above 400 (seen once: 439, with 17 dropped)
+    assert counts['dropped'] > 0 and counts['forwarded'] >= 400
+    assert counts['forwarded'] + counts['dropped'] <= counts['received']
     assert summary['bounded'] is True and summary['steps'] == 400
     assert (out / 'logs' / 'relay_regulator_command.log').is_file()
 
