@@ -206,7 +206,7 @@ def test_bridge_node_drives_the_driver_node_and_goes_stale_without_it():
         spin_until(lambda: len(outputs) >= mark + 4, 2.0, 'no outputs at 45 V')
         assert b.counters.clamped > clamped
         assert all(m.u_applied[0] == 30.0 for m in outputs[mark:])
-        assert driver.command == 30.0
+        assert driver.held.value == 30.0
         # the driver stops: the bridge goes stale, then sends the safe command (the exact
         # N-period bound is the core's, tested with a synthetic clock above; wall-clock bounds
         # are not asserted on this shared machine)
@@ -341,17 +341,17 @@ def test_bridge_node_stops_the_motor_when_commands_stop_and_when_it_closes():
 
         def spin_until(done, timeout, what):
             spin_executor_until(executor, done, timeout, what)
-        spin_until(lambda: driver.command == 20.0, 5.0, 'no command through')
+        spin_until(lambda: driver.held.value == 20.0, 5.0, 'no command through')
         answering[0] = False                    # the regulator falls silent (end of a run)
         spin_until(lambda: node.bridge.command_lost, 3.0, 'no command loss')
-        spin_until(lambda: driver.command == 0.0, 2.0, 'the driver kept its voltage')
+        spin_until(lambda: driver.held.value == 0.0, 2.0, 'the driver kept its voltage')
         assert node.bridge.counters.command_losses == 1
         answering[0] = True                     # it answers again: commands resume
-        spin_until(lambda: driver.command == 20.0, 3.0, 'no resume')
+        spin_until(lambda: driver.held.value == 20.0, 3.0, 'no resume')
         assert not node.bridge.command_lost and node.bridge.counters.command_recoveries == 1
         mark = len(sent)
         node.close()                            # the bridge stops: 0 V, whatever it held
-        spin_until(lambda: len(sent) > mark and driver.command == 0.0, 2.0, 'no stop command')
+        spin_until(lambda: len(sent) > mark and driver.held.value == 0.0, 2.0, 'no stop command')
         assert all(m.data.tolist() == [0.0] for m in sent[mark:])
     finally:
         for n in nodes:

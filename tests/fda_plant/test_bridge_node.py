@@ -213,7 +213,7 @@ def test_the_bridge_drives_the_pendulum_driver_with_the_pendulum_file():
         assert np.all(np.diff(applied) <= torque.max_step(0.02) + 1e-12)
         assert applied.min() >= low
         assert np.mean([m.y[0] for m in outputs[-50:]]) == pytest.approx(target, abs=0.1)
-        assert driver.command == high
+        assert driver.held.value == high
     finally:
         for n in nodes:
             n.destroy_node()

@@ -225,7 +225,7 @@ def test_driver_node_publishes_joint_states_and_follows_the_command():
             executor.add_node(node)
         target = DcMotorParams().steady_speed(30.0)
         start = time.monotonic()
-        while not driver.commands:
+        while not driver.held.received:
             command.publish(Float64MultiArray(data=[30.0]))
             executor.spin_once(timeout_sec=0.05)
             assert time.monotonic() - start < 1.0, 'no command received'
@@ -234,7 +234,7 @@ def test_driver_node_publishes_joint_states_and_follows_the_command():
         while len(states) < first + 50:
             executor.spin_once(timeout_sec=0.05)
             assert time.monotonic() - start < 2.0, f'{len(states)} joint states'
-        assert driver.ignored == 1 and driver.command == 30.0       # NaN ignored, 30 V held
+        assert driver.held.ignored == 1 and driver.held.value == 30.0  # NaN ignored, 30 V held
         received = states[first:]
         assert all(list(m.name) == ['test_joint'] for m in received)
         assert all(len(m.velocity) == len(m.position) == 1 for m in received)

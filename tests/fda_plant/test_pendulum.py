@@ -300,7 +300,7 @@ def test_driver_node_publishes_at_the_rate_follows_the_torque_and_takes_a_failur
         spin_until(spin, lambda: len(states) >= 10, 5.0, 'no joint states')
         assert all(m.position[0] == 0.0 and m.effort[0] == 0.0 for m in states)
         start = time.monotonic()
-        while not driver.commands:
+        while not driver.held.received:
             command.publish(Float64MultiArray(data=[2.0]))
             spin()
             assert time.monotonic() - start < 5.0, 'no command received'
@@ -308,7 +308,7 @@ def test_driver_node_publishes_at_the_rate_follows_the_torque_and_takes_a_failur
         spin_until(spin, lambda: any(m.effort[0] == 2.0 for m in states), 5.0, 'no torque')
         first = next(i for i, m in enumerate(states) if m.effort[0] == 2.0)
         spin_until(spin, lambda: len(states) >= first + 200, 10.0, f'{len(states)} states')
-        assert driver.ignored == 1 and driver.command == 2.0       # NaN ignored, 2 N*m held
+        assert driver.held.ignored == 1 and driver.held.value == 2.0  # NaN ignored, 2 N*m held
         moved = states[first:]
         assert all(list(m.name) == ['test_joint'] for m in moved)
         assert all(len(m.position) == len(m.velocity) == len(m.effort) == 1 for m in moved)

@@ -10,7 +10,6 @@ from dataclasses import dataclass
 import yaml
 from ament_index_python.packages import get_package_prefix
 from fda_core.errors import FdaError
-from fda_plant.bridge_channels import read_bridge_file
 from fda_ros.parameters import read_params_file
 from fda_ros.topics import (COMMAND, COMMANDS, DIAGNOSIS_STATUS, JOINT_STATES, PLANT_OUTPUT,
                             PLANT_TRUTH, TYPES)
@@ -150,11 +149,10 @@ def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
     and ``hardware.driver_params``."""
     hardware = scenario.hardware
     if hardware.bridge:
-        bridge = read_bridge_file(hardware.bridge)
         params = {BRIDGE.name: {'ros__parameters': {'config': hardware.bridge}}}
         if driver and hardware.driver == 'pendulum':
             params['pendulum_driver'] = {'ros__parameters': {
-                'rate': 1.0 / bridge.config.period, 'seed': int(scenario.run.seed),
+                'rate': 1.0 / hardware.file.config.period, 'seed': int(scenario.run.seed),
                 **hardware.driver_params}}
     else:
         rate = 1.0 / scenario.run.period
@@ -177,11 +175,10 @@ def hardware_params(scenario, *, scenario_file: str, driver: bool) -> dict:
 def driver_topics(hardware) -> list:
     """The driver's topics as the recorder's ``extra_topics`` entries (``topic=type``)."""
     state, command, kind = JOINT_STATES, COMMANDS, 'joint'
-    if hardware.bridge:
-        bridge = read_bridge_file(hardware.bridge)
-        state = bridge.state_topic or state
-        command = bridge.command_topic or command
-        kind = bridge.config.source
+    if hardware.file is not None:
+        state = hardware.file.state_topic or state
+        command = hardware.file.command_topic or command
+        kind = hardware.file.config.source
     state_type = ('sensor_msgs/msg/JointState' if kind == 'joint'
                   else 'std_msgs/msg/Float64MultiArray')
     return [f'{state}={state_type}', f'{command}=std_msgs/msg/Float64MultiArray']

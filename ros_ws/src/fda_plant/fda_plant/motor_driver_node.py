@@ -79,17 +79,13 @@ class MotorDriverNode(Node):
     def on_command(self, msg: Float64MultiArray) -> None:
         self.held.take(msg.data)
 
-    command = property(lambda self: self.held.value, doc='the command held')
-    commands = property(lambda self: self.held.received, doc='valid commands taken')
-    ignored = property(lambda self: self.held.ignored, doc='commands left out')
-
     def on_tick(self) -> None:
         if self.plant is not None:
             self._scenario_tick()
             return
         motor = self.motor
         self.brake_fraction = experiment_load(self.experiment, motor.k, motor.params.dt)
-        motor.step(self.command, self.brake_fraction * motor.params.rated_load)
+        motor.step(self.held.value, self.brake_fraction * motor.params.rated_load)
         self.velocity = motor.measure()
         msg = self._msg
         stamp(self, msg.header)
@@ -99,8 +95,8 @@ class MotorDriverNode(Node):
 
     def _scenario_tick(self) -> None:
         plant = self.plant
-        if self.commands:            # the load clock runs from the first command on
-            plant.step([self.command])
+        if self.held.received:       # the load clock runs from the first command on
+            plant.step([self.held.value])
             self.brake_fraction = plant.brake_fraction
         self.velocity = plant.motor.measure()
         msg = self._msg
@@ -111,14 +107,15 @@ class MotorDriverNode(Node):
 
     def _health(self) -> tuple:
         motor = self.motor
-        level = DiagnosticStatus.WARN if self.ignored else DiagnosticStatus.OK
+        held = self.held
+        level = DiagnosticStatus.WARN if held.ignored else DiagnosticStatus.OK
         message = (f'{self.velocity / RPM:.0f} rpm at {motor.voltage:.1f} V, brake '
                    f'{100 * self.brake_fraction:.1f} %'
-                   + (f', {self.ignored} commands ignored' if self.ignored else ''))
+                   + (f', {held.ignored} commands ignored' if held.ignored else ''))
         return level, message, {'step': motor.k, 'speed_rpm': f'{self.velocity / RPM:.1f}',
                                 'voltage': f'{motor.voltage:.3f}',
                                 'brake_percent': f'{100 * self.brake_fraction:.2f}',
-                                'commands': self.commands, 'ignored_commands': self.ignored,
+                                'commands': held.received, 'ignored_commands': held.ignored,
                                 'clamped_samples': motor.clamped}
 
 

@@ -105,13 +105,9 @@ class PendulumDriverNode(Node):
     def on_command(self, msg: Float64MultiArray) -> None:
         self.held.take(msg.data)
 
-    command = property(lambda self: self.held.value, doc='the command held')
-    commands = property(lambda self: self.held.received, doc='valid commands taken')
-    ignored = property(lambda self: self.held.ignored, doc='commands left out')
-
     def on_tick(self) -> None:
-        if self.commands:            # the pendulum and its failure clock start with a command
-            self.pendulum.step(self.command)
+        if self.held.received:       # the pendulum and its failure clock start with a command
+            self.pendulum.step(self.held.value)
         position, velocity = self.pendulum.measure()
         msg = self._msg
         stamp(self, msg.header)
@@ -130,15 +126,16 @@ class PendulumDriverNode(Node):
     def _health(self) -> tuple:
         pend = self.pendulum
         gain, damping_added, coulomb_added = pend.effects
-        level = DiagnosticStatus.WARN if self.ignored else DiagnosticStatus.OK
+        held = self.held
+        level = DiagnosticStatus.WARN if held.ignored else DiagnosticStatus.OK
         message = (f'{math.degrees(pend.theta):.1f} deg at {pend.effort:.2f} N*m, torque gain '
-                   f'{gain:.3f}' + (f', {self.ignored} commands ignored' if self.ignored else ''))
+                   f'{gain:.3f}' + (f', {held.ignored} commands ignored' if held.ignored else ''))
         return level, message, {'step': pend.k, 'angle': f'{pend.theta:.4f}',
                                 'velocity': f'{pend.omega:.4f}', 'effort': f'{pend.effort:.4f}',
                                 'torque_gain': f'{gain:.4f}',
                                 'damping_added': f'{damping_added:.4f}',
                                 'coulomb_added': f'{coulomb_added:.4f}',
-                                'commands': self.commands, 'ignored_commands': self.ignored,
+                                'commands': held.received, 'ignored_commands': held.ignored,
                                 'clamped_samples': pend.clamped}
 
 

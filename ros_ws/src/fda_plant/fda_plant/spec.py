@@ -375,6 +375,7 @@ class HardwareSpec:
     bridge: str = ''
     driver: str = 'dc_motor'
     driver_params: dict = field(default_factory=dict)
+    file: Any = field(default=None, compare=False, repr=False)   # the BridgeFile read
 
     @property
     def available(self) -> bool:
@@ -386,30 +387,26 @@ class HardwareSpec:
         """From the scenario mapping ``raw``; the resolved block (absolute bridge path) goes
         back in."""
         block = raw['hardware'] = f.mapping(raw.get('hardware'), 'hardware', HARDWARE_DEFAULTS)
-        bridge = ''
+        bridge, file = '', None
         if block['bridge'] is not None:
-            bridge = _bridge_file(block['bridge'], f)
+            bridge, file = _bridge_file(block['bridge'], f)
             block['bridge'] = bridge
-        default = 'dc_motor' if plant.model == 'dc_motor' and not bridge else None
-        driver = block['driver'] if block['driver'] is not None else default
-        if driver is None:
-            if bridge:
-                driver = ''
-            else:
-                return cls(bridge='', driver='', driver_params={})
+        driver = block['driver']
+        if driver is None:     # a dc_motor plant without a bridge file: the motor's driver
+            driver = 'dc_motor' if plant.model == 'dc_motor' and not bridge else ''
         elif driver not in DRIVERS:
             raise f.error('hardware.driver', f'expected one of {", ".join(DRIVERS)}, got '
                           f'{driver!r}')
         if driver == 'dc_motor' and bridge:
             raise f.error('hardware.driver', 'the dc_motor driver goes with the motor bridge '
                           'of the plant block: drop hardware.bridge')
-        params = _driver_params(block['driver_params'], driver, f)
-        return cls(bridge=bridge, driver=driver, driver_params=params)
+        return cls(bridge=bridge, driver=driver,
+                   driver_params=_driver_params(block['driver_params'], driver, f), file=file)
 
 
-def _bridge_file(value: Any, f: Fields) -> str:
-    """The absolute path of ``hardware.bridge``, read and checked
-    (errors of the bridge file name that file)."""
+def _bridge_file(value: Any, f: Fields) -> tuple:
+    """The absolute path of ``hardware.bridge`` and the file read and checked
+    (:class:`fda_plant.bridge_channels.BridgeFile`; its errors name that file)."""
     from .bridge_channels import read_bridge_file   # the bridge's own reader and its errors
     name = f.string(value, 'hardware.bridge')
     path = pathlib.Path(name)
@@ -417,8 +414,7 @@ def _bridge_file(value: Any, f: Fields) -> str:
         path = (pathlib.Path(f.path).resolve().parent / path).resolve()
     if not path.is_file():
         raise f.error('hardware.bridge', f'no bridge params file {path}')
-    read_bridge_file(str(path))
-    return str(path)
+    return str(path), read_bridge_file(str(path))
 
 
 def _driver_params(value: Any, driver: str, f: Fields) -> dict:
