@@ -194,16 +194,12 @@ def fit_arx(y: np.ndarray, u: np.ndarray, *, na: int, nb: int,
 def held(u: np.ndarray) -> np.ndarray:
     """``u`` with each non-finite sample replaced by the last finite one before it (0 at the
     start): a command that came late leaves the driver holding the one before."""
-    u = np.array(u, dtype=float)
+    u = np.asarray(u, dtype=float)
     flat = u.reshape(len(u), -1)
-    for col in flat.T:
-        last = 0.0
-        for i, value in enumerate(col):
-            if np.isfinite(value):
-                last = value
-            else:
-                col[i] = last
-    return flat.reshape(u.shape)
+    rows = np.arange(len(u))[:, None]
+    last = np.maximum.accumulate(np.where(np.isfinite(flat), rows, -1), axis=0)
+    filled = np.where(last >= 0, flat[np.maximum(last, 0), np.arange(flat.shape[1])], 0.0)
+    return filled.reshape(u.shape)
 
 
 def free_run_rms(model: ArxModel, y: np.ndarray, u: np.ndarray) -> float:
@@ -240,11 +236,18 @@ def select_orders(y: np.ndarray, u: np.ndarray, *, max_na: int = 4, max_nb: int 
             table.append({'na': na, 'nb': nb, **validation_errors(model, y[cut:], u[cut:])})
     if not table:
         raise ValueError('no order could be fitted')
-    best = min(row['free_run_rms'] for row in table)
-    chosen = min((r for r in table if r['free_run_rms'] <= best * (1 + tolerance)),
-                 key=lambda r: (r['na'] + r['nb'], r['free_run_rms']))
+    chosen = smallest_within(table, tolerance, size=lambda r: (r['na'] + r['nb'],
+                                                               r['free_run_rms']))
     return fit_arx(y[:cut], u[:cut], na=chosen['na'], nb=chosen['nb'],
                    noise_std=noise_std), table
+
+
+def smallest_within(table, tolerance: float, *, size, floor: float = 0.0) -> dict:
+    """The row of ``table`` least by ``size`` among those whose ``free_run_rms`` is within
+    ``tolerance`` (relative) plus ``floor`` (absolute) of the best: a larger model that only
+    fits the noise better does not win."""
+    limit = min(row['free_run_rms'] for row in table) * (1 + tolerance) + floor
+    return min((r for r in table if r['free_run_rms'] <= limit), key=size)
 
 
 def validation_errors(model: ArxModel, y: np.ndarray, u: np.ndarray) -> dict:

@@ -44,6 +44,7 @@ from fda_bringup.run import close_nodes, spin_until_recorded
 from fda_bringup.summary import run_arrays
 from fda_core.errors import FdaError
 from fda_core.progress import Progress
+from fda_experiments.identify_bridge import windowed_mean
 from fda_msgs.msg import ControlCommand, PlantOutput
 from fda_plant.bridge_node import BridgeNode
 from fda_plant.motor_driver_node import MotorDriverNode
@@ -238,7 +239,7 @@ def residual_threshold(w, v, f: float, g: float, *, window: int = WINDOW,
     e = e[np.isfinite(e)]
     if len(e) < window:
         raise ValueError(f'need at least {window} residuals, got {len(e)}')
-    index = np.convolve(e, np.ones(window) / window, mode='valid')
+    index = windowed_mean(e, window)
     peak = float(index.max())
     return {'residual_mean': float(e.mean()), 'residual_max': float(e.max()),
             'residual_rms': float(np.sqrt(np.mean(e ** 2))),
@@ -416,14 +417,27 @@ def excitation_node(signal, *, on_step=None):
     return ExcitationNode()
 
 
-def record_excitation_run(nodes_factory, *, recorder_params: dict, params: dict, out,
-                          steps: int, timeout: float) -> None:
-    """Spin the nodes of an excitation run in this process until the recorder has ``steps``
-    steps: ``params`` (node -> ros__parameters, with ``recorder_params`` added as the
-    recorder's) written to ``out/identify_params.yaml``; ``nodes_factory(on_step)`` makes
+def excitation_bag(out_dir) -> pathlib.Path:
+    """``out_dir/bag``, the folder created; raises FdaError if the bag exists already."""
+    out = pathlib.Path(out_dir)
+    bag = out / 'bag'
+    if bag.exists():
+        raise FdaError(f'{bag} exists already: choose another --out')
+    out.mkdir(parents=True, exist_ok=True)
+    return bag
+
+
+def record_excitation_run(nodes_factory, *, bag: pathlib.Path, params: dict, steps: int,
+                          timeout: float) -> pathlib.Path:
+    """Spin the nodes of an excitation run in this process until the recorder has written
+    ``steps`` steps of ``plant/output`` and ``regulator/command`` to ``bag``
+    (:func:`excitation_bag`); returns it. ``params`` (node -> ros__parameters, the recorder's
+    added) go to ``identify_params.yaml`` beside the bag; ``nodes_factory(on_step)`` makes
     every node but the recorder once rclpy is up (``on_step``: the progress)."""
-    params = {**params, 'recorder': {'ros__parameters': recorder_params}}
-    params_file = pathlib.Path(out) / 'identify_params.yaml'
+    params = {**params, 'recorder': {'ros__parameters': {
+        'bag': str(bag.resolve()), 'steps': int(steps),
+        'topics': ['plant/output', 'regulator/command']}}}
+    params_file = bag.parent / 'identify_params.yaml'
     write_ros_params(params_file, params)
     rclpy.init(args=['--ros-args', '--params-file', str(params_file)])
     nodes = []
@@ -440,6 +454,7 @@ def record_excitation_run(nodes_factory, *, recorder_params: dict, params: dict,
         progress.close()
         close_nodes(nodes)
         rclpy.try_shutdown()
+    return bag
 
 
 def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed: int = 0,
@@ -479,11 +494,7 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     pathlib.Path
         The bag folder.
     """
-    out = pathlib.Path(out_dir)
-    bag = out / 'bag'
-    if bag.exists():
-        raise FdaError(f'{bag} exists already: choose another --out')
-    out.mkdir(parents=True, exist_ok=True)
+    bag = excitation_bag(out_dir)
     period = 1.0 / rate
     # a loaded host pauses tens of ms at times: the stale alarm stays well above that
     stale = max(5, math.ceil(0.3 * rate))
@@ -500,11 +511,8 @@ def run_identification(out_dir, *, steps: int = 20000, rate: float = 100.0, seed
     def nodes(on_step):
         return [excitation_node(lambda k: [excitation(k, scale=scale)], on_step=on_step),
                 BridgeNode()] + ([MotorDriverNode()] if driver else [])
-    record_excitation_run(
-        nodes, recorder_params={'bag': str(bag.resolve()), 'steps': int(steps),
-                                'topics': ['plant/output', 'regulator/command']},
-        params=params, out=out, steps=steps, timeout=timeout or 30.0 + 3.0 * steps * period)
-    return bag
+    return record_excitation_run(nodes, bag=bag, params=params, steps=steps,
+                                 timeout=timeout or 30.0 + 3.0 * steps * period)
 
 
 CHECK_SCENARIO = 's5_0_nominal_check'
@@ -520,7 +528,7 @@ def tracking_threshold(y, y_desired, *, window: int = WINDOW, margin: float = MA
     e = e[np.isfinite(e)]
     if len(e) < window:
         raise ValueError(f'need at least {window} tracking errors, got {len(e)}')
-    index = np.convolve(e, np.ones(window) / window, mode='valid')
+    index = windowed_mean(e, window)
     peak = float(index.max())
     return {'tracking_mean': float(e.mean()), 'windowed_max': peak,
             'threshold': margin * peak, 'window': int(window), 'margin': float(margin),

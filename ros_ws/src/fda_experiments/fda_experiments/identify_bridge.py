@@ -45,7 +45,7 @@ from fda_core.config import Fields, load_params_yaml
 from fda_core.errors import FdaError
 from fda_core.models import ARX_MAX_LAGS
 
-from .arx import ArxModel, fit_arx, held, validation_errors
+from .arx import ArxModel, fit_arx, held, smallest_within, validation_errors
 from .excitation import KINDS, ExcitationSpec, excitation
 
 WINDOW = 5           # samples of the residual's time-shifting window (chapter V, (3.57))
@@ -119,16 +119,21 @@ def read_records(bags) -> tuple:
     return records, periods.pop()
 
 
-def _split(records, split: float) -> tuple:
-    """(fit, held-out) parts: the first ``split`` of each record, and the rest; the fit parts
-    joined with one NaN sample between records (no regressor row spans two records)."""
-    fit_y, fit_u, held_out = [], [], []
-    for y, u in records:
-        cut = int(split * len(y))
-        fit_y += [y[:cut], [math.nan]]
-        fit_u += [u[:cut], [math.nan]]
-        held_out.append((y[cut:], u[cut:]))
-    return np.concatenate(fit_y[:-1]), np.concatenate(fit_u[:-1]), held_out
+def split_records(records, split: float) -> tuple:
+    """(fit parts, held-out parts): the first ``split`` of each record's (y, u), and the
+    rest."""
+    cuts = [int(split * len(y)) for y, _ in records]
+    return ([(y[:c], u[:c]) for (y, u), c in zip(records, cuts)],
+            [(y[c:], u[c:]) for (y, u), c in zip(records, cuts)])
+
+
+def _joined(parts) -> tuple:
+    """The (y, u) parts as one sequence, one NaN sample between two of them (no regressor row
+    spans two records)."""
+    gap = np.array([math.nan])
+    ys = [a for y, _ in parts for a in (y, gap)][:-1]
+    us = [a for _, u in parts for a in (u, gap)][:-1]
+    return np.concatenate(ys), np.concatenate(us)
 
 
 def noise_std_of(records) -> float:
@@ -139,26 +144,34 @@ def noise_std_of(records) -> float:
     return float(np.median([noise_std_estimate(y, order=3) for y, _ in records]))
 
 
+def windowed_mean(e: np.ndarray, window: int) -> np.ndarray:
+    """The mean of ``e`` over a time-shifting ``window`` of samples, one value per full window:
+    the detection index of (3.57). Shape (len(e) - window + 1,)."""
+    return np.convolve(e, np.ones(window) / window, mode='valid')
+
+
 # -- the fit ---------------------------------------------------------------------------------
 def fit_records(records, *, split: float = SPLIT, max_na: int = ARX_MAX_LAGS,
                 noise: bool = True) -> dict:
     """The ARX nominal model of ``records`` for the regulator (one input, nb = 1, up to
     ``max_na`` output lags) and its validation figures.
 
-    Orders are chosen on one joined validation sequence (every record's held-out part):
-    :func:`fda_experiments.arx.select_orders` on the fit parts, scored on the held-out parts.
+    Each order is fitted on the records' first parts joined and scored by its mean free-run
+    error over their held-out parts (:func:`_choose`).
 
     Returns
     -------
     dict
         ``model`` (ArxModel), ``orders`` (the candidates' table), ``noise_std`` (output
-        units), ``held_out`` (per record: ``one_step_rms``, ``free_run_rms``, ``range``,
-        ``free_run_percent`` of the record's output range).
+        units), ``fit_records`` and ``held_out_records`` (the (y, u) parts), ``held_out``
+        (per record: ``one_step_rms``, ``free_run_rms``, ``range``, ``free_run_percent`` of
+        the record's output range).
     """
-    fit_y, fit_u, held_out = _split(records, split)
+    fit_parts, held_out = split_records(records, split)
     noise_std = noise_std_of(records) if noise else 0.0
-    model, table = _choose(fit_y, fit_u, held_out, max_na=max_na, noise_std=noise_std)
+    model, table = _choose(*_joined(fit_parts), held_out, max_na=max_na, noise_std=noise_std)
     return {'model': model, 'orders': table, 'noise_std': noise_std,
+            'fit_records': fit_parts, 'held_out_records': held_out,
             'held_out': [_figures(model, y, u) for y, u in held_out]}
 
 
@@ -179,14 +192,12 @@ def _choose(fit_y, fit_u, held_out, *, max_na: int, noise_std: float,
                       'free_run_rms': float(np.mean([e['free_run_rms'] for e in scores]))})
     if not table:
         raise FdaError('no ARX order could be fitted to the record')
-    best = min(row['free_run_rms'] for row in table)
-    if not math.isfinite(best):
+    if not math.isfinite(min(row['free_run_rms'] for row in table)):
         raise FdaError('every ARX order runs off on the held-out data: the record does not '
                        'excite the plant enough, or the plant is not stable open loop')
     # errors below 1e-9 of the output's size are rounding: they do not tell orders apart
     scale = max(float(np.nanmax(np.abs(y))) for y, _ in held_out)
-    limit = best * (1 + tolerance) + 1e-9 * scale
-    chosen = min((r for r in table if r['free_run_rms'] <= limit), key=lambda r: r['na'])
+    chosen = smallest_within(table, tolerance, floor=1e-9 * scale, size=lambda r: r['na'])
     return models[chosen['na']], table
 
 
@@ -203,8 +214,7 @@ def residual_threshold(records, model: ArxModel, *, window: int = WINDOW,
         e = e[np.isfinite(e)]
         if len(e) < window:
             continue
-        index = np.convolve(e, np.ones(window) / window, mode='valid')
-        peaks.append(float(index.max()))
+        peaks.append(float(windowed_mean(e, window).max()))
         rms.append(float(np.sqrt(np.mean(e ** 2))))
         count += len(e)
     if not peaks:
@@ -387,10 +397,9 @@ def identify_records(records, *, dt: float, split: float = SPLIT, margin: float 
     :mod:`fda_experiments.identify_nn`), the suggested threshold and the held-out parts."""
     result = fit_records(records, split=split)
     result['kind'] = kind
-    result['held_out_records'] = _split(records, split)[2]
     if kind == 'nn':
         from .identify_nn import HIDDEN, NnPredictor, fit_nn_controller, fit_nn_model
-        fit_parts = [(y[:int(split * len(y))], u[:int(split * len(y))]) for y, u in records]
+        fit_parts = result['fit_records']
         hidden = hidden or HIDDEN
         data = fit_nn_model(fit_parts, result['model'].na, hidden=hidden, seed=seed)
         result['arx'] = result['model']
@@ -438,18 +447,12 @@ def record_excitation(out_dir, *, bridge_file, steps: int, driver: str = '', see
     pathlib.Path
         The bag folder.
     """
-    import rclpy  # noqa: F401 - the ROS side starts here
     from fda_bringup.graph import merge_ros_params
     from fda_plant.bridge_node import BridgeNode
     from fda_plant.pendulum_driver_node import PendulumDriverNode
-    from .identify import excitation_node, record_excitation_run
+    from .identify import excitation_bag, excitation_node, record_excitation_run
     spec = excitation_spec(bridge_file)
     signal = excitation(spec, steps + 1)
-    out = pathlib.Path(out_dir)
-    bag = out / 'bag'
-    if bag.exists():
-        raise FdaError(f'{bag} exists already: choose another --out')
-    out.mkdir(parents=True, exist_ok=True)
     bridge = str(pathlib.Path(bridge_file).resolve())
     params = {'bridge': {'ros__parameters': {'config': bridge,
                                              'command_publisher': 'excitation'}}}
@@ -460,17 +463,14 @@ def record_excitation(out_dir, *, bridge_file, steps: int, driver: str = '', see
         raise FdaError(f'--driver: the simulated driver here is pendulum, got {driver!r}')
     if ros_params:
         params = merge_ros_params(params, ros_params)
+    bag = excitation_bag(out_dir)
 
     def nodes(on_step):
         made = [excitation_node(lambda k: [float(signal[min(k, steps)])], on_step=on_step),
                 BridgeNode(name='bridge')]
         return made + ([PendulumDriverNode()] if driver else [])
-    record_excitation_run(
-        nodes, recorder_params={'bag': str(bag.resolve()), 'steps': int(steps),
-                                'topics': ['plant/output', 'regulator/command']},
-        params=params, out=out, steps=steps,
-        timeout=timeout or 30.0 + 3.0 * steps * spec.period)
-    return bag
+    return record_excitation_run(nodes, bag=bag, params=params, steps=steps,
+                                 timeout=timeout or 30.0 + 3.0 * steps * spec.period)
 
 
 # -- the command line ------------------------------------------------------------------------
